@@ -1,0 +1,44 @@
+"""The `essg` command line: one entry point, one module per subcommand.
+
+Subcommand modules are imported only when used, so `essg launch` does not pay for torch.
+Each module has ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> module; order is the order of `essg --help`
+COMMANDS = {
+    'launch': 'essg_bringup.commands.launch',
+    'demo': 'essg_bringup.commands.demo',
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='essg', description='Embodied Semantic Scene Graph Generation for ROS 2.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for name, module_name in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        cmd = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(cmd)
+        cmd.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, '_run', None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the `essg` command line (see essg_bringup.cli)."""

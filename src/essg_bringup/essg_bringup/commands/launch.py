@@ -1,0 +1,45 @@
+"""`essg launch FILE [name:=value ...]`: start the nodes of a launch file, each as its own process."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = 'start the nodes of a launch file (YAML), each as its own process'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('file', help='launch file (YAML); a bare name is looked up in '
+                        'essg_bringup/config/ (e.g. "demo" or "demo.yaml")')
+    parser.add_argument('overrides', nargs='*', metavar='name:=value', help='launch arguments')
+    parser.add_argument('--up-timeout', type=float, default=60.0,
+                        help='seconds to wait for every node to appear in the ROS graph (default 60)')
+    parser.add_argument('--timeout', type=float, default=None,
+                        help='shut down after this many seconds (default: run until Ctrl-C)')
+
+
+def resolve_launch_file(name: str) -> Path:
+    """A path as given, else a file of essg_bringup's installed config/ directory."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    from ament_index_python.packages import get_package_share_directory
+    for candidate in (name, f'{name}.yaml'):
+        installed = Path(get_package_share_directory('essg_bringup')) / 'config' / candidate
+        if installed.is_file():
+            return installed
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    from essg_bringup.launch_config import LaunchConfigError, load, parse_overrides
+    from essg_bringup.launcher import LaunchError, Launcher
+
+    try:
+        config = load(resolve_launch_file(args.file), parse_overrides(args.overrides))
+        with Launcher(config, up_timeout=args.up_timeout) as launch:
+            launch.wait_until_up()
+            return launch.spin(timeout=args.timeout)
+    except (LaunchConfigError, LaunchError) as exc:
+        print(f'essg launch: {exc}', file=sys.stderr)
+        return 1

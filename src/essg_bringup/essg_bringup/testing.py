@@ -1,0 +1,213 @@
+"""Multi-process test harness: isolated ROS domains, node processes, and waiting on the graph.
+
+Used by the project's pytest fixtures (test/conftest.py) and usable in a user's own tests:
+
+    with isolated_domain() as env:              # own ROS_DOMAIN_ID, localhost-only discovery
+        with NodeProcesses(env) as nodes, RosProbe(env) as probe:
+            nodes.start('essg_graph', 'global_graph', params={'frame_id': 'map'})
+            probe.wait_for_publisher('/essg/global_graph')
+            msg = probe.wait_for_message('/essg/global_graph', SceneGraph)
+
+Nothing here sleeps for a fixed time: every wait polls the ROS graph until a condition
+holds or a timeout expires (the error then says what was being waited for).
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+from essg_bringup.launch_config import NodeSpec
+from essg_bringup.launcher import node_command
+from essg_bringup.process import ManagedProcess, stop_all
+
+# Fast DDS ports are 7400 + 250 * domain (+ offsets); ids up to 101 are valid on Linux.
+DOMAIN_RANGE = range(20, 100)
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'essg-ros-domains'
+
+
+class HarnessError(AssertionError):
+    """A wait timed out or a node process misbehaved (an AssertionError, so pytest shows it well)."""
+
+
+@contextmanager
+def isolated_domain() -> Iterator[dict[str, str]]:
+    """Reserve a ROS_DOMAIN_ID no other process on this machine holds; yield the environment.
+
+    The reservation is an flock on a file per domain, so concurrent pytest runs (and CI jobs
+    on one machine) never share a domain; it is released when the block ends, even on a crash.
+    """
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for offset in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[(start + offset) % len(DOMAIN_RANGE)]
+        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        env = dict(os.environ)
+        env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                    'ROS_STATIC_PEERS': '', 'PYTHONUNBUFFERED': '1'})
+        env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above replaces it
+        try:
+            yield env
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+        return
+    raise HarnessError(f'no free ROS domain in {DOMAIN_RANGE}')
+
+
+def wait_until(condition: Callable[[], Any], timeout: float, what: str, interval: float = 0.05) -> Any:
+    """Poll ``condition`` until it returns a truthy value; raise HarnessError naming ``what``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise HarnessError(f'timed out after {timeout:.1f} s waiting for {what}')
+        time.sleep(interval)
+
+
+class NodeProcesses:
+    """Node executables started as processes in one environment; all stopped on exit."""
+
+    def __init__(self, env: Mapping[str, str], *, sink=None):
+        self.env = dict(env)
+        self.sink = sink
+        self.processes: list[ManagedProcess] = []
+        self._tmp = tempfile.TemporaryDirectory(prefix='essg-test-')
+
+    def __enter__(self) -> 'NodeProcesses':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def start(self, package: str = '', executable: str = '', *, name: str | None = None,
+              params: Mapping[str, Any] | None = None, param_files: list[str] | None = None,
+              remappings: Mapping[str, str] | None = None, arguments: list[str] | None = None,
+              cmd: list[str] | None = None, env: Mapping[str, str] | None = None) -> ManagedProcess:
+        """Start an installed node (package, executable) or any ``cmd`` taking --ros-args."""
+        spec = NodeSpec(package=package, executable=executable, cmd=list(cmd or []),
+                        name=name or executable or Path(cmd[0] if cmd else 'node').stem,
+                        inline_params=dict(params or {}),
+                        param_files=[Path(p) for p in param_files or []],
+                        remappings=dict(remappings or {}), arguments=list(arguments or []))
+        full_env = dict(self.env)
+        full_env.update(env or {})
+        proc = ManagedProcess(spec.name, node_command(spec, Path(self._tmp.name)),
+                              env=full_env, sink=self.sink).start()
+        self.processes.append(proc)
+        return proc
+
+    def assert_alive(self) -> None:
+        for proc in self.processes:
+            if not proc.alive():
+                raise HarnessError(f'{proc.name} exited with code {proc.poll()}:\n{proc.output()[-3000:]}')
+
+    def stop(self) -> dict[str, int]:
+        codes = stop_all(self.processes)
+        self.processes = []
+        self._tmp.cleanup()
+        return codes
+
+    def logs(self) -> str:
+        return '\n'.join(f'--- {p.name} ---\n{p.output()[-4000:]}' for p in self.processes)
+
+
+class RosProbe:
+    """An rclpy node in the test process, on the test's domain, spinning in a thread."""
+
+    def __init__(self, env: Mapping[str, str], name: str = 'essg_test_probe'):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        self._rclpy = rclpy
+        # discovery range is read from the environment at init: set it for this process too
+        for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS'):
+            os.environ[key] = env.get(key, '')
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=int(env['ROS_DOMAIN_ID']))
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Lock()
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down mid-spin
+                if self.context.ok():
+                    raise
+                return
+
+    def __enter__(self) -> 'RosProbe':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.context.ok():
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+            self._rclpy.shutdown(context=self.context)
+        self._spinner.join(timeout=2.0)
+
+    # graph waits ------------------------------------------------------------------------------
+    def wait_for_node(self, name: str, timeout: float = 30.0) -> None:
+        fqn = name if name.startswith('/') else '/' + name
+        wait_until(lambda: fqn in {(ns.rstrip('/') + '/' + n)
+                                   for n, ns in self.node.get_node_names_and_namespaces()},
+                   timeout, f'node {fqn} in the ROS graph')
+
+    def wait_for_publisher(self, topic: str, timeout: float = 30.0) -> None:
+        wait_until(lambda: self.node.count_publishers(topic) > 0, timeout, f'a publisher on {topic}')
+
+    def wait_for_subscriber(self, topic: str, timeout: float = 30.0) -> None:
+        wait_until(lambda: self.node.count_subscribers(topic) > 0, timeout, f'a subscriber on {topic}')
+
+    def subscribe(self, topic: str, msg_type: type, qos: Any = 10) -> list:
+        """Collect every message of ``topic`` into the returned list (filled from the spin thread)."""
+        received: list = []
+        with self._lock:
+            self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def wait_for_message(self, topic: str, msg_type: type, *, predicate: Callable[[Any], bool] | None = None,
+                         timeout: float = 30.0, qos: Any = 10) -> Any:
+        """The first message on ``topic`` (satisfying ``predicate``) received after this call."""
+        received = self.subscribe(topic, msg_type, qos)
+        return wait_until(lambda: next((m for m in list(received) if predicate is None or predicate(m)), None),
+                          timeout, f'a message on {topic}')
+
+    def publisher(self, topic: str, msg_type: type, qos: Any = 10, *, wait_for_subscribers: int = 1,
+                  timeout: float = 30.0):
+        """A publisher that is already matched with ``wait_for_subscribers`` subscriptions."""
+        with self._lock:
+            pub = self.node.create_publisher(msg_type, topic, qos)
+        wait_until(lambda: pub.get_subscription_count() >= wait_for_subscribers, timeout,
+                   f'{wait_for_subscribers} subscriber(s) matching our publisher on {topic}')
+        return pub
+
+    def call(self, service: str, srv_type: type, request: Any, timeout: float = 30.0) -> Any:
+        """Call a service once it is available; return the response."""
+        with self._lock:
+            client = self.node.create_client(srv_type, service)
+        wait_until(client.service_is_ready, timeout, f'service {service}')
+        future = client.call_async(request)
+        wait_until(future.done, timeout, f'the response of {service}')
+        return future.result()

@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>essg_perception</name>
+  <version>0.1.0</version>
+  <description>Detectors, RGB-D back-projection and the local scene graph predictor; the perception node.</description>
+  <maintainer email="essg@example.org">ESSG developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>essg_interfaces</exec_depend>
+  <exec_depend>essg_graph</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-open3d</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,4 @@
+/**:
+  ros__parameters:
+    use_sim_time: true
+    steps: 7
