@@ -20,6 +20,9 @@ STAMP="$VENV/.essg-requirements.sha256"
 
 say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 die() { printf '\033[1;31m[setup] FAILED:\033[0m %s\n' "$*" >&2; exit 1; }
+quiet_pip() {  # pip, without the warnings about this machine's empty extra-index folders
+  "$VENV/bin/python" -m pip "$@" 2> >(grep -v 'is ignored: it is neither a file nor a directory' >&2)
+}
 step() {  # step "what" command...: run, and fail loudly with the step's name
   local what="$1"; shift
   say "$what"
@@ -50,9 +53,9 @@ fi
 if [ "$(cat "$STAMP" 2>/dev/null)" != "$want_sha" ]; then
   export PIP_DISABLE_PIP_VERSION_CHECK=1
   step "installing pinned requirements (a few minutes on a fresh machine)" \
-    "$VENV/bin/python" -m pip install -q -r "$ROOT/requirements/base.txt" -c "$LOCK"
+    quiet_pip install -q -r "$ROOT/requirements/base.txt" -c "$LOCK"
   step "installing procthor without its dependencies (for its iTHOR metadata)" \
-    "$VENV/bin/python" -m pip install -q --no-deps procthor==0.0.1.dev2
+    quiet_pip install -q --no-deps procthor==0.0.1.dev2
   echo "$want_sha" > "$STAMP"
 else
   say "requirements already installed (requirements/ unchanged)"

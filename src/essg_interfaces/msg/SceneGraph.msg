@@ -6,3 +6,8 @@ uint32 step
 string scene                      # scene name when known
 ObjectNode[] nodes
 Relation[] edges
+geometry_msgs/Pose camera_pose    # LSSG: the camera pose of its frame (map); GSSG: the latest one
+sensor_msgs/PointCloud2 points    # LSSG: the observed points of its nodes in the map frame, fields
+                                  # x, y, z (float32) and node_id (uint32, = ObjectNode.id);
+                                  # the global graph aligns local objects by these points.
+                                  # GSSG: empty (width 0)

@@ -1,0 +1,257 @@
+"""Conversions between ROS messages and the project's numpy arrays and dataclasses.
+
+The one place where images, point clouds and scene graphs cross the ROS boundary
+(cv_bridge and sensor_msgs_py are not available from PyPI). Every function validates its
+input and raises ConversionError with what was wrong, so nodes can log it and drop the message.
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point, Pose, Vector3
+from sensor_msgs.msg import Image, PointCloud2, PointField
+
+from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+
+class ConversionError(ValueError):
+    """A message cannot be converted (wrong encoding, size mismatch, malformed content)."""
+
+
+# images ------------------------------------------------------------------------------------------
+_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
+    'rgb8': (np.dtype(np.uint8), 3), 'bgr8': (np.dtype(np.uint8), 3), 'rgba8': (np.dtype(np.uint8), 4),
+    'bgra8': (np.dtype(np.uint8), 4), 'mono8': (np.dtype(np.uint8), 1), '8UC1': (np.dtype(np.uint8), 1),
+    'mono16': (np.dtype(np.uint16), 1), '16UC1': (np.dtype(np.uint16), 1),
+    '32FC1': (np.dtype(np.float32), 1), '32SC1': (np.dtype(np.int32), 1),
+}
+
+
+def image_to_array(msg: Image, expect: str | tuple[str, ...] | None = None) -> np.ndarray:
+    """An (H, W) or (H, W, C) array viewing the image data (copied when rows are padded)."""
+    if expect is not None and msg.encoding not in ((expect,) if isinstance(expect, str) else expect):
+        raise ConversionError(f'image encoding {msg.encoding!r}, expected {expect}')
+    if msg.encoding not in _ENCODINGS:
+        raise ConversionError(f'unsupported image encoding {msg.encoding!r}')
+    dtype, channels = _ENCODINGS[msg.encoding]
+    dtype = dtype.newbyteorder('>' if msg.is_bigendian else '<')
+    row = msg.width * channels * dtype.itemsize
+    if msg.height == 0 or msg.width == 0:
+        raise ConversionError(f'empty image ({msg.width}x{msg.height})')
+    if msg.step < row or len(msg.data) < msg.step * msg.height:
+        raise ConversionError(f'image data too short: {len(msg.data)} bytes for {msg.width}x{msg.height} '
+                              f'{msg.encoding} with step {msg.step}')
+    buf = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, (bytes, bytearray, memoryview))
+                        else msg.data, dtype=np.uint8, count=msg.step * msg.height)
+    rows = buf.reshape(msg.height, msg.step)[:, :row]
+    arr = np.ascontiguousarray(rows).view(dtype).reshape(msg.height, msg.width, channels)
+    return (arr[:, :, 0] if channels == 1 else arr).astype(dtype.newbyteorder('='), copy=False)
+
+
+def array_to_image(arr: np.ndarray, encoding: str, header=None) -> Image:
+    """An Image message holding ``arr`` (H, W) or (H, W, C) with ``encoding``."""
+    if encoding not in _ENCODINGS:
+        raise ConversionError(f'unsupported image encoding {encoding!r}')
+    dtype, channels = _ENCODINGS[encoding]
+    arr = np.ascontiguousarray(arr, dtype=dtype)
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim != 3 or arr.shape[2] != channels:
+        raise ConversionError(f'array of shape {arr.shape} does not fit encoding {encoding}')
+    msg = Image()
+    if header is not None:
+        msg.header = header
+    msg.height, msg.width = arr.shape[:2]
+    msg.encoding, msg.is_bigendian = encoding, 0
+    msg.step = arr.shape[1] * channels * dtype.itemsize
+    msg.data = arr.tobytes()
+    return msg
+
+
+# point clouds ------------------------------------------------------------------------------------
+_PF = {np.dtype(np.float32): PointField.FLOAT32, np.dtype(np.uint32): PointField.UINT32,
+       np.dtype(np.int32): PointField.INT32, np.dtype(np.uint8): PointField.UINT8,
+       np.dtype(np.uint16): PointField.UINT16, np.dtype(np.float64): PointField.FLOAT64}
+_PF_DTYPE = {v: k for k, v in _PF.items()}
+
+
+def fields_to_cloud(fields: dict[str, np.ndarray], header=None) -> PointCloud2:
+    """An unorganised PointCloud2 from named 1-D columns of equal length (order kept)."""
+    lengths = {len(v) for v in fields.values()}
+    if len(lengths) > 1:
+        raise ConversionError(f'point cloud columns differ in length: {lengths}')
+    n = lengths.pop() if lengths else 0
+    dtype = np.dtype([(name, np.asarray(col).dtype) for name, col in fields.items()])
+    rec = np.empty(n, dtype=dtype)
+    for name, col in fields.items():
+        rec[name] = col
+    msg = PointCloud2()
+    if header is not None:
+        msg.header = header
+    msg.height, msg.width = 1, n
+    msg.fields = [PointField(name=name, offset=dtype.fields[name][1], datatype=_PF[dtype.fields[name][0]],
+                             count=1) for name in fields]
+    msg.is_bigendian, msg.point_step, msg.row_step = False, dtype.itemsize, dtype.itemsize * n
+    msg.is_dense = True
+    msg.data = rec.tobytes()
+    return msg
+
+
+def cloud_to_fields(msg: PointCloud2) -> dict[str, np.ndarray]:
+    """The columns of a PointCloud2 as 1-D arrays (a copy)."""
+    try:
+        dtype = np.dtype({'names': [f.name for f in msg.fields],
+                          'formats': [_PF_DTYPE[f.datatype] for f in msg.fields],
+                          'offsets': [f.offset for f in msg.fields], 'itemsize': msg.point_step})
+    except KeyError as exc:
+        raise ConversionError(f'unsupported point field datatype {exc}') from None
+    n = msg.width * msg.height
+    if len(msg.data) < n * msg.point_step:
+        raise ConversionError(f'point cloud data too short: {len(msg.data)} bytes for {n} points')
+    rec = np.frombuffer(bytes(msg.data), dtype=dtype, count=n)
+    return {name: np.array(rec[name]) for name in dtype.names}
+
+
+# scene graphs ------------------------------------------------------------------------------------
+def node_to_msg(node: ObjectNode):
+    from essg_interfaces.msg import ObjectNode as ObjectNodeMsg
+    labels = sorted(node.class_scores)
+    return ObjectNodeMsg(
+        id=int(node.id), label=node.label, score=float(node.score), class_labels=labels,
+        class_scores=[float(node.class_scores[k]) for k in labels],
+        center=Point(x=node.box.center[0], y=node.box.center[1], z=node.box.center[2]),
+        size=Vector3(x=node.box.size[0], y=node.box.size[1], z=node.box.size[2]),
+        num_points=int(node.num_points), num_viewpoints=len(node.viewpoints),
+        observed_steps=[int(s) for s in node.observed_steps])
+
+
+def msg_to_node(msg) -> ObjectNode:
+    if len(msg.class_labels) != len(msg.class_scores):
+        raise ConversionError(f'node {msg.id}: {len(msg.class_labels)} class labels but '
+                              f'{len(msg.class_scores)} scores')
+    try:
+        box = Box3D((msg.center.x, msg.center.y, msg.center.z), (msg.size.x, msg.size.y, msg.size.z))
+    except GraphError as exc:
+        raise ConversionError(f'node {msg.id}: {exc}') from None
+    node = ObjectNode(id=int(msg.id), label=msg.label, box=box, score=float(msg.score),
+                      class_scores=dict(zip(msg.class_labels, map(float, msg.class_scores))),
+                      num_points=int(msg.num_points), observed_steps=list(msg.observed_steps))
+    # the message carries the count of viewpoints only; keep a placeholder set of that size
+    node.viewpoints = {(-1, -1, i) for i in range(int(msg.num_viewpoints))}
+    return node
+
+
+def graph_to_msg(graph: SceneGraph, header=None, local: LocalSceneGraph | None = None):
+    """A SceneGraph message; with ``local``, its camera pose and node points are included."""
+    from essg_interfaces.msg import Relation as RelationMsg
+    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+    msg = SceneGraphMsg(episode=int(graph.episode), step=int(graph.step), scene=graph.scene)
+    if header is not None:
+        msg.header = header
+    msg.nodes = [node_to_msg(n) for n in graph.nodes.values()]
+    msg.edges = [RelationMsg(subject_id=int(r.subject), object_id=int(r.object), predicate=r.predicate,
+                             score=float(r.score)) for r in graph.edges.values()]
+    if local is not None:
+        ids = [i for i in local.points if len(local.points[i])]
+        xyz = np.concatenate([local.points[i] for i in ids]).astype(np.float32) if ids else np.zeros((0, 3), np.float32)
+        node_id = np.concatenate([np.full(len(local.points[i]), i, np.uint32) for i in ids]) if ids \
+            else np.zeros(0, np.uint32)
+        msg.points = fields_to_cloud({'x': xyz[:, 0], 'y': xyz[:, 1], 'z': xyz[:, 2], 'node_id': node_id},
+                                     header=msg.header)
+        msg.camera_pose = pose_from_xyz_yaw(local.camera_position, local.camera_yaw)
+    return msg
+
+
+def msg_to_graph(msg) -> SceneGraph:
+    graph = SceneGraph(scene=msg.scene, episode=int(msg.episode), step=int(msg.step))
+    for n in msg.nodes:
+        graph.add_node(msg_to_node(n))
+    try:
+        for e in msg.edges:
+            graph.add_edge(Relation(int(e.subject_id), int(e.object_id), e.predicate, float(e.score)))
+    except GraphError as exc:
+        raise ConversionError(str(exc)) from None
+    return graph
+
+
+def msg_to_local_graph(msg) -> LocalSceneGraph:
+    """A LocalSceneGraph from an LSSG message (with its points and camera pose)."""
+    from essg_graph.scene_graph import viewpoint_key
+    graph = msg_to_graph(msg)
+    points: dict[int, np.ndarray] = {i: np.zeros((0, 3)) for i in graph.nodes}
+    if msg.points.width * msg.points.height:
+        cols = cloud_to_fields(msg.points)
+        if not {'x', 'y', 'z', 'node_id'} <= set(cols):
+            raise ConversionError(f'local graph points need fields x, y, z, node_id; got {sorted(cols)}')
+        xyz = np.stack([cols['x'], cols['y'], cols['z']], axis=1).astype(float)
+        if not np.isfinite(xyz).all():
+            raise ConversionError('local graph points contain NaN or infinite coordinates')
+        unknown = set(np.unique(cols['node_id']).tolist()) - set(graph.nodes)
+        if unknown:
+            raise ConversionError(f'local graph points name nodes that are not in the graph: {sorted(unknown)[:5]}')
+        order = np.argsort(cols['node_id'], kind='stable')
+        ids, starts = np.unique(cols['node_id'][order], return_index=True)
+        for node_id, chunk in zip(ids, np.split(xyz[order], starts[1:])):
+            points[int(node_id)] = chunk
+    position, yaw = xyz_yaw_from_pose(msg.camera_pose)
+    return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(position[0], position[1], yaw),
+                           camera_position=position, camera_yaw=yaw)
+
+
+# poses -------------------------------------------------------------------------------------------
+def pose_from_xyz_yaw(position, yaw: float) -> Pose:
+    """Pose of a camera optical frame (z forward, x right, y down) looking horizontally at ``yaw``.
+
+    ``yaw`` is the heading of the optical axis in the map frame (0 = +x, counter-clockwise).
+    """
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
+    q = quaternion_from_matrix(optical_rotation(yaw))
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+    return pose
+
+
+def xyz_yaw_from_pose(pose: Pose) -> tuple[tuple[float, float, float], float]:
+    """Position and optical-axis heading of a camera pose (inverse of pose_from_xyz_yaw)."""
+    rot = matrix_from_quaternion((pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w))
+    forward = rot[:, 2]  # optical z axis in the map frame
+    return ((pose.position.x, pose.position.y, pose.position.z), float(np.arctan2(forward[1], forward[0])))
+
+
+def optical_rotation(yaw: float, pitch: float = 0.0) -> np.ndarray:
+    """Rotation (map <- optical) of a camera with heading ``yaw`` and downward ``pitch`` (radians)."""
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    forward = np.array([cy * cp, sy * cp, -sp])
+    right = np.array([sy, -cy, 0.0])
+    down = np.cross(forward, right)
+    return np.stack([right, down, forward], axis=1)
+
+
+def quaternion_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method: stable for every rotation)."""
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4)
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = (s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = ((m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s)
+    return tuple(float(v) for v in q)
+
+
+def matrix_from_quaternion(q) -> np.ndarray:
+    x, y, z, w = q
+    n = x * x + y * y + z * z + w * w
+    if not np.isfinite(n) or n < 1e-12:
+        raise ConversionError(f'invalid quaternion {tuple(q)}')
+    s = 2.0 / n
+    return np.array([
+        [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+        [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+        [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+    ])

@@ -1,0 +1,129 @@
+"""The shared data model and its ROS conversions (images, clouds, graphs, poses)."""
+import math
+
+import numpy as np
+import pytest
+
+from essg_graph.conversions import (ConversionError, array_to_image, cloud_to_fields, fields_to_cloud,
+                                    graph_to_msg, image_to_array, matrix_from_quaternion, msg_to_graph,
+                                    msg_to_local_graph, optical_rotation, pose_from_xyz_yaw,
+                                    quaternion_from_matrix, xyz_yaw_from_pose)
+from essg_graph.labels import OBJECT_CLASSES, PREDICATES, class_index, predicate_index
+from essg_graph.scene_graph import (Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph,
+                                    viewpoint_key)
+
+
+def small_graph() -> SceneGraph:
+    g = SceneGraph(scene='FloorPlan1', episode=2, step=5)
+    g.add_node(ObjectNode(1, 'Apple', Box3D((0, 0, 1), (0.1, 0.1, 0.1)), class_scores={'Apple': 3.0, 'Tomato': 1.0},
+                          score=0.75, num_points=40, viewpoints={(0, 0, 1), (1, 0, 1)}, observed_steps=[3, 5]))
+    g.add_node(ObjectNode(2, 'DiningTable', Box3D((0, 0, 0.45), (1.2, 0.8, 0.9))))
+    g.add_edge(Relation(1, 2, 'on', 0.9))
+    return g
+
+
+def test_box_geometry():
+    a = Box3D((0, 0, 0), (2, 2, 2))
+    b = Box3D((1, 1, 1), (2, 2, 2))
+    assert a.intersection_volume(b) == pytest.approx(1.0)
+    assert a.iou(b) == pytest.approx(1 / 15)
+    assert a.contains(np.array([[0.9, 0.9, 0.9], [1.1, 0, 0]])).tolist() == [True, False]
+    assert a.contains(np.array([[1.1, 0, 0]]), margin=0.2).tolist() == [True]
+    assert Box3D((0, 0, 0), (1, 1, 1)).gap(Box3D((3, 0, 0), (1, 1, 1))) == pytest.approx(2.0)
+    assert Box3D.from_points(np.array([[0, 0, 0], [1, 2, 3]])).size == (1, 2, 3)
+    with pytest.raises(GraphError):
+        Box3D((0, 0, math.nan), (1, 1, 1))
+    with pytest.raises(GraphError):
+        Box3D((0, 0, 0), (1, -1, 1))
+
+
+def test_graph_edges_must_name_nodes():
+    g = small_graph()
+    with pytest.raises(GraphError):
+        g.add_edge(Relation(1, 99, 'on'))
+    with pytest.raises(GraphError):
+        g.add_edge(Relation(1, 1, 'on'))
+    assert g.remove_node(2) == [Relation(1, 2, 'on', 0.9)] and not g.edges
+    assert list(small_graph().by_label('Apple').nodes) == [1]
+
+
+def test_node_link_json_round_trip(tmp_path):
+    import networkx as nx
+    g = small_graph()
+    path = g.save_json(tmp_path / 'g.json')
+    back = SceneGraph.load_json(path)
+    assert back.nodes[1].class_scores == {'Apple': 3.0, 'Tomato': 1.0}
+    assert back.nodes[1].viewpoints == {(0, 0, 1), (1, 0, 1)}
+    assert back.edges[(1, 2)].predicate == 'on'
+    nxg = nx.node_link_graph(g.to_node_link(), edges='links')
+    assert nxg.edges[1, 2]['predicate'] == 'on' and nxg.nodes[2]['label'] == 'DiningTable'
+    (tmp_path / 'bad.json').write_text('{"nodes": [{"id": 1}]}')
+    with pytest.raises(GraphError):
+        SceneGraph.load_json(tmp_path / 'bad.json')
+
+
+def test_labels_and_predicates():
+    assert len(OBJECT_CLASSES) == 117 and 'Floor' not in OBJECT_CLASSES
+    assert len(PREDICATES) == 16 and PREDICATES[predicate_index('on')] == 'on'
+    with pytest.raises(ValueError, match='Unicorn'):
+        class_index('Unicorn')
+
+
+def test_viewpoint_key_bins_grid_and_heading():
+    assert viewpoint_key(0.26, -0.49, 0.1) == (1, -2, 0)
+    assert viewpoint_key(0.0, 0.0, math.pi) == viewpoint_key(0.0, 0.0, -math.pi) == (0, 0, 2)
+
+
+@pytest.mark.parametrize('encoding,dtype,shape', [('rgb8', np.uint8, (4, 5, 3)), ('32FC1', np.float32, (4, 5)),
+                                                  ('16UC1', np.uint16, (4, 5))])
+def test_image_round_trip(encoding, dtype, shape):
+    arr = (np.arange(np.prod(shape)) % 250).astype(dtype).reshape(shape)
+    msg = array_to_image(arr, encoding)
+    assert np.array_equal(image_to_array(msg, encoding), arr)
+
+
+def test_bad_images_are_rejected():
+    msg = array_to_image(np.zeros((4, 5, 3), np.uint8), 'rgb8')
+    with pytest.raises(ConversionError, match='expected'):
+        image_to_array(msg, '32FC1')
+    msg.data = msg.data[:10]
+    with pytest.raises(ConversionError, match='too short'):
+        image_to_array(msg)
+    msg.encoding = 'yuv422'
+    with pytest.raises(ConversionError, match='unsupported'):
+        image_to_array(msg)
+
+
+def test_cloud_round_trip():
+    cols = {'x': np.arange(5, dtype=np.float32), 'y': np.ones(5, np.float32), 'z': np.zeros(5, np.float32),
+            'node_id': np.array([1, 1, 2, 2, 2], np.uint32)}
+    back = cloud_to_fields(fields_to_cloud(cols))
+    assert all(np.array_equal(back[k], v) for k, v in cols.items())
+
+
+def test_pose_conversion_round_trips_heading():
+    for yaw in (0.0, math.pi / 2, math.pi, -math.pi / 2, 0.3):
+        position, back = xyz_yaw_from_pose(pose_from_xyz_yaw((1, 2, 1.5), yaw))
+        assert position == (1, 2, 1.5)
+        assert math.isclose(math.cos(back), math.cos(yaw), abs_tol=1e-9)
+        assert math.isclose(math.sin(back), math.sin(yaw), abs_tol=1e-9)
+    rot = optical_rotation(math.pi / 2)
+    assert np.allclose(rot[:, 2], [0, 1, 0]) and np.allclose(rot[:, 1], [0, 0, -1])  # looks +y, y down
+    assert np.allclose(matrix_from_quaternion(quaternion_from_matrix(rot)), rot)
+
+
+def test_graph_message_round_trip_with_local_points():
+    g = small_graph()
+    local = LocalSceneGraph(g, {1: np.random.default_rng(0).normal(size=(30, 3)), 2: np.zeros((0, 3))},
+                            viewpoint=(0, 0, 1), camera_position=(0.0, 0.0, 1.5), camera_yaw=math.pi / 2)
+    msg = graph_to_msg(g, local=local)
+    back = msg_to_graph(msg)
+    assert back.nodes[1].class_scores == pytest.approx({'Apple': 3.0, 'Tomato': 1.0})
+    assert len(back.nodes[1].viewpoints) == 2 and back.edges[(1, 2)].score == pytest.approx(0.9)
+    local_back = msg_to_local_graph(msg)
+    assert np.allclose(local_back.points[1], local.points[1], atol=1e-6)
+    assert len(local_back.points[2]) == 0 and local_back.viewpoint == (0, 0, 1)
+    msg.points = fields_to_cloud({'x': np.zeros(2, np.float32), 'y': np.zeros(2, np.float32),
+                                  'z': np.zeros(2, np.float32), 'node_id': np.array([7, 7], np.uint32)})
+    with pytest.raises(ConversionError, match='not in the graph'):
+        msg_to_local_graph(msg)
