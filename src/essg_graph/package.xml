@@ -16,6 +16,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- caption_metrics (evaluation only, not the captioner node) needs sacrebleu: pinned in
+       requirements/base.txt; no rosdep key is known for it -->
 
   <test_depend>python3-pytest</test_depend>
 

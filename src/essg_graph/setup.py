@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'captioner = essg_graph.captioner_node:main',
         ],
     },
 )

@@ -1,0 +1,160 @@
+"""The captioner node: streams English captions of the global scene graph as it grows.
+
+Subscribes ``essg/global_graph`` (reliable, transient local) and ``essg/graph_update``; publishes
+``essg/caption_delta`` (the new sentences of a step) and ``essg/caption`` (the whole caption of the
+episode so far, latched), both ``std_msgs/String``. The captioning itself is
+``essg_graph.captioning.Captioner``; this module only wires it to ROS.
+
+Each step is captioned as soon as the first of its two messages arrives: the full graph, or
+the update applied to the graph held from the step before (so a step is not lost when the
+latched graph topic, depth 1, skips one). A repeated or late message of a captioned step only
+adds what it shows beyond what was said (usually nothing). A new episode number resets the
+caption. Malformed messages are logged and dropped.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_interfaces.msg import SceneGraphUpdate
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor
+from std_msgs.msg import String
+
+from essg_graph.captioning import CaptionError, Captioner, validate_graph
+from essg_graph.conversions import ConversionError, msg_to_graph, msg_to_node
+from essg_graph.scene_graph import GraphError, Relation, SceneGraph
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# NodeOperation / EdgeOperation op codes (essg_interfaces/msg)
+ADD, UPDATE, REPLACE, REMOVE = 0, 1, 2, 3
+
+
+def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
+    """A copy of ``graph`` with the operations of a SceneGraphUpdate message applied.
+
+    Raises ConversionError naming the operation that cannot be applied; ``graph`` is unchanged.
+    """
+    out = SceneGraph(nodes=dict(graph.nodes), edges=dict(graph.edges), scene=graph.scene,
+                     episode=int(msg.episode), step=int(msg.step))
+    for op in msg.node_operations:
+        if op.op == REMOVE:
+            out.remove_node(int(op.node.id))
+        elif op.op in (ADD, UPDATE, REPLACE):
+            out.add_node(msg_to_node(op.node))
+        else:
+            raise ConversionError(f'node operation {op.op} on node {op.node.id} is not ADD/UPDATE/REPLACE/REMOVE')
+    for op in msg.edge_operations:
+        r = op.relation
+        key = (int(r.subject_id), int(r.object_id))
+        if op.op == REMOVE:
+            out.edges.pop(key, None)
+        elif op.op in (ADD, UPDATE, REPLACE):
+            try:
+                out.add_edge(Relation(key[0], key[1], r.predicate, float(r.score)))
+            except GraphError as exc:
+                raise ConversionError(str(exc)) from None
+        else:
+            raise ConversionError(f'edge operation {op.op} on edge {key} is not ADD/UPDATE/REPLACE/REMOVE')
+    return out
+
+
+class CaptionerNode(Node):
+    """essg/global_graph + essg/graph_update -> essg/caption_delta + essg/caption."""
+
+    def __init__(self) -> None:
+        super().__init__('captioner')
+        comparisons = self._param('comparisons', False, 'also say size and height comparisons (bigger than, '
+                                  'higher than); off: captions stay readable')
+        cap = self._param('max_relation_sentences', 0, 'at most this many relation sentences per step '
+                          '(the rest is said in later steps); 0: no limit')
+        self.publish_empty = self._param('publish_empty_deltas', False, 'publish an empty caption_delta for a '
+                                         'step that adds nothing (one message per captioned step)')
+        self.captioner = Captioner(comparisons=bool(comparisons), max_relation_sentences=int(cap) or None)
+        self.episode: int | None = None
+        self.step = -1                  # the last captioned step of the episode
+        self.graph = SceneGraph()      # the graph of that step (the base the next update applies to)
+        self.delta_pub = self.create_publisher(String, 'essg/caption_delta', RELIABLE_10)
+        self.caption_pub = self.create_publisher(String, 'essg/caption', LATCHED)
+        self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED)
+        self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, RELIABLE_10)
+        self.get_logger().info('captioning essg/global_graph and essg/graph_update')
+
+    def _param(self, name: str, default, description: str):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    # inputs --------------------------------------------------------------------------------------
+    def on_graph(self, msg) -> None:
+        try:
+            graph = msg_to_graph(msg)
+            validate_graph(graph)
+        except (ConversionError, CaptionError) as exc:
+            self.get_logger().error(f'dropped global graph (episode {msg.episode}, step {msg.step}): {exc}')
+            return
+        if not self._accept(graph.episode, graph.step, 'global graph'):
+            return
+        self._caption(graph)
+
+    def on_update(self, msg) -> None:
+        episode, step = int(msg.episode), int(msg.step)
+        if episode == self.episode and step <= self.step:
+            return  # the step was captioned from its full graph already
+        base = self.graph if episode == self.episode else SceneGraph()
+        try:
+            graph = apply_update_msg(base, msg)
+            validate_graph(graph)
+        except (ConversionError, CaptionError) as exc:
+            self.get_logger().error(f'dropped graph update (episode {episode}, step {step}): {exc}')
+            return
+        if self._accept(episode, step, 'graph update'):
+            self._caption(graph)
+
+    def _accept(self, episode: int, step: int, what: str) -> bool:
+        """Reset on a new episode; refuse a step older than the one captioned."""
+        if episode != self.episode:
+            if self.episode is not None:
+                self.get_logger().info(f'episode {episode} starts: caption reset')
+            self.captioner.reset()
+            self.episode, self.step = episode, -1
+            return True
+        if step < self.step:
+            self.get_logger().warn(f'dropped {what} of step {step}: step {self.step} is captioned already')
+            return False
+        return True
+
+    # output --------------------------------------------------------------------------------------
+    def _caption(self, graph: SceneGraph) -> None:
+        new_step = graph.step > self.step
+        try:
+            sentences = self.captioner.update(graph)
+        except CaptionError as exc:  # validated before: a bug if it happens, still no crash
+            self.get_logger().error(f'cannot caption step {graph.step}: {exc}')
+            return
+        first = self.step < 0
+        self.graph, self.step = graph, max(self.step, graph.step)
+        if sentences or (new_step and self.publish_empty):
+            self.delta_pub.publish(String(data=' '.join(sentences)))
+        if sentences or first:
+            self.caption_pub.publish(String(data=self.captioner.caption))
+        if sentences:
+            self.get_logger().info(f'episode {self.episode} step {graph.step}: {" ".join(sentences)}')
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = CaptionerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
