@@ -125,7 +125,13 @@ def test_multiple_instances_get_definite_and_partitive_references():
               [(3, 1, 'on'), (4, 2, 'on')])
     sentences = describe(g)
     assert sentences[0] == 'The room has two desks.'
-    assert sentences[1:] == ['A laptop is on one of the desks.', 'A mug is on one of the desks.']
+    assert sentences[1:] == ['A laptop and a mug are on the desks.']  # several desks: one sentence
+    one_desk = graph([node(1, 'Desk'), node(2, 'Desk', 3), node(3, 'Laptop'), node(4, 'Mug', 3)],
+                     [(3, 1, 'on'), (4, 1, 'on')])
+    assert describe(one_desk)[1:] == ['A laptop and a mug are on one of the desks.']
+    c = Captioner()
+    c.update(graph([node(1, 'Desk')]))
+    assert c.update(graph([node(1, 'Desk'), node(3, 'Laptop')], [(3, 1, 'on')])) == ['A laptop is on the desk.']
 
 
 def test_long_lists_are_split_into_sentences():

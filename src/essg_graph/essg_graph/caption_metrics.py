@@ -87,6 +87,9 @@ def parse_mention(phrase: str) -> Mention | None:
         label = _noun(rest, False)
         if label:
             return Mention(label, 1, False)
+        label = _noun(rest, True)
+        if label:  # 'the countertops': landmarks of a relation, several of them
+            return Mention(label, 2, False)
         n = _number(words[1]) if len(words) > 2 else None
         label = _noun(' '.join(words[2:]), True) if n else None
         return Mention(label, n, False) if label else None

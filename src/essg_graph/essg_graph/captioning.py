@@ -198,6 +198,9 @@ FIXTURES = frozenset({
 })
 # Things on walls are located only by what is under them ("a painting is above the sofa").
 WALL_OBJECTS = frozenset({'Painting', 'Poster', 'Mirror'})
+# A landmark (what an object is located by) is furniture-sized and not a fixture: "next to the
+# desk" says where a thing is, "next to the pen" or "above one of the drawers" does not.
+LANDMARK_MIN_VOLUME = 0.1  # m^3, about a 46 cm cube: chairs and bigger
 MAX_GROUPS_PER_SENTENCE = 6  # noun phrases listed in one sentence before a new one starts
 
 
@@ -238,6 +241,10 @@ def _volume(graph: SceneGraph, node_id: int) -> float:
     return graph.nodes[node_id].box.volume
 
 
+def _is_landmark(graph: SceneGraph, node_id: int) -> bool:
+    return graph.nodes[node_id].label not in FIXTURES and _volume(graph, node_id) >= LANDMARK_MIN_VOLUME
+
+
 def _canonical(graph: SceneGraph, subject: int, obj: int, predicate: str, score: float) -> Statement:
     canonical, swapped = CANONICAL[predicate]
     if swapped:
@@ -256,7 +263,8 @@ def select_statements(graph: SceneGraph, *, comparisons: bool = False) -> list[S
 
     Placing relations (support, containment, attachment) are all kept. An object that is not
     placed, and not a fixture, gets at most one locating relation (next to > above > near) to a
-    bigger landmark; a wall object (painting, poster, mirror) only 'above'. Size and height
+    bigger landmark of another class (not a fixture, at least LANDMARK_MIN_VOLUME); a wall object (painting,
+    poster, mirror) only 'above'. Size and height
     comparisons are left out unless ``comparisons``.
     """
     best: dict[tuple[int, int], Statement] = {}
@@ -274,8 +282,9 @@ def select_statements(graph: SceneGraph, *, comparisons: bool = False) -> list[S
         if st.predicate not in LOCATING or st.subject in placed:
             continue
         label = graph.nodes[st.subject].label
-        if label in FIXTURES or (label in WALL_OBJECTS and st.predicate != 'above') or \
-                _volume(graph, st.object) < _volume(graph, st.subject):
+        if label in FIXTURES or label == graph.nodes[st.object].label or \
+                (label in WALL_OBJECTS and st.predicate != 'above') or \
+                not _is_landmark(graph, st.object) or _volume(graph, st.object) < _volume(graph, st.subject):
             continue
         rank = (_LOCATING_ORDER[st.predicate], -st.score, -_volume(graph, st.object), st.object)
         current = located.get(st.subject)
@@ -316,7 +325,7 @@ class Captioner:
         self.class_mentions: Counter[str] = Counter()  # class -> objects known by that class
         self.said: set[tuple] = set()              # Statement.key of everything said
         self.located: set[int] = set()             # nodes that got their one locating statement
-        self.said_places: set[tuple[str, int]] = set()  # (predicate, object) pairs said ('also')
+        self.said_places: set[tuple[str, str]] = set()  # (predicate, landmark class) said ('also')
         self.room: str | None = None               # the room type said last
         self.introduced_any = False                # an object sentence was said ('also has')
         self.updates = 0
@@ -343,8 +352,8 @@ class Captioner:
         leaf_subjects = {st.subject for st in speaking} - objects
         fresh = [i for i in sorted(graph.nodes) if i not in self.mentioned and i not in leaf_subjects]
         new += self._introductions(graph, fresh, salience)
-        for predicate, obj, group in relation_groups:
-            new += self._relation_sentences(graph, predicate, obj, group, salience)
+        for predicate, landmark, group in relation_groups:
+            new += self._relation_sentences(graph, predicate, landmark, group, salience)
         self.sentences += new
         return new
 
@@ -378,16 +387,19 @@ class Captioner:
         return out
 
     def _relation_groups(self, graph: SceneGraph, statements: list[Statement], salience) -> list[tuple]:
-        """(predicate, object, statements) per sentence group: by landmark (biggest first), then predicate."""
-        groups: dict[tuple[str, int], list[Statement]] = defaultdict(list)
+        """(predicate, landmark class, statements) per sentence group, biggest landmarks first.
+
+        Statements about several landmarks of one class share a sentence ("... are on the
+        countertops"): naming which of three countertops is which would say nothing to a reader.
+        """
+        groups: dict[tuple[str, str], list[Statement]] = defaultdict(list)
         for st in statements:
-            groups[(st.predicate, st.object)].append(st)
+            groups[(st.predicate, graph.nodes[st.object].label)].append(st)
 
         def order(key):
-            predicate, obj = key
-            return (salience[graph.nodes[obj].label], -_volume(graph, obj), obj,
-                    CATEGORY_PRIORITY.index(CATEGORY_OF[predicate]), PREDICATE_INDEX[predicate])
-        return [(p, o, groups[(p, o)]) for p, o in sorted(groups, key=order)]
+            predicate, label = key
+            return (salience[label], CATEGORY_PRIORITY.index(CATEGORY_OF[predicate]), PREDICATE_INDEX[predicate])
+        return [(p, c, groups[(p, c)]) for p, c in sorted(groups, key=order)]
 
     def _introductions(self, graph: SceneGraph, node_ids: list[int], salience) -> list[str]:
         if not node_ids:
@@ -425,40 +437,39 @@ class Captioner:
             return f'the {count_words(k)} {plural(noun)}'
         return f'{"one" if k == 1 else count_words(k)} of the {plural(noun)}'
 
-    def _relation_sentences(self, graph: SceneGraph, predicate: str, obj: int, group: list[Statement],
+    def _relation_sentences(self, graph: SceneGraph, predicate: str, landmark: str, group: list[Statement],
                             salience) -> list[str]:
-        known = sorted({st.subject for st in group if st.subject in self.mentioned},
-                       key=lambda i: (self.mentioned[i], i))
-        fresh = [st.subject for st in group if st.subject not in self.mentioned]
-        by_class: dict[str, list[int]] = defaultdict(list)
-        for i in known:
-            by_class[self.mentioned[i]].append(i)
-        # definite phrases first (known objects), then the new ones, each group a class
-        parts: list[tuple[str, int, list[int] | None]] = [(c, len(ids), None) for c, ids in sorted(by_class.items())]
-        fresh_by_class: dict[str, list[int]] = defaultdict(list)
-        for i in fresh:
-            fresh_by_class[graph.nodes[i].label].append(i)
-        parts += [(c, len(ids), ids) for c, ids in sorted(fresh_by_class.items(), key=lambda kv: salience[kv[0]])]
+        objects_of: dict[int, set[int]] = defaultdict(set)
+        for st in group:
+            objects_of[st.subject].add(st.object)
+        # definite phrases first (objects already mentioned), then the new ones; one phrase per class
+        known: dict[str, list[int]] = defaultdict(list)
+        fresh: dict[str, list[int]] = defaultdict(list)
+        for i in sorted(objects_of):
+            (known[self.mentioned[i]] if i in self.mentioned else fresh[graph.nodes[i].label]).append(i)
+        parts = [(c, known[c], False) for c in sorted(known)]
+        parts += [(c, fresh[c], True) for c in sorted(fresh, key=lambda c: salience[c])]
         out = []
         for start in range(0, len(parts), MAX_GROUPS_PER_SENTENCE):
             chunk = parts[start:start + MAX_GROUPS_PER_SENTENCE]
-            object_phrase = self._definite(graph.nodes[obj].label, 1) if obj in self.mentioned else None
-            if object_phrase is None:  # cannot happen: landmarks are introduced first; be safe
-                object_phrase = self._introduce(graph, [obj], salience)[0]
+            landmarks = sorted({o for _, ids, _ in chunk for i in ids for o in objects_of[i]})
+            for o in landmarks:  # landmarks are introduced before relations; this only keeps it safe
+                if o not in self.mentioned:
+                    self._introduce(graph, [o], salience)
+            where = self._definite(landmark, 1) if len(landmarks) == 1 else f'the {plural(humanize(landmark))}'
             phrases = []
-            for label, k, ids in chunk:
-                if ids is None:
-                    phrases.append(self._definite(label, k))
-                else:
-                    phrases.append(counted(humanize(label), k, more=self.class_mentions[label] > 0))
-                    for i in ids:
-                        self.mentioned[i] = label
-                    self.class_mentions[label] += k
-            plural_subject = sum(k for _, k, _ in chunk) > 1
-            also = ' also' if (predicate, obj) in self.said_places else ''
-            verb = 'are' if plural_subject else 'is'
-            out.append(sentence(f'{join_list(phrases)} {verb}{also} {VERB_PHRASES[predicate]} {object_phrase}'))
-            self.said_places.add((predicate, obj))
+            for label, ids, new in chunk:
+                if not new:
+                    phrases.append(self._definite(label, len(ids)))
+                    continue
+                phrases.append(counted(humanize(label), len(ids), more=self.class_mentions[label] > 0))
+                for i in ids:
+                    self.mentioned[i] = label
+                self.class_mentions[label] += len(ids)
+            verb = 'are' if sum(len(ids) for _, ids, _ in chunk) > 1 else 'is'
+            also = ' also' if (predicate, landmark) in self.said_places else ''
+            out.append(sentence(f'{join_list(phrases)} {verb}{also} {VERB_PHRASES[predicate]} {where}'))
+            self.said_places.add((predicate, landmark))
         for st in group:
             self.said.add(st.key)
             if st.predicate in LOCATING:
