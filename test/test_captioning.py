@@ -257,3 +257,12 @@ def test_room_is_said_first_and_corrected_when_evidence_changes():
     out = c.update(bedroom)
     assert out[0] == 'It looks more like a bedroom than a living room.'
     assert out[1].startswith('The bedroom also has')
+
+
+def test_locating_needs_a_landmark_of_another_class():
+    g = graph([node(1, 'Chair'), node(2, 'Chair', 1), node(3, 'Laptop', 3), node(4, 'CellPhone', 3),
+               node(5, 'Sofa', 5), node(6, 'Painting', 5)],
+              [(1, 2, 'next_to'), (4, 3, 'next_to'), (1, 5, 'close_by'), (6, 5, 'next_to')])
+    said = {(st.subject, st.predicate, st.object) for st in select_statements(g)}
+    assert said == {(1, 'close_by', 5)}  # not chair-chair, not next to a laptop, a painting only 'above'
+    assert describe(g)[-1] == 'Another chair is near the sofa.'
