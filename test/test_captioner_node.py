@@ -1,0 +1,100 @@
+"""The captioner node in a real process: graphs and updates from the probe, deltas and caption checked."""
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg, node_to_msg
+from essg_interfaces.msg import EdgeOperation, NodeOperation
+from essg_interfaces.msg import Relation as RelationMsg
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_interfaces.msg import SceneGraphUpdate
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+from conftest import REPO
+from test_captioning import graph, node
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+PARAMS = str(REPO / 'ros2_ws' / 'params' / 'captioner.yaml')
+
+
+def collect(probe, topic, qos):
+    """Subscribe to a String topic; wait until the captioner's publisher is matched."""
+    received = []
+    with probe._lock:  # the probe's guard against its spinning thread
+        sub = probe.node.create_subscription(String, topic, lambda m: received.append(m.data), qos)
+    wait_until(lambda: sub.get_publisher_count() > 0, 30, f'the captioner publishing {topic}')
+    return received
+
+
+def graph_msg(g, episode, step):
+    g.episode, g.step = episode, step
+    return graph_to_msg(g)
+
+
+def update_msg(episode, step, nodes=(), edges=()):
+    msg = SceneGraphUpdate(episode=episode, step=step)
+    msg.node_operations = [NodeOperation(op=op, node=node_to_msg(n), previous_label=prev) for op, n, prev in nodes]
+    msg.edge_operations = [EdgeOperation(op=op, relation=RelationMsg(subject_id=s, object_id=o, predicate=p, score=1.0))
+                           for op, s, o, p in edges]
+    return msg
+
+
+def desk_scene(*extra_nodes, edges=()):
+    return graph([node(1, 'Desk'), node(2, 'Laptop'), *extra_nodes], [(2, 1, 'on'), *edges])
+
+
+def test_captioner_streams_new_sentences_and_the_caption(nodes, probe):
+    proc = nodes.start('essg_graph', 'captioner', param_files=[PARAMS])
+    graphs = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    updates = probe.publisher('/essg/graph_update', SceneGraphUpdate, RELIABLE)
+    deltas = collect(probe, '/essg/caption_delta', RELIABLE)
+    captions = collect(probe, '/essg/caption', LATCHED)
+
+    def delta(n):
+        wait_until(lambda: len(deltas) >= n, 30, f'caption delta #{n}')
+        return deltas[n - 1]
+
+    graphs.publish(graph_msg(desk_scene(), 1, 0))
+    assert delta(1) == 'The room has a desk. A laptop is on the desk.'
+    wait_until(lambda: captions and captions[-1] == deltas[0], 30, 'the caption of step 0')
+
+    graphs.publish(graph_msg(desk_scene(), 1, 0))                 # repeated step: nothing new
+    updates.publish(update_msg(1, 1, nodes=[(NodeOperation.ADD, node(5, 'Chair', 1), '')],
+                               edges=[(EdgeOperation.ADD, 5, 1, 'next_to')]))  # step 1 from the update alone
+    assert delta(2) == 'A chair is next to the desk.'
+    step1 = desk_scene(node(5, 'Chair', 1), edges=[(5, 1, 'next_to')])
+    graphs.publish(graph_msg(step1, 1, 1))                        # its full graph: already said
+
+    bad = desk_scene(node(9, 'Unicorn'))
+    graphs.publish(graph_msg(bad, 1, 2))                          # unknown label: dropped
+    updates.publish(update_msg(1, 2, edges=[(EdgeOperation.ADD, 5, 77, 'on')]))  # unknown node: dropped
+    step2 = desk_scene(node(5, 'ArmChair', 1), node(7, 'Bed', 4), edges=[(5, 1, 'next_to')])
+    updates.publish(update_msg(1, 2, nodes=[(NodeOperation.REPLACE, step2.nodes[5], 'Chair'),
+                                            (NodeOperation.ADD, step2.nodes[7], '')]))
+    assert delta(3) == 'The chair is actually an armchair. It looks like a bedroom. The bedroom also has a bed.'
+    wait_until(lambda: captions[-1] == ' '.join(deltas), 30, 'the full caption after step 2')
+    graphs.publish(graph_msg(step2, 1, 2))
+
+    graphs.publish(graph_msg(graph([node(1, 'Sofa')]), 2, 0))    # a new episode: a new caption
+    assert delta(4) == 'It looks like a living room. The living room has a sofa.'
+    wait_until(lambda: captions[-1] == deltas[3], 30, 'the caption of episode 2')
+    assert len(deltas) == 4, deltas
+    late = probe.wait_for_message('/essg/caption', String, qos=LATCHED)   # latched for late joiners
+    assert late.data == deltas[3]
+
+    nodes.assert_alive()
+    log = proc.output()
+    assert "unknown label 'Unicorn'" in log and 'names a node that is not in the graph' in log, log[-3000:]
+
+
+def test_parameters_empty_deltas_and_relation_cap(nodes, probe):
+    nodes.start('essg_graph', 'captioner', param_files=[PARAMS],
+                params={'publish_empty_deltas': True, 'max_relation_sentences': 1})
+    graphs = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    deltas = collect(probe, '/essg/caption_delta', RELIABLE)
+    two = desk_scene(node(5, 'Chair', 1), edges=[(5, 1, 'next_to')])
+    # one relation sentence per step: the chair waits for step 1; step 2 adds nothing: an empty delta
+    for step, expected in enumerate(['The room has a desk and a chair. A laptop is on the desk.',
+                                     'The chair is next to the desk.', '']):
+        graphs.publish(graph_msg(two, 0, step))
+        wait_until(lambda: len(deltas) > step, 30, f'the delta of step {step}')
+        assert deltas[step] == expected
