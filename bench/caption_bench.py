@@ -45,7 +45,8 @@ CONTAINERS = {'Fridge', 'Drawer', 'Cabinet', 'Microwave', 'Box', 'Safe', 'Garbag
 
 def load_scenes() -> dict[str, tuple[str, list[dict]]]:
     path = os.path.join(os.path.dirname(procthor.__file__), 'databases', 'ai2thor-object-metadata.json')
-    data = json.load(open(path))
+    with open(path) as f:
+        data = json.load(f)
     scenes = {}
     for key, (offset, room) in ROOMS.items():
         for i, objects in enumerate(data[key]):

@@ -135,3 +135,15 @@ def test_graphs_without_relations_still_score():
     gt = graph([node(1, 'Desk'), node(2, 'Chair', 2)])
     s = caption_scores(None, gt_graph=gt, pred_graph=graph([node(1, 'Desk')]))
     assert s.relations_reference == 0 and s.relation_recall == 1.0 and s.object_recall == 0.5
+
+
+def test_essg_caption_command_streams_files_and_scores(tmp_path, capsys):
+    from essg_bringup.cli import main
+    paths = [str(study(keep).save_json(tmp_path / f'step{i}.json')) for i, keep in enumerate([[1, 2, 5], None])]
+    assert main(['caption', *paths, '--reference', paths[-1], '--json']) == 0
+    import json
+    out = json.loads(capsys.readouterr().out)
+    assert out['steps'][0]['new'] == ['The room has a desk.', 'A laptop is on the desk.', 'A chair is next to the desk.']
+    assert out['scores']['object_recall'] == 1.0 and out['reference'] == reference_caption(study())
+    assert main(['caption', str(tmp_path / 'missing.json')]) == 1
+    assert 'missing.json' in capsys.readouterr().err

@@ -96,5 +96,5 @@ def test_parameters_empty_deltas_and_relation_cap(nodes, probe):
     for step, expected in enumerate(['The room has a desk and a chair. A laptop is on the desk.',
                                      'The chair is next to the desk.', '']):
         graphs.publish(graph_msg(two, 0, step))
-        wait_until(lambda: len(deltas) > step, 30, f'the delta of step {step}')
+        wait_until(lambda n=step + 1: len(deltas) >= n, 30, f'the delta of step {step}')
         assert deltas[step] == expected

@@ -24,7 +24,7 @@ from typing import Iterable
 
 import sacrebleu
 
-from essg_graph.captioning import _NUMBER_WORDS, VERB_PHRASES, caption_text, describe, humanize, plural
+from essg_graph.captioning import NUMBER_WORDS, VERB_PHRASES, caption_text, describe, humanize, plural
 from essg_graph.labels import OBJECT_CLASSES
 from essg_graph.scene_graph import SceneGraph
 
@@ -47,7 +47,7 @@ def _lexicon() -> dict[str, tuple[str, bool]]:
 
 
 LEXICON = _lexicon()
-_NUMBERS = {w: i for i, w in enumerate(_NUMBER_WORDS)}
+_NUMBERS = {w: i for i, w in enumerate(NUMBER_WORDS)}
 _PLACES = ('room', 'kitchen', 'living room', 'bedroom', 'bathroom')
 _INTRO = re.compile(rf'^the (?:{"|".join(_PLACES)}) (?:also )?has (.+)$')
 _ROOM = re.compile(r'^it looks (?:more )?like an? (.+?)(?: than an? .+)?$')

@@ -9,7 +9,8 @@ Grammar (``caption_metrics`` parses exactly these sentence forms):
 
 - room:        "It looks like a kitchen." / "It looks more like a bedroom than a living room."
 - objects:     "The room has a bed, two chairs and a desk." / "The bedroom also has another chair."
-- relations:   "A laptop and two books are on the desk." / "The lamp is next to one of the beds."
+- relations:   "A laptop and two books are on the desk." / "The lamp is next to one of the beds." /
+               "A kettle and a toaster are on the countertops." (several landmarks of one class)
 - correction:  "The chair is actually an armchair." (a node's label was REPLACEd by fusion)
 
 Every object is introduced exactly once by an indefinite phrase ("a", "another", "two",
@@ -44,7 +45,7 @@ _NAMES: dict[str, str] = {
 }
 _IRREGULAR_PLURALS = {'knife': 'knives', 'shelf': 'shelves', 'loaf': 'loaves', 'leaf': 'leaves',
                       'potato': 'potatoes', 'tomato': 'tomatoes'}
-_NUMBER_WORDS = ('zero', 'one', 'two', 'three', 'four', 'five', 'six', 'seven', 'eight', 'nine', 'ten',
+NUMBER_WORDS = ('zero', 'one', 'two', 'three', 'four', 'five', 'six', 'seven', 'eight', 'nine', 'ten',
                  'eleven', 'twelve', 'thirteen', 'fourteen', 'fifteen', 'sixteen', 'seventeen',
                  'eighteen', 'nineteen', 'twenty')
 _CAMEL = re.compile(r'[A-Z]+(?![a-z])|[A-Z][a-z]+|[a-z]+|\d+')
@@ -93,7 +94,7 @@ def count_words(n: int) -> str:
     """A count as English: 1 -> 'one', 12 -> 'twelve'; beyond twenty the digits ('21')."""
     if n < 0:
         raise CaptionError(f'cannot say a negative count {n}')
-    return _NUMBER_WORDS[n] if n < len(_NUMBER_WORDS) else str(n)
+    return NUMBER_WORDS[n] if n < len(NUMBER_WORDS) else str(n)
 
 
 def counted(noun: str, n: int, *, more: bool = False) -> str:
@@ -328,7 +329,6 @@ class Captioner:
         self.said_places: set[tuple[str, str]] = set()  # (predicate, landmark class) said ('also')
         self.room: str | None = None               # the room type said last
         self.introduced_any = False                # an object sentence was said ('also has')
-        self.updates = 0
 
     @property
     def caption(self) -> str:
@@ -339,7 +339,6 @@ class Captioner:
     def update(self, graph: SceneGraph) -> list[str]:
         """Caption what ``graph`` adds to what was already said; return the new sentences."""
         validate_graph(graph)
-        self.updates += 1
         salience = _class_salience(graph, {n.label for n in graph.nodes.values()})
         new: list[str] = self._corrections(graph)
         new += self._room(graph)
@@ -452,10 +451,8 @@ class Captioner:
         out = []
         for start in range(0, len(parts), MAX_GROUPS_PER_SENTENCE):
             chunk = parts[start:start + MAX_GROUPS_PER_SENTENCE]
+            # every landmark is mentioned by now: update() introduces the new ones first
             landmarks = sorted({o for _, ids, _ in chunk for i in ids for o in objects_of[i]})
-            for o in landmarks:  # landmarks are introduced before relations; this only keeps it safe
-                if o not in self.mentioned:
-                    self._introduce(graph, [o], salience)
             where = self._definite(landmark, 1) if len(landmarks) == 1 else f'the {plural(humanize(landmark))}'
             phrases = []
             for label, ids, new in chunk:
