@@ -15,7 +15,7 @@ puts the right one back). Prints:
 - room type accuracy on full label sets and on seeded partial ones (30% / 60% of the objects);
 - per room type: objects, edges, sentences and words of the reference caption, describe() time;
 - streaming: Captioner.update() time per step, final caption vs the reference (BLEU, recalls),
-  and the same at half of the episode;
+  the same at half of the episode, and the one-shot caption of the half-way graph;
 - one example episode's captions as they grew.
 """
 from __future__ import annotations
@@ -151,7 +151,7 @@ def main() -> None:
     stats = {room: Counter() for _, room in ROOMS.values()}
     describe_ms, update_ms = [], []
     unparsed = 0
-    final, half = CaptionEvaluator(), CaptionEvaluator()
+    final, half, half_oneshot = CaptionEvaluator(), CaptionEvaluator(), CaptionEvaluator()
     example_deltas = None
     for name, (room, objects) in tqdm(scenes.items(), desc='scenes'):
         g = standin_graph(objects, name)
@@ -177,6 +177,7 @@ def main() -> None:
             update_ms.append((time.perf_counter() - t0) * 1e3)
             if i == args.steps // 2 - 1:
                 half.add(captioner.caption, reference, key=name)
+                half_oneshot.add(None, reference, pred_graph=graph, key=name)
         final.add(captioner.caption, reference, key=name)
         if name == args.example:
             example_deltas = deltas
@@ -190,9 +191,11 @@ def main() -> None:
     print(f'  sentences outside the grammar: {unparsed}')
     print(f'describe(): median {statistics.median(describe_ms):.2f} ms, max {max(describe_ms):.2f} ms per scene')
     print(f'Captioner.update(): median {statistics.median(update_ms):.2f} ms, max {max(update_ms):.2f} ms per step')
-    for label, ev in (('half of the episode', half), ('end of the episode', final)):
+    for label, ev in (('streaming caption at half of the episode', half),
+                      ('one-shot caption of the graph at half of the episode', half_oneshot),
+                      ('streaming caption at the end of the episode', final)):
         sm = ev.summary()
-        print(f'streaming caption at the {label} vs reference ({sm.episodes} episodes): '
+        print(f'{label} vs reference ({sm.episodes} episodes):\n    '
               f'BLEU {sm.bleu:.1f} (corpus {sm.corpus_bleu:.1f}), object recall {sm.object_recall:.3f} '
               f'precision {sm.object_precision:.3f}, relation recall {sm.relation_recall:.3f} '
               f'precision {sm.relation_precision:.3f}, {sm.words:.0f} words')

@@ -64,6 +64,10 @@ def test_captioner_streams_new_sentences_and_the_caption(nodes, probe):
     step1 = desk_scene(node(5, 'Chair', 1), edges=[(5, 1, 'next_to')])
     graphs.publish(graph_msg(step1, 1, 1))                        # its full graph: already said
 
+    nan = graph_msg(desk_scene(node(8, 'Mug')), 1, 2)
+    nan.nodes[-1].center.x = float('nan')
+    graphs.publish(nan)                                           # NaN box: dropped
+    wait_until(lambda: 'node 8: invalid box' in proc.output(), 30, 'the NaN box logged')
     bad = desk_scene(node(9, 'Unicorn'))
     graphs.publish(graph_msg(bad, 1, 2))                          # unknown label: dropped
     updates.publish(update_msg(1, 2, edges=[(EdgeOperation.ADD, 5, 77, 'on')]))  # unknown node: dropped
