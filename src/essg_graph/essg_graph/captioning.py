@@ -264,9 +264,9 @@ def select_statements(graph: SceneGraph, *, comparisons: bool = False) -> list[S
 
     Placing relations (support, containment, attachment) are all kept. An object that is not
     placed, and not a fixture, gets at most one locating relation (next to > above > near) to a
-    bigger landmark of another class (not a fixture, at least LANDMARK_MIN_VOLUME); a wall object (painting,
-    poster, mirror) only 'above'. Size and height
-    comparisons are left out unless ``comparisons``.
+    bigger landmark of another class (not a fixture, at least LANDMARK_MIN_VOLUME); a wall
+    object (painting, poster, mirror) only 'above'. Size and height comparisons are left out
+    unless ``comparisons``.
     """
     best: dict[tuple[int, int], Statement] = {}
     for (s, o), rel in sorted(graph.edges.items()):
