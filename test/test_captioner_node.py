@@ -17,12 +17,8 @@ PARAMS = str(REPO / 'ros2_ws' / 'params' / 'captioner.yaml')
 
 
 def collect(probe, topic, qos):
-    """Subscribe to a String topic; wait until the captioner's publisher is matched."""
-    received = []
-    with probe._lock:  # the probe's guard against its spinning thread
-        sub = probe.node.create_subscription(String, topic, lambda m: received.append(m.data), qos)
-    wait_until(lambda: sub.get_publisher_count() > 0, 30, f'the captioner publishing {topic}')
-    return received
+    """The text of every String on ``topic``, once the captioner's publisher is matched."""
+    return probe.subscribe(topic, String, qos, callback=lambda m: m.data, wait_for_publishers=1)
 
 
 def graph_msg(g, episode, step):

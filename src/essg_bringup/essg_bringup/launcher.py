@@ -169,7 +169,7 @@ class Launcher:
     def _spec(self, name: str) -> NodeSpec:
         return next(s for s in self.config.nodes if s.name == name)
 
-    def shutdown(self, timeout: float = 10.0) -> dict[str, int]:
+    def shutdown(self, timeout: float = 20.0) -> dict[str, int]:
         codes = stop_all(self.processes, timeout=timeout)
         if codes:
             self.log('stopped: ' + ', '.join(f'{n} ({c})' for n, c in codes.items()))

@@ -180,11 +180,20 @@ class RosProbe:
     def wait_for_subscriber(self, topic: str, timeout: float = 30.0) -> None:
         wait_until(lambda: self.node.count_subscribers(topic) > 0, timeout, f'a subscriber on {topic}')
 
-    def subscribe(self, topic: str, msg_type: type, qos: Any = 10) -> list:
-        """Collect every message of ``topic`` into the returned list (filled from the spin thread)."""
+    def subscribe(self, topic: str, msg_type: type, qos: Any = 10, *, callback: Callable[[Any], Any] | None = None,
+                  wait_for_publishers: int = 0, timeout: float = 30.0) -> list:
+        """Collect every message of ``topic`` (or ``callback(message)``) into the returned list.
+
+        With ``wait_for_publishers``, return only once that many publishers are matched, so
+        nothing published from then on is missed.
+        """
         received: list = []
+        convert = callback or (lambda m: m)
         with self._lock:
-            self.node.create_subscription(msg_type, topic, received.append, qos)
+            sub = self.node.create_subscription(msg_type, topic, lambda m: received.append(convert(m)), qos)
+        if wait_for_publishers:
+            wait_until(lambda: sub.get_publisher_count() >= wait_for_publishers, timeout,
+                       f'{wait_for_publishers} publisher(s) matching our subscription on {topic}')
         return received
 
     def wait_for_message(self, topic: str, msg_type: type, *, predicate: Callable[[Any], bool] | None = None,
