@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'essg = essg_bringup.cli:main',
+            'recorder = essg_bringup.recorder_node:main',
         ],
     },
 )

@@ -1,0 +1,396 @@
+"""Rosbag2 bags with MCAP storage: the one typestore, writing, reading back, summaries (no rclpy).
+
+The recorder writes with :class:`BagWriter`; replay, tests and tools read with
+:func:`read_messages` / :func:`read_raw_messages` / :func:`summarize`. Every bag embeds the
+full ``ros2msg`` definition of each of its types (with all the types they use), so any
+rosbag2/MCAP reader (rosbags, ``mcap_ros2``, Foxglove, ``ros2 bag``) decodes our custom
+messages without essg_interfaces installed.
+
+    ts = make_typestore()
+    with BagWriter('/tmp/episode', typestore=ts) as bag:
+        bag.add_topic('/essg/frame', 'essg_interfaces/msg/RGBDFrame')
+        bag.write('/essg/frame', stamp_ns, serialized_bytes)
+    for m in read_messages('/tmp/episode', topics=['/essg/frame']):
+        print(m.topic, m.msgtype, m.timestamp, m.message.step)
+
+Only :func:`deserialize_rclpy` and :func:`message_class` import ROS Python packages, and only
+when called.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator, NamedTuple, Sequence
+
+import yaml
+from rosbags.interfaces import (Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
+from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys.store import Typestore
+
+CUSTOM_PACKAGES = ('essg_interfaces',)
+STATS_FILE = 'recording_stats.yaml'
+BAG_VERSION = 9  # rosbag2 metadata version of Jazzy (QoS profiles as a YAML list)
+_MSGTYPE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/msg/([A-Za-z][A-Za-z0-9_]*)$')
+
+
+class BagError(Exception):
+    """A bag is missing, corrupt or cannot be written, or a message type cannot be resolved."""
+
+
+# types ---------------------------------------------------------------------------------------
+def split_msgtype(msgtype: str) -> tuple[str, str]:
+    """``'pkg/msg/Type'`` -> ``('pkg', 'Type')``; BagError for anything else."""
+    match = _MSGTYPE.match(msgtype)
+    if not match:
+        raise BagError(f'malformed message type {msgtype!r}, expected "package/msg/Type"')
+    return match.group(1), match.group(2)
+
+
+def find_msg_dir(package: str) -> Path | None:
+    """``<prefix>/share/<package>/msg`` from the ament index (AMENT_PREFIX_PATH), or None."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # no ament index at all: only the built-in types are known
+        return None
+    try:
+        path = Path(get_package_share_directory(package)) / 'msg'
+    except (PackageNotFoundError, ValueError):
+        return None
+    return path if path.is_dir() else None
+
+
+def register_package(typestore: Typestore, package: str, msg_dir: Path | None = None) -> list[str]:
+    """Register every ``.msg`` of ``package`` (from ``msg_dir`` or the ament index); return the names."""
+    msg_dir = msg_dir or find_msg_dir(package)
+    if msg_dir is None:
+        raise BagError(f'package {package!r} has no msg/ directory under AMENT_PREFIX_PATH '
+                       f'(is it built and env.sh sourced?)')
+    types: dict = {}
+    for path in sorted(Path(msg_dir).glob('*.msg')):
+        types.update(get_types_from_msg(path.read_text(), f'{package}/msg/{path.stem}'))
+    typestore.register(types)
+    return sorted(types)
+
+
+def make_typestore(custom_packages: Sequence[str] = CUSTOM_PACKAGES) -> Typestore:
+    """The ROS 2 Jazzy types of rosbags plus ours (essg_interfaces), as the writer and readers use them.
+
+    A custom package that is not installed is skipped here; :func:`resolve_type` then says
+    clearly which type is missing when one of it is needed.
+    """
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    for package in custom_packages:
+        if find_msg_dir(package) is not None:
+            register_package(typestore, package)
+    return typestore
+
+
+def resolve_type(typestore: Typestore, msgtype: str) -> None:
+    """Make sure ``msgtype`` and every type it uses are in ``typestore``.
+
+    Types not yet known are read from their package's ``.msg`` files in the ament index,
+    so the recorder can record any installed message type, not only the built-in ones.
+    """
+    pending, seen = [msgtype], set()
+    while pending:
+        name = pending.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name not in typestore.fielddefs:
+            package, short = split_msgtype(name)
+            msg_dir = find_msg_dir(package)
+            if msg_dir is None or not (msg_dir / f'{short}.msg').is_file():
+                raise BagError(f'cannot resolve message type {name!r}: no {short}.msg of package '
+                               f'{package!r} under AMENT_PREFIX_PATH')
+            typestore.register(get_types_from_msg((msg_dir / f'{short}.msg').read_text(), name))
+        pending.extend(_used_types(typestore, name))
+
+
+def _used_types(typestore: Typestore, msgtype: str) -> list[str]:
+    """Names of the message types the fields of ``msgtype`` refer to."""
+    _consts, fields = typestore.fielddefs[msgtype]
+    used = []
+    for _name, desc in fields:
+        node = desc[1][0] if desc[0] in (Nodetype.ARRAY, Nodetype.SEQUENCE) else desc
+        if node[0] == Nodetype.NAME:   # a nested message (arrays and sequences: of their element)
+            used.append(node[1])
+    return used
+
+
+def message_definition(typestore: Typestore, msgtype: str) -> tuple[str, str]:
+    """The full ``ros2msg`` definition (with every used type) and the RIHS01 hash of ``msgtype``."""
+    resolve_type(typestore, msgtype)
+    try:
+        text, _ = typestore.generate_msgdef(msgtype, ros_version=2)
+        return text, typestore.hash_rihs01(msgtype)
+    except Exception as exc:  # rosbags raises several kinds for an unusable definition
+        raise BagError(f'cannot build the definition of {msgtype!r}: {exc}') from exc
+
+
+def message_class(msgtype: str) -> type:
+    """The generated Python class of ``'pkg/msg/Type'`` (rclpy's message classes)."""
+    package, short = split_msgtype(msgtype)
+    try:
+        module = importlib.import_module(f'{package}.msg')
+        return getattr(module, short)
+    except (ImportError, AttributeError) as exc:
+        raise BagError(f'cannot import message type {msgtype!r}: {exc}') from exc
+
+
+def deserialize_rclpy(raw: bytes | memoryview, msgtype: str) -> Any:
+    """The rclpy message of ``msgtype`` from its CDR bytes, exactly as it was published."""
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(bytes(raw), message_class(msgtype))
+    except BagError:
+        raise
+    except Exception as exc:  # rclpy raises a bare RuntimeError-like for bad buffers
+        raise BagError(f'cannot deserialize {len(raw)} bytes as {msgtype!r}: {exc}') from exc
+
+
+# QoS ---------------------------------------------------------------------------------------
+_INFINITE_NS = 2**63 - 1
+
+
+def _qos_time(ns: int) -> QosTime:
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def make_qos(reliability: str = 'reliable', durability: str = 'volatile', *, history: str = 'keep_last',
+             depth: int = 0, liveliness: str = 'automatic', deadline_ns: int = _INFINITE_NS,
+             lifespan_ns: int = _INFINITE_NS, lease_ns: int = _INFINITE_NS) -> Qos:
+    """A rosbags QoS profile (as stored in metadata.yaml) from policy names like ``'best_effort'``."""
+    try:
+        return Qos(QosHistory[history.upper()], int(depth), QosReliability[reliability.upper()],
+                   QosDurability[durability.upper()], _qos_time(deadline_ns), _qos_time(lifespan_ns),
+                   QosLiveliness[liveliness.upper()], _qos_time(lease_ns), False)
+    except KeyError as exc:
+        raise BagError(f'unknown QoS policy value {exc.args[0]!r}') from None
+
+
+# writing -----------------------------------------------------------------------------------
+class BagWriter:
+    """A rosbag2 bag (MCAP storage, metadata.yaml) written from serialized messages.
+
+    A thin wrapper of rosbags' Writer that embeds full message definitions, keys connections
+    by topic and never overwrites: opening a path that exists raises BagError. Not
+    thread-safe: one thread writes (the recorder's writer thread).
+    """
+
+    def __init__(self, path: str | Path, *, typestore: Typestore | None = None):
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path} exists already, not overwriting')
+        self.typestore = typestore or make_typestore()
+        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        self._writer_error = WriterError
+        self._connections: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self._open = False
+
+    def __enter__(self) -> 'BagWriter':
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def open(self) -> None:
+        try:
+            self._writer.open()
+        except (self._writer_error, OSError) as exc:
+            raise BagError(f'cannot create bag {self.path}: {exc}') from exc
+        self._open = True
+
+    def add_topic(self, topic: str, msgtype: str, *, qos: Sequence[Qos] = (),
+                  msgdef: tuple[str, str] | None = None) -> None:
+        """Declare ``topic`` of ``msgtype`` (and the publishers' QoS); ``msgdef`` = (text, rihs01)."""
+        if topic in self._connections:
+            raise BagError(f'topic {topic} is already in bag {self.path}')
+        text, rihs01 = msgdef or message_definition(self.typestore, msgtype)
+        try:
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, msgdef=text, rihs01=rihs01, offered_qos_profiles=list(qos))
+        except self._writer_error as exc:
+            raise BagError(f'cannot add topic {topic} ({msgtype}) to {self.path}: {exc}') from exc
+        self.counts[topic] = 0
+
+    def has_topic(self, topic: str) -> bool:
+        return topic in self._connections
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
+        """Append one serialized message of a declared topic."""
+        connection = self._connections.get(topic)
+        if connection is None:
+            raise BagError(f'topic {topic} was not added to bag {self.path}')
+        try:
+            self._writer.write(connection, int(timestamp_ns), data)
+        except (self._writer_error, OSError) as exc:
+            raise BagError(f'cannot write to {self.path}: {exc}') from exc
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        """Write the MCAP summary and footer and metadata.yaml (idempotent)."""
+        if not self._open:
+            return
+        self._open = False
+        try:
+            self._writer.close()
+        except (self._writer_error, OSError) as exc:
+            raise BagError(f'cannot finish bag {self.path}: {exc}') from exc
+
+
+# reading -----------------------------------------------------------------------------------
+class BagMessage(NamedTuple):
+    """One decoded message: a rosbags dataclass (fields as in the .msg; arrays are numpy)."""
+
+    topic: str
+    msgtype: str
+    timestamp: int   # receive time, nanoseconds (the recorder's node clock)
+    message: Any
+
+
+class RawBagMessage(NamedTuple):
+    """One message as the CDR bytes that were received (re-publishable as is)."""
+
+    topic: str
+    msgtype: str
+    timestamp: int
+    data: bytes
+
+
+def _check_bag(path: Path) -> None:
+    if not path.exists():
+        raise BagError(f'no bag at {path}')
+    if path.is_dir() and not (path / 'metadata.yaml').is_file():
+        raise BagError(f'{path} is not a finished rosbag2 bag: metadata.yaml is missing '
+                       f'(was the recorder killed before it could close the bag?)')
+
+
+def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> Iterator:
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    path = Path(bag_path)
+    _check_bag(path)
+    wanted = None if topics is None else set(topics)
+    try:
+        with AnyReader([path]) as reader:
+            if wanted is not None and (unknown := wanted - {c.topic for c in reader.connections}):
+                raise BagError(f'topics {sorted(unknown)} are not in bag {path}')
+            connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            if not connections:
+                return
+            for conn, stamp, raw in reader.messages(connections=connections):
+                if decode:
+                    yield BagMessage(conn.topic, conn.msgtype, stamp, reader.deserialize(raw, conn.msgtype))
+                else:
+                    yield RawBagMessage(conn.topic, conn.msgtype, stamp, bytes(raw))
+    except BagError:
+        raise
+    except (AnyReaderError, OSError, ValueError, KeyError, AssertionError) as exc:
+        raise BagError(f'cannot read bag {path}: {exc}') from exc
+    except Exception as exc:  # rosbags' storage readers raise their own errors for corrupt files
+        if type(exc).__module__.startswith('rosbags'):
+            raise BagError(f'cannot read bag {path}: {exc}') from exc
+        raise
+
+
+def read_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+    """Every message of the bag (or of ``topics``) decoded, in time order: (topic, msgtype, ns, msg)."""
+    return _iter(bag_path, topics, decode=True)
+
+
+def read_raw_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> Iterator[RawBagMessage]:
+    """Like :func:`read_messages` but the serialized bytes (use :func:`deserialize_rclpy` on them)."""
+    return _iter(bag_path, topics, decode=False)
+
+
+@dataclass
+class TopicSummary:
+    name: str
+    msgtype: str
+    count: int
+    qos: list[dict] = field(default_factory=list)   # offered QoS profiles of the publishers
+
+
+@dataclass
+class BagSummary:
+    path: Path
+    topics: dict[str, TopicSummary]
+    message_count: int
+    start_ns: int
+    end_ns: int
+    size_bytes: int
+    stats: dict | None = None    # the recorder's recording_stats.yaml, when present
+
+    @property
+    def duration_s(self) -> float:
+        return max(0, self.end_ns - self.start_ns) / 1e9
+
+    def format(self) -> str:
+        """A human-readable table, like ``ros2 bag info``."""
+        lines = [f'bag:       {self.path}',
+                 f'size:      {self.size_bytes / 1e6:.1f} MB',
+                 f'duration:  {self.duration_s:.3f} s',
+                 f'messages:  {self.message_count}',
+                 f'{"topic":<34} {"type":<40} {"count":>7}']
+        for t in sorted(self.topics.values(), key=lambda t: t.name):
+            lines.append(f'{t.name:<34} {t.msgtype:<40} {t.count:>7}')
+        if self.stats:
+            totals = self.stats.get('totals', {})
+            lines.append(f'recorder:  received {totals.get("received")}, written {totals.get("written")}, '
+                         f'dropped {totals.get("dropped")}; stopped by {self.stats.get("stop_reason")}')
+        return '\n'.join(lines)
+
+
+def summarize(bag_path: str | Path) -> BagSummary:
+    """Topics, types, counts, time span and size of a bag (from its metadata and index)."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2.metadata import dump_qos_v9
+
+    path = Path(bag_path)
+    _check_bag(path)
+    try:
+        with AnyReader([path]) as reader:
+            topics = {name: TopicSummary(name, info.msgtype or '?', info.msgcount,
+                                         dump_qos_v9(list(info.connections[0].ext.offered_qos_profiles))
+                                         if info.connections else [])
+                      for name, info in reader.topics.items()}
+            count = reader.message_count
+            start, end = (reader.start_time, reader.end_time) if count else (0, 0)
+    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+        raise BagError(f'cannot read bag {path}: {exc}') from exc
+    except Exception as exc:
+        if type(exc).__module__.startswith('rosbags'):
+            raise BagError(f'cannot read bag {path}: {exc}') from exc
+        raise
+    size = sum(f.stat().st_size for f in path.iterdir()) if path.is_dir() else path.stat().st_size
+    return BagSummary(path, topics, count, start, end, size, read_stats(path))
+
+
+# the recorder's sidecar ----------------------------------------------------------------------
+def write_stats(bag_path: str | Path, stats: dict) -> Path:
+    """Write the recorder's counts next to the bag's files (``<bag>/recording_stats.yaml``)."""
+    target = Path(bag_path) / STATS_FILE
+    tmp = target.with_suffix('.yaml.tmp')
+    tmp.write_text(yaml.safe_dump(stats, sort_keys=False))
+    tmp.replace(target)
+    return target
+
+
+def read_stats(bag_path: str | Path) -> dict | None:
+    """The recorder's counts of a bag, or None when it has no sidecar."""
+    target = Path(bag_path) / STATS_FILE
+    if not target.is_file():
+        return None
+    try:
+        return yaml.safe_load(target.read_text())
+    except yaml.YAMLError as exc:
+        raise BagError(f'malformed {target}: {exc}') from exc
