@@ -10,6 +10,7 @@ recorder:
     qos_depth: 100                 # keep-last depth of every subscription
     discovery_period: 1.0          # s between scans for new topics
     max_backlog_mb: 2048.0         # write-queue bound; beyond it messages are dropped and counted
+    flush_period: 1.0              # s between chunk writes to disk: what a SIGKILL of the recorder can lose
     status_period: 10.0            # s between status log lines; 0: none
     storage: mcap
     use_sim_time: false            # true: bag timestamps are sim time (/clock) at reception

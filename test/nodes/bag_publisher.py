@@ -55,14 +55,15 @@ def make_image(step: int, width: int = 80, height: int = 60) -> Image:
 
 
 def make_graph() -> SceneGraph:
+    # float32 fields hold exactly representable values, so a decoded copy compares equal
     graph = SceneGraph(episode=3, step=0, scene='FloorPlan26')
     graph.header.frame_id = 'map'
     for i, label in enumerate(['Apple', 'DiningTable']):
-        node = ObjectNode(id=i + 1, label=label, score=0.9, class_labels=[label, 'Bowl'],
-                          class_scores=[0.9, 0.1], num_points=10 * (i + 1), observed_steps=[0, 1])
+        node = ObjectNode(id=i + 1, label=label, score=0.75, class_labels=[label, 'Bowl'],
+                          class_scores=[0.75, 0.25], num_points=10 * (i + 1), observed_steps=[0, 1])
         node.center.x, node.size.z = 1.5 * i, 0.75
         graph.nodes.append(node)
-    graph.edges.append(Relation(subject_id=1, object_id=2, predicate='on', score=0.8))
+    graph.edges.append(Relation(subject_id=1, object_id=2, predicate='on', score=0.5))
     return graph
 
 

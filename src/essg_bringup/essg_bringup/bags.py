@@ -236,6 +236,19 @@ class BagWriter:
             raise BagError(f'cannot write to {self.path}: {exc}') from exc
         self.counts[topic] += 1
 
+    def flush(self) -> None:
+        """Put the pending chunk on disk: if the process is killed later, :func:`recover_bag` gets it.
+
+        rosbags keeps up to 1 MB of messages in memory before it writes a chunk; the recorder
+        calls this about once a second so that a SIGKILL loses at most that second.
+        """
+        storage = getattr(self._writer, 'storage', None)   # rosbags' McapWriter (internal API)
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is not None and getattr(chunk, 'msgs', None):
+            storage.close_chunk()
+        if storage is not None and hasattr(storage, 'bio'):
+            storage.bio.flush()
+
     def close(self) -> None:
         """Write the MCAP summary and footer and metadata.yaml (idempotent)."""
         if not self._open:
@@ -275,7 +288,7 @@ def _check_bag(path: Path) -> None:
 
 
 def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> Iterator:
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
 
     path = Path(bag_path)
     _check_bag(path)
@@ -294,12 +307,8 @@ def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> I
                     yield RawBagMessage(conn.topic, conn.msgtype, stamp, bytes(raw))
     except BagError:
         raise
-    except (AnyReaderError, OSError, ValueError, KeyError, AssertionError) as exc:
-        raise BagError(f'cannot read bag {path}: {exc}') from exc
-    except Exception as exc:  # rosbags' storage readers raise their own errors for corrupt files
-        if type(exc).__module__.startswith('rosbags'):
-            raise BagError(f'cannot read bag {path}: {exc}') from exc
-        raise
+    except Exception as exc:  # a corrupt file makes rosbags raise anything from struct to overflow errors
+        raise BagError(f'cannot read bag {path}: {exc!r}') from exc
 
 
 def read_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
@@ -352,7 +361,7 @@ class BagSummary:
 
 def summarize(bag_path: str | Path) -> BagSummary:
     """Topics, types, counts, time span and size of a bag (from its metadata and index)."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.rosbag2.metadata import dump_qos_v9
 
     path = Path(bag_path)
@@ -365,14 +374,71 @@ def summarize(bag_path: str | Path) -> BagSummary:
                       for name, info in reader.topics.items()}
             count = reader.message_count
             start, end = (reader.start_time, reader.end_time) if count else (0, 0)
-    except (AnyReaderError, OSError, ValueError, KeyError) as exc:
-        raise BagError(f'cannot read bag {path}: {exc}') from exc
-    except Exception as exc:
-        if type(exc).__module__.startswith('rosbags'):
-            raise BagError(f'cannot read bag {path}: {exc}') from exc
-        raise
+    except Exception as exc:  # as in _iter: corrupt files raise many kinds
+        raise BagError(f'cannot read bag {path}: {exc!r}') from exc
     size = sum(f.stat().st_size for f in path.iterdir()) if path.is_dir() else path.stat().st_size
     return BagSummary(path, topics, count, start, end, size, read_stats(path))
+
+
+# salvaging --------------------------------------------------------------------------------------
+def recover_bag(source: str | Path, target: str | Path) -> dict[str, int]:
+    """Copy the complete chunks of an unfinished MCAP (recorder killed: no footer, no metadata.yaml) into a new bag.
+
+    ``source`` is the bag directory or its ``.mcap`` file. A recorder that was SIGKILLed
+    loses what it had not flushed yet (its last chunk, about 1 MB); everything before is
+    recovered. Returns the message count per topic of the new bag at ``target``.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    source = Path(source)
+    files = sorted(source.glob('*.mcap')) if source.is_dir() else [source]
+    if not files or not files[0].is_file():
+        raise BagError(f'no MCAP file at {source}')
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    with BagWriter(target, typestore=get_typestore(Stores.EMPTY)) as bag, files[0].open('rb') as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    channel = channels[record.channel_id]
+                    if not bag.has_topic(channel.topic):
+                        _add_recovered_topic(bag, channel, schemas[channel.schema_id])
+                    bag.write(channel.topic, record.log_time, record.data)
+        except (McapError, EOFError, ValueError, KeyError):
+            pass  # the unfinished end of the file: stop at the last complete record
+    return dict(bag.counts)
+
+
+def _add_recovered_topic(bag: BagWriter, channel, schema) -> None:
+    if schema.encoding != 'ros2msg':
+        raise BagError(f'cannot recover {channel.topic}: schema encoding {schema.encoding!r}, expected ros2msg')
+    text = schema.data.decode()
+    typestore = get_typestore(Stores.EMPTY)
+    typestore.register(_types_of_msgdef(text, schema.name))
+    qos_text = channel.metadata.get('offered_qos_profiles', '')
+    qos = [make_qos(q.get('reliability', 'reliable'), q.get('durability', 'volatile'),
+                    history=q.get('history', 'keep_last'), depth=q.get('depth', 0))
+           for q in (yaml.safe_load(qos_text) or []) if isinstance(q, dict)]
+    bag.add_topic(channel.topic, schema.name, qos=qos, msgdef=(text, typestore.hash_rihs01(schema.name)))
+
+
+def _types_of_msgdef(text: str, msgtype: str) -> dict:
+    """The types of a concatenated ros2msg definition (``===`` separated ``MSG: pkg/Type`` parts)."""
+    parts = re.split(r'^=+\n', text, flags=re.MULTILINE)
+    types = dict(get_types_from_msg(parts[0], msgtype))
+    for part in parts[1:]:
+        header, _, body = part.partition('\n')
+        name = header.removeprefix('MSG: ').strip()
+        if '/msg/' not in name:
+            name = name.replace('/', '/msg/', 1)
+        types.update(get_types_from_msg(body, name))
+    return types
 
 
 # the recorder's sidecar ----------------------------------------------------------------------

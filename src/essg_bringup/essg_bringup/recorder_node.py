@@ -102,7 +102,7 @@ class Recorder(Node):
         self.qos_overrides = load_qos_overrides(p['qos_overrides_path'])
         self.depth = p['qos_depth']
         self.recorder = BagRecorder(self.bag_path, max_backlog_bytes=int(p['max_backlog_mb'] * 2**20),
-                                    log=self._log)
+                                    flush_period=p['flush_period'], log=self._log)
         output_dir.mkdir(parents=True, exist_ok=True)
         try:
             self.recorder.start()
@@ -133,18 +133,20 @@ class Recorder(Node):
         declare('qos_depth', 100, 'history depth of the subscriptions (keep-last)')
         declare('discovery_period', 1.0, 'seconds between scans of the graph for new topics')
         declare('max_backlog_mb', 2048.0, 'memory bound of the write queue; beyond it messages are dropped (counted)')
+        declare('flush_period', 1.0, 's between writes of the pending chunk to disk (what a SIGKILL can lose)')
         declare('status_period', 10.0, 'seconds between status log lines; 0: none')
         declare('storage', 'mcap', 'storage plugin; only mcap')
 
     def _params(self) -> dict:
         names = ['output_dir', 'bag_name', 'exclude_topics', 'qos_overrides_path', 'qos_depth',
-                 'discovery_period', 'max_backlog_mb', 'status_period', 'storage']
+                 'discovery_period', 'max_backlog_mb', 'flush_period', 'status_period', 'storage']
         values = {n: self.get_parameter(n).value for n in names}
         values['topics'] = self.get_parameter_or(
             'topics', Parameter('topics', Parameter.Type.STRING_ARRAY, [])).value or []
-        if values['qos_depth'] < 1 or values['discovery_period'] <= 0:
-            raise RecorderNodeError(f'qos_depth must be >= 1 and discovery_period > 0, got '
-                                    f'{values["qos_depth"]} and {values["discovery_period"]}')
+        for name, ok in (('qos_depth', values['qos_depth'] >= 1), ('discovery_period', values['discovery_period'] > 0),
+                         ('flush_period', values['flush_period'] > 0), ('max_backlog_mb', values['max_backlog_mb'] > 0)):
+            if not ok:
+                raise RecorderNodeError(f'parameter {name} must be positive, got {values[name]!r}')
         return values
 
     # discovery ---------------------------------------------------------------------------------

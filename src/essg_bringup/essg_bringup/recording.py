@@ -153,9 +153,10 @@ class BagRecorder:
     """
 
     def __init__(self, bag_path: str | Path, *, typestore=None, max_backlog_bytes: int = 2 << 30,
-                 log: Callable[[str, str], None] | None = None):
+                 flush_period: float = 1.0, log: Callable[[str, str], None] | None = None):
         self.path = Path(bag_path)
         self.max_backlog_bytes = int(max_backlog_bytes)
+        self.flush_period = float(flush_period)   # s: at most this much is lost if the recorder is killed
         self.log = log or (lambda level, text: None)
         self.topics: dict[str, TopicStats] = {}
         self.skipped: dict[str, str] = {}       # topic -> why it is not recorded
@@ -255,10 +256,20 @@ class BagRecorder:
     # the writer thread ----------------------------------------------------------------------------
     def _write_loop(self) -> None:
         assert self._writer is not None
+        last_flush, dirty = time.monotonic(), False
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get(timeout=self.flush_period)
+            except queue.Empty:
+                item = None
+            if dirty and time.monotonic() - last_flush >= self.flush_period:
+                self._flush()
+                last_flush, dirty = time.monotonic(), False
+            if item is None:
+                continue
             if item is _STOP:
                 return
+            dirty = True
             if item[0] == 'topic':
                 _, topic, msgtype, qos, msgdef = item
                 try:
@@ -279,6 +290,13 @@ class BagRecorder:
             with self._backlog.lock:  # after the write: an empty backlog means all is written
                 self._backlog.messages -= 1
                 self._backlog.bytes -= len(data)
+
+
+    def _flush(self) -> None:
+        try:
+            self._writer.flush()
+        except Exception as exc:  # a failed flush is retried at the next one; the data stays queued in rosbags
+            self.log('warning', f'cannot flush {self.path}: {exc}')
 
 
 def _qos_text(qos: EndpointQos | None) -> str:

@@ -1,0 +1,75 @@
+"""`essg bag info|check|recover BAG`: look into, verify and salvage the recorder's bags (no ROS needed)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+
+HELP = "inspect a recorded bag (info), decode every message (check), or salvage a killed recorder's bag (recover)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest='bag_command', metavar='ACTION', required=True)
+    info = sub.add_parser('info', help='topics, types, counts, duration, the recorder\'s counts')
+    info.add_argument('bag')
+    info.add_argument('--json', action='store_true', help='machine-readable output')
+    check = sub.add_parser('check', help='decode every message; exit 1 if any fails or counts disagree')
+    check.add_argument('bag')
+    recover = sub.add_parser('recover', help='copy the complete part of an unfinished bag into a new one')
+    recover.add_argument('bag', help='bag directory (or .mcap file) of a recorder that was killed')
+    recover.add_argument('output', help='path of the new bag (must not exist)')
+
+
+def run(args: argparse.Namespace) -> int:
+    from essg_bringup.bags import BagError
+
+    try:
+        return {'info': _info, 'check': _check, 'recover': _recover}[args.bag_command](args)
+    except BagError as exc:
+        print(f'essg bag {args.bag_command}: {exc}', file=sys.stderr)
+        return 1
+
+
+def _info(args: argparse.Namespace) -> int:
+    from essg_bringup.bags import summarize
+
+    summary = summarize(args.bag)
+    if args.json:
+        print(json.dumps({'path': str(summary.path), 'message_count': summary.message_count,
+                          'duration_s': summary.duration_s, 'size_bytes': summary.size_bytes,
+                          'topics': {t.name: {'type': t.msgtype, 'count': t.count, 'qos': t.qos}
+                                     for t in summary.topics.values()},
+                          'recording_stats': summary.stats}, indent=2, default=str))
+    else:
+        print(summary.format())
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from essg_bringup.bags import read_messages, summarize
+
+    summary = summarize(args.bag)
+    decoded = Counter(m.topic for m in read_messages(args.bag))
+    problems = [f'{t.name}: index says {t.count}, decoded {decoded[t.name]}'
+                for t in summary.topics.values() if decoded[t.name] != t.count]
+    stats = summary.stats or {}
+    for topic, counts in stats.get('topics', {}).items():
+        if counts.get('written') != decoded[topic]:
+            problems.append(f'{topic}: recorder wrote {counts.get("written")}, bag has {decoded[topic]}')
+        if counts.get('received') != counts.get('written'):
+            problems.append(f'{topic}: recorder received {counts.get("received")}, wrote {counts.get("written")}')
+    for line in problems:
+        print(f'PROBLEM {line}')
+    print(f'{sum(decoded.values())} messages on {len(decoded)} topics decoded'
+          + ('' if problems else '; counts agree'))
+    return 1 if problems else 0
+
+
+def _recover(args: argparse.Namespace) -> int:
+    from essg_bringup.bags import recover_bag
+
+    counts = recover_bag(args.bag, args.output)
+    print(f'recovered {sum(counts.values())} messages into {args.output}: '
+          + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())))
+    return 0

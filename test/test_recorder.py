@@ -1,0 +1,146 @@
+"""The recorder node in a real process: a recorded episode reads back with rosbags, rclpy and mcap.
+
+A test publisher (test/nodes/bag_publisher.py) sends a latched SceneGraph before the recorder
+starts, reliable RGBDFrames and best-effort Images; the recorder is stopped by SIGINT or
+SIGTERM, also after its publishers were SIGKILLed; every message in the bag is decoded and
+compared with what was published, and received == written.
+"""
+import json
+import os
+import signal
+from collections import Counter
+from pathlib import Path
+
+from std_srvs.srv import Trigger
+
+from essg_bringup.bags import deserialize_rclpy, read_messages, read_raw_messages, read_stats, summarize
+from essg_bringup.testing import wait_until
+
+from bagcheck import make_frame, make_graph, make_image, mcap_messages
+
+FRAMES, IMAGES, GRAPH = '/essg/frame', '/camera/color/image_raw', '/essg/global_graph'
+
+
+def start_recorder(nodes, out: Path, env=None, **params):
+    base = {'output_dir': str(out), 'bag_name': 'bag', 'discovery_period': 0.2, 'status_period': 0.0}
+    return nodes.start('essg_bringup', 'recorder', params={**base, **params}, env=env)
+
+
+def start_publisher(nodes, test_node_cmd, **params):
+    return nodes.start(cmd=test_node_cmd('bag_publisher'), name='bag_publisher', params=params)
+
+
+def recorder_stats(probe) -> dict:
+    return json.loads(probe.call('/recorder/stats', Trigger, Trigger.Request()).message)
+
+
+def wait_written(probe, topic: str, at_least: int, timeout: float = 60.0) -> dict:
+    def enough():
+        stats = recorder_stats(probe)
+        counts = stats['topics'].get(topic)
+        return stats if counts and counts['written'] >= at_least else None
+    return wait_until(enough, timeout, f'the recorder to write {at_least} messages of {topic}', interval=0.25)
+
+
+def stop(proc, sig) -> int:
+    proc.send(sig)
+    proc.popen.wait(30)
+    return proc.poll()
+
+
+def assert_bag_matches_what_was_published(bag: Path) -> dict:
+    """Every message decodes with rosbags, rclpy and mcap, equals its publication; counts agree."""
+    stats = read_stats(bag)
+    assert stats['complete'], stats
+    for topic, counts in stats['topics'].items():
+        assert counts['received'] == counts['written'] and counts['dropped'] == 0, (topic, counts)
+    in_bag = Counter(m.topic for m in read_messages(bag))          # rosbags decodes every message
+    assert in_bag == {t: c['written'] for t, c in stats['topics'].items() if c['written']}
+    assert {t: s.count for t, s in summarize(bag).topics.items() if s.count} == dict(in_bag)
+    stamps = []
+    for raw in read_raw_messages(bag):
+        msg = deserialize_rclpy(raw.data, raw.msgtype)
+        expected = {FRAMES: lambda: make_frame(msg.step), IMAGES: lambda: make_image(msg.header.stamp.sec - 100),
+                    GRAPH: make_graph}[raw.topic]()
+        assert msg == expected, raw.topic
+        stamps.append(raw.timestamp)
+    assert stamps == sorted(stamps)
+    decoded = Counter()
+    for schema, channel, _message, msg in mcap_messages(bag / 'bag.mcap'):
+        assert schema.encoding == 'ros2msg'
+        decoded[channel.topic] += 1
+        if channel.topic == FRAMES:
+            assert msg.rgb.data == bytes(make_frame(msg.step).rgb.data)
+            assert msg.depth.data == bytes(make_frame(msg.step).depth.data)
+    assert decoded == in_bag
+    return stats
+
+
+def test_records_every_topic_and_closes_on_sigint(nodes, probe, test_node_cmd, tmp_path):
+    publisher = start_publisher(nodes, test_node_cmd, count=20, rate=20.0)
+    probe.wait_for_publisher(GRAPH)          # the latched graph is out before the recorder exists
+    recorder = start_recorder(nodes, tmp_path)
+    wait_until(lambda: 'PUBLISHED frames=20' in publisher.output(), 60, 'the publisher to finish')
+    wait_written(probe, FRAMES, 20)
+    assert stop(recorder, signal.SIGINT) == 0, recorder.output()
+    bag = tmp_path / 'bag'
+    stats = assert_bag_matches_what_was_published(bag)
+    frames = [m.message.step for m in read_messages(bag, topics=[FRAMES])]
+    assert frames == list(range(20))                       # reliable: all, in order
+    assert stats['topics'][GRAPH]['written'] == 1          # latched, published before we started
+    assert 1 <= stats['topics'][IMAGES]['written'] <= 20   # best effort: whatever arrived, all written
+    assert '/rosout' not in stats['topics'] and '/parameter_events' not in stats['topics']
+    qos = {t: s.qos[0] for t, s in summarize(bag).topics.items()}
+    assert qos[IMAGES]['reliability'] == 'best_effort' and qos[GRAPH]['durability'] == 'transient_local'
+    assert stats['topics'][GRAPH]['qos'].startswith('reliable, transient_local')
+    assert stats['stop_reason'] == 'SIGINT' and 'closed (SIGINT)' in recorder.output()
+
+
+def test_bag_survives_killed_publishers_and_sigterm(nodes, probe, test_node_cmd, tmp_path):
+    publisher = start_publisher(nodes, test_node_cmd, count=100000, rate=30.0, wait='any')
+    probe.wait_for_publisher(FRAMES)
+    recorder = start_recorder(nodes, tmp_path, topics=[FRAMES, GRAPH, '/essg/never'])
+    wait_written(probe, FRAMES, 15)
+    publisher.send(signal.SIGKILL)                       # the graph dies mid-stream
+    publisher.popen.wait(10)
+    assert recorder.alive()
+    assert stop(recorder, signal.SIGTERM) == 0, recorder.output()
+    stats = assert_bag_matches_what_was_published(tmp_path / 'bag')
+    assert set(stats['topics']) == {FRAMES, GRAPH}       # only the listed topics
+    steps = [m.message.step for m in read_messages(tmp_path / 'bag', topics=[FRAMES])]
+    assert len(steps) >= 15 and steps == list(range(len(steps)))
+    assert stats['stop_reason'] == 'SIGTERM'
+    assert 'never published' in stats['skipped_topics']['/essg/never']
+
+
+def test_refuses_to_overwrite_a_bag(nodes, tmp_path):
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'keep.txt').write_text('precious')
+    recorder = start_recorder(nodes, tmp_path)
+    wait_until(lambda: recorder.poll() is not None, 60, 'the recorder to exit')
+    assert recorder.poll() == 1
+    assert 'exists already, not overwriting' in recorder.output()
+    assert [p.name for p in (tmp_path / 'bag').iterdir()] == ['keep.txt']
+
+
+def without_package(env: dict, package: str) -> dict:
+    """The environment of a machine where ``package`` is not installed (its paths removed)."""
+    out = {}
+    for key in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'LD_LIBRARY_PATH', 'CMAKE_PREFIX_PATH'):
+        parts = [p for p in env.get(key, '').split(os.pathsep) if p and package not in p]
+        out[key] = os.pathsep.join(parts)
+    return out
+
+
+def test_skips_a_topic_whose_type_it_cannot_resolve(nodes, probe, test_node_cmd, tmp_path, ros_env):
+    """A recorder without essg_interfaces records the standard topics and logs the others."""
+    start_publisher(nodes, test_node_cmd, count=100000, rate=20.0, wait='any')
+    probe.wait_for_publisher(FRAMES)
+    recorder = start_recorder(nodes, tmp_path, env=without_package(ros_env, 'essg_interfaces'))
+    stats = wait_written(probe, IMAGES, 5)
+    assert 'cannot import' in stats['skipped_topics'][FRAMES]
+    assert GRAPH in stats['skipped_topics'] and recorder.alive()
+    assert stop(recorder, signal.SIGINT) == 0, recorder.output()
+    assert 'not recording /essg/frame' in recorder.output()
+    assert set(summarize(tmp_path / 'bag').topics) == {IMAGES}
+    assert read_stats(tmp_path / 'bag')['complete']
