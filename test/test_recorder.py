@@ -2,18 +2,21 @@
 
 A test publisher (test/nodes/bag_publisher.py) sends a latched SceneGraph before the recorder
 starts, reliable RGBDFrames and best-effort Images; the recorder is stopped by SIGINT or
-SIGTERM, also after its publishers were SIGKILLed; every message in the bag is decoded and
+SIGTERM, also after its publishers were SIGKILLed or its launcher was; every message in the bag is decoded and
 compared with what was published, and received == written.
 """
 import json
 import os
 import signal
+import sys
 from collections import Counter
 from pathlib import Path
 
+import psutil
 from std_srvs.srv import Trigger
 
 from essg_bringup.bags import deserialize_rclpy, read_messages, read_raw_messages, read_stats, summarize
+from essg_bringup.process import ManagedProcess
 from essg_bringup.testing import wait_until
 
 from bagcheck import make_frame, make_graph, make_image, mcap_messages
@@ -144,3 +147,21 @@ def test_skips_a_topic_whose_type_it_cannot_resolve(nodes, probe, test_node_cmd,
     assert 'not recording /essg/frame' in recorder.output()
     assert set(summarize(tmp_path / 'bag').topics) == {IMAGES}
     assert read_stats(tmp_path / 'bag')['complete']
+
+
+def test_killing_the_launcher_still_finishes_the_bag(ros_env, probe, tmp_path):
+    """`essg launch` SIGKILLed: its children get SIGTERM (PR_SET_PDEATHSIG) and the recorder closes the bag."""
+    launch_file = Path(__file__).parent / 'launch' / 'record.yaml'
+    launcher = ManagedProcess('launch', [sys.executable, '-m', 'essg_bringup.cli', 'launch', str(launch_file),
+                                         f'out:={tmp_path}'], env=ros_env).start()
+    try:
+        wait_until(lambda: 'all 2 nodes are up' in launcher.output(), 60, 'the launched nodes')
+        wait_written(probe, FRAMES, 10)
+        children = psutil.Process(launcher.pid).children(recursive=True)
+        launcher.send(signal.SIGKILL)
+        psutil.wait_procs(children, timeout=30)
+        assert not any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children)
+    finally:
+        launcher.stop()
+    stats = assert_bag_matches_what_was_published(tmp_path / 'bag')
+    assert stats['stop_reason'] == 'SIGTERM' and stats['topics'][FRAMES]['written'] >= 10
