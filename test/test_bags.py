@@ -207,3 +207,31 @@ def test_topic_selection():
         TopicSelection(topics=('bad topic',))
     with pytest.raises(RecordingError, match='malformed exclude pattern'):
         TopicSelection(exclude=('(',))
+
+
+def test_essg_bag_commands(tmp_path, capsys):
+    from essg_bringup.cli import main
+
+    bag = tmp_path / 'episode'
+    write_episode(bag, steps=2)
+    assert main(['bag', 'info', str(bag)]) == 0
+    assert 'essg_interfaces/msg/RGBDFrame' in capsys.readouterr().out
+    assert main(['bag', 'check', str(bag)]) == 0
+    assert '5 messages on 3 topics decoded; counts agree' in capsys.readouterr().out
+    assert main(['bag', 'info', '--json', str(tmp_path / 'nope')]) == 1
+    assert 'no bag at' in capsys.readouterr().err
+    assert main(['bag', 'recover', str(bag), str(tmp_path / 'copy')]) == 0
+    assert summarize(tmp_path / 'copy').message_count == 5
+
+
+def test_essg_record_command_line():
+    import argparse
+
+    from essg_bringup.commands import record
+
+    parser = argparse.ArgumentParser()
+    record.add_arguments(parser)
+    cmd = record.command(parser.parse_args(['-o', '/tmp/x/ep1', '/essg/frame', '/essg/action', '--use-sim-time']))
+    assert cmd[0].endswith('lib/essg_bringup/recorder') and '--ros-args' in cmd
+    assert {'output_dir:=/tmp/x', 'bag_name:=ep1', 'topics:=[/essg/frame,/essg/action]',
+            'use_sim_time:=true'} <= set(cmd)
