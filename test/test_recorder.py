@@ -13,6 +13,8 @@ from collections import Counter
 from pathlib import Path
 
 import psutil
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from essg_bringup.bags import deserialize_rclpy, read_messages, read_raw_messages, read_stats, summarize
@@ -22,6 +24,7 @@ from essg_bringup.testing import wait_until
 from bagcheck import make_frame, make_graph, make_image, mcap_messages
 
 FRAMES, IMAGES, GRAPH = '/essg/frame', '/camera/color/image_raw', '/essg/global_graph'
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def start_recorder(nodes, out: Path, env=None, **params):
@@ -165,3 +168,22 @@ def test_killing_the_launcher_still_finishes_the_bag(ros_env, probe, tmp_path):
         launcher.stop()
     stats = assert_bag_matches_what_was_published(tmp_path / 'bag')
     assert stats['stop_reason'] == 'SIGTERM' and stats['topics'][FRAMES]['written'] >= 10
+
+
+def test_resubscribes_when_a_publisher_with_weaker_qos_joins(nodes, probe, tmp_path):
+    """Latched first (so: reliable + transient local), then a best-effort publisher: both recorded."""
+    latched = probe.publisher('/late', String, LATCHED, wait_for_subscribers=0)
+    latched.publish(String(data='latched'))
+    recorder = start_recorder(nodes, tmp_path, topics=['/late'])
+    wait_written(probe, '/late', 1)
+    # a best-effort publisher cannot match the first subscription: this waits for the re-subscription
+    best_effort = probe.publisher('/late', String, qos_profile_sensor_data)
+
+    def sent_and_recorded():
+        best_effort.publish(String(data='best effort'))
+        return recorder_stats(probe)['topics']['/late']['written'] >= 3
+    wait_until(sent_and_recorded, 30, 'messages of the best-effort publisher in the bag', interval=0.2)
+    assert stop(recorder, signal.SIGINT) == 0, recorder.output()
+    data = [m.message.data for m in read_messages(tmp_path / 'bag')]
+    assert data[0] == 'latched' and data.count('latched') == 1 and 'best effort' in data
+    assert 're-subscribed best_effort, volatile' in recorder.output()

@@ -155,11 +155,17 @@ class Recorder(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic in self.recorder.skipped or not self.selection.wants(topic):
                 continue
-            publishers = [endpoint_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
-            if topic in self.subscriptions_by_topic:
-                self._adapt_qos(topic, publishers)
-            elif publishers:  # a topic with only subscribers: wait for its publisher's QoS
-                self._subscribe(topic, types, publishers)
+            try:
+                publishers = [endpoint_qos(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+                if topic in self.subscriptions_by_topic:
+                    self._adapt_qos(topic, publishers)
+                elif publishers:  # a topic with only subscribers: wait for its publisher's QoS
+                    self._subscribe(topic, types, publishers)
+            except Exception as exc:  # one odd topic must not stop the recording of the others
+                if topic in self.subscriptions_by_topic:
+                    self.get_logger().warning(f'{topic}: cannot check its publishers\' QoS: {exc!r}')
+                else:
+                    self._skip(topic, f'cannot subscribe: {exc!r}')
 
     def _subscribe(self, topic: str, types: list[str], publishers: list[EndpointQos]) -> None:
         if len(types) != 1:
