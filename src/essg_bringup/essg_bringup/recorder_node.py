@@ -46,10 +46,15 @@ _RELIABILITY = {ReliabilityPolicy.RELIABLE: 'reliable', ReliabilityPolicy.BEST_E
 _DURABILITY = {DurabilityPolicy.TRANSIENT_LOCAL: 'transient_local', DurabilityPolicy.VOLATILE: 'volatile'}
 
 
+_HISTORY = {HistoryPolicy.KEEP_LAST: 'keep_last', HistoryPolicy.KEEP_ALL: 'keep_all'}
+
+
 def endpoint_qos(profile: QoSProfile) -> EndpointQos:
-    """The matching-relevant policies of a discovered endpoint (history/depth are not discovered)."""
+    """The policies of a discovered endpoint; DDS discovery does not carry history and depth
+    (unknown, 0), which is also what ``ros2 bag record`` stores for them."""
     return EndpointQos(_RELIABILITY.get(profile.reliability, 'reliable'),
-                       _DURABILITY.get(profile.durability, 'volatile'), int(profile.depth), 'keep_last')
+                       _DURABILITY.get(profile.durability, 'volatile'), int(profile.depth),
+                       _HISTORY.get(profile.history, 'unknown'))
 
 
 def rclpy_qos(qos: EndpointQos) -> QoSProfile:

@@ -69,7 +69,7 @@ class EndpointQos:
     reliability: str = 'reliable'       # 'reliable' | 'best_effort'
     durability: str = 'volatile'        # 'volatile' | 'transient_local'
     depth: int = 10
-    history: str = 'keep_last'          # 'keep_last' | 'keep_all'
+    history: str = 'keep_last'          # 'keep_last' | 'keep_all' ('unknown' for discovered publishers)
 
     def compatible_with(self, offered: 'EndpointQos') -> bool:
         """Whether a subscription with this QoS matches a publisher offering ``offered``."""
@@ -231,7 +231,10 @@ class BagRecorder:
             self.log('error', str(exc))
         stats = self.stats(stop_reason)
         self._closed = stats
-        write_stats(self.path, stats)
+        try:
+            write_stats(self.path, stats)
+        except OSError as exc:  # the bag itself is finished; say what is missing
+            self.log('error', f'cannot write {self.path}/recording_stats.yaml: {exc}')
         return stats
 
     # queries ------------------------------------------------------------------------------------
