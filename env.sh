@@ -24,3 +24,8 @@ case ":$PATH:" in
   *":$ESSG_ROOT/bin:"*) ;;
   *) export PATH="$ESSG_ROOT/bin:$PATH" ;;
 esac
+# Large-message Fast DDS profile (16 MB shared-memory segments): RGB-D frames exceed the
+# default 0.5 MB segment and would fall back to fragmented UDP (bench/bench_recorder.py).
+if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -f "$ESSG_ROOT/src/essg_bringup/config/fastdds_large_data.xml" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$ESSG_ROOT/src/essg_bringup/config/fastdds_large_data.xml"
+fi

@@ -14,6 +14,8 @@ COMMANDS = {
     'launch': 'essg_bringup.commands.launch',
     'demo': 'essg_bringup.commands.demo',
     'caption': 'essg_bringup.commands.caption',
+    'record': 'essg_bringup.commands.record',
+    'bag': 'essg_bringup.commands.bag',
 }
 
 
