@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'global_graph = essg_graph.global_graph_node:main',
         ],
     },
 )

@@ -255,3 +255,21 @@ def matrix_from_quaternion(q) -> np.ndarray:
         [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
         [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
     ])
+
+
+# fusion updates ----------------------------------------------------------------------------------
+def fusion_step_to_msg(step, header=None):
+    """A SceneGraphUpdate from an ``essg_graph.fusion.FusionStep`` (its node and edge operations)."""
+    from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
+    from essg_interfaces.msg import Relation as RelationMsg
+    msg = SceneGraphUpdate(episode=int(step.episode), step=int(step.step))
+    if header is not None:
+        msg.header = header
+    msg.node_operations = [NodeOperation(op=int(o.op), node=node_to_msg(o.node), previous_label=o.previous_label)
+                           for o in step.node_ops]
+    msg.edge_operations = [
+        EdgeOperation(op=int(o.op), previous_predicate=o.previous_predicate,
+                      relation=RelationMsg(subject_id=int(o.relation.subject), object_id=int(o.relation.object),
+                                           predicate=o.relation.predicate, score=float(o.relation.score)))
+        for o in step.edge_ops]
+    return msg

@@ -1,0 +1,45 @@
+# Parameters of the global_graph node (essg_graph/global_graph_node.py); docs/fusion.md explains them.
+# ROS 2 parameter-file format: ros2_ws/install/essg_graph/lib/essg_graph/global_graph --ros-args --params-file <this>
+/**:
+  ros__parameters:
+    frame_id: map                 # frame of every box and point; LSSGs in another frame are dropped
+    output_dir: ''                # save_graph: relative/empty paths go here ('' = $ESSG_ROOT/out/graphs)
+    markers:
+      edges: true                 # an arrow per edge in essg/graph_markers
+      edge_labels: true           # the predicate at each arrow
+      text_size: 0.1              # metres
+    fusion:
+      # an object aligns with a node when at least this fraction of its points lies inside the node's
+      # box grown by box_margin (symmetric mode: or this fraction of the node's points inside the
+      # object's box)
+      alignment_threshold: 0.5
+      # 'paper': rank and threshold by the object-in-node fraction only; 'symmetric': also measure the
+      # node-in-object fraction, rank by the product of both and require both to reach
+      # min_reverse_fraction (keeps a small object from aligning with a large node that merely contains
+      # it)
+      alignment: 'symmetric'
+      # symmetric mode: the smaller of the two fractions must reach this
+      min_reverse_fraction: 0.1
+      # metres added on every side of boxes when counting points inside
+      box_margin: 0.05
+      # metres; edge of the voxels of the per-node point set (one point per voxel)
+      voxel_size: 0.03
+      # bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits
+      max_points_per_node: 2000
+      # a local object with more points is subsampled (every k-th point) for alignment and the point
+      # set; 0 = use all points. The vote always counts all points
+      max_points_per_object: 1000
+      # an unaligned local object with fewer points is dropped instead of becoming a new node
+      min_points_new_node: 10
+      # percent of a node's points cut at each end of each axis for its robust box (0 = min/max)
+      box_percentile: 1.0
+      # what a local edge adds to its predicate distribution: 'score' (the predictor's score) or 'unit'
+      # (1 per observation)
+      edge_vote: 'score'
+      # a node absorbs another node of the same label when this fraction of either one's points lies
+      # inside the other's box and they were never observed in the same frame; 0 = never
+      merge_containment: 0.8
+      # metres; cell edge of the spatial index over node boxes
+      index_cell: 1.0
+      # reject local graphs with labels or predicates outside essg_graph.labels
+      validate_labels: true

@@ -1,0 +1,144 @@
+"""Pictures of scene graphs: the graph as a labelled node-link drawing, and its boxes over a top-down map.
+
+``draw_graph(graph, path)`` writes a PNG; ``draw_graph_on_map(ax, graph)`` draws on any
+matplotlib Axes whose data coordinates are map x/y metres, so it composes with the
+simulator's ``draw_topdown(ax, scene, ...)``. Matplotlib is used without pyplot (no global
+backend, safe in nodes and tests).
+"""
+from __future__ import annotations
+
+import colorsys
+import math
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from essg_graph.scene_graph import SceneGraph
+
+
+class DrawingError(Exception):
+    """A picture cannot be made or written (bad path, unknown layout)."""
+
+
+def label_color(label: str) -> tuple[float, float, float]:
+    """A stable RGB colour (0..1) per label, the same in every picture and in RViz markers."""
+    h = zlib.crc32(label.encode()) / 0xFFFFFFFF
+    return colorsys.hsv_to_rgb(h, 0.65, 0.85)
+
+
+def graph_layout(graph: SceneGraph, layout: str = 'spring', seed: int = 0) -> dict[int, tuple[float, float]]:
+    """Drawing positions of the nodes: 'map' (box centres x, y) or 'spring' started from them (seeded)."""
+    ids = sorted(graph.nodes)
+    if not ids:
+        return {}
+    xy = np.array([graph.nodes[i].box.center[:2] for i in ids], float)
+    if layout == 'map':
+        return {i: (float(x), float(y)) for i, (x, y) in zip(ids, xy)}
+    if layout != 'spring':
+        raise DrawingError(f"unknown layout {layout!r} (use 'spring' or 'map')")
+    import networkx as nx
+    g = nx.Graph()
+    g.add_nodes_from(ids)
+    g.add_edges_from((s, o) for s, o in graph.edges)
+    span = np.ptp(xy, axis=0).max() if len(ids) > 1 else 1.0
+    # tiny jitter: objects stacked at one x, y must not start at the same point
+    jitter = np.random.default_rng(seed).normal(scale=1e-3, size=xy.shape)
+    start = {i: (p - xy.mean(axis=0)) / (span or 1.0) + j for i, p, j in zip(ids, xy, jitter)}
+    pos = nx.spring_layout(g, pos=start, k=1.6 / math.sqrt(len(ids)), iterations=150, seed=seed)
+    return {i: (float(p[0]), float(p[1])) for i, p in pos.items()}
+
+
+def _node_text(node) -> str:
+    return f'{node.label}\n#{node.id}'
+
+
+def draw_graph(graph: SceneGraph, path: str | Path, *, title: str = '', layout: str = 'spring',
+               edge_labels: bool = True, dpi: int = 110) -> Path:
+    """Write the graph as a PNG: nodes coloured and labelled by class, edges by predicate."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    n = len(graph.nodes)
+    side = float(np.clip(5 + 0.22 * n, 6, 26))
+    fig = Figure(figsize=(side, side), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_axis_off()
+    ax.set_title(title or f'scene graph {graph.scene} step {graph.step}: {n} nodes, {len(graph.edges)} edges')
+    pos = graph_layout(graph, layout)
+    font = float(np.clip(11 - n / 12, 5.5, 9))
+    for (s, o), rel in sorted(graph.edges.items()):
+        (x0, y0), (x1, y1) = pos[s], pos[o]
+        ax.annotate('', xy=(x1, y1), xytext=(x0, y0), zorder=1,
+                    arrowprops=dict(arrowstyle='-|>', color='0.45', lw=0.8, shrinkA=9, shrinkB=9,
+                                    connectionstyle='arc3,rad=0.08'))
+        if edge_labels:
+            ax.text((x0 + x1) / 2, (y0 + y1) / 2, rel.predicate, fontsize=font * 0.8, color='0.2',
+                    ha='center', va='center', zorder=2,
+                    bbox=dict(boxstyle='round,pad=0.1', fc='white', ec='none', alpha=0.75))
+    for node_id in sorted(graph.nodes):
+        node = graph.nodes[node_id]
+        x, y = pos[node_id]
+        ax.text(x, y, _node_text(node), fontsize=font, ha='center', va='center', zorder=3,
+                bbox=dict(boxstyle='round,pad=0.3', fc=label_color(node.label), ec='0.2', lw=0.6, alpha=0.95))
+    if not n:
+        ax.text(0.5, 0.5, 'empty graph', ha='center', va='center', transform=ax.transAxes)
+    else:
+        xs, ys = zip(*pos.values())
+        pad = 0.08 * max(np.ptp(xs), np.ptp(ys), 1e-3)
+        ax.set_xlim(min(xs) - pad, max(xs) + pad)
+        ax.set_ylim(min(ys) - pad, max(ys) + pad)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def draw_graph_on_map(ax, graph: SceneGraph, *, labels: bool = True, edges: bool = True,
+                      edge_labels: bool = False, alpha: float = 0.3, fontsize: float = 6.0) -> None:
+    """Draw the nodes' boxes (x-y footprints), labels and edges on ``ax`` in map metres."""
+    from matplotlib.patches import Rectangle
+
+    for node_id in sorted(graph.nodes):
+        node = graph.nodes[node_id]
+        (x0, y0, _), (sx, sy, _) = node.box.min, node.box.size
+        color = label_color(node.label)
+        ax.add_patch(Rectangle((x0, y0), sx, sy, facecolor=(*color, alpha), edgecolor=color, lw=1.0, zorder=4))
+        if labels:
+            ax.text(node.box.center[0], node.box.center[1], node.label, fontsize=fontsize, ha='center',
+                    va='center', zorder=6, color='0.1')
+    if edges:
+        for (s, o), rel in sorted(graph.edges.items()):
+            (xs, ys, _), (xo, yo, _) = graph.nodes[s].box.center, graph.nodes[o].box.center
+            ax.annotate('', xy=(xo, yo), xytext=(xs, ys), zorder=5,
+                        arrowprops=dict(arrowstyle='-|>', color='0.3', lw=0.6, alpha=0.7, shrinkA=2, shrinkB=2))
+            if edge_labels:
+                ax.text((xs + xo) / 2, (ys + yo) / 2, rel.predicate, fontsize=fontsize * 0.8, color='0.25',
+                        ha='center', va='center', zorder=6)
+    ax.set_aspect('equal')
+    ax.autoscale_view()
+
+
+def draw_map_png(graph: SceneGraph, path: str | Path, *, title: str = '', dpi: int = 110) -> Path:
+    """The graph alone over map coordinates, as a PNG (draw_graph_on_map on an empty map)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 8), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    draw_graph_on_map(ax, graph, edge_labels=len(graph.edges) <= 60)
+    ax.set_xlabel('x (m, map)')
+    ax.set_ylabel('y (m, map)')
+    ax.set_title(title or f'scene graph {graph.scene} step {graph.step} over the map')
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+    except OSError as exc:
+        raise DrawingError(f'cannot write picture {path}: {exc}') from exc
+    return path

@@ -1,0 +1,206 @@
+"""The global_graph node: fuses local scene graphs into the global one and serves it (docs/topics.md).
+
+In:  essg/local_graph (essg_interfaces/SceneGraph with points; reliable, depth 5).
+Out: essg/global_graph (SceneGraph, reliable + transient local, depth 1), essg/graph_update
+     (SceneGraphUpdate of each step, reliable, depth 10), essg/graph_markers (MarkerArray,
+     reliable + transient local, depth 1).
+Services: essg/get_graph (GetGraph, optional label filter), essg/save_graph (SaveGraph, node-link
+     JSON or PNG), essg/reset_graph (std_srvs/Trigger).
+
+A local graph of a new episode number starts a new global graph; one of an (episode, step)
+already fused is not fused again (the graph is re-published instead). Bad input (points of
+unknown nodes, NaN, unknown labels, a foreign frame) is logged and dropped. The fusion
+itself is essg_graph.fusion; its parameters are ROS parameters ``fusion.<name>``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from essg_graph.conversions import ConversionError, fusion_step_to_msg, graph_to_msg, msg_to_local_graph
+from essg_graph.drawing import DrawingError, draw_graph
+from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
+from essg_graph.markers import graph_to_markers
+from essg_graph.scene_graph import GraphError
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_interfaces.msg import SceneGraphUpdate
+from essg_interfaces.srv import GetGraph, SaveGraph
+from visualization_msgs.msg import MarkerArray
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE_5 = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
+RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class GlobalGraphNode(Node):
+    def __init__(self):
+        super().__init__('global_graph')
+        self.frame_id = self._param('frame_id', 'map', 'frame of every box and point (LSSGs in another frame are dropped)')
+        self.output_dir = Path(os.path.expanduser(self._param(
+            'output_dir', '', 'where save_graph writes relative or empty paths; empty: $ESSG_ROOT/out/graphs '
+            '(or ./out/graphs)') or Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs'))
+        self.markers_edges = self._param('markers.edges', True, 'draw an arrow per edge in graph_markers')
+        self.markers_edge_labels = self._param('markers.edge_labels', True, 'write predicates at the arrows')
+        self.markers_text_size = self._param('markers.text_size', 0.1, 'metres; height of marker texts')
+        self.params = self._fusion_params()
+        self.fusion = GlobalGraphFusion(self.params)
+        self._episode: int | None = None
+        self._fused_steps: set[int] = set()
+        self._last_msg: SceneGraphMsg | None = None
+
+        self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
+        self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', RELIABLE_10)
+        self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
+        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, RELIABLE_5)
+        self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
+        self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
+        self.create_service(Trigger, 'essg/reset_graph', self.on_reset_graph)
+        self._publish_graph(None)
+        self.get_logger().info(f'global graph ready (frame {self.frame_id}, alignment {self.params.alignment}, '
+                               f'threshold {self.params.alignment_threshold})')
+
+    # parameters ---------------------------------------------------------------------------------
+    def _param(self, name: str, default, description: str):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    def _fusion_params(self) -> FusionParams:
+        helps = FusionParams.describe()
+        defaults = FusionParams()
+        values = {f.name: self._param(f'fusion.{f.name}', getattr(defaults, f.name), helps[f.name])
+                  for f in fields(FusionParams)}
+        return FusionParams(**values)  # FusionError on a value out of range
+
+    # fusion ---------------------------------------------------------------------------------------
+    def on_local_graph(self, msg: SceneGraphMsg) -> None:
+        log = self.get_logger()
+        where = f'local graph (episode {msg.episode}, step {msg.step})'
+        if msg.header.frame_id and msg.header.frame_id != self.frame_id:
+            log.error(f'{where}: frame {msg.header.frame_id!r} is not {self.frame_id!r}; dropped')
+            return
+        new_episode = self._episode is None or msg.episode != self._episode
+        if not new_episode and msg.step in self._fused_steps:
+            log.info(f'{where} was fused already; re-publishing the global graph')
+            self._publish_graph(self._last_msg)
+            return
+        try:
+            local = msg_to_local_graph(msg)
+        except (ConversionError, GraphError) as exc:
+            log.error(f'{where} dropped: {exc}')
+            return
+        # a new episode fuses into a fresh graph, swapped in only when the message was good
+        fusion = GlobalGraphFusion(self.params) if new_episode else self.fusion
+        if new_episode:
+            fusion.reset(scene=msg.scene, episode=msg.episode)
+        start = time.perf_counter()
+        try:
+            result = fusion.fuse(local, msg.step)
+        except FusionError as exc:
+            log.error(f'{where} dropped: {exc}')
+            return
+        elapsed = (time.perf_counter() - start) * 1e3
+        if new_episode:
+            if self._episode is not None:
+                log.info(f'episode {msg.episode} began: new global graph (episode {self._episode} had '
+                         f'{len(self.fusion.graph.nodes)} nodes)')
+            self.fusion, self._episode, self._fused_steps = fusion, msg.episode, set()
+        self._fused_steps.add(msg.step)
+        self._last_msg = msg
+        self.pub_update.publish(fusion_step_to_msg(result, header=self._header(msg)))
+        self._publish_graph(msg)
+        g = fusion.graph
+        log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
+
+    def _header(self, msg: SceneGraphMsg | None):
+        from std_msgs.msg import Header
+        header = Header(frame_id=self.frame_id)
+        if msg is not None:
+            header.stamp = msg.header.stamp
+        return header
+
+    def _graph_msg(self, source: SceneGraphMsg | None) -> SceneGraphMsg:
+        out = graph_to_msg(self.fusion.graph, header=self._header(source))
+        if source is not None:
+            out.camera_pose = source.camera_pose
+        return out
+
+    def _publish_graph(self, source: SceneGraphMsg | None) -> None:
+        self.pub_graph.publish(self._graph_msg(source))
+        self.pub_markers.publish(graph_to_markers(
+            self.fusion.graph, frame_id=self.frame_id, stamp=self._header(source).stamp,
+            text_size=self.markers_text_size, edges=self.markers_edges, edge_labels=self.markers_edge_labels))
+
+    # services -------------------------------------------------------------------------------------
+    def on_get_graph(self, request, response):
+        label = request.label.strip()
+        if label and label not in CLASS_INDEX:
+            response.success = False
+            response.message = f'unknown label {label!r}: not one of the {len(OBJECT_CLASSES)} object classes'
+            return response
+        graph = self.fusion.graph.by_label(label) if label else self.fusion.graph
+        response.graph = graph_to_msg(graph, header=self._header(self._last_msg))
+        response.success = True
+        response.message = f'no node with label {label!r}' if label and not graph.nodes else ''
+        return response
+
+    def on_save_graph(self, request, response):
+        fmt = (request.format or 'json').strip().lower()
+        if fmt not in ('json', 'png'):
+            response.success, response.message = False, f"unknown format {request.format!r} (use 'json' or 'png')"
+            return response
+        g = self.fusion.graph
+        path = Path(os.path.expanduser(request.path)) if request.path else \
+            Path(f'gssg_e{g.episode}_s{g.step}.{fmt}')
+        if not path.is_absolute():
+            path = self.output_dir / path
+        try:
+            written = g.save_json(path) if fmt == 'json' else draw_graph(g, path)
+        except (OSError, GraphError, DrawingError) as exc:
+            response.success, response.message = False, f'cannot save the graph to {path}: {exc}'
+            self.get_logger().error(response.message)
+            return response
+        response.success, response.path = True, str(written)
+        response.message = f'{len(g.nodes)} nodes, {len(g.edges)} edges'
+        self.get_logger().info(f'saved the global graph to {written}')
+        return response
+
+    def on_reset_graph(self, request, response):
+        n = len(self.fusion.graph.nodes)
+        self.fusion.reset()
+        self._episode, self._fused_steps, self._last_msg = None, set(), None
+        self._publish_graph(None)
+        response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args=None) -> int:
+    rclpy.init(args=sys.argv if args is None else args)
+    try:
+        node = GlobalGraphNode()
+    except FusionError as exc:
+        print(f'global_graph: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

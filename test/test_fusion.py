@@ -1,0 +1,252 @@
+"""Global scene graph fusion (paper section 4) on constructed local scene graphs."""
+import numpy as np
+import pytest
+
+from essg_graph.box_index import BoxIndex, BoxIndexError
+from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion, Op
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+
+def cloud(lo, hi, n=400, seed=0):
+    """``n`` points spread uniformly through the box lo..hi (a stand-in for back-projected pixels)."""
+    return np.random.default_rng(seed).uniform(lo, hi, size=(n, 3))
+
+
+def lssg(objects, edges=(), viewpoint=(0, 0, 0), step=0, episode=1):
+    """A local scene graph; ``objects``: (label, lo, hi) or (label, lo, hi, class_scores[, n])."""
+    graph = SceneGraph(scene='Test', episode=episode, step=step)
+    points = {}
+    for i, spec in enumerate(objects, 1):
+        label, lo, hi = spec[:3]
+        scores = spec[3] if len(spec) > 3 else {label: 1.0}
+        n = spec[4] if len(spec) > 4 else 400
+        points[i] = cloud(lo, hi, n, seed=100 * step + i)
+        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), class_scores=scores))
+    for s, o, predicate, *score in edges:
+        graph.add_edge(Relation(s, o, predicate, score[0] if score else 0.9))
+    return LocalSceneGraph(graph, points, viewpoint)
+
+
+def ops(step, edges=False):
+    return [(o.op, o.key if edges else o.node_id) for o in (step.edge_ops if edges else step.node_ops)]
+
+
+def test_two_views_of_one_object_merge():
+    fusion = GlobalGraphFusion()
+    first = fusion.fuse(lssg([('Sofa', (0, 0, 0), (1.4, 0.9, 0.8))], viewpoint=(0, 0, 0)), step=0)
+    assert ops(first) == [(Op.ADD, 1)]
+    second = fusion.fuse(lssg([('Sofa', (0.6, 0, 0), (2.0, 0.9, 0.8))], viewpoint=(4, 0, 1), step=1), step=1)
+    assert ops(second) == [(Op.UPDATE, 1)] and second.alignment == {1: 1}
+    (node,) = fusion.graph.nodes.values()
+    assert node.viewpoints == {(0, 0, 0), (4, 0, 1)} and node.observed_steps == [0, 1]
+    assert node.class_scores == {'Sofa': 800.0}  # score 1.0 x 400 points, twice
+    lo, hi = node.box.min, node.box.max
+    assert lo[0] == pytest.approx(0.0, abs=0.05) and hi[0] == pytest.approx(2.0, abs=0.05)
+    before = second.node_ops[0].before
+    assert before.box.max[0] == pytest.approx(1.4, abs=0.05)  # the op keeps the node as it was
+
+
+def test_two_nearby_objects_stay_apart():
+    fusion = GlobalGraphFusion()
+    chairs = [('Chair', (0, 0, 0), (0.5, 0.5, 0.9)), ('Chair', (0.52, 0, 0), (1.02, 0.5, 0.9))]
+    fusion.fuse(lssg(chairs, step=0), step=0)
+    again = fusion.fuse(lssg(chairs[::-1], viewpoint=(1, 1, 2), step=1), step=1)
+    assert len(fusion.graph.nodes) == 2
+    # the right-hand chair is local object 1 now: it must go to the node made from it before (2)
+    assert again.alignment == {1: 2, 2: 1}
+    alone = fusion.fuse(lssg([chairs[0]], viewpoint=(2, 1, 2), step=2), step=2)
+    assert alone.alignment == {1: 1} and len(fusion.graph.nodes) == 2
+
+
+def test_a_wrong_label_is_outvoted_and_replaced():
+    fusion = GlobalGraphFusion()
+    box = ((0, 0, 0.9), (0.1, 0.1, 1.0))
+    fusion.fuse(lssg([('Cup', *box, {'Cup': 0.9, 'Mug': 0.1}, 100)], step=0), step=0)
+    assert fusion.graph.nodes[1].label == 'Cup'
+    step1 = fusion.fuse(lssg([('Mug', *box, {'Mug': 0.8}, 100)], step=1), step=1)
+    # Cup 90 vs Mug 10 + 80 = 90: a tie keeps the current label
+    assert ops(step1) == [(Op.UPDATE, 1)] and fusion.graph.nodes[1].label == 'Cup'
+    step2 = fusion.fuse(lssg([('Mug', *box, {'Mug': 0.8}, 50)], step=2), step=2)
+    assert ops(step2) == [(Op.REPLACE, 1)]
+    assert step2.node_ops[0].previous_label == 'Cup'
+    node = fusion.graph.nodes[1]
+    assert node.label == 'Mug' and node.class_scores == pytest.approx({'Cup': 90.0, 'Mug': 130.0})
+    assert node.score == pytest.approx(130 / 220)
+
+
+def test_vote_weight_is_the_pixel_count_when_given():
+    fusion = GlobalGraphFusion()
+    local = lssg([('Apple', (0, 0, 0), (0.1, 0.1, 0.1), {'Apple': 0.5}, 40)])
+    local.graph.nodes[1].num_points = 1000  # perception sent 40 of its 1000 pixels
+    fusion.fuse(local, step=0)
+    assert fusion.graph.nodes[1].class_scores == {'Apple': 500.0}
+
+
+def test_an_edge_is_added_updated_and_replaced():
+    fusion = GlobalGraphFusion()
+    objects = [('Apple', (0.4, 0.4, 0.75), (0.5, 0.5, 0.85)), ('DiningTable', (0, 0, 0), (1.2, 0.9, 0.75))]
+    s0 = fusion.fuse(lssg(objects, [(1, 2, 'on', 0.6)], step=0), step=0)
+    assert ops(s0, edges=True) == [(Op.ADD, (1, 2))]
+    s1 = fusion.fuse(lssg(objects, [(1, 2, 'on', 0.6)], viewpoint=(1, 0, 0), step=1), step=1)
+    assert ops(s1, edges=True) == [(Op.UPDATE, (1, 2))]
+    assert fusion.predicate_scores(1, 2) == pytest.approx({'on': 1.2})
+    s2 = fusion.fuse(lssg(objects, [(1, 2, 'next_to', 0.9)], viewpoint=(2, 0, 0), step=2), step=2)
+    assert ops(s2, edges=True) == [(Op.UPDATE, (1, 2))] and fusion.graph.edges[(1, 2)].predicate == 'on'
+    s3 = fusion.fuse(lssg(objects, [(1, 2, 'next_to', 0.5)], viewpoint=(3, 0, 0), step=3), step=3)
+    assert ops(s3, edges=True) == [(Op.REPLACE, (1, 2))] and s3.edge_ops[0].previous_predicate == 'on'
+    rel = fusion.graph.edges[(1, 2)]
+    assert rel.predicate == 'next_to' and rel.score == pytest.approx(1.4 / 2.6)
+
+
+def test_edges_map_through_the_alignment_not_local_ids():
+    fusion = GlobalGraphFusion()
+    apple, table = ('Apple', (0.4, 0.4, 0.75), (0.5, 0.5, 0.85)), ('DiningTable', (0, 0, 0), (1.2, 0.9, 0.75))
+    fusion.fuse(lssg([apple, table], step=0), step=0)
+    step = fusion.fuse(lssg([table, apple], [(2, 1, 'on')], step=1), step=1)  # local ids swapped
+    assert ops(step, edges=True) == [(Op.ADD, (1, 2))] and fusion.graph.edges[(1, 2)].predicate == 'on'
+
+
+def test_alignment_is_one_to_one_best_object_wins():
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('Bed', (0, 0, 0), (2, 1.6, 0.6))], step=0), step=0)
+    # two local objects inside the bed's box: the one filling it better takes the node
+    step = fusion.fuse(lssg([('Bed', (0, 0, 0), (0.5, 0.5, 0.6)), ('Bed', (0.1, 0.1, 0), (2, 1.6, 0.6))],
+                            step=1), step=1)
+    assert step.alignment[2] == 1 and step.alignment[1] != 1
+    assert ops(step) == [(Op.UPDATE, 1), (Op.ADD, 2)]
+
+
+@pytest.mark.parametrize('mode,aligned', [('symmetric', False), ('paper', True)])
+def test_a_small_object_inside_a_large_node(mode, aligned):
+    """Symmetric alignment keeps a book from merging with the shelf that contains it."""
+    fusion = GlobalGraphFusion(FusionParams(alignment=mode))
+    fusion.fuse(lssg([('Shelf', (0, 0, 0), (1, 0.4, 1.8))], step=0), step=0)
+    step = fusion.fuse(lssg([('Book', (0.2, 0.1, 0.5), (0.25, 0.3, 0.75), {'Book': 1.0}, 200)], step=1), step=1)
+    assert (step.alignment[1] == 1) == aligned
+    assert len(fusion.graph.nodes) == (1 if aligned else 2)
+
+
+def test_a_partial_node_inside_a_full_view_aligns_in_symmetric_mode():
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('Sofa', (0, 0, 0), (0.5, 0.9, 0.8))], step=0), step=0)   # a quarter of the sofa
+    step = fusion.fuse(lssg([('Sofa', (0, 0, 0), (2.0, 0.9, 0.8))], step=1), step=1)
+    assert step.alignment == {1: 1} and len(fusion.graph.nodes) == 1
+
+
+def test_duplicate_nodes_merge_when_one_contains_the_other_and_edges_move():
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('CounterTop', (0, 0, 0), (0.5, 0.6, 0.9))], step=0), step=0)
+    s1 = fusion.fuse(lssg([('CounterTop', (2.5, 0, 0), (3.0, 0.6, 0.9)), ('Kettle', (2.6, 0.1, 0.9), (2.8, 0.3, 1.1))],
+                          [(2, 1, 'on')], step=1), step=1)
+    assert s1.alignment == {1: 2, 2: 3} and (3, 2) in fusion.graph.edges
+    # the whole counter: aligned with one end, it then contains the other end, which is absorbed
+    s2 = fusion.fuse(lssg([('CounterTop', (0, 0, 0), (3.0, 0.6, 0.9), {'CounterTop': 1.0}, 1500)], step=2), step=2)
+    assert sorted(fusion.graph.nodes) == [1, 3]
+    assert (Op.REMOVE, 2) in ops(s2) and (Op.UPDATE, 1) in ops(s2)
+    assert ops(s2, edges=True) == [(Op.ADD, (3, 1)), (Op.REMOVE, (3, 2))]
+    assert fusion.graph.edges[(3, 1)].predicate == 'on'
+    assert fusion.graph.nodes[1].observed_steps == [0, 1, 2] and s2.alignment == {1: 1}
+
+
+def test_nodes_seen_in_one_frame_never_merge():
+    fusion = GlobalGraphFusion()
+    # two pillows, one lying inside the other's box, both detected in one frame
+    step = fusion.fuse(lssg([('Pillow', (0, 0, 0.5), (0.6, 0.4, 0.7)), ('Pillow', (0.1, 0.1, 0.55), (0.3, 0.3, 0.65))]),
+                       step=0)
+    assert len(fusion.graph.nodes) == 2 and ops(step) == [(Op.ADD, 1), (Op.ADD, 2)]
+
+
+def test_objects_with_too_few_points_are_skipped_with_their_edges():
+    fusion = GlobalGraphFusion(FusionParams(min_points_new_node=10))
+    local = lssg([('Pen', (0, 0, 0.8), (0.1, 0.01, 0.81), {'Pen': 1.0}, 5), ('Desk', (0, 0, 0), (1, 0.6, 0.8))],
+                 [(1, 2, 'on')])
+    local.points[3] = np.zeros((0, 3))
+    local.graph.add_node(ObjectNode(3, 'Book', Box3D((0, 0, 0), (0.1, 0.1, 0.1))))
+    step = fusion.fuse(local, step=0)
+    assert set(step.skipped) == {1, 3} and 'no points' in step.skipped[3]
+    assert list(fusion.graph.nodes) == [1] and not fusion.graph.edges
+
+
+def test_point_store_is_bounded_and_box_robust():
+    fusion = GlobalGraphFusion(FusionParams(max_points_per_node=300, max_points_per_object=0))
+    for step in range(4):
+        local = lssg([('Bed', (0, 0, 0), (2, 1.6, 0.6), {'Bed': 1.0}, 3000)], step=step, viewpoint=(step, 0, 0))
+        local.points[1] = np.vstack([local.points[1], [[5.0, 5.0, 5.0]]])  # one flying pixel
+        fusion.fuse(local, step=step)
+    node = fusion.graph.nodes[1]
+    assert node.num_points <= 300 and len(fusion.node_points(1)) == node.num_points
+    assert node.box.max[0] < 2.1  # the outlier does not stretch the box
+
+
+def test_fusion_is_deterministic():
+    def run():
+        fusion = GlobalGraphFusion()
+        objects = [('Apple', (0.4, 0.4, 0.75), (0.5, 0.5, 0.85)), ('DiningTable', (0, 0, 0), (1.2, 0.9, 0.75)),
+                   ('Chair', (1.3, 0, 0), (1.8, 0.5, 0.9))]
+        for step in range(3):
+            fusion.fuse(lssg(objects[step % 2:], [(1, 2, 'on')], viewpoint=(step, 0, 0), step=step), step=step)
+        return fusion.graph.to_node_link()
+    assert run() == run()
+
+
+def test_bad_local_graphs_are_rejected_without_changes():
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))]), step=0)
+    before = fusion.graph.to_node_link()
+    bad_label = lssg([('Unicorn', (0, 0, 0), (1, 1, 1))], step=1)
+    with pytest.raises(FusionError, match='Unicorn'):
+        fusion.fuse(bad_label, step=1)
+    nan_points = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))], step=1)
+    nan_points.points[1][3] = np.nan
+    with pytest.raises(FusionError, match='NaN'):
+        fusion.fuse(nan_points, step=1)
+    stray = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))], step=1)
+    stray.points[7] = np.zeros((3, 3))
+    with pytest.raises(FusionError, match=r'\[7\]'):
+        fusion.fuse(stray, step=1)
+    bad_predicate = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8)), ('Pillow', (0, 0, 0.8), (0.4, 0.3, 1))],
+                         [(2, 1, 'levitates')], step=1)
+    with pytest.raises(FusionError, match='levitates'):
+        fusion.fuse(bad_predicate, step=1)
+    assert fusion.graph.to_node_link() == before
+
+
+@pytest.mark.parametrize('bad', [{'alignment_threshold': 0.0}, {'alignment': 'magic'}, {'voxel_size': -1.0},
+                                 {'edge_vote': 'sum'}, {'box_percentile': 60.0}])
+def test_bad_parameters_are_named(bad):
+    with pytest.raises(FusionError, match=next(iter(bad))):
+        FusionParams(**bad)
+
+
+def test_reset_starts_ids_again():
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))]), step=0)
+    fusion.reset(scene='Other', episode=5)
+    assert not fusion.graph.nodes and fusion.graph.episode == 5
+    step = fusion.fuse(lssg([('Bed', (5, 5, 0), (7, 6.6, 0.6))], episode=5), step=0)
+    assert ops(step) == [(Op.ADD, 1)]
+
+
+def test_box_index_matches_brute_force():
+    rng = np.random.default_rng(3)
+    index = BoxIndex(cell=0.7)
+    boxes = {}
+    for key in range(200):
+        lo = rng.uniform(-5, 5, 3)
+        boxes[key] = (lo, lo + rng.uniform(0.01, 2.5, 3))
+        index.insert(key, *boxes[key])
+    for key in range(0, 200, 3):  # move a third, remove a few
+        lo = rng.uniform(-5, 5, 3)
+        boxes[key] = (lo, lo + rng.uniform(0.01, 1.0, 3))
+        index.insert(key, *boxes[key])
+    for key in range(1, 200, 17):
+        index.remove(key)
+        del boxes[key]
+    for _ in range(100):
+        lo = rng.uniform(-6, 6, 3)
+        hi = lo + rng.uniform(0, 3, 3)
+        expect = sorted(k for k, (a, b) in boxes.items() if np.all(a <= hi) and np.all(b >= lo))
+        assert index.query(lo, hi) == expect
+    assert len(index) == len(boxes)
+    with pytest.raises(BoxIndexError):
+        index.insert(1, (0, 0, 0), (-1, 0, 0))

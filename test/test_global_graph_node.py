@@ -1,0 +1,175 @@
+"""The global_graph node in a real process: LSSGs in, GSSG + updates + markers out, services, bad input."""
+import json
+import math
+
+import numpy as np
+import pytest
+from essg_interfaces.msg import NodeOperation, SceneGraph as SceneGraphMsg, SceneGraphUpdate
+from essg_interfaces.srv import GetGraph, SaveGraph
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+from conftest import REPO
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ALL = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+PARAMS = REPO / 'ros2_ws' / 'params' / 'global_graph.yaml'
+
+SOFA = ('Sofa', (0, 0, 0), (2.0, 0.9, 0.8))
+PILLOW = ('Pillow', (0.2, 0.2, 0.5), (0.6, 0.6, 0.7))
+
+
+def lssg_msg(objects, edges=(), *, episode=1, step=0, position=(1.0, -1.0, 1.5), yaw=0.0, frame='map'):
+    rng = np.random.default_rng(step)
+    graph = SceneGraph(scene='TestRoom', episode=episode, step=step)
+    points = {}
+    for i, (label, lo, hi) in enumerate(objects, 1):
+        points[i] = rng.uniform(lo, hi, size=(300, 3))
+        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=0.9))
+    for s, o, p in edges:
+        graph.add_edge(Relation(s, o, p, 0.8))
+    local = LocalSceneGraph(graph, points, viewpoint=(0, 0, 0), camera_position=position, camera_yaw=yaw)
+    return graph_to_msg(graph, header=Header(frame_id=frame), local=local)
+
+
+def subscribe_matched(probe, topic, msg_type, qos=ALL):
+    """Collect ``topic`` into a list, once the node's publisher has matched the subscription."""
+    received = probe.subscribe(topic, msg_type, qos)
+    wait_until(lambda: any(s.topic_name == topic and s.get_publisher_count() > 0 for s in probe.node.subscriptions),
+               20, f'the publisher of {topic} to match')
+    return received
+
+
+@pytest.fixture
+def graph_node(nodes, probe, tmp_path):
+    proc = nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS)],
+                       params={'output_dir': str(tmp_path)})
+    probe.wait_for_node('global_graph')
+    return proc
+
+
+def test_fuses_publishes_and_skips_repeats(graph_node, probe):
+    graphs = subscribe_matched(probe, '/essg/global_graph', SceneGraphMsg)
+    updates = subscribe_matched(probe, '/essg/graph_update', SceneGraphUpdate)
+    pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
+    pub.publish(lssg_msg([SOFA, PILLOW], [(2, 1, 'on')], step=0))
+    first = wait_until(lambda: next((u for u in updates if u.step == 0), None), 20, 'the update of step 0')
+    assert [o.op for o in first.node_operations] == [NodeOperation.ADD] * 2
+    assert [(o.relation.subject_id, o.relation.object_id, o.relation.predicate) for o in first.edge_operations] \
+        == [(2, 1, 'on')]
+    # a second view of the sofa from elsewhere, the same step again, then step 2
+    pub.publish(lssg_msg([('Sofa', (0.5, 0, 0), (2.0, 0.9, 0.8))], step=1, position=(3.0, 2.0, 1.5), yaw=math.pi))
+    pub.publish(lssg_msg([('Sofa', (0.5, 0, 0), (2.0, 0.9, 0.8))], step=1, position=(3.0, 2.0, 1.5), yaw=math.pi))
+    pub.publish(lssg_msg([PILLOW], step=2))
+    wait_until(lambda: any(g.step == 2 for g in graphs), 20, 'the global graph of step 2')
+    assert [u.step for u in updates] == [0, 1, 2]  # the repeat of step 1 was not fused again
+    assert [g.step for g in graphs].count(1) == 2  # ... but its graph was re-published
+    step1 = next(u for u in updates if u.step == 1)
+    assert [(o.op, o.node.id) for o in step1.node_operations] == [(NodeOperation.UPDATE, 1)]
+    final = graphs[-1]
+    assert final.episode == 1 and final.header.frame_id == 'map' and final.points.width == 0
+    sofa = next(n for n in final.nodes if n.label == 'Sofa')
+    assert sofa.num_viewpoints == 2 and list(sofa.observed_steps) == [0, 1]
+    assert final.camera_pose.position.x == pytest.approx(1.0)  # the latest frame's pose
+
+    # late joiners get the latched graph and markers
+    latched = probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED)
+    assert latched.step == 2 and len(latched.nodes) == 2
+    markers = probe.wait_for_message('/essg/graph_markers', MarkerArray, qos=LATCHED)
+    by_ns = {}
+    for m in markers.markers[1:]:
+        by_ns.setdefault(m.ns, []).append(m)
+    assert markers.markers[0].action == 3  # DELETEALL first
+    assert len(by_ns['boxes']) == 2 and len(by_ns['boxes'][0].points) == 24
+    assert sorted(m.text.split()[0] for m in by_ns['labels']) == ['Pillow', 'Sofa']
+    assert len(by_ns['edges']) == 1 and by_ns['predicates'][0].text == 'on'
+
+
+def test_services_and_new_episode(graph_node, probe, tmp_path):
+    pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
+    pub.publish(lssg_msg([SOFA, PILLOW], [(2, 1, 'on')], step=0))
+    probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED, predicate=lambda m: len(m.nodes) == 2)
+
+    whole = probe.call('/essg/get_graph', GetGraph, GetGraph.Request())
+    assert whole.success and len(whole.graph.nodes) == 2 and len(whole.graph.edges) == 1
+    sofa = probe.call('/essg/get_graph', GetGraph, GetGraph.Request(label='Sofa'))
+    assert sofa.success and [n.label for n in sofa.graph.nodes] == ['Sofa'] and not sofa.graph.edges
+    absent = probe.call('/essg/get_graph', GetGraph, GetGraph.Request(label='Apple'))
+    assert absent.success and not absent.graph.nodes and 'Apple' in absent.message
+    unknown = probe.call('/essg/get_graph', GetGraph, GetGraph.Request(label='Unicorn'))
+    assert not unknown.success and 'Unicorn' in unknown.message
+
+    saved = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request())
+    assert saved.success and saved.path.startswith(str(tmp_path)) and saved.path.endswith('.json')
+    import networkx as nx
+    g = nx.node_link_graph(json.loads(open(saved.path).read()), edges='links')
+    assert sorted(d['label'] for _, d in g.nodes(data=True)) == ['Pillow', 'Sofa']
+    assert [d['predicate'] for *_, d in g.edges(data=True)] == ['on']
+    png = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='pic/g.png', format='png'))
+    assert png.success and open(png.path, 'rb').read(4) == b'\x89PNG'
+    bad = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(format='svg'))
+    assert not bad.success and 'svg' in bad.message
+    unwritable = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='/proc/essg/g.json'))
+    assert not unwritable.success and '/proc/essg/g.json' in unwritable.message
+
+    # a new episode number starts a new graph; ids start at 1 again
+    pub.publish(lssg_msg([('Bed', (5, 5, 0), (7, 6.6, 0.6))], episode=2, step=0))
+    fresh = probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED,
+                                   predicate=lambda m: m.episode == 2)
+    assert [(n.id, n.label) for n in fresh.nodes] == [(1, 'Bed')]
+
+    reset = probe.call('/essg/reset_graph', Trigger, Trigger.Request())
+    assert reset.success
+    probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED, predicate=lambda m: not m.nodes)
+    # after a reset the same (episode, step) is fused again
+    pub.publish(lssg_msg([('Bed', (5, 5, 0), (7, 6.6, 0.6))], episode=2, step=0))
+    probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED, predicate=lambda m: len(m.nodes) == 1)
+
+
+def test_bad_messages_are_logged_and_dropped(graph_node, probe):
+    updates = subscribe_matched(probe, '/essg/graph_update', SceneGraphUpdate)
+    pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
+    pub.publish(lssg_msg([SOFA], step=0))
+    wait_until(lambda: updates, 20, 'the first update')
+
+    nan_points = lssg_msg([SOFA], step=10)
+    cloud = bytearray(nan_points.points.data)
+    cloud[0:4] = np.float32(np.nan).tobytes()
+    nan_points.points.data = bytes(cloud)
+    stray = lssg_msg([SOFA], step=11)
+    stray.nodes[0].id = 42  # its points still name node 1
+    nan_box = lssg_msg([SOFA], step=12)
+    nan_box.nodes[0].center.x = float('nan')
+    unicorn = lssg_msg([('Unicorn', (0, 0, 0), (1, 1, 1))], step=13)
+    foreign = lssg_msg([SOFA], step=14, frame='odom')
+    mismatch = lssg_msg([SOFA], step=15)
+    mismatch.nodes[0].class_labels = ['Sofa', 'Chair']
+    cases = [(nan_points, 'NaN'), (stray, 'not in the graph: [1]'), (nan_box, 'invalid box'),
+             (unicorn, "unknown label 'Unicorn'"), (foreign, "frame 'odom'"), (mismatch, '2 class labels')]
+    # one at a time: the subscription keeps the last 5 messages, as docs/topics.md says
+    for msg, needle in cases:
+        pub.publish(msg)
+        wait_until(lambda: any(f'step {msg.step})' in line and needle in line and 'ERROR' in line
+                               for line in graph_node.output().splitlines()), 20,
+                   f'an error about step {msg.step} mentioning {needle!r}')
+    pub.publish(lssg_msg([SOFA], step=1))
+    wait_until(lambda: any(u.step == 1 for u in updates), 20, 'the update of the good step 1')
+    assert [u.step for u in updates] == [0, 1]
+    assert graph_node.alive()
+
+
+def test_fusion_parameters_are_ros_parameters(nodes, probe):
+    ok = nodes.start('essg_graph', 'global_graph', name='gg_paper', param_files=[str(PARAMS)],
+                     params={'fusion.alignment': 'paper', 'fusion.alignment_threshold': 0.7})
+    probe.wait_for_node('gg_paper')
+    wait_until(lambda: 'alignment paper, threshold 0.7' in ok.output(), 20, 'the node to log its parameters')
+    bad = nodes.start('essg_graph', 'global_graph', name='gg_bad', param_files=[str(PARAMS)],
+                      params={'fusion.alignment_threshold': 2.0})
+    wait_until(lambda: bad.poll() is not None, 30, 'the misconfigured node to exit')
+    assert bad.poll() == 2 and 'alignment_threshold=2.0' in bad.output()
