@@ -41,7 +41,7 @@ def test_two_views_of_one_object_merge():
     assert node.viewpoints == {(0, 0, 0), (4, 0, 1)} and node.observed_steps == [0, 1]
     assert node.class_scores == {'Sofa': 800.0}  # score 1.0 x 400 points, twice
     lo, hi = node.box.min, node.box.max
-    assert lo[0] == pytest.approx(0.0, abs=0.05) and hi[0] == pytest.approx(2.0, abs=0.05)
+    assert lo[0] == pytest.approx(0.0, abs=0.08) and hi[0] == pytest.approx(2.0, abs=0.08)
     before = second.node_ops[0].before
     assert before.box.max[0] == pytest.approx(1.4, abs=0.05)  # the op keeps the node as it was
 

@@ -8,7 +8,7 @@
       edges: true                 # an arrow per edge in essg/graph_markers
       edge_labels: true           # the predicate at each arrow
       text_size: 0.1              # metres
-    fusion:
+    fusion:                       # essg_graph.fusion.FusionParams
       # an object aligns with a node when at least this fraction of its points lies inside the node's
       # box grown by box_margin (symmetric mode: or this fraction of the node's points inside the
       # object's box)
@@ -26,9 +26,12 @@
       voxel_size: 0.03
       # bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits
       max_points_per_node: 2000
-      # a local object with more points is subsampled (every k-th point) for alignment and the point
+      # a local object with more points is subsampled (every k-th point) before it joins a node's point
       # set; 0 = use all points. The vote always counts all points
-      max_points_per_object: 1000
+      max_points_per_object: 300
+      # point fractions are measured on at most this many points of an object or node (every k-th point;
+      # 256 points: +-3 % on a fraction); 0 = all points
+      alignment_points: 256
       # an unaligned local object with fewer points is dropped instead of becoming a new node
       min_points_new_node: 10
       # percent of a node's points cut at each end of each axis for its robust box (0 = min/max)

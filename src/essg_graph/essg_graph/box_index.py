@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 
 class BoxIndexError(ValueError):
     """A box given to the index is malformed (not finite, min above max)."""
@@ -29,7 +27,7 @@ class BoxIndex:
             raise BoxIndexError(f'cell size must be a positive number, got {cell}')
         self.cell = float(cell)
         self._cells: dict[tuple[int, int], set[int]] = {}
-        self._boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._boxes: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}
         self._span: dict[int, tuple[int, int, int, int] | None] = {}
         self._oversize: set[int] = set()
 
@@ -39,7 +37,7 @@ class BoxIndex:
     def __contains__(self, key: int) -> bool:
         return key in self._boxes
 
-    def box(self, key: int) -> tuple[np.ndarray, np.ndarray]:
+    def box(self, key: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """The (min, max) corners stored for ``key``."""
         return self._boxes[key]
 
@@ -49,19 +47,24 @@ class BoxIndex:
         self._span.clear()
         self._oversize.clear()
 
-    def _cell_span(self, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+    def _cell_span(self, lo, hi) -> tuple[int, int, int, int]:
         return (math.floor(lo[0] / self.cell), math.floor(hi[0] / self.cell),
                 math.floor(lo[1] / self.cell), math.floor(hi[1] / self.cell))
 
     def insert(self, key: int, lo, hi) -> None:
         """Store (or move) the box ``lo``..``hi`` under ``key``."""
-        lo, hi = np.asarray(lo, float).reshape(3), np.asarray(hi, float).reshape(3)
-        if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or (lo > hi).any():
-            raise BoxIndexError(f'box {key}: invalid corners {lo.tolist()} .. {hi.tolist()}')
+        lo, hi = tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+        if len(lo) != 3 or len(hi) != 3 or not all(map(math.isfinite, lo + hi)) \
+                or any(a > b for a, b in zip(lo, hi)):
+            raise BoxIndexError(f'box {key}: invalid corners {lo} .. {hi}')
+        span = self._cell_span(lo, hi)
         if key in self._boxes:
+            if self._span[key] == span:  # same cells: only the box changes
+                self._boxes[key] = (lo, hi)
+                return
             self.remove(key)
         self._boxes[key] = (lo, hi)
-        x0, x1, y0, y1 = span = self._cell_span(lo, hi)
+        x0, x1, y0, y1 = span
         if (x1 - x0 + 1) * (y1 - y0 + 1) > _MAX_CELLS_PER_BOX:
             self._oversize.add(key)
             self._span[key] = None
@@ -91,8 +94,8 @@ class BoxIndex:
 
     def query(self, lo, hi) -> list[int]:
         """Keys of the stored boxes that overlap (or touch) the box ``lo``..``hi``, ascending."""
-        lo, hi = np.asarray(lo, float).reshape(3), np.asarray(hi, float).reshape(3)
-        x0, x1, y0, y1 = self._cell_span(lo, hi)
+        (a0, a1, a2), (b0, b1, b2) = (float(v) for v in lo), (float(v) for v in hi)
+        x0, x1, y0, y1 = self._cell_span((a0, a1, a2), (b0, b1, b2))
         found: set[int] = set(self._oversize)
         if (x1 - x0 + 1) * (y1 - y0 + 1) > len(self._cells):
             # a query larger than the occupied area: walking the occupied cells is cheaper
@@ -105,10 +108,12 @@ class BoxIndex:
                     bucket = self._cells.get((ix, iy))
                     if bucket:
                         found |= bucket
-        if not found:
-            return []
-        keys = sorted(found)
-        los = np.array([self._boxes[k][0] for k in keys])
-        his = np.array([self._boxes[k][1] for k in keys])
-        hit = np.all((los <= hi) & (his >= lo), axis=1)
-        return [k for k, h in zip(keys, hit) if h]
+        # exact test in plain Python: candidates are few, numpy's per-call cost would dominate
+        boxes = self._boxes
+        hits = []
+        for key in found:
+            (l0, l1, l2), (h0, h1, h2) = boxes[key]
+            if l0 <= b0 and l1 <= b1 and l2 <= b2 and h0 >= a0 and h1 >= a1 and h2 >= a2:
+                hits.append(key)
+        hits.sort()
+        return hits

@@ -70,8 +70,11 @@ class FusionParams:
     max_points_per_node: int = _param(
         2000, 'bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits')
     max_points_per_object: int = _param(
-        1000, 'a local object with more points is subsampled (every k-th point) for alignment and '
-        'the point set; 0 = use all points. The vote always counts all points')
+        300, "a local object with more points is subsampled (every k-th point) before it joins a node's "
+        'point set; 0 = use all points. The vote always counts all points')
+    alignment_points: int = _param(
+        256, 'point fractions are measured on at most this many points of an object or node (every '
+        'k-th point; 256 points: +-3 % on a fraction); 0 = all points')
     min_points_new_node: int = _param(
         10, 'an unaligned local object with fewer points is dropped instead of becoming a new node')
     box_percentile: float = _param(
@@ -99,6 +102,7 @@ class FusionParams:
             ('voxel_size', 0.0 < self.voxel_size < math.inf, '> 0'),
             ('max_points_per_node', self.max_points_per_node >= 1, '>= 1'),
             ('max_points_per_object', self.max_points_per_object >= 0, '>= 0'),
+            ('alignment_points', self.alignment_points >= 0, '>= 0'),
             ('min_points_new_node', self.min_points_new_node >= 1, '>= 1'),
             ('box_percentile', 0.0 <= self.box_percentile < 50.0, 'in [0, 50)'),
             ('edge_vote', self.edge_vote in ('score', 'unit'), "'score' or 'unit'"),
@@ -172,15 +176,30 @@ class FusionStep:
 
 
 # ---------------------------------------------------------------------------------------------
-_KEY_BITS = 21
-_KEY_OFFSET = 1 << (_KEY_BITS - 1)
-_KEY_MAX = (1 << _KEY_BITS) - 1
+# Point sets are (3, N) arrays (x, y, z rows): numpy compares and reduces contiguous rows much
+# faster than the 3 columns of an (N, 3) array. The work of a step is batched over all objects
+# of the frame (one call for all fractions, one for all voxel keys): with ~20 objects, numpy's
+# per-call cost, not the number of points, is what a step pays.
+_KEY_BITS = 17                                 # per axis: +-65536 voxels (+-1.9 km at 3 cm)
+_KEY_OFFSET = float(1 << (_KEY_BITS - 1))
+_AXIS_MASK = (1 << _KEY_BITS) - 1
+_VOXEL_BITS = 3 * _KEY_BITS                    # the object's index in the frame goes above
+_VOXEL_MASK = (1 << _VOXEL_BITS) - 1
+_MAX_OBJECTS = (1 << (63 - _VOXEL_BITS)) - 1   # 4095 objects per frame
+_BOX_SAMPLE = 256                              # robust boxes are computed on this many points per set
 
 
-def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One int64 per point naming its voxel (21 bits per axis: +-31 km at 3 cm)."""
-    idx = np.clip(np.floor(points / voxel).astype(np.int64) + _KEY_OFFSET, 0, _KEY_MAX)
-    return (idx[:, 0] << (2 * _KEY_BITS)) | (idx[:, 1] << _KEY_BITS) | idx[:, 2]
+def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
+    """One int64 per point of a (3, N) array naming its voxel (``inv_voxel``: 1 / size, scalar or (N,)).
+
+    The offset makes every index positive, so truncation is floor; coordinates beyond the
+    range wrap around (a harmless key collision, never an error).
+    """
+    scaled = points * inv_voxel
+    scaled += _KEY_OFFSET
+    idx = scaled.astype(np.int64)
+    idx &= _AXIS_MASK
+    return (idx[0] << (2 * _KEY_BITS)) | (idx[1] << _KEY_BITS) | idx[2]
 
 
 class _PointStore:
@@ -189,43 +208,93 @@ class _PointStore:
     __slots__ = ('points', 'keys', 'voxel')
 
     def __init__(self, voxel: float):
-        self.points = np.zeros((0, 3))
-        self.keys = np.zeros(0, np.int64)  # sorted; points are in the same order
+        self.points = np.zeros((3, 0))
+        self.keys = np.zeros(0, np.int64)  # sorted; the columns of points are in the same order
         self.voxel = voxel
 
-    def add(self, points: np.ndarray, max_points: int) -> None:
-        if not len(points):
-            return
-        ukeys, first = np.unique(_voxel_keys(points, self.voxel), return_index=True)
+    def add_points(self, points: np.ndarray, max_points: int) -> bool:
+        keys, first = np.unique(_voxel_keys(points, 1.0 / self.voxel), return_index=True)
+        return self.add(keys, points[:, first], max_points)
+
+    def add(self, keys: np.ndarray, points: np.ndarray, max_points: int) -> bool:
+        """Add points with their sorted, unique voxel keys (at this store's voxel); False if none was new."""
+        if not len(keys):
+            return False
         if len(self.keys):
-            pos = np.minimum(np.searchsorted(self.keys, ukeys), len(self.keys) - 1)
-            fresh = self.keys[pos] != ukeys
-            ukeys, first = ukeys[fresh], first[fresh]
-            if not len(ukeys):
-                return
-            keys = np.concatenate([self.keys, ukeys])
-            pts = np.concatenate([self.points, points[first]])
-            order = np.argsort(keys, kind='stable')
-            self.keys, self.points = keys[order], pts[order]
+            pos = np.searchsorted(self.keys, keys)
+            fresh = self.keys[np.minimum(pos, len(self.keys) - 1)] != keys
+            if not fresh.any():
+                return False
+            # both key lists are sorted: merge by scattering into the final positions (no sort)
+            keys, points = keys[fresh], points[:, fresh]
+            at = pos[fresh] + np.arange(len(keys))
+            old = np.ones(len(self.keys) + len(keys), bool)
+            old[at] = False
+            merged_keys = np.empty(len(old), np.int64)
+            merged_keys[at], merged_keys[old] = keys, self.keys
+            merged = np.empty((3, len(old)))
+            merged[:, at], merged[:, old] = points, self.points
+            self.keys, self.points = merged_keys, merged
         else:
-            self.keys, self.points = ukeys, points[first]
-        while len(self.points) > max_points:
+            self.keys, self.points = keys, points
+        while self.points.shape[1] > max_points:
             self.voxel *= 1.5
-            self.keys, first = np.unique(_voxel_keys(self.points, self.voxel), return_index=True)
-            self.points = self.points[first]
+            self.keys, first = np.unique(_voxel_keys(self.points, 1.0 / self.voxel), return_index=True)
+            self.points = self.points[:, first]
+        return True
 
 
-def _robust_bounds(points: np.ndarray, percentile: float) -> tuple[np.ndarray, np.ndarray]:
-    if percentile > 0 and len(points) > 2:
-        lo, hi = np.percentile(points, [percentile, 100.0 - percentile], axis=0)
-        return lo, hi
-    return points.min(axis=0), points.max(axis=0)
+def _stride(n: int, limit: int) -> int:
+    """The step of an every-k-th subsample leaving at most ``limit`` of ``n`` items (0: all)."""
+    return math.ceil(n / limit) if limit and n > limit else 1
 
 
-def _fraction_inside(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(K,) fraction of the (N, 3) points inside each of K boxes lo[k]..hi[k]."""
-    inside = np.all((points[:, None, :] >= lo[None]) & (points[:, None, :] <= hi[None]), axis=2)
-    return inside.mean(axis=0)
+def _sample(points: np.ndarray, limit: int) -> np.ndarray:
+    """Every k-th column of a (3, N) array so that at most ``limit`` remain (0: all)."""
+    return points[:, ::_stride(points.shape[1], limit)]
+
+
+def _robust_bounds_many(point_sets: list[np.ndarray], percentile: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) robust min and max corners of K non-empty (3, n_i) point sets, in one pass.
+
+    Each set is resampled to _BOX_SAMPLE evenly spaced points (repeating points of smaller
+    sets), so one np.partition finds the same k-th smallest / largest in every row.
+    """
+    counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
+    points = np.concatenate(point_sets, axis=1) if len(point_sets) > 1 else point_sets[0]
+    starts = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    n = _BOX_SAMPLE
+    k = int(percentile / 100.0 * (n - 1))
+    if k <= 0:  # exact extremes: no resampling
+        return np.minimum.reduceat(points, starts, axis=1).T, np.maximum.reduceat(points, starts, axis=1).T
+    idx = starts[:, None] + (np.arange(n)[None, :] * counts[:, None]) // n
+    part = np.partition(points[:, idx], (k, n - 1 - k), axis=2)  # (3, K, n)
+    return part[:, :, k].T.copy(), part[:, :, n - 1 - k].T.copy()
+
+
+def _fraction_inside(points: np.ndarray, lo, hi) -> float:
+    """Fraction of the (3, N) points inside the box lo..hi (sequences of 3 floats)."""
+    x, y, z = points
+    inside = x >= lo[0]
+    inside &= x <= hi[0]
+    inside &= y >= lo[1]
+    inside &= y <= hi[1]
+    inside &= z >= lo[2]
+    inside &= z <= hi[2]
+    return np.count_nonzero(inside) / max(points.shape[1], 1)
+
+
+def _fractions(point_sets: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(P,) fraction of point set i (a non-empty (3, n_i) array) inside box lo[i]..hi[i], in one pass."""
+    counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
+    points = np.concatenate(point_sets, axis=1)
+    inside = points >= np.repeat(lo, counts, axis=0).T
+    inside &= points <= np.repeat(hi, counts, axis=0).T
+    inside = inside.all(axis=0)
+    starts = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    return np.add.reduceat(inside, starts, dtype=np.int64) / counts
 
 
 def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
@@ -244,13 +313,25 @@ def _copy_node(node: ObjectNode) -> ObjectNode:
 
 
 @dataclass
-class _LocalObject:
-    id: int
-    label: str
-    points: np.ndarray      # (n, 3), subsampled to max_points_per_object
-    votes: dict[str, float]
-    lo: np.ndarray          # robust box of the points, grown by the margin
-    hi: np.ndarray
+class _Frame:
+    """The objects of one local graph that have points, as flat arrays (object k: columns starts[k]:starts[k+1])."""
+
+    ids: list[int]            # local node ids, ascending
+    labels: list[str]
+    counts: list[int]         # points the local graph gave per object
+    votes: list[dict[str, float]]
+    points: np.ndarray        # (3, S): <= max_points_per_object per object, what joins a node's point set
+    starts: np.ndarray        # (K + 1,)
+    probe: np.ndarray         # (3, Q): <= alignment_points per object, what fractions are measured on
+    probe_starts: np.ndarray  # (K + 1,)
+    box_lo: np.ndarray        # (K, 3): robust box of each object's probe, grown by the margin
+    box_hi: np.ndarray
+
+    def probe_of(self, k: int) -> np.ndarray:
+        return self.probe[:, self.probe_starts[k]:self.probe_starts[k + 1]]
+
+    def points_of(self, k: int) -> np.ndarray:
+        return self.points[:, self.starts[k]:self.starts[k + 1]]
 
 
 class GlobalGraphFusion:
@@ -284,7 +365,7 @@ class GlobalGraphFusion:
 
     def node_points(self, node_id: int) -> np.ndarray:
         """The (M, 3) stored point set of a global node (a copy)."""
-        return self._stores[node_id].points.copy()
+        return self._stores[node_id].points.T.copy()
 
     def predicate_scores(self, subject: int, obj: int) -> dict[str, float]:
         """The accumulated predicate score distribution of the edge subject -> obj (a copy)."""
@@ -294,27 +375,31 @@ class GlobalGraphFusion:
     def fuse(self, local: LocalSceneGraph, step: int | None = None) -> FusionStep:
         """Merge one local scene graph; return its operations. Raises FusionError before changing anything."""
         step = int(local.graph.step if step is None else step)
-        objects, skipped = self._prepare(local)
+        frame, skipped = self._prepare(local)
         self._node_before: dict[int, ObjectNode | None] = {}
         self._edge_before: dict[tuple[int, int], Relation | None] = {}
         self._redirect: dict[int, int] = {}
         viewpoint = tuple(int(v) for v in local.viewpoint)
 
-        alignment: dict[int, int] = {}
-        matched = self._align(objects)
-        for obj in objects:
-            node_id = matched.get(obj.id)
-            if node_id is not None:
-                self._observe(node_id, obj, step, viewpoint)
-            elif len(obj.points) >= self.params.min_points_new_node:
-                node_id = self._add_node(obj, step, viewpoint)
+        matched = self._align(frame)
+        targets: dict[int, int] = {}  # object index in the frame -> global node id
+        for k, local_id in enumerate(frame.ids):
+            if k in matched:
+                targets[k] = matched[k]
+            elif frame.counts[k] >= self.params.min_points_new_node:
+                targets[k] = self._new_node(frame, k, step, viewpoint)
             else:
-                skipped[obj.id] = f'{len(obj.points)} points, fewer than min_points_new_node'
-                continue
-            alignment[obj.id] = node_id
+                skipped[local_id] = f'{frame.counts[k]} points, fewer than min_points_new_node'
+        changed = self._add_points(frame, targets)
+        for k, node_id in targets.items():
+            if k in matched:  # (the snapshot taken here still has the old box: boxes follow below)
+                self._observe(node_id, frame.votes[k], step, viewpoint)
+        self._refresh_geometry(changed)
         if self.params.merge_containment > 0:
-            self._merge_contained()
-        alignment = {lid: self._resolve(gid) for lid, gid in alignment.items()}
+            relabelled = [n for n, before in self._node_before.items()
+                          if before is not None and before.label != self._graph.nodes[n].label]
+            self._merge_contained(sorted(set(changed) | set(relabelled)))
+        alignment = {frame.ids[k]: self._resolve(node_id) for k, node_id in targets.items()}
         self._fuse_edges(local.graph, alignment)
 
         g = self._graph
@@ -325,8 +410,8 @@ class GlobalGraphFusion:
                           edge_ops=self._edge_ops(), alignment=alignment, skipped=skipped)
 
     # input --------------------------------------------------------------------------------------
-    def _prepare(self, local: LocalSceneGraph) -> tuple[list[_LocalObject], dict[int, str]]:
-        """Validate the whole local graph first (so a bad one changes nothing); build the objects."""
+    def _prepare(self, local: LocalSceneGraph) -> tuple[_Frame, dict[int, str]]:
+        """Validate the whole local graph first (so a bad one changes nothing); flatten its objects."""
         p = self.params
         graph = local.graph
         if len(tuple(local.viewpoint)) != 3:
@@ -334,6 +419,8 @@ class GlobalGraphFusion:
         unknown = sorted(set(local.points) - set(graph.nodes))
         if unknown:
             raise FusionError(f'points given for nodes that are not in the local graph: {unknown[:5]}')
+        if len(graph.nodes) > _MAX_OBJECTS:
+            raise FusionError(f'a local graph of {len(graph.nodes)} objects; at most {_MAX_OBJECTS} are fused')
         for node in graph.nodes.values():
             self._check_scores(node)
         for rel in graph.edges.values():
@@ -341,26 +428,39 @@ class GlobalGraphFusion:
                 raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
             if not (math.isfinite(rel.score) and rel.score >= 0):
                 raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
-        objects, skipped = [], {}
+        ids, labels, counts, votes, samples, probes, skipped = [], [], [], [], [], [], {}
         for node_id in sorted(graph.nodes):
             node = graph.nodes[node_id]
             pts = np.asarray(local.points.get(node_id, np.zeros((0, 3))), float)
             if pts.ndim != 2 or pts.shape[1] != 3:
                 raise FusionError(f'node {node_id}: points must be (N, 3), got shape {pts.shape}')
-            if not np.isfinite(pts).all():
+            if not math.isfinite(float(pts.sum())):  # a NaN or infinity anywhere makes the sum one
                 raise FusionError(f'node {node_id}: points contain NaN or infinite values')
             if not len(pts):
                 skipped[node_id] = 'no points'
                 continue
             weight = node.num_points if node.num_points > 0 else len(pts)
-            votes = {k: v * weight for k, v in node.class_scores.items() if v > 0}
-            if not votes:
-                votes = {node.label: float(weight)}
-            if p.max_points_per_object and len(pts) > p.max_points_per_object:
-                pts = pts[::math.ceil(len(pts) / p.max_points_per_object)]
-            lo, hi = _robust_bounds(pts, p.box_percentile)
-            objects.append(_LocalObject(node_id, node.label, pts, votes, lo - p.box_margin, hi + p.box_margin))
-        return objects, skipped
+            vote = {k: v * weight for k, v in node.class_scores.items() if v > 0} or {node.label: float(weight)}
+            sample = pts[::_stride(len(pts), p.max_points_per_object)]
+            ids.append(node_id)
+            labels.append(node.label)
+            counts.append(len(pts))
+            votes.append(vote)
+            samples.append(sample)
+            probes.append(sample[::_stride(len(sample), p.alignment_points)])
+        if not ids:
+            empty = np.zeros((3, 0))
+            return _Frame([], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
+                          np.zeros((0, 3)), np.zeros((0, 3))), skipped
+        points = np.ascontiguousarray(np.concatenate(samples).T)
+        probe = np.ascontiguousarray(np.concatenate(probes).T)
+        starts = np.concatenate([[0], np.cumsum([len(s) for s in samples])])
+        probe_starts = np.concatenate([[0], np.cumsum([len(s) for s in probes])])
+        box_lo, box_hi = _robust_bounds_many([probe[:, a:b] for a, b in zip(probe_starts, probe_starts[1:])],
+                                             p.box_percentile)
+        box_lo -= p.box_margin
+        box_hi += p.box_margin
+        return _Frame(ids, labels, counts, votes, points, starts, probe, probe_starts, box_lo, box_hi), skipped
 
     def _check_scores(self, node: ObjectNode) -> None:
         labels = [node.label, *node.class_scores]
@@ -373,37 +473,40 @@ class GlobalGraphFusion:
                 raise FusionError(f'node {node.id}: class score {label}={value} is not finite and >= 0')
 
     # alignment ----------------------------------------------------------------------------------
-    def _align(self, objects: list[_LocalObject]) -> dict[int, int]:
-        """Local object id -> global node id: one-to-one, best pairs first (the bidirectional rule)."""
+    def _align(self, frame: _Frame) -> dict[int, int]:
+        """Object index -> global node id: one-to-one, best pairs first (the bidirectional rule)."""
         p = self.params
-        symmetric = p.alignment == 'symmetric'
-        pairs: list[tuple[float, float, int, int]] = []
-        for obj in objects:
-            candidates = self._index.query(obj.points.min(axis=0), obj.points.max(axis=0))
-            if not candidates:
-                continue
-            los = np.array([self._index.box(c)[0] for c in candidates])
-            his = np.array([self._index.box(c)[1] for c in candidates])
-            forward = _fraction_inside(obj.points, los, his)
-            for node_id, f_obj in zip(candidates, forward.tolist()):
-                if f_obj <= 0:
-                    continue
-                if symmetric:
-                    f_node = float(_fraction_inside(self._stores[node_id].points, obj.lo[None], obj.hi[None])[0])
-                    if max(f_obj, f_node) < p.alignment_threshold or min(f_obj, f_node) < p.min_reverse_fraction:
-                        continue
-                    score = f_obj * f_node
-                else:
-                    if f_obj < p.alignment_threshold:
-                        continue
-                    score = f_obj
-                pairs.append((score, f_obj, obj.id, node_id))
-        pairs.sort(key=lambda t: (-t[0], -t[1], t[2], t[3]))
+        pair_obj, pair_node = [], []
+        if not frame.ids:
+            return {}
+        # the boxes the probes span, all objects at once: which node boxes may hold their points
+        lows = np.minimum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
+        highs = np.maximum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
+        for k in range(len(frame.ids)):
+            for node_id in self._index.query(lows[k], highs[k]):
+                pair_obj.append(k)
+                pair_node.append(node_id)
+        if not pair_obj:
+            return {}
+        boxes = [self._index.box(n) for n in pair_node]
+        f_obj = _fractions([frame.probe_of(k) for k in pair_obj],
+                           np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes]))
+        if p.alignment == 'symmetric':
+            f_node = _fractions([_sample(self._stores[n].points, p.alignment_points) for n in pair_node],
+                                frame.box_lo[pair_obj], frame.box_hi[pair_obj])
+            ok = (np.maximum(f_obj, f_node) >= p.alignment_threshold) & \
+                (np.minimum(f_obj, f_node) >= p.min_reverse_fraction)
+            score = f_obj * f_node
+        else:
+            ok, score = f_obj >= p.alignment_threshold, f_obj
+        ok &= f_obj > 0
+        objs, nodes = np.asarray(pair_obj)[ok], np.asarray(pair_node)[ok]
+        order = np.lexsort((nodes, objs, -f_obj[ok], -score[ok]))  # best score first; ties: ids
         matched: dict[int, int] = {}
         taken: set[int] = set()
-        for _, _, obj_id, node_id in pairs:
-            if obj_id not in matched and node_id not in taken:
-                matched[obj_id] = node_id
+        for k, node_id in zip(objs[order].tolist(), nodes[order].tolist()):
+            if k not in matched and node_id not in taken:
+                matched[k] = node_id
                 taken.add(node_id)
         return matched
 
@@ -414,42 +517,66 @@ class GlobalGraphFusion:
             self._node_before[node_id] = _copy_node(node)
         return node
 
-    def _refresh_geometry(self, node_id: int) -> None:
-        node, store, p = self._graph.nodes[node_id], self._stores[node_id], self.params
-        lo, hi = _robust_bounds(store.points, p.box_percentile)
-        node.box = Box3D.from_min_max(lo, hi)
-        node.num_points = len(store.points)
-        self._index.insert(node_id, lo - p.box_margin, hi + p.box_margin)
+    def _refresh_geometry(self, node_ids: list[int]) -> None:
+        """New robust boxes (and index entries) of nodes whose point sets changed, in one pass."""
+        if not node_ids:
+            return
+        p = self.params
+        los, his = _robust_bounds_many([self._stores[n].points for n in node_ids], p.box_percentile)
+        centers, sizes = ((los + his) / 2).tolist(), (his - los).tolist()
+        grown_lo, grown_hi = (los - p.box_margin).tolist(), (his + p.box_margin).tolist()
+        for i, node_id in enumerate(node_ids):
+            node = self._graph.nodes[node_id]
+            node.box = Box3D(tuple(centers[i]), tuple(sizes[i]))
+            node.num_points = self._stores[node_id].points.shape[1]
+            self._index.insert(node_id, grown_lo[i], grown_hi[i])
 
     @staticmethod
     def _relabel(node: ObjectNode) -> None:
         node.label = _argmax_label(node.class_scores, keep=node.label)
         node.score = node.class_scores[node.label] / sum(node.class_scores.values())
 
-    def _observe(self, node_id: int, obj: _LocalObject, step: int, viewpoint) -> None:
+    def _add_points(self, frame: _Frame, targets: dict[int, int]) -> list[int]:
+        """Every target node takes its object's points (voxel keys of all objects in one pass); nodes changed."""
+        if not targets:
+            return []
+        objs = sorted(targets)
+        lengths = np.diff(frame.starts)
+        inv_voxel = np.zeros(len(frame.ids))
+        inv_voxel[objs] = [1.0 / self._stores[targets[k]].voxel for k in objs]
+        keys = _voxel_keys(frame.points, np.repeat(inv_voxel, lengths))
+        keys |= np.repeat(np.arange(len(frame.ids), dtype=np.int64), lengths) << _VOXEL_BITS
+        keys, first = np.unique(keys, return_index=True)
+        seg = np.searchsorted(keys >> _VOXEL_BITS, np.arange(len(frame.ids) + 1))
+        changed = []
+        for k in objs:
+            a, b = seg[k], seg[k + 1]
+            node_id = targets[k]
+            if self._stores[node_id].add(keys[a:b] & _VOXEL_MASK, frame.points[:, first[a:b]],
+                                         self.params.max_points_per_node):
+                changed.append(node_id)
+        return changed
+
+    def _observe(self, node_id: int, votes: dict[str, float], step: int, viewpoint) -> None:
         node = self._touch_node(node_id)
-        for label, vote in obj.votes.items():
+        for label, vote in votes.items():
             node.class_scores[label] = node.class_scores.get(label, 0.0) + vote
         self._relabel(node)
-        self._stores[node_id].add(obj.points, self.params.max_points_per_node)
-        self._refresh_geometry(node_id)
         node.viewpoints.add(viewpoint)
         if step not in node.observed_steps:
             bisect.insort(node.observed_steps, step)
 
-    def _add_node(self, obj: _LocalObject, step: int, viewpoint) -> int:
+    def _new_node(self, frame: _Frame, k: int, step: int, viewpoint) -> int:
+        """A node for object k with its votes; its points and box follow in _add_points."""
         node_id = self._next_id
         self._next_id += 1
-        scores = dict(obj.votes)
-        label = _argmax_label(scores, keep=obj.label)
-        store = _PointStore(self.params.voxel_size)
-        store.add(obj.points, self.params.max_points_per_node)
-        self._stores[node_id] = store
+        scores = dict(frame.votes[k])
+        label = _argmax_label(scores, keep=frame.labels[k])
+        self._stores[node_id] = _PointStore(self.params.voxel_size)
         self._graph.add_node(ObjectNode(
-            id=node_id, label=label, box=Box3D((0, 0, 0), (0, 0, 0)),
+            id=node_id, label=label, box=Box3D((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
             score=scores[label] / sum(scores.values()), class_scores=scores,
             viewpoints={viewpoint}, observed_steps=[step]))
-        self._refresh_geometry(node_id)
         self._node_before[node_id] = None
         return node_id
 
@@ -458,10 +585,10 @@ class GlobalGraphFusion:
             node_id = self._redirect[node_id]
         return node_id
 
-    def _merge_contained(self) -> None:
-        """Let nodes touched this step absorb same-label nodes they contain or that contain them."""
+    def _merge_contained(self, changed: list[int]) -> None:
+        """Let nodes whose box changed absorb same-label nodes they contain or that contain them."""
         nodes = self._graph.nodes
-        for node_id in sorted(self._node_before):
+        for node_id in sorted(changed):
             while node_id in nodes:
                 other = self._containment_partner(node_id)
                 if other is None:
@@ -479,8 +606,9 @@ class GlobalGraphFusion:
             cand = nodes[other]
             if other == node_id or cand.label != node.label or steps.intersection(cand.observed_steps):
                 continue
-            a_in_b = _fraction_inside(self._stores[node_id].points, cand.box.min[None], cand.box.max[None])[0]
-            b_in_a = _fraction_inside(self._stores[other].points, lo[None], hi[None])[0]
+            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points),
+                                      cand.box.min, cand.box.max)
+            b_in_a = _fraction_inside(_sample(self._stores[other].points, p.alignment_points), lo, hi)
             if max(a_in_b, b_in_a) >= p.merge_containment:
                 return other
         return None
@@ -494,7 +622,7 @@ class GlobalGraphFusion:
         for label, vote in absorbed.class_scores.items():
             survivor.class_scores[label] = survivor.class_scores.get(label, 0.0) + vote
         self._relabel(survivor)
-        self._stores[keep].add(self._stores[gone].points, self.params.max_points_per_node)
+        self._stores[keep].add_points(self._stores[gone].points, self.params.max_points_per_node)
         survivor.viewpoints |= absorbed.viewpoints
         survivor.observed_steps = sorted(set(survivor.observed_steps) | set(absorbed.observed_steps))
         for key in [k for k in self._edge_votes if gone in k]:
@@ -507,7 +635,7 @@ class GlobalGraphFusion:
         del self._stores[gone]
         self._index.remove(gone)
         self._redirect[gone] = keep
-        self._refresh_geometry(keep)
+        self._refresh_geometry([keep])
 
     # edges ----------------------------------------------------------------------------------------
     def _touch_edge(self, key: tuple[int, int]) -> None:

@@ -31,7 +31,7 @@ from essg_graph.conversions import ConversionError, fusion_step_to_msg, graph_to
 from essg_graph.drawing import DrawingError, draw_graph
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
-from essg_graph.markers import graph_to_markers
+from essg_graph.markers import MarkerBuilder
 from essg_graph.scene_graph import GraphError
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.msg import SceneGraphUpdate
@@ -50,9 +50,11 @@ class GlobalGraphNode(Node):
         self.output_dir = Path(os.path.expanduser(self._param(
             'output_dir', '', 'where save_graph writes relative or empty paths; empty: $ESSG_ROOT/out/graphs '
             '(or ./out/graphs)') or Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs'))
-        self.markers_edges = self._param('markers.edges', True, 'draw an arrow per edge in graph_markers')
-        self.markers_edge_labels = self._param('markers.edge_labels', True, 'write predicates at the arrows')
-        self.markers_text_size = self._param('markers.text_size', 0.1, 'metres; height of marker texts')
+        self.markers = MarkerBuilder(
+            frame_id=self.frame_id,
+            edges=self._param('markers.edges', True, 'draw an arrow per edge in graph_markers'),
+            edge_labels=self._param('markers.edge_labels', True, 'write predicates at the arrows'),
+            text_size=self._param('markers.text_size', 0.1, 'metres; height of marker texts'))
         self.params = self._fusion_params()
         self.fusion = GlobalGraphFusion(self.params)
         self._episode: int | None = None
@@ -136,9 +138,7 @@ class GlobalGraphNode(Node):
 
     def _publish_graph(self, source: SceneGraphMsg | None) -> None:
         self.pub_graph.publish(self._graph_msg(source))
-        self.pub_markers.publish(graph_to_markers(
-            self.fusion.graph, frame_id=self.frame_id, stamp=self._header(source).stamp,
-            text_size=self.markers_text_size, edges=self.markers_edges, edge_labels=self.markers_edge_labels))
+        self.pub_markers.publish(self.markers.build(self.fusion.graph, stamp=self._header(source).stamp))
 
     # services -------------------------------------------------------------------------------------
     def on_get_graph(self, request, response):

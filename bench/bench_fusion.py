@@ -1,0 +1,144 @@
+"""Time of one fusion step (essg_graph.fusion) vs the size of the global graph and the points of the frame.
+
+    source env.sh && python bench/bench_fusion.py [--trials 30] [--quick]
+
+A synthetic room holds G global nodes (boxes 0.2-0.6 m on a 0.8 m grid, so the density is
+that of a furnished room whatever G is). Each timed step fuses one local graph seen from a
+random place: 20 objects, 15 of them re-observations of nodes in view (shifted a little,
+partial) and 5 new ones, with 30 edges. The state is copied before every timed step so G
+stays fixed. Printed: median and best time per step; the per-point cost when the points
+per frame grow; and what the global_graph node adds around the fusion (message conversions).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from essg_graph.fusion import FusionParams, GlobalGraphFusion
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+LABELS = ('Chair', 'Book', 'Mug', 'Pillow', 'Vase', 'Box', 'Laptop', 'Bowl', 'Plate', 'Cup')
+
+
+def scene_boxes(num_nodes: int, seed: int = 0) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    side = math.ceil(math.sqrt(num_nodes))
+    boxes = []
+    for k in range(num_nodes):
+        cx, cy = 0.8 * (k % side), 0.8 * (k // side)
+        size = rng.uniform(0.2, 0.6, 3)
+        lo = np.array([cx, cy, rng.uniform(0, 1.0)])
+        boxes.append((LABELS[k % len(LABELS)], lo, lo + size))
+    return boxes
+
+
+def local_graph(boxes, rng, *, step: int, objects: int = 20, new: int = 5, points_per_object: int = 1000,
+                edges: int = 30) -> LocalSceneGraph:
+    """A frame: ``objects - new`` partial re-observations of nearby nodes and ``new`` unseen objects."""
+    centre = boxes[rng.integers(len(boxes))][1][:2]
+    near = np.argsort([np.linalg.norm(b[1][:2] - centre) for b in boxes])[:objects - new]
+    graph, points = SceneGraph(episode=1, step=step), {}
+    for i, k in enumerate(near, 1):
+        label, lo, hi = boxes[k]
+        part_lo = lo + rng.uniform(0, 0.3, 3) * (hi - lo)  # a partial, slightly shifted view
+        points[i] = rng.uniform(part_lo, hi + 0.01, size=(points_per_object, 3))
+        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), class_scores={label: 0.9, 'Cup': 0.1}))
+    for i in range(len(near) + 1, objects + 1):
+        lo = np.append(centre + rng.uniform(-1.5, 1.5, 2), 2.2)  # above everything: unseen objects
+        points[i] = rng.uniform(lo, lo + 0.3, size=(points_per_object, 3))
+        graph.add_node(ObjectNode(i, 'Painting', Box3D.from_points(points[i])))
+    ids = sorted(graph.nodes)
+    pairs = {(int(a), int(b)) for a, b in rng.integers(1, objects + 1, size=(edges * 2, 2)) if a != b}
+    for a, b in sorted(pairs)[:edges]:
+        graph.add_edge(Relation(a, b, 'next_to', 0.8))
+    assert ids
+    return LocalSceneGraph(graph, points, viewpoint=(step, 0, 0))
+
+
+def build(num_nodes: int, params: FusionParams) -> tuple[GlobalGraphFusion, list]:
+    boxes = scene_boxes(num_nodes)
+    fusion = GlobalGraphFusion(params)
+    rng = np.random.default_rng(1)
+    for start in range(0, num_nodes, 25):  # create the nodes, 25 per frame
+        graph, points = SceneGraph(episode=1, step=start), {}
+        for i, (label, lo, hi) in enumerate(boxes[start:start + 25], 1):
+            points[i] = rng.uniform(lo, hi, size=(400, 3))
+            graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i])))
+        fusion.fuse(LocalSceneGraph(graph, points, viewpoint=(start, 1, 0)), step=start)
+    assert len(fusion.graph.nodes) == num_nodes, len(fusion.graph.nodes)
+    return fusion, boxes
+
+
+def time_steps(fusion: GlobalGraphFusion, boxes, trials: int, **frame) -> list[float]:
+    rng = np.random.default_rng(7)
+    times = []
+    for t in range(trials):
+        local = local_graph(boxes, rng, step=1000 + t, **frame)
+        state = copy.deepcopy(fusion)
+        start = time.perf_counter()
+        state.fuse(local, step=1000 + t)
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def fmt(times: list[float]) -> str:
+    return f'median {statistics.median(times) * 1e3:7.2f} ms   best {min(times) * 1e3:7.2f} ms'
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--trials', type=int, default=30)
+    parser.add_argument('--quick', action='store_true', help='fewer trials and sizes (a smoke run)')
+    args = parser.parse_args(argv)
+    trials = 5 if args.quick else args.trials
+    params = FusionParams()
+    print(f'fusion step, 20 objects x 1000 points (20k points), 30 edges; {trials} trials each; '
+          f'defaults: {params.alignment} alignment, max {params.max_points_per_object} points per object')
+    base = {}
+    for g in (10, 100, 300):
+        fusion, boxes = build(g, params)
+        times = time_steps(fusion, boxes, trials)
+        base[g] = statistics.median(times)
+        print(f'  G = {g:3d} global nodes: {fmt(times)}')
+    print(f'  growth: 10 -> 100 nodes x{base[100] / base[10]:.2f}, 100 -> 300 nodes x{base[300] / base[100]:.2f}')
+
+    fusion, boxes = build(100, params)
+    for cap in (params.max_points_per_object, 0):
+        label = f'max_points_per_object={cap}' + (' (all points)' if cap == 0 else ' (default)')
+        print(f'vs points per frame at G = 100, {label}:')
+        fusion.params = FusionParams(max_points_per_object=cap)
+        sizes = (100, 500, 2000) if args.quick else (100, 250, 500, 1000, 2500, 5000)
+        for per_object in sizes:
+            times = time_steps(fusion, boxes, max(3, trials // 3), points_per_object=per_object)
+            med = statistics.median(times)
+            print(f'  {20 * per_object:7d} points: {fmt(times)}   {med / (20 * per_object) * 1e6:6.2f} us/point')
+
+    print('the global_graph node around it (G = 100, 20k-point LSSG):')
+    from essg_graph.conversions import graph_to_msg, msg_to_local_graph
+    from essg_graph.markers import MarkerBuilder
+    fusion, boxes = build(100, params)
+    local = local_graph(boxes, np.random.default_rng(3), step=5)
+    msg = graph_to_msg(local.graph, local=local)
+    builder = MarkerBuilder()
+    builder.build(fusion.graph)
+    for name, fn in (('LSSG message -> LocalSceneGraph', lambda: msg_to_local_graph(msg)),
+                     ('GSSG -> SceneGraph message', lambda: graph_to_msg(fusion.graph)),
+                     ('GSSG -> MarkerArray, all new', lambda: MarkerBuilder().build(fusion.graph)),
+                     ('GSSG -> MarkerArray, none changed', lambda: builder.build(fusion.graph))):
+        times = []
+        for _ in range(max(3, trials // 3)):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        print(f'  {name:36s} {fmt(times)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
