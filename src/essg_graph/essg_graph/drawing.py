@@ -38,14 +38,23 @@ def graph_layout(graph: SceneGraph, layout: str = 'spring', seed: int = 0) -> di
     if layout != 'spring':
         raise DrawingError(f"unknown layout {layout!r} (use 'spring' or 'map')")
     import networkx as nx
+    from scipy.spatial import cKDTree
     g = nx.Graph()
     g.add_nodes_from(ids)
-    g.add_edges_from((s, o) for s, o in graph.edges)
-    span = np.ptp(xy, axis=0).max() if len(ids) > 1 else 1.0
+    g.add_edges_from(((s, o) for s, o in graph.edges), weight=1.0)
+    # weak springs to the 3 nearest objects on the map: the drawing stays connected (no node is
+    # flung away) and keeps the room's arrangement
+    span = float(np.ptp(xy, axis=0).max()) if len(ids) > 1 else 1.0
+    if len(ids) > 1:
+        _, near = cKDTree(xy).query(xy, k=min(4, len(ids)))
+        for i, row in enumerate(near):
+            for j in row[1:]:
+                if not g.has_edge(ids[i], ids[j]):
+                    g.add_edge(ids[i], ids[j], weight=0.3)
     # tiny jitter: objects stacked at one x, y must not start at the same point
     jitter = np.random.default_rng(seed).normal(scale=1e-3, size=xy.shape)
     start = {i: (p - xy.mean(axis=0)) / (span or 1.0) + j for i, p, j in zip(ids, xy, jitter)}
-    pos = nx.spring_layout(g, pos=start, k=1.6 / math.sqrt(len(ids)), iterations=150, seed=seed)
+    pos = nx.spring_layout(g, pos=start, k=2.2 / math.sqrt(len(ids)), iterations=300, weight='weight', seed=seed)
     return {i: (float(p[0]), float(p[1])) for i, p in pos.items()}
 
 

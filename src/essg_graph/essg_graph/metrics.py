@@ -96,11 +96,10 @@ def _prf(tp: int, n_pred: int, n_gt: int) -> tuple[float, float, float]:
 
 
 def _node_arrays(graph: SceneGraph, codes: dict[str, int]):
-    nodes = list(graph.nodes.values())
-    ids = np.fromiter((n.id for n in nodes), np.int64, len(nodes))
-    labels = np.fromiter((codes.get(n.label, -1) for n in nodes), np.int64, len(nodes))
-    boxes = np.array([(*n.box.center, *n.box.size) for n in nodes], float).reshape(-1, 6)
-    return ids, labels, boxes[:, :3], boxes[:, 3:]
+    """ids, label codes (-1: a label the ground truth lacks), centres (N, 3), sizes (N, 3); one pass."""
+    rows = np.array([(n.id, codes.get(n.label, -1), *n.box.center, *n.box.size) for n in graph.nodes.values()],
+                    float).reshape(-1, 8)
+    return rows[:, 0].astype(np.int64), rows[:, 1].astype(np.int64), rows[:, 2:5], rows[:, 5:8]
 
 
 class GroundTruthIndex:
@@ -170,26 +169,43 @@ class GroundTruthIndex:
                 pairs.append((p, g))
         return ids, pairs
 
+    def _true_edges(self, pred: SceneGraph, matches: dict[int, int]) -> int:
+        """How many predicted edges join two matched nodes, in the ground truth's direction and predicate."""
+        ids = np.fromiter(matches.keys(), np.int64, len(matches))
+        gpos = np.fromiter(matches.values(), np.int64, len(matches))
+        order = np.argsort(ids)
+        ids, gpos = ids[order], gpos[order]
+        ends = np.array(list(pred.edges), np.int64).reshape(-1, 2)
+        gs, go = _lookup(ids, gpos, ends[:, 0]), _lookup(ids, gpos, ends[:, 1])
+        both = np.flatnonzero((gs >= 0) & (go >= 0))
+        if not len(both):
+            return 0
+        relations = list(pred.edges.values())
+        codes = np.fromiter((self._pred_code.get(relations[i].predicate, -1) for i in both.tolist()),
+                            np.int64, len(both))
+        known = codes >= 0
+        keys = self._edge_key(gs[both][known], go[both][known], codes[known])
+        if not len(keys):
+            return 0
+        return int(np.count_nonzero(_lookup(self._edge_keys, self._edge_keys, keys) >= 0))
+
     def evaluate(self, pred: SceneGraph) -> GraphMetrics:
         """P, R, F1 of the predicted graph's nodes and edges against this ground truth."""
         pred_ids, pairs = self._match(pred)
         matches = {int(pred_ids[p]): g for p, g in pairs}  # predicted id -> GT position
-        tp_edge = 0
-        if matches and len(self._edge_keys) and pred.edges:
-            ends = [(matches.get(s, -1), matches.get(o, -1), self._pred_code.get(r.predicate, -1))
-                    for (s, o), r in pred.edges.items()]
-            arr = np.asarray(ends, np.int64)
-            arr = arr[(arr >= 0).all(axis=1)]
-            if len(arr):
-                keys = self._edge_key(arr[:, 0], arr[:, 1], arr[:, 2])
-                pos = np.minimum(np.searchsorted(self._edge_keys, keys), len(self._edge_keys) - 1)
-                tp_edge = int(np.count_nonzero(self._edge_keys[pos] == keys))
+        tp_edge = self._true_edges(pred, matches) if matches and len(self._edge_keys) and pred.edges else 0
         n_pred_node, n_pred_edge = len(pred.nodes), len(pred.edges)
         pn, rn, fn = _prf(len(pairs), n_pred_node, self.num_nodes)
         pe, re_, fe = _prf(tp_edge, n_pred_edge, self.num_edges)
         return GraphMetrics(pn, rn, fn, pe, re_, fe, len(pairs), n_pred_node, self.num_nodes,
                             tp_edge, n_pred_edge, self.num_edges,
                             node_matches={p: int(self._ids[g]) for p, g in matches.items()})
+
+
+def _lookup(sorted_keys: np.ndarray, values: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """values[i] where sorted_keys[i] == query, else -1 (vectorised dictionary lookup)."""
+    pos = np.minimum(np.searchsorted(sorted_keys, query), len(sorted_keys) - 1)
+    return np.where(sorted_keys[pos] == query, values[pos], -1)
 
 
 def evaluate(pred: SceneGraph, gt: SceneGraph, rule: MatchRule | None = None) -> GraphMetrics:
