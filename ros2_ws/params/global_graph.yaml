@@ -12,14 +12,14 @@
       # an object aligns with a node when at least this fraction of its points lies inside the node's
       # box grown by box_margin (symmetric mode: or this fraction of the node's points inside the
       # object's box)
-      alignment_threshold: 0.5
+      alignment_threshold: 0.3
       # 'paper': rank and threshold by the object-in-node fraction only; 'symmetric': also measure the
       # node-in-object fraction, rank by the product of both and require both to reach
       # min_reverse_fraction (keeps a small object from aligning with a large node that merely contains
       # it)
       alignment: 'symmetric'
       # symmetric mode: the smaller of the two fractions must reach this
-      min_reverse_fraction: 0.1
+      min_reverse_fraction: 0.05
       # metres added on every side of boxes when counting points inside
       box_margin: 0.05
       # metres; edge of the voxels of the per-node point set (one point per voxel)

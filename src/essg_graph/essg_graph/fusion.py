@@ -55,7 +55,7 @@ class FusionParams:
     """Parameters of the fusion; every field is also a ROS parameter ``fusion.<name>`` of global_graph."""
 
     alignment_threshold: float = _param(
-        0.5, 'an object aligns with a node when at least this fraction of its points lies inside '
+        0.3, 'an object aligns with a node when at least this fraction of its points lies inside '
         "the node's box grown by box_margin (symmetric mode: or this fraction of the node's points "
         "inside the object's box)")
     alignment: str = _param(
@@ -64,7 +64,7 @@ class FusionParams:
         'to reach min_reverse_fraction (keeps a small object from aligning with a large node '
         'that merely contains it)', choices=('paper', 'symmetric'))
     min_reverse_fraction: float = _param(
-        0.1, 'symmetric mode: the smaller of the two fractions must reach this')
+        0.05, 'symmetric mode: the smaller of the two fractions must reach this')
     box_margin: float = _param(0.05, 'metres added on every side of boxes when counting points inside')
     voxel_size: float = _param(0.03, 'metres; edge of the voxels of the per-node point set (one point per voxel)')
     max_points_per_node: int = _param(
