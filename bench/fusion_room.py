@@ -117,11 +117,12 @@ def main(argv=None) -> int:
           f'final graph {len(fusion.graph.nodes)} nodes, {len(fusion.graph.edges)} edges')
     from essg_graph.drawing import draw_graph, draw_map_png
     args.out.mkdir(parents=True, exist_ok=True)
-    stem = args.out / f'{args.room}_{args.index}_noise{args.noise}'
-    fusion.graph.save_json(stem.with_suffix('.json'))
-    draw_graph(fusion.graph, stem.with_suffix('.graph.png'))
-    draw_map_png(fusion.graph, stem.with_suffix('.map.png'))
-    print(f'wrote {stem}.json, .graph.png, .map.png')
+    name = f'{args.room}_{args.index}_noise{args.noise:g}'.replace('.', 'p')
+    fusion.graph.save_json(args.out / f'{name}.json')
+    draw_graph(fusion.graph, args.out / f'{name}.graph.png', title=f'GSSG of {args.room}[{args.index}], '
+               f'{args.steps} synthetic steps, label noise {args.noise:g}')
+    draw_map_png(fusion.graph, args.out / f'{name}.map.png')
+    print(f'wrote {args.out / name}.json, .graph.png, .map.png')
     return 0
 
 

@@ -28,7 +28,9 @@ def label_color(label: str) -> tuple[float, float, float]:
 
 
 def graph_layout(graph: SceneGraph, layout: str = 'spring', seed: int = 0) -> dict[int, tuple[float, float]]:
-    """Drawing positions of the nodes: 'map' (box centres x, y) or 'spring' started from them (seeded)."""
+    """Drawing positions of the nodes: 'map' (box centres x, y) or 'spring': the map positions
+    scaled to a unit square and pushed apart until labels no longer overlap (each node also
+    pulled back to its place, so the drawing keeps the room's arrangement). Deterministic."""
     ids = sorted(graph.nodes)
     if not ids:
         return {}
@@ -37,25 +39,17 @@ def graph_layout(graph: SceneGraph, layout: str = 'spring', seed: int = 0) -> di
         return {i: (float(x), float(y)) for i, (x, y) in zip(ids, xy)}
     if layout != 'spring':
         raise DrawingError(f"unknown layout {layout!r} (use 'spring' or 'map')")
-    import networkx as nx
-    from scipy.spatial import cKDTree
-    g = nx.Graph()
-    g.add_nodes_from(ids)
-    g.add_edges_from(((s, o) for s, o in graph.edges), weight=1.0)
-    # weak springs to the 3 nearest objects on the map: the drawing stays connected (no node is
-    # flung away) and keeps the room's arrangement
-    span = float(np.ptp(xy, axis=0).max()) if len(ids) > 1 else 1.0
-    if len(ids) > 1:
-        _, near = cKDTree(xy).query(xy, k=min(4, len(ids)))
-        for i, row in enumerate(near):
-            for j in row[1:]:
-                if not g.has_edge(ids[i], ids[j]):
-                    g.add_edge(ids[i], ids[j], weight=0.3)
-    # tiny jitter: objects stacked at one x, y must not start at the same point
-    jitter = np.random.default_rng(seed).normal(scale=1e-3, size=xy.shape)
-    start = {i: (p - xy.mean(axis=0)) / (span or 1.0) + j for i, p, j in zip(ids, xy, jitter)}
-    pos = nx.spring_layout(g, pos=start, k=2.2 / math.sqrt(len(ids)), iterations=300, weight='weight', seed=seed)
-    return {i: (float(p[0]), float(p[1])) for i, p in pos.items()}
+    span = np.ptp(xy, axis=0)
+    anchor = (xy - xy.min(axis=0)) / max(float(span.max()), 1e-6)
+    # objects stacked at one x, y must not start at one point: a tiny seeded jitter
+    pos = anchor + np.random.default_rng(seed).normal(scale=1e-3, size=anchor.shape)
+    spacing = 1.3 / math.sqrt(len(ids))
+    for _ in range(300):
+        delta = pos[:, None, :] - pos[None, :, :]
+        dist = np.linalg.norm(delta, axis=2) + np.eye(len(ids))
+        overlap = np.clip(spacing - dist, 0.0, None) / dist  # push pairs closer than `spacing` apart
+        pos = pos + 0.25 * (delta * overlap[:, :, None]).sum(axis=1) + 0.02 * (anchor - pos)
+    return {i: (float(x), float(y)) for i, (x, y) in zip(ids, pos)}
 
 
 def _node_text(node) -> str:
@@ -69,14 +63,14 @@ def draw_graph(graph: SceneGraph, path: str | Path, *, title: str = '', layout: 
     from matplotlib.figure import Figure
 
     n = len(graph.nodes)
-    side = float(np.clip(5 + 0.22 * n, 6, 26))
+    side = float(np.clip(4 + 0.12 * n, 6, 16))
     fig = Figure(figsize=(side, side), dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     ax.set_axis_off()
     ax.set_title(title or f'scene graph {graph.scene} step {graph.step}: {n} nodes, {len(graph.edges)} edges')
     pos = graph_layout(graph, layout)
-    font = float(np.clip(11 - n / 12, 5.5, 9))
+    font = float(np.clip(10 - n / 20, 6, 10))
     for (s, o), rel in sorted(graph.edges.items()):
         (x0, y0), (x1, y1) = pos[s], pos[o]
         ax.annotate('', xy=(x1, y1), xytext=(x0, y0), zorder=1,

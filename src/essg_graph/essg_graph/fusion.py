@@ -396,9 +396,7 @@ class GlobalGraphFusion:
                 self._observe(node_id, frame.votes[k], step, viewpoint)
         self._refresh_geometry(changed)
         if self.params.merge_containment > 0:
-            relabelled = [n for n, before in self._node_before.items()
-                          if before is not None and before.label != self._graph.nodes[n].label]
-            self._merge_contained(sorted(set(changed) | set(relabelled)))
+            self._merge_contained(self._merge_candidates(changed))
         alignment = {frame.ids[k]: self._resolve(node_id) for k, node_id in targets.items()}
         self._fuse_edges(local.graph, alignment)
 
@@ -584,6 +582,18 @@ class GlobalGraphFusion:
         while node_id in self._redirect:
             node_id = self._redirect[node_id]
         return node_id
+
+    def _merge_candidates(self, changed: list[int]) -> list[int]:
+        """Nodes whose containment may have changed: new ones, relabelled ones, and boxes grown by a voxel."""
+        out, grow = [], self.params.voxel_size
+        for node_id, before in self._node_before.items():
+            node = self._graph.nodes[node_id]
+            if before is None or before.label != node.label:
+                out.append(node_id)
+            elif node_id in changed and (np.any(before.box.min - node.box.min > grow)
+                                         or np.any(node.box.max - before.box.max > grow)):
+                out.append(node_id)
+        return sorted(out)
 
     def _merge_contained(self, changed: list[int]) -> None:
         """Let nodes whose box changed absorb same-label nodes they contain or that contain them."""
