@@ -15,7 +15,6 @@ import sys
 import time
 
 import numpy as np
-
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES
 from essg_graph.metrics import GroundTruthIndex, evaluate, score
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
@@ -80,8 +79,8 @@ def main(argv=None) -> int:
     for n in (10, 60, 150):
         pred = prediction(gt, n)
         m = index.evaluate(pred)
-        step = per_call(lambda: score(index.evaluate(pred), pred, 10), args.calls)
-        once = per_call(lambda: evaluate(pred, gt), max(10, args.calls // 10))
+        step = per_call(lambda pred=pred: score(index.evaluate(pred), pred, 10), args.calls)
+        once = per_call(lambda pred=pred: evaluate(pred, gt), max(10, args.calls // 10))
         print(f'  pred {n:3d} nodes, {len(pred.edges):3d} edges (P_node {m.p_node:.2f}, P_edge {m.p_edge:.2f}): '
               f'index.evaluate + score {step * 1e6:6.0f} us ({1 / step:6.0f} /s);  evaluate(pred, gt) '
               f'{once * 1e6:6.0f} us')

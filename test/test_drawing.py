@@ -4,7 +4,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from essg_graph.drawing import DrawingError, draw_graph, draw_graph_on_map, graph_layout, label_color
 from essg_graph.markers import MarkerBuilder
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
@@ -69,5 +68,6 @@ def test_essg_graph_command(tmp_path):
     assert 'nodes: P 1.000  R 1.000' in out and 'edges: P 1.000' in out
     out = subprocess.run(essg + ['draw', str(pred)], capture_output=True, text=True, check=True).stdout
     assert (tmp_path / 'pred.png').exists() and 'wrote' in out
-    bad = subprocess.run(essg + ['eval', str(tmp_path / 'missing.json'), str(pred)], capture_output=True, text=True)
+    bad = subprocess.run(essg + ['eval', str(tmp_path / 'missing.json'), str(pred)], capture_output=True, text=True,
+                         check=False)
     assert bad.returncode == 1 and 'missing.json' in bad.stderr

@@ -1,21 +1,22 @@
 """The global_graph node in a real process: LSSGs in, GSSG + updates + markers out, services, bad input."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
-from essg_interfaces.msg import NodeOperation, SceneGraph as SceneGraphMsg, SceneGraphUpdate
-from essg_interfaces.srv import GetGraph, SaveGraph
+from conftest import REPO
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from essg_bringup.testing import wait_until
-from essg_graph.conversions import graph_to_msg
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
-
-from conftest import REPO
+from essg_interfaces.msg import NodeOperation, SceneGraphUpdate
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_interfaces.srv import GetGraph, SaveGraph
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ALL = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -108,11 +109,11 @@ def test_services_and_new_episode(graph_node, probe, tmp_path):
     saved = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request())
     assert saved.success and saved.path.startswith(str(tmp_path)) and saved.path.endswith('.json')
     import networkx as nx
-    g = nx.node_link_graph(json.loads(open(saved.path).read()), edges='links')
+    g = nx.node_link_graph(json.loads(Path(saved.path).read_text()), edges='links')
     assert sorted(d['label'] for _, d in g.nodes(data=True)) == ['Pillow', 'Sofa']
     assert [d['predicate'] for *_, d in g.edges(data=True)] == ['on']
     png = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='pic/g.png', format='png'))
-    assert png.success and open(png.path, 'rb').read(4) == b'\x89PNG'
+    assert png.success and Path(png.path).read_bytes()[:4] == b'\x89PNG'
     bad = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(format='svg'))
     assert not bad.success and 'svg' in bad.message
     unwritable = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='/proc/essg/g.json'))
@@ -123,6 +124,10 @@ def test_services_and_new_episode(graph_node, probe, tmp_path):
     fresh = probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED,
                                    predicate=lambda m: m.episode == 2)
     assert [(n.id, n.label) for n in fresh.nodes] == [(1, 'Bed')]
+    # a late local graph of episode 1 is stale: dropped, the graph of episode 2 stays
+    pub.publish(lssg_msg([SOFA], episode=1, step=3))
+    wait_until(lambda: 'episode 1, step 3) is stale' in graph_node.output(), 20, 'the stale message to be dropped')
+    assert [n.label for n in probe.call('/essg/get_graph', GetGraph, GetGraph.Request()).graph.nodes] == ['Bed']
 
     reset = probe.call('/essg/reset_graph', Trigger, Trigger.Request())
     assert reset.success
@@ -155,8 +160,8 @@ def test_bad_messages_are_logged_and_dropped(graph_node, probe):
     # one at a time: the subscription keeps the last 5 messages, as docs/topics.md says
     for msg, needle in cases:
         pub.publish(msg)
-        wait_until(lambda: any(f'step {msg.step})' in line and needle in line and 'ERROR' in line
-                               for line in graph_node.output().splitlines()), 20,
+        wait_until(lambda msg=msg, needle=needle: any(f'step {msg.step})' in line and needle in line and 'ERROR' in line
+                                                    for line in graph_node.output().splitlines()), 20,
                    f'an error about step {msg.step} mentioning {needle!r}')
     pub.publish(lssg_msg([SOFA], step=1))
     wait_until(lambda: any(u.step == 1 for u in updates), 20, 'the update of the good step 1')

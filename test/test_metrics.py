@@ -1,9 +1,23 @@
 """Metrics against hand-computed cases: node/edge matching, P/R/F1, Sim (eq. 2), Div (eq. 3), p_t (eq. 4)."""
 import pytest
-
-from essg_graph.metrics import (LAMBDA_D, LAMBDA_NODE, LAMBDA_P, RHO, GraphMetrics, GroundTruthIndex,
-                                MatchRule, MetricsError, ResultsTable, average, diversity, evaluate, reward,
-                                score, similarity, EpisodeResult)
+from essg_graph.metrics import (
+    LAMBDA_D,
+    LAMBDA_NODE,
+    LAMBDA_P,
+    RHO,
+    EpisodeResult,
+    GraphMetrics,
+    GroundTruthIndex,
+    MatchRule,
+    MetricsError,
+    ResultsTable,
+    average,
+    diversity,
+    evaluate,
+    reward,
+    score,
+    similarity,
+)
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 
 

@@ -205,7 +205,7 @@ def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
 class _PointStore:
     """The bounded, voxel-downsampled point set of one global node (first point per voxel kept)."""
 
-    __slots__ = ('points', 'keys', 'voxel')
+    __slots__ = ('keys', 'points', 'voxel')
 
     def __init__(self, voxel: float):
         self.points = np.zeros((3, 0))
@@ -585,15 +585,14 @@ class GlobalGraphFusion:
 
     def _merge_candidates(self, changed: list[int]) -> list[int]:
         """Nodes whose containment may have changed: new ones, relabelled ones, and boxes grown by a voxel."""
-        out, grow = [], self.params.voxel_size
-        for node_id, before in self._node_before.items():
-            node = self._graph.nodes[node_id]
-            if before is None or before.label != node.label:
-                out.append(node_id)
-            elif node_id in changed and (np.any(before.box.min - node.box.min > grow)
-                                         or np.any(node.box.max - before.box.max > grow)):
-                out.append(node_id)
-        return sorted(out)
+        grow, changed = self.params.voxel_size, set(changed)
+
+        def grew(before: ObjectNode, node: ObjectNode) -> bool:
+            return bool(np.any(before.box.min - node.box.min > grow) or np.any(node.box.max - before.box.max > grow))
+
+        return sorted(node_id for node_id, before in self._node_before.items()
+                      if before is None or before.label != self._graph.nodes[node_id].label
+                      or (node_id in changed and grew(before, self._graph.nodes[node_id])))
 
     def _merge_contained(self, changed: list[int]) -> None:
         """Let nodes whose box changed absorb same-label nodes they contain or that contain them."""

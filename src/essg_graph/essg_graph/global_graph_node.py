@@ -7,7 +7,8 @@ Out: essg/global_graph (SceneGraph, reliable + transient local, depth 1), essg/g
 Services: essg/get_graph (GetGraph, optional label filter), essg/save_graph (SaveGraph, node-link
      JSON or PNG), essg/reset_graph (std_srvs/Trigger).
 
-A local graph of a new episode number starts a new global graph; one of an (episode, step)
+A local graph of a new episode number starts a new global graph (one of an older episode is
+stale and dropped, unless it is a step 0: its source restarted); one of an (episode, step)
 already fused is not fused again (the graph is re-published instead). Bad input (points of
 unknown nodes, NaN, unknown labels, a foreign frame) is logged and dropped. The fusion
 itself is essg_graph.fusion; its parameters are ROS parameters ``fusion.<name>``.
@@ -26,6 +27,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from essg_graph.conversions import ConversionError, fusion_step_to_msg, graph_to_msg, msg_to_local_graph
 from essg_graph.drawing import DrawingError, draw_graph
@@ -36,7 +38,6 @@ from essg_graph.scene_graph import GraphError
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.msg import SceneGraphUpdate
 from essg_interfaces.srv import GetGraph, SaveGraph
-from visualization_msgs.msg import MarkerArray
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE_5 = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
@@ -46,7 +47,8 @@ RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 class GlobalGraphNode(Node):
     def __init__(self):
         super().__init__('global_graph')
-        self.frame_id = self._param('frame_id', 'map', 'frame of every box and point (LSSGs in another frame are dropped)')
+        self.frame_id = self._param('frame_id', 'map',
+                                    'frame of every box and point (LSSGs in another frame are dropped)')
         self.output_dir = Path(os.path.expanduser(self._param(
             'output_dir', '', 'where save_graph writes relative or empty paths; empty: $ESSG_ROOT/out/graphs '
             '(or ./out/graphs)') or Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs'))
@@ -91,6 +93,10 @@ class GlobalGraphNode(Node):
             log.error(f'{where}: frame {msg.header.frame_id!r} is not {self.frame_id!r}; dropped')
             return
         new_episode = self._episode is None or msg.episode != self._episode
+        if new_episode and self._episode is not None and msg.episode < self._episode and msg.step != 0:
+            # a late message of an earlier episode; a restarted source begins again at step 0
+            log.warning(f'{where} is stale (the current episode is {self._episode}); dropped')
+            return
         if not new_episode and msg.step in self._fused_steps:
             log.info(f'{where} was fused already; re-publishing the global graph')
             self._publish_graph(self._last_msg)

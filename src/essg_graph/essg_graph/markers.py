@@ -20,7 +20,7 @@ from essg_graph.drawing import label_color
 from essg_graph.scene_graph import SceneGraph
 
 # the 12 edges of a box as pairs of corner indices (corner bits: x, y, z)
-_BOX_EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count('1') == 1]
+_BOX_EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if (a ^ b).bit_count() == 1]
 _WHITE = (1.0, 1.0, 1.0)
 
 
