@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'captioner = essg_graph.captioner_node:main',
+            'global_graph = essg_graph.global_graph_node:main',
         ],
     },
 )

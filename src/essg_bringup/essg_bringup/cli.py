@@ -16,6 +16,7 @@ COMMANDS = {
     'caption': 'essg_bringup.commands.caption',
     'record': 'essg_bringup.commands.record',
     'bag': 'essg_bringup.commands.bag',
+    'graph': 'essg_bringup.commands.graph',
 }
 
 

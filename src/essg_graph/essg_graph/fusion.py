@@ -1,0 +1,705 @@
+"""Global scene graph fusion (paper, section 4): each local scene graph merged into the global one.
+
+One step, ``GlobalGraphFusion.fuse(local, step)``:
+
+1. every local object is aligned with at most one global node by its points: the fraction of
+   the object's points inside the node's 3D box (grown by ``box_margin``); pairs above
+   ``alignment_threshold`` are matched one-to-one, best first, so an object takes the node
+   that holds most of it and a node goes to the object it holds best (the paper's
+   bidirectional rule; docs/fusion.md has the details and the ``symmetric`` refinement);
+2. an aligned object votes into its node's class score distribution (detector score x
+   number of points) and adds its points to the node's bounded, voxel-downsampled point
+   set, from which the node's robust box is recomputed: UPDATE, or REPLACE when the vote
+   changes the node's label; an object that aligns with nothing becomes a new node: ADD;
+3. optionally, a node that now (nearly) contains another node of the same label that was
+   never seen in the same frame absorbs it (REMOVE of the absorbed node);
+4. every local edge maps through the alignment to a pair of global nodes and votes into that
+   pair's predicate score distribution: ADD, UPDATE (same predicate), REPLACE (argmax changed).
+
+Everything is deterministic: the same local graphs in the same order give the same graph.
+No ROS here; the global_graph node, training and replay all run this module.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field, fields
+from enum import IntEnum
+
+import numpy as np
+
+from essg_graph.box_index import BoxIndex
+from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+
+class FusionError(ValueError):
+    """A local scene graph cannot be fused (unknown label, bad points, bad scores); nothing changed."""
+
+
+class Op(IntEnum):
+    """Operations on nodes and edges; the values are those of essg_interfaces NodeOperation/EdgeOperation."""
+
+    ADD = 0
+    UPDATE = 1
+    REPLACE = 2
+    REMOVE = 3
+
+
+def _param(default, help: str, **kw):
+    return field(default=default, metadata={'help': help, **kw})
+
+
+@dataclass
+class FusionParams:
+    """Parameters of the fusion; every field is also a ROS parameter ``fusion.<name>`` of global_graph."""
+
+    alignment_threshold: float = _param(
+        0.3, 'an object aligns with a node when at least this fraction of its points lies inside '
+        "the node's box grown by box_margin (symmetric mode: or this fraction of the node's points "
+        "inside the object's box)")
+    alignment: str = _param(
+        'symmetric', "'paper': rank and threshold by the object-in-node fraction only; 'symmetric': "
+        'also measure the node-in-object fraction, rank by the product of both and require both '
+        'to reach min_reverse_fraction (keeps a small object from aligning with a large node '
+        'that merely contains it)', choices=('paper', 'symmetric'))
+    min_reverse_fraction: float = _param(
+        0.05, 'symmetric mode: the smaller of the two fractions must reach this')
+    box_margin: float = _param(0.05, 'metres added on every side of boxes when counting points inside')
+    voxel_size: float = _param(0.03, 'metres; edge of the voxels of the per-node point set (one point per voxel)')
+    max_points_per_node: int = _param(
+        2000, 'bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits')
+    max_points_per_object: int = _param(
+        300, "a local object with more points is subsampled (every k-th point) before it joins a node's "
+        'point set; 0 = use all points. The vote always counts all points')
+    alignment_points: int = _param(
+        256, 'point fractions are measured on at most this many points of an object or node (every '
+        'k-th point; 256 points: +-3 % on a fraction); 0 = all points')
+    min_points_new_node: int = _param(
+        10, 'an unaligned local object with fewer points is dropped instead of becoming a new node')
+    box_percentile: float = _param(
+        1.0, "percent of a node's points cut at each end of each axis for its robust box (0 = min/max)")
+    edge_vote: str = _param(
+        'score', "what a local edge adds to its predicate distribution: 'score' (the predictor's "
+        "score) or 'unit' (1 per observation)", choices=('score', 'unit'))
+    merge_containment: float = _param(
+        0.8, 'a node absorbs another node of the same label when this fraction of either one\'s '
+        'points lies inside the other\'s box and they were never observed in the same frame; 0 = never')
+    index_cell: float = _param(1.0, 'metres; cell edge of the spatial index over node boxes')
+    validate_labels: bool = _param(
+        True, 'reject local graphs with labels or predicates outside essg_graph.labels')
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise FusionError naming the first out-of-range parameter."""
+        checks = [
+            ('alignment_threshold', 0.0 < self.alignment_threshold <= 1.0, 'in (0, 1]'),
+            ('alignment', self.alignment in ('paper', 'symmetric'), "'paper' or 'symmetric'"),
+            ('min_reverse_fraction', 0.0 <= self.min_reverse_fraction <= 1.0, 'in [0, 1]'),
+            ('box_margin', 0.0 <= self.box_margin < math.inf, '>= 0'),
+            ('voxel_size', 0.0 < self.voxel_size < math.inf, '> 0'),
+            ('max_points_per_node', self.max_points_per_node >= 1, '>= 1'),
+            ('max_points_per_object', self.max_points_per_object >= 0, '>= 0'),
+            ('alignment_points', self.alignment_points >= 0, '>= 0'),
+            ('min_points_new_node', self.min_points_new_node >= 1, '>= 1'),
+            ('box_percentile', 0.0 <= self.box_percentile < 50.0, 'in [0, 50)'),
+            ('edge_vote', self.edge_vote in ('score', 'unit'), "'score' or 'unit'"),
+            ('merge_containment', 0.0 <= self.merge_containment <= 1.0, 'in [0, 1]'),
+            ('index_cell', 0.0 < self.index_cell < math.inf, '> 0'),
+        ]
+        for name, ok, want in checks:
+            if not ok:
+                raise FusionError(f'fusion parameter {name}={getattr(self, name)!r} must be {want}')
+
+    @classmethod
+    def describe(cls) -> dict[str, str]:
+        """Name -> help text of every parameter (the ROS parameter descriptions)."""
+        return {f.name: f.metadata['help'] for f in fields(cls)}
+
+
+@dataclass(frozen=True)
+class NodeOp:
+    """One node operation of a step: the node before (None for ADD) and after (None for REMOVE)."""
+
+    op: Op
+    node_id: int
+    before: ObjectNode | None
+    after: ObjectNode | None
+
+    @property
+    def node(self) -> ObjectNode:
+        return self.after if self.after is not None else self.before
+
+    @property
+    def previous_label(self) -> str:
+        return self.before.label if self.op == Op.REPLACE and self.before is not None else ''
+
+
+@dataclass(frozen=True)
+class EdgeOp:
+    """One edge operation of a step, keyed by the (subject, object) node ids after the step."""
+
+    op: Op
+    key: tuple[int, int]
+    before: Relation | None
+    after: Relation | None
+
+    @property
+    def relation(self) -> Relation:
+        return self.after if self.after is not None else self.before
+
+    @property
+    def previous_predicate(self) -> str:
+        return self.before.predicate if self.op == Op.REPLACE and self.before is not None else ''
+
+
+@dataclass
+class FusionStep:
+    """What one ``fuse`` call did: the operations, and where each local object went."""
+
+    episode: int
+    step: int
+    node_ops: list[NodeOp] = field(default_factory=list)
+    edge_ops: list[EdgeOp] = field(default_factory=list)
+    alignment: dict[int, int] = field(default_factory=dict)  # local node id -> global node id
+    skipped: dict[int, str] = field(default_factory=dict)    # local node id -> why it was dropped
+
+    def count(self, op: Op, edges: bool = False) -> int:
+        return sum(1 for o in (self.edge_ops if edges else self.node_ops) if o.op == op)
+
+    def summary(self) -> str:
+        n = ' '.join(f'{o.name.lower()}={self.count(o)}' for o in Op)
+        e = ' '.join(f'{o.name.lower()}={self.count(o, True)}' for o in Op)
+        return f'step {self.step}: nodes {n}; edges {e}; skipped {len(self.skipped)}'
+
+
+# ---------------------------------------------------------------------------------------------
+# Point sets are (3, N) arrays (x, y, z rows): numpy compares and reduces contiguous rows much
+# faster than the 3 columns of an (N, 3) array. The work of a step is batched over all objects
+# of the frame (one call for all fractions, one for all voxel keys): with ~20 objects, numpy's
+# per-call cost, not the number of points, is what a step pays.
+_KEY_BITS = 17                                 # per axis: +-65536 voxels (+-1.9 km at 3 cm)
+_KEY_OFFSET = float(1 << (_KEY_BITS - 1))
+_AXIS_MASK = (1 << _KEY_BITS) - 1
+_VOXEL_BITS = 3 * _KEY_BITS                    # the object's index in the frame goes above
+_VOXEL_MASK = (1 << _VOXEL_BITS) - 1
+_MAX_OBJECTS = (1 << (63 - _VOXEL_BITS)) - 1   # 4095 objects per frame
+_BOX_SAMPLE = 256                              # robust boxes are computed on this many points per set
+
+
+def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
+    """One int64 per point of a (3, N) array naming its voxel (``inv_voxel``: 1 / size, scalar or (N,)).
+
+    The offset makes every index positive, so truncation is floor; coordinates beyond the
+    range wrap around (a harmless key collision, never an error).
+    """
+    scaled = points * inv_voxel
+    scaled += _KEY_OFFSET
+    idx = scaled.astype(np.int64)
+    idx &= _AXIS_MASK
+    return (idx[0] << (2 * _KEY_BITS)) | (idx[1] << _KEY_BITS) | idx[2]
+
+
+class _PointStore:
+    """The bounded, voxel-downsampled point set of one global node (first point per voxel kept)."""
+
+    __slots__ = ('keys', 'points', 'voxel')
+
+    def __init__(self, voxel: float):
+        self.points = np.zeros((3, 0))
+        self.keys = np.zeros(0, np.int64)  # sorted; the columns of points are in the same order
+        self.voxel = voxel
+
+    def add_points(self, points: np.ndarray, max_points: int) -> bool:
+        keys, first = np.unique(_voxel_keys(points, 1.0 / self.voxel), return_index=True)
+        return self.add(keys, points[:, first], max_points)
+
+    def add(self, keys: np.ndarray, points: np.ndarray, max_points: int) -> bool:
+        """Add points with their sorted, unique voxel keys (at this store's voxel); False if none was new."""
+        if not len(keys):
+            return False
+        if len(self.keys):
+            pos = np.searchsorted(self.keys, keys)
+            fresh = self.keys[np.minimum(pos, len(self.keys) - 1)] != keys
+            if not fresh.any():
+                return False
+            # both key lists are sorted: merge by scattering into the final positions (no sort)
+            keys, points = keys[fresh], points[:, fresh]
+            at = pos[fresh] + np.arange(len(keys))
+            old = np.ones(len(self.keys) + len(keys), bool)
+            old[at] = False
+            merged_keys = np.empty(len(old), np.int64)
+            merged_keys[at], merged_keys[old] = keys, self.keys
+            merged = np.empty((3, len(old)))
+            merged[:, at], merged[:, old] = points, self.points
+            self.keys, self.points = merged_keys, merged
+        else:
+            self.keys, self.points = keys, points
+        while self.points.shape[1] > max_points:
+            self.voxel *= 1.5
+            self.keys, first = np.unique(_voxel_keys(self.points, 1.0 / self.voxel), return_index=True)
+            self.points = self.points[:, first]
+        return True
+
+
+def _stride(n: int, limit: int) -> int:
+    """The step of an every-k-th subsample leaving at most ``limit`` of ``n`` items (0: all)."""
+    return math.ceil(n / limit) if limit and n > limit else 1
+
+
+def _sample(points: np.ndarray, limit: int) -> np.ndarray:
+    """Every k-th column of a (3, N) array so that at most ``limit`` remain (0: all)."""
+    return points[:, ::_stride(points.shape[1], limit)]
+
+
+def _robust_bounds_many(point_sets: list[np.ndarray], percentile: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) robust min and max corners of K non-empty (3, n_i) point sets, in one pass.
+
+    Each set is resampled to _BOX_SAMPLE evenly spaced points (repeating points of smaller
+    sets), so one np.partition finds the same k-th smallest / largest in every row.
+    """
+    counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
+    points = np.concatenate(point_sets, axis=1) if len(point_sets) > 1 else point_sets[0]
+    starts = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    n = _BOX_SAMPLE
+    k = int(percentile / 100.0 * (n - 1))
+    if k <= 0:  # exact extremes: no resampling
+        return np.minimum.reduceat(points, starts, axis=1).T, np.maximum.reduceat(points, starts, axis=1).T
+    idx = starts[:, None] + (np.arange(n)[None, :] * counts[:, None]) // n
+    part = np.partition(points[:, idx], (k, n - 1 - k), axis=2)  # (3, K, n)
+    return part[:, :, k].T.copy(), part[:, :, n - 1 - k].T.copy()
+
+
+def _fraction_inside(points: np.ndarray, lo, hi) -> float:
+    """Fraction of the (3, N) points inside the box lo..hi (sequences of 3 floats)."""
+    x, y, z = points
+    inside = x >= lo[0]
+    inside &= x <= hi[0]
+    inside &= y >= lo[1]
+    inside &= y <= hi[1]
+    inside &= z >= lo[2]
+    inside &= z <= hi[2]
+    return np.count_nonzero(inside) / max(points.shape[1], 1)
+
+
+def _fractions(point_sets: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(P,) fraction of point set i (a non-empty (3, n_i) array) inside box lo[i]..hi[i], in one pass."""
+    counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
+    points = np.concatenate(point_sets, axis=1)
+    inside = points >= np.repeat(lo, counts, axis=0).T
+    inside &= points <= np.repeat(hi, counts, axis=0).T
+    inside = inside.all(axis=0)
+    starts = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    return np.add.reduceat(inside, starts, dtype=np.int64) / counts
+
+
+def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
+    """The label with the highest score; ``keep`` wins ties (no flip-flop), then the alphabet."""
+    best = max(scores.values())
+    if keep in scores and scores[keep] >= best:
+        return keep
+    return min(k for k, v in scores.items() if v >= best)
+
+
+def _copy_node(node: ObjectNode) -> ObjectNode:
+    return ObjectNode(id=node.id, label=node.label, box=node.box, score=node.score,
+                      class_scores=dict(node.class_scores), num_points=node.num_points,
+                      viewpoints=set(node.viewpoints), observed_steps=list(node.observed_steps),
+                      object_id=node.object_id)
+
+
+@dataclass
+class _Frame:
+    """The objects of one local graph that have points, as flat arrays (object k: columns starts[k]:starts[k+1])."""
+
+    ids: list[int]            # local node ids, ascending
+    labels: list[str]
+    counts: list[int]         # points the local graph gave per object
+    votes: list[dict[str, float]]
+    points: np.ndarray        # (3, S): <= max_points_per_object per object, what joins a node's point set
+    starts: np.ndarray        # (K + 1,)
+    probe: np.ndarray         # (3, Q): <= alignment_points per object, what fractions are measured on
+    probe_starts: np.ndarray  # (K + 1,)
+    box_lo: np.ndarray        # (K, 3): robust box of each object's probe, grown by the margin
+    box_hi: np.ndarray
+
+    def probe_of(self, k: int) -> np.ndarray:
+        return self.probe[:, self.probe_starts[k]:self.probe_starts[k + 1]]
+
+    def points_of(self, k: int) -> np.ndarray:
+        return self.points[:, self.starts[k]:self.starts[k + 1]]
+
+
+class GlobalGraphFusion:
+    """The global scene graph of one episode, grown by ``fuse`` one local scene graph at a time."""
+
+    def __init__(self, params: FusionParams | None = None):
+        self.params = params or FusionParams()
+        self.params.validate()
+        self.reset()
+
+    # state ------------------------------------------------------------------------------------
+    def reset(self, scene: str = '', episode: int = 0) -> None:
+        """Forget everything: an empty graph, node ids start again at 1."""
+        self._graph = SceneGraph(scene=scene, episode=episode, step=0)
+        self._stores: dict[int, _PointStore] = {}
+        self._edge_votes: dict[tuple[int, int], dict[str, float]] = {}
+        self._index = BoxIndex(self.params.index_cell)
+        self._next_id = 1
+        self.steps_fused = 0
+
+    @property
+    def graph(self) -> SceneGraph:
+        """The live global graph (do not modify it; ``snapshot()`` gives a copy)."""
+        return self._graph
+
+    def snapshot(self) -> SceneGraph:
+        """A deep copy of the global graph."""
+        g = self._graph
+        return SceneGraph(nodes={i: _copy_node(n) for i, n in g.nodes.items()}, edges=dict(g.edges),
+                          scene=g.scene, episode=g.episode, step=g.step)
+
+    def node_points(self, node_id: int) -> np.ndarray:
+        """The (M, 3) stored point set of a global node (a copy)."""
+        return self._stores[node_id].points.T.copy()
+
+    def predicate_scores(self, subject: int, obj: int) -> dict[str, float]:
+        """The accumulated predicate score distribution of the edge subject -> obj (a copy)."""
+        return dict(self._edge_votes.get((subject, obj), {}))
+
+    # one step ---------------------------------------------------------------------------------
+    def fuse(self, local: LocalSceneGraph, step: int | None = None) -> FusionStep:
+        """Merge one local scene graph; return its operations. Raises FusionError before changing anything."""
+        step = int(local.graph.step if step is None else step)
+        frame, skipped = self._prepare(local)
+        self._node_before: dict[int, ObjectNode | None] = {}
+        self._edge_before: dict[tuple[int, int], Relation | None] = {}
+        self._redirect: dict[int, int] = {}
+        viewpoint = tuple(int(v) for v in local.viewpoint)
+
+        matched = self._align(frame)
+        targets: dict[int, int] = {}  # object index in the frame -> global node id
+        for k, local_id in enumerate(frame.ids):
+            if k in matched:
+                targets[k] = matched[k]
+            elif frame.counts[k] >= self.params.min_points_new_node:
+                targets[k] = self._new_node(frame, k, step, viewpoint)
+            else:
+                skipped[local_id] = f'{frame.counts[k]} points, fewer than min_points_new_node'
+        changed = self._add_points(frame, targets)
+        for k, node_id in targets.items():
+            if k in matched:  # (the snapshot taken here still has the old box: boxes follow below)
+                self._observe(node_id, frame.votes[k], step, viewpoint)
+        self._refresh_geometry(changed)
+        if self.params.merge_containment > 0:
+            self._merge_contained(self._merge_candidates(changed))
+        alignment = {frame.ids[k]: self._resolve(node_id) for k, node_id in targets.items()}
+        self._fuse_edges(local.graph, alignment)
+
+        g = self._graph
+        g.step, g.episode = step, int(local.graph.episode)
+        g.scene = local.graph.scene or g.scene
+        self.steps_fused += 1
+        return FusionStep(episode=g.episode, step=step, node_ops=self._node_ops(),
+                          edge_ops=self._edge_ops(), alignment=alignment, skipped=skipped)
+
+    # input --------------------------------------------------------------------------------------
+    def _prepare(self, local: LocalSceneGraph) -> tuple[_Frame, dict[int, str]]:
+        """Validate the whole local graph first (so a bad one changes nothing); flatten its objects."""
+        p = self.params
+        graph = local.graph
+        if len(tuple(local.viewpoint)) != 3:
+            raise FusionError(f'viewpoint key must have 3 values, got {local.viewpoint!r}')
+        unknown = sorted(set(local.points) - set(graph.nodes))
+        if unknown:
+            raise FusionError(f'points given for nodes that are not in the local graph: {unknown[:5]}')
+        if len(graph.nodes) > _MAX_OBJECTS:
+            raise FusionError(f'a local graph of {len(graph.nodes)} objects; at most {_MAX_OBJECTS} are fused')
+        for node in graph.nodes.values():
+            self._check_scores(node)
+        for rel in graph.edges.values():
+            if p.validate_labels and rel.predicate not in PREDICATE_INDEX:
+                raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
+            if not (math.isfinite(rel.score) and rel.score >= 0):
+                raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
+        ids, labels, counts, votes, samples, probes, skipped = [], [], [], [], [], [], {}
+        for node_id in sorted(graph.nodes):
+            node = graph.nodes[node_id]
+            pts = np.asarray(local.points.get(node_id, np.zeros((0, 3))), float)
+            if pts.ndim != 2 or pts.shape[1] != 3:
+                raise FusionError(f'node {node_id}: points must be (N, 3), got shape {pts.shape}')
+            if not math.isfinite(float(pts.sum())):  # a NaN or infinity anywhere makes the sum one
+                raise FusionError(f'node {node_id}: points contain NaN or infinite values')
+            if not len(pts):
+                skipped[node_id] = 'no points'
+                continue
+            weight = node.num_points if node.num_points > 0 else len(pts)
+            vote = {k: v * weight for k, v in node.class_scores.items() if v > 0} or {node.label: float(weight)}
+            sample = pts[::_stride(len(pts), p.max_points_per_object)]
+            ids.append(node_id)
+            labels.append(node.label)
+            counts.append(len(pts))
+            votes.append(vote)
+            samples.append(sample)
+            probes.append(sample[::_stride(len(sample), p.alignment_points)])
+        if not ids:
+            empty = np.zeros((3, 0))
+            return _Frame([], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
+                          np.zeros((0, 3)), np.zeros((0, 3))), skipped
+        points = np.ascontiguousarray(np.concatenate(samples).T)
+        probe = np.ascontiguousarray(np.concatenate(probes).T)
+        starts = np.concatenate([[0], np.cumsum([len(s) for s in samples])])
+        probe_starts = np.concatenate([[0], np.cumsum([len(s) for s in probes])])
+        box_lo, box_hi = _robust_bounds_many([probe[:, a:b] for a, b in zip(probe_starts, probe_starts[1:])],
+                                             p.box_percentile)
+        box_lo -= p.box_margin
+        box_hi += p.box_margin
+        return _Frame(ids, labels, counts, votes, points, starts, probe, probe_starts, box_lo, box_hi), skipped
+
+    def _check_scores(self, node: ObjectNode) -> None:
+        labels = [node.label, *node.class_scores]
+        if self.params.validate_labels:
+            bad = [lab for lab in labels if lab not in CLASS_INDEX]
+            if bad:
+                raise FusionError(f'node {node.id}: unknown label {bad[0]!r}')
+        for label, value in node.class_scores.items():
+            if not (math.isfinite(value) and value >= 0):
+                raise FusionError(f'node {node.id}: class score {label}={value} is not finite and >= 0')
+
+    # alignment ----------------------------------------------------------------------------------
+    def _align(self, frame: _Frame) -> dict[int, int]:
+        """Object index -> global node id: one-to-one, best pairs first (the bidirectional rule)."""
+        p = self.params
+        pair_obj, pair_node = [], []
+        if not frame.ids:
+            return {}
+        # the boxes the probes span, all objects at once: which node boxes may hold their points
+        lows = np.minimum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
+        highs = np.maximum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
+        for k in range(len(frame.ids)):
+            for node_id in self._index.query(lows[k], highs[k]):
+                pair_obj.append(k)
+                pair_node.append(node_id)
+        if not pair_obj:
+            return {}
+        boxes = [self._index.box(n) for n in pair_node]
+        f_obj = _fractions([frame.probe_of(k) for k in pair_obj],
+                           np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes]))
+        if p.alignment == 'symmetric':
+            f_node = _fractions([_sample(self._stores[n].points, p.alignment_points) for n in pair_node],
+                                frame.box_lo[pair_obj], frame.box_hi[pair_obj])
+            ok = (np.maximum(f_obj, f_node) >= p.alignment_threshold) & \
+                (np.minimum(f_obj, f_node) >= p.min_reverse_fraction)
+            score = f_obj * f_node
+        else:
+            ok, score = f_obj >= p.alignment_threshold, f_obj
+        ok &= f_obj > 0
+        objs, nodes = np.asarray(pair_obj)[ok], np.asarray(pair_node)[ok]
+        order = np.lexsort((nodes, objs, -f_obj[ok], -score[ok]))  # best score first; ties: ids
+        matched: dict[int, int] = {}
+        taken: set[int] = set()
+        for k, node_id in zip(objs[order].tolist(), nodes[order].tolist()):
+            if k not in matched and node_id not in taken:
+                matched[k] = node_id
+                taken.add(node_id)
+        return matched
+
+    # nodes ----------------------------------------------------------------------------------------
+    def _touch_node(self, node_id: int) -> ObjectNode:
+        node = self._graph.nodes[node_id]
+        if node_id not in self._node_before:
+            self._node_before[node_id] = _copy_node(node)
+        return node
+
+    def _refresh_geometry(self, node_ids: list[int]) -> None:
+        """New robust boxes (and index entries) of nodes whose point sets changed, in one pass."""
+        if not node_ids:
+            return
+        p = self.params
+        los, his = _robust_bounds_many([self._stores[n].points for n in node_ids], p.box_percentile)
+        centers, sizes = ((los + his) / 2).tolist(), (his - los).tolist()
+        grown_lo, grown_hi = (los - p.box_margin).tolist(), (his + p.box_margin).tolist()
+        for i, node_id in enumerate(node_ids):
+            node = self._graph.nodes[node_id]
+            node.box = Box3D(tuple(centers[i]), tuple(sizes[i]))
+            node.num_points = self._stores[node_id].points.shape[1]
+            self._index.insert(node_id, grown_lo[i], grown_hi[i])
+
+    @staticmethod
+    def _relabel(node: ObjectNode) -> None:
+        node.label = _argmax_label(node.class_scores, keep=node.label)
+        node.score = node.class_scores[node.label] / sum(node.class_scores.values())
+
+    def _add_points(self, frame: _Frame, targets: dict[int, int]) -> list[int]:
+        """Every target node takes its object's points (voxel keys of all objects in one pass); nodes changed."""
+        if not targets:
+            return []
+        objs = sorted(targets)
+        lengths = np.diff(frame.starts)
+        inv_voxel = np.zeros(len(frame.ids))
+        inv_voxel[objs] = [1.0 / self._stores[targets[k]].voxel for k in objs]
+        keys = _voxel_keys(frame.points, np.repeat(inv_voxel, lengths))
+        keys |= np.repeat(np.arange(len(frame.ids), dtype=np.int64), lengths) << _VOXEL_BITS
+        keys, first = np.unique(keys, return_index=True)
+        seg = np.searchsorted(keys >> _VOXEL_BITS, np.arange(len(frame.ids) + 1))
+        changed = []
+        for k in objs:
+            a, b = seg[k], seg[k + 1]
+            node_id = targets[k]
+            if self._stores[node_id].add(keys[a:b] & _VOXEL_MASK, frame.points[:, first[a:b]],
+                                         self.params.max_points_per_node):
+                changed.append(node_id)
+        return changed
+
+    def _observe(self, node_id: int, votes: dict[str, float], step: int, viewpoint) -> None:
+        node = self._touch_node(node_id)
+        for label, vote in votes.items():
+            node.class_scores[label] = node.class_scores.get(label, 0.0) + vote
+        self._relabel(node)
+        node.viewpoints.add(viewpoint)
+        if step not in node.observed_steps:
+            bisect.insort(node.observed_steps, step)
+
+    def _new_node(self, frame: _Frame, k: int, step: int, viewpoint) -> int:
+        """A node for object k with its votes; its points and box follow in _add_points."""
+        node_id = self._next_id
+        self._next_id += 1
+        scores = dict(frame.votes[k])
+        label = _argmax_label(scores, keep=frame.labels[k])
+        self._stores[node_id] = _PointStore(self.params.voxel_size)
+        self._graph.add_node(ObjectNode(
+            id=node_id, label=label, box=Box3D((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+            score=scores[label] / sum(scores.values()), class_scores=scores,
+            viewpoints={viewpoint}, observed_steps=[step]))
+        self._node_before[node_id] = None
+        return node_id
+
+    def _resolve(self, node_id: int) -> int:
+        while node_id in self._redirect:
+            node_id = self._redirect[node_id]
+        return node_id
+
+    def _merge_candidates(self, changed: list[int]) -> list[int]:
+        """Nodes whose containment may have changed: new ones, relabelled ones, and boxes grown by a voxel."""
+        grow, changed = self.params.voxel_size, set(changed)
+
+        def grew(before: ObjectNode, node: ObjectNode) -> bool:
+            return bool(np.any(before.box.min - node.box.min > grow) or np.any(node.box.max - before.box.max > grow))
+
+        return sorted(node_id for node_id, before in self._node_before.items()
+                      if before is None or before.label != self._graph.nodes[node_id].label
+                      or (node_id in changed and grew(before, self._graph.nodes[node_id])))
+
+    def _merge_contained(self, changed: list[int]) -> None:
+        """Let nodes whose box changed absorb same-label nodes they contain or that contain them."""
+        nodes = self._graph.nodes
+        for node_id in sorted(changed):
+            while node_id in nodes:
+                other = self._containment_partner(node_id)
+                if other is None:
+                    break
+                keep, gone = min(node_id, other), max(node_id, other)
+                self._absorb(keep, gone)
+                node_id = keep
+
+    def _containment_partner(self, node_id: int) -> int | None:
+        nodes, p = self._graph.nodes, self.params
+        node = nodes[node_id]
+        lo, hi = node.box.min, node.box.max
+        steps = set(node.observed_steps)
+        for other in self._index.query(lo, hi):
+            cand = nodes[other]
+            if other == node_id or cand.label != node.label or steps.intersection(cand.observed_steps):
+                continue
+            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points),
+                                      cand.box.min, cand.box.max)
+            b_in_a = _fraction_inside(_sample(self._stores[other].points, p.alignment_points), lo, hi)
+            if max(a_in_b, b_in_a) >= p.merge_containment:
+                return other
+        return None
+
+    def _absorb(self, keep: int, gone: int) -> None:
+        """Merge node ``gone`` into node ``keep``: votes, points, viewpoints, steps and edges."""
+        nodes = self._graph.nodes
+        survivor = self._touch_node(keep)
+        self._touch_node(gone)
+        absorbed = nodes[gone]
+        for label, vote in absorbed.class_scores.items():
+            survivor.class_scores[label] = survivor.class_scores.get(label, 0.0) + vote
+        self._relabel(survivor)
+        self._stores[keep].add_points(self._stores[gone].points, self.params.max_points_per_node)
+        survivor.viewpoints |= absorbed.viewpoints
+        survivor.observed_steps = sorted(set(survivor.observed_steps) | set(absorbed.observed_steps))
+        for key in [k for k in self._edge_votes if gone in k]:
+            self._touch_edge(key)
+            votes = self._edge_votes.pop(key)
+            new_key = tuple(keep if n == gone else n for n in key)
+            if new_key[0] != new_key[1]:
+                self._vote_edge(new_key, votes)
+        self._graph.remove_node(gone)
+        del self._stores[gone]
+        self._index.remove(gone)
+        self._redirect[gone] = keep
+        self._refresh_geometry([keep])
+
+    # edges ----------------------------------------------------------------------------------------
+    def _touch_edge(self, key: tuple[int, int]) -> None:
+        if key not in self._edge_before:
+            self._edge_before[key] = self._graph.edges.get(key)
+
+    def _vote_edge(self, key: tuple[int, int], votes: dict[str, float]) -> None:
+        self._touch_edge(key)
+        dist = self._edge_votes.setdefault(key, {})
+        for predicate, vote in votes.items():
+            dist[predicate] = dist.get(predicate, 0.0) + vote
+        current = self._graph.edges.get(key)
+        predicate = _argmax_label(dist, keep=current.predicate if current else '')
+        score = dist[predicate] / sum(dist.values()) if sum(dist.values()) > 0 else 1.0
+        self._graph.edges[key] = Relation(key[0], key[1], predicate, float(score))
+
+    def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
+        unit = self.params.edge_vote == 'unit'
+        for (ls, lo), rel in sorted(local.edges.items()):
+            gs, go = alignment.get(ls), alignment.get(lo)
+            if gs is None or go is None or gs == go:
+                continue
+            vote = 1.0 if unit else float(rel.score)
+            if vote > 0:  # a zero-score edge is no evidence
+                self._vote_edge((gs, go), {rel.predicate: vote})
+
+    # operations -------------------------------------------------------------------------------------
+    def _node_ops(self) -> list[NodeOp]:
+        ops = []
+        for node_id in sorted(self._node_before):
+            before, after = self._node_before[node_id], self._graph.nodes.get(node_id)
+            if after is not None:
+                after = _copy_node(after)
+            if before is None and after is None:
+                continue  # added and absorbed within the step
+            if before is None:
+                op = Op.ADD
+            elif after is None:
+                op = Op.REMOVE
+            else:
+                op = Op.REPLACE if after.label != before.label else Op.UPDATE
+            ops.append(NodeOp(op, node_id, before, after))
+        return ops
+
+    def _edge_ops(self) -> list[EdgeOp]:
+        ops = []
+        for key in sorted(self._edge_before):
+            before, after = self._edge_before[key], self._graph.edges.get(key)
+            if before is None and after is None:
+                continue
+            if before is None:
+                op = Op.ADD
+            elif after is None:
+                op = Op.REMOVE
+            else:
+                op = Op.REPLACE if after.predicate != before.predicate else Op.UPDATE
+            ops.append(EdgeOp(op, key, before, after))
+        return ops
