@@ -1,0 +1,64 @@
+"""The local semantic scene graph (LSSG) of one frame: detect, back-project, box, relate.
+
+One implementation used by the perception node, by the policy's viewpoint cache, by the
+predictor's training data and by offline replay.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from essg_graph.scene_graph import LocalSceneGraph, ObjectNode, SceneGraph, viewpoint_key
+from essg_perception.backprojection import CloudParams, object_cloud, pixel_rays, robust_box
+from essg_perception.detectors import Detector, Instance
+from essg_perception.frame import Frame
+from essg_perception.predicates import PredicatePredictor
+
+
+@dataclass
+class LocalGraphResult:
+    """What one frame produced: the LSSG with its points, and the detections behind it."""
+
+    local: LocalSceneGraph
+    instances: list[Instance]        # every detection, also those with too few valid points
+    dropped: dict[int, str]          # instance id -> why it is not a node
+
+
+class LocalGraphBuilder:
+    """Frame -> LSSG: a detector, the cloud parameters and a predicate predictor."""
+
+    def __init__(self, detector: Detector, predictor: PredicatePredictor,
+                 cloud: CloudParams = CloudParams()):
+        self.detector = detector
+        self.predictor = predictor
+        self.cloud = cloud
+        self._rays: tuple[tuple, np.ndarray] | None = None
+
+    def _rays_for(self, frame: Frame) -> np.ndarray:
+        key = (frame.shape, tuple(np.round(frame.K.ravel(), 6)))
+        if self._rays is None or self._rays[0] != key:  # cache: the camera rarely changes
+            self._rays = (key, pixel_rays(frame.K, frame.shape))
+        return self._rays[1]
+
+    def build(self, frame: Frame) -> LocalGraphResult:
+        instances = self.detector.detect(frame)
+        rays = self._rays_for(frame)
+        graph = SceneGraph(scene=frame.scene, episode=frame.episode, step=frame.step)
+        points: dict[int, np.ndarray] = {}
+        dropped: dict[int, str] = {}
+        vp = viewpoint_key(frame.position[0], frame.position[1], frame.yaw)
+        for inst in instances:
+            cloud = object_cloud(frame, inst.mask, self.cloud, rays)
+            if len(cloud) == 0:
+                dropped[inst.instance_id] = 'too few valid depth points'
+                continue
+            graph.add_node(ObjectNode(id=inst.instance_id, label=inst.label, box=robust_box(cloud, self.cloud.box_percentile),
+                                      score=inst.score, class_scores=dict(inst.class_scores),
+                                      num_points=len(cloud), viewpoints={vp}, observed_steps=[frame.step]))
+            points[inst.instance_id] = cloud
+        for relation in self.predictor.predict(list(graph.nodes.values()), frame.position, frame.yaw):
+            graph.add_edge(relation)
+        local = LocalSceneGraph(graph=graph, points=points, viewpoint=vp,
+                                camera_position=tuple(float(v) for v in frame.position), camera_yaw=frame.yaw)
+        return LocalGraphResult(local=local, instances=instances, dropped=dropped)

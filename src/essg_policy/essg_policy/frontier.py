@@ -1,0 +1,160 @@
+"""Frontier-based exploration (Yamauchi 1997), the paper's baseline [33], on the 27-action space.
+
+An occupancy grid is built from the obstacle scans of the frames (free along each bearing up
+to its obstacle, occupied at the obstacle). Agent cells (the 0.25 m navigation grid) are
+traversable when every occupancy cell within the agent radius is known free; frontier cells
+are traversable cells next to unknown space. The agent plans a breadth-first path to the
+closest frontier over traversable cells, moves along it facing where it goes, turns towards
+the unknown once there, and stops when no frontier is reachable.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from essg_policy.scan import ScanParams, bin_bearings
+
+UNKNOWN, FREE, OCCUPIED = 0, 1, 2
+# agent-frame (forward, left) offsets of the 9 moves, NavAction order
+MOVE_OFFSETS = ((0, 0), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+
+
+def action_index(move: int, rotate: int) -> int:
+    return move * 3 + (rotate + 1)
+
+
+@dataclass(frozen=True)
+class FrontierParams:
+    cell: float = 0.25              # the agent's grid (m)
+    resolution: float = 0.125       # occupancy grid (m)
+    size: float = 24.0              # occupancy grid side (m), centred on the start
+    agent_radius: float = 0.2       # m
+    frontier_radius: float = 0.5    # unknown space within this of a cell makes it a frontier (m)
+
+
+class FrontierExplorer:
+    """Stateful: feed it each step's pose and scan, get an action index."""
+
+    name = 'frontier'
+
+    def __init__(self, params: FrontierParams = FrontierParams(), scan: ScanParams = ScanParams()):
+        self.p, self.scan_params = params, scan
+        self.reset()
+
+    def reset(self, origin: tuple[float, float] = (0.0, 0.0)) -> None:
+        n = int(round(self.p.size / self.p.resolution))
+        self.grid = np.zeros((n, n), np.uint8)
+        self.origin = np.asarray(origin, float) - self.p.size / 2
+        self.blocked: set[tuple[int, int]] = set()
+        self.last: tuple[tuple[int, int], int] | None = None  # (cell, move) of the previous action
+        self._bearings: np.ndarray | None = None
+
+    # occupancy --------------------------------------------------------------------------------
+    def _cells(self, xy: np.ndarray) -> np.ndarray:
+        return np.floor((xy - self.origin) / self.p.resolution).astype(int)
+
+    def integrate(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> None:
+        if self._bearings is None or len(self._bearings) != len(scan):
+            self._bearings = bin_bearings(K, width, len(scan))
+        start = np.asarray(position[:2], float)
+        n = self.grid.shape[0]
+        for bearing, rng in zip(self._bearings, scan):
+            direction = np.array([math.cos(yaw + bearing), math.sin(yaw + bearing)])
+            reach = min(float(rng), self.scan_params.max_range)
+            steps = np.arange(0.0, reach, self.p.resolution / 2)
+            cells = self._cells(start + steps[:, None] * direction)
+            cells = cells[(cells >= 0).all(axis=1) & (cells < n).all(axis=1)]
+            free = self.grid[cells[:, 0], cells[:, 1]] != OCCUPIED
+            self.grid[cells[free, 0], cells[free, 1]] = FREE
+            if math.isfinite(rng) and rng < self.scan_params.max_range:
+                hit = self._cells(start + rng * direction)
+                if (hit >= 0).all() and (hit < n).all():
+                    self.grid[hit[0], hit[1]] = OCCUPIED
+
+    # planning ---------------------------------------------------------------------------------
+    def _agent_cell(self, position) -> tuple[int, int]:
+        return int(round(position[0] / self.p.cell)), int(round(position[1] / self.p.cell))
+
+    def _window(self, cell: tuple[int, int], radius: float) -> np.ndarray:
+        centre = np.array(cell, float) * self.p.cell
+        lo, hi = self._cells(centre - radius), self._cells(centre + radius)
+        n = self.grid.shape[0]
+        lo, hi = np.clip(lo, 0, n - 1), np.clip(hi, 0, n - 1)
+        return self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
+
+    def traversable(self, cell: tuple[int, int]) -> bool:
+        return cell not in self.blocked and bool((self._window(cell, self.p.agent_radius) == FREE).all())
+
+    def is_frontier(self, cell: tuple[int, int]) -> bool:
+        return bool((self._window(cell, self.p.frontier_radius) == UNKNOWN).any())
+
+    def plan(self, start: tuple[int, int], max_cells: int = 4000) -> list[tuple[int, int]] | None:
+        """Cells from start to the closest frontier (start itself when it is one); None: no frontier."""
+        parent = {start: start}
+        queue = deque([start])
+        while queue and len(parent) < max_cells:
+            cell = queue.popleft()
+            if self.is_frontier(cell) and (cell != start or len(parent) == 1):
+                path = [cell]
+                while path[-1] != start:
+                    path.append(parent[path[-1]])
+                return path[::-1]
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    nxt = (cell[0] + dx, cell[1] + dy)
+                    if nxt not in parent and (dx or dy) and self.traversable(nxt):
+                        parent[nxt] = cell
+                        queue.append(nxt)
+        return None
+
+    # acting -----------------------------------------------------------------------------------
+    def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> int:
+        cell = self._agent_cell(position)
+        if self.last is not None and self.last[0] == cell and self.last[1] != 0:
+            forward, left = MOVE_OFFSETS[self.last[1]]
+            self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
+        self.integrate(position, yaw, scan, K, width)
+        path = self.plan(cell)
+        if path is None:
+            return action_index(0, 0)  # nothing left to explore: stop
+        heading = int(round(yaw / (math.pi / 2))) % 4
+        if len(path) == 1:  # on a frontier: turn towards the most unknown side
+            move, rotate = 0, self._turn_to_unknown(cell, heading)
+        else:
+            move = _move_towards(cell, path[1], heading)
+            rotate = _rotation_towards(heading, path[1][0] - cell[0], path[1][1] - cell[1])
+        self.last = (cell, move)
+        return action_index(move, rotate)
+
+    def _turn_to_unknown(self, cell: tuple[int, int], heading: int) -> int:
+        scores = {}
+        for rotate in (1, -1, 0):
+            h = (heading + rotate) % 4
+            dx, dy = ((1, 0), (0, 1), (-1, 0), (0, -1))[h]
+            ahead = (cell[0] + 2 * dx, cell[1] + 2 * dy)
+            scores[rotate] = int((self._window(ahead, 0.75) == UNKNOWN).sum())
+        best = max(scores, key=lambda r: (scores[r], r != 0))
+        return best if scores[best] > 0 or best != 0 else 1
+
+
+def _offset_cell(cell, yaw: float, forward: int, left: int) -> tuple[int, int]:
+    heading = int(round(yaw / (math.pi / 2))) % 4
+    fx, fy = ((1, 0), (0, 1), (-1, 0), (0, -1))[heading]
+    return cell[0] + forward * fx - left * fy, cell[1] + forward * fy + left * fx
+
+
+def _move_towards(cell, target, heading: int) -> int:
+    dx, dy = target[0] - cell[0], target[1] - cell[1]
+    fx, fy = ((1, 0), (0, 1), (-1, 0), (0, -1))[heading]
+    forward, left = dx * fx + dy * fy, -dx * fy + dy * fx
+    return MOVE_OFFSETS.index((int(np.sign(forward)), int(np.sign(left))))
+
+
+def _rotation_towards(heading: int, dx: int, dy: int) -> int:
+    """Turn by at most 90 degrees towards the travel direction (so the camera sees the way)."""
+    want = int(round(math.atan2(dy, dx) / (math.pi / 2))) % 4
+    diff = (want - heading) % 4
+    return {0: 0, 1: 1, 2: 1, 3: -1}[diff]

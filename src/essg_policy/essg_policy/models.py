@@ -1,0 +1,101 @@
+"""The navigation model of Fig. 4 and its ablations (Table 2) and the LSTM+Act+Pose baseline.
+
+Inputs per step t: the frozen ResNet feature of the RGB frame, the LSSG vector (through an
+LSTM over the LSSG sequence), the GSSG vector (through an LSTM over the GSSG sequence), the
+previous action (an embedding), and for LSTM+Act+Pose the pose vector instead of the graphs.
+They are concatenated into a two-layer LSTM; an MLP gives logits over the 27 actions.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, POSE_DIM
+
+NUM_ACTIONS = 27
+START_ACTION = NUM_ACTIONS  # the "previous action" token of step 0
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Which inputs the model sees (Table 2's rows; LSTM+Act+Pose is rgb + pose)."""
+
+    use_lssg: bool = True
+    use_gssg: bool = True
+    use_pose: bool = False
+    feature_dim: int = 512
+    rgb_hidden: int = 128
+    graph_hidden: int = 128
+    action_embedding: int = 32
+    hidden: int = 256
+
+    @property
+    def variant(self) -> str:
+        if self.use_pose:
+            return 'lstm_act_pose'
+        return {(True, True): 'lssg_gssg', (True, False): 'lssg', (False, True): 'gssg',
+                (False, False): 'baseline'}[(self.use_lssg, self.use_gssg)]
+
+    @classmethod
+    def for_variant(cls, variant: str, **kw) -> 'PolicyConfig':
+        flags = {'lssg_gssg': (True, True, False), 'lssg': (True, False, False), 'gssg': (False, True, False),
+                 'baseline': (False, False, False), 'lstm_act_pose': (False, False, True)}
+        if variant not in flags:
+            raise ValueError(f'unknown policy variant {variant!r}; one of {sorted(flags)}')
+        lssg, gssg, pose = flags[variant]
+        return cls(use_lssg=lssg, use_gssg=gssg, use_pose=pose, **kw)
+
+
+class PolicyNet(nn.Module):
+    """Sequence model: inputs (B, T, ·) -> action logits (B, T, 27); or one step with a carried state."""
+
+    def __init__(self, config: PolicyConfig = PolicyConfig()):
+        super().__init__()
+        self.config = c = config
+        self.rgb = nn.Sequential(nn.Linear(c.feature_dim, c.rgb_hidden), nn.ReLU())
+        self.action = nn.Embedding(NUM_ACTIONS + 1, c.action_embedding)
+        width = c.rgb_hidden + c.action_embedding
+        if c.use_lssg:
+            self.lssg_lstm = nn.LSTM(LSSG_DIM, c.graph_hidden, batch_first=True)
+            width += c.graph_hidden
+        if c.use_gssg:
+            self.gssg_lstm = nn.LSTM(GSSG_DIM, c.graph_hidden, batch_first=True)
+            width += c.graph_hidden
+        if c.use_pose:
+            self.pose = nn.Sequential(nn.Linear(POSE_DIM, 32), nn.ReLU())
+            width += 32
+        self.core = nn.LSTM(width, c.hidden, num_layers=2, batch_first=True)
+        self.head = nn.Sequential(nn.Linear(c.hidden, 128), nn.ReLU(), nn.Linear(128, NUM_ACTIONS))
+
+    def forward(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
+        """``inputs``: feature (B,T,512), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4)."""
+        state = state or {}
+        parts = [self.rgb(inputs['feature']), self.action(inputs['prev_action'])]
+        new_state = {}
+        if self.config.use_lssg:
+            out, new_state['lssg'] = self.lssg_lstm(inputs['lssg'], state.get('lssg'))
+            parts.append(out)
+        if self.config.use_gssg:
+            out, new_state['gssg'] = self.gssg_lstm(inputs['gssg'], state.get('gssg'))
+            parts.append(out)
+        if self.config.use_pose:
+            parts.append(self.pose(inputs['pose']))
+        out, new_state['core'] = self.core(torch.cat(parts, dim=-1), state.get('core'))
+        return self.head(out), new_state
+
+
+def save_policy(model: PolicyNet, path: str | Path, **meta) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({'config': asdict(model.config), 'state_dict': model.state_dict(), 'meta': meta}, path)
+    return path
+
+
+def load_policy(path: str | Path) -> tuple[PolicyNet, dict]:
+    ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
+    model = PolicyNet(PolicyConfig(**ckpt['config']))
+    model.load_state_dict(ckpt['state_dict'])
+    return model.eval(), ckpt.get('meta', {})

@@ -1,0 +1,142 @@
+"""Exploration policies behind one interface: the learned model and the baselines.
+
+A policy sees, at each step, a PolicyObservation (what the node graph or the cached
+episode provides) and answers with one of the 27 action indices (essg_sim_bridge.actions).
+The same objects run in the policy node, in offline episodes and in evaluation.
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from essg_graph.scene_graph import SceneGraph
+from essg_policy.frontier import FrontierExplorer
+from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyNet, load_policy
+from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
+
+STOP = 1
+
+
+class PolicyError(ValueError):
+    """An unknown policy name or an unusable checkpoint."""
+
+
+@dataclass
+class PolicyObservation:
+    """What a policy may look at in step ``step`` (after the frame of that step was fused)."""
+
+    step: int
+    position: tuple[float, float, float]     # camera position in the map
+    yaw: float                               # camera heading
+    feature: np.ndarray | None               # frozen ResNet feature of the RGB frame (512,)
+    local_graph: SceneGraph                  # LSSG of this frame
+    global_graph: SceneGraph                 # GSSG after fusing it
+    scan: np.ndarray | None = None           # obstacle scan (essg_policy.scan), for the frontier baseline
+    K: np.ndarray | None = None              # intrinsics, for the frontier baseline
+    width: int = 300
+    last_action: int = START_ACTION
+    blocked: bool = False
+
+
+class Policy(ABC):
+    name = 'policy'
+
+    def reset(self, seed: int = 0) -> None:
+        """Start a new episode."""
+
+    @abstractmethod
+    def act(self, obs: PolicyObservation) -> int:
+        """The action index for this step."""
+
+
+class RandomPolicy(Policy):
+    """Uniform over the 27 actions (stop included), seeded per episode."""
+
+    name = 'random'
+
+    def __init__(self, seed: int = 0):
+        self.reset(seed)
+
+    def reset(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: PolicyObservation) -> int:
+        return int(self.rng.integers(NUM_ACTIONS))
+
+
+class FrontierPolicy(Policy):
+    name = 'frontier'
+
+    def __init__(self):
+        self.explorer = FrontierExplorer()
+
+    def reset(self, seed: int = 0) -> None:
+        self._started = False
+
+    def act(self, obs: PolicyObservation) -> int:
+        if obs.scan is None or obs.K is None:
+            raise PolicyError('the frontier policy needs the obstacle scan and intrinsics of each frame')
+        if not getattr(self, '_started', False):
+            self.explorer.reset(origin=obs.position[:2])
+            self._started = True
+        return self.explorer.act(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
+
+
+class LearnedPolicy(Policy):
+    """The Fig. 4 network (or an ablation / LSTM+Act+Pose), acting greedily or by sampling."""
+
+    def __init__(self, model: PolicyNet, *, sample: bool = False, seed: int = 0, name: str | None = None):
+        self.model = model.eval()
+        self.sample = sample
+        self.name = name or model.config.variant
+        self.reset(seed)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, **kw) -> 'LearnedPolicy':
+        try:
+            model, meta = load_policy(path)
+        except (OSError, KeyError, RuntimeError) as exc:
+            raise PolicyError(f'cannot load the policy checkpoint {path}: {exc}') from exc
+        return cls(model, name=kw.pop('name', None) or meta.get('name'), **kw)
+
+    def reset(self, seed: int = 0) -> None:
+        self.state: dict | None = None
+        self.start: tuple | None = None
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def inputs(self, obs: PolicyObservation) -> dict[str, torch.Tensor]:
+        if self.start is None:
+            self.start = (obs.position, obs.yaw)
+        if obs.feature is None:
+            raise PolicyError(f'{self.name} needs the RGB feature of each frame')
+        return step_inputs(obs, self.start)
+
+    @torch.no_grad()
+    def act(self, obs: PolicyObservation) -> int:
+        logits, self.state = self.model(self.inputs(obs), self.state)
+        logits = logits[0, -1]
+        if self.sample:
+            return int(torch.multinomial(torch.softmax(logits, 0), 1, generator=self.generator))
+        return int(torch.argmax(logits))
+
+
+def step_inputs(obs: PolicyObservation, start: tuple) -> dict[str, torch.Tensor]:
+    """One step's network inputs, shaped (1, 1, ·)."""
+    vec = {
+        'feature': np.asarray(obs.feature, np.float32),
+        'lssg': lssg_vector(obs.local_graph, obs.position, obs.yaw),
+        'gssg': gssg_vector(obs.global_graph, obs.position, obs.yaw, obs.step),
+        'pose': pose_vector(obs.position, obs.yaw, start[0], start[1]),
+    }
+    out = {k: torch.from_numpy(v)[None, None] for k, v in vec.items()}
+    out['prev_action'] = torch.tensor([[obs.last_action]], dtype=torch.long)
+    return out
+
+
+def heading(yaw: float) -> int:
+    return int(round(yaw / (math.pi / 2))) % 4
