@@ -1,0 +1,130 @@
+"""Where an object's material really is, where its metadata box only bounds it: L- and U-shaped counters.
+
+AI2-THOR gives one axis-aligned box per CounterTop; for a counter running along two or three
+walls that box also covers the open floor in the corner (and sometimes an island). The
+counter's real footprint is rebuilt from what it rests on and what rests on it: the base
+cabinets, drawers, sinks and burners under or in it. Each supporter's footprint is stretched to the nearest side of the counter box (the
+back, where the wall is), the union is closed over gaps narrower than ``CLOSING`` (between
+two cabinets of one run) and grown by ``OVERHANG``. Counters narrower than ``MIN_TRIM`` in either direction (a straight run or an
+island cannot be L-shaped), counters without supporters, and counters whose rebuilt footprint
+fills nearly all of the box keep the box.
+
+The pieces are used both for rendering (the slab, with holes where sinks are) and for
+navigation (the obstacle footprint), so the agent walks where the picture shows floor.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from essg_sim_bridge.scenes import OrientedBox, Scene, SceneObject
+
+CELL = 0.05               # metres: raster of the counter footprint
+CLOSING = 0.35            # metres: gaps narrower than twice this are closed
+OVERHANG = 0.05           # metres: the slab overhangs its supporters
+MIN_TRIM = 1.2           # metres: only boxes at least this deep both ways may be L- or U-shaped
+KEEP_FULL = 0.85          # keep the whole box when the rebuilt footprint covers this fraction
+SUPPORTER_LABELS = frozenset({'Cabinet', 'Drawer', 'Sink', 'SinkBasin', 'StoveBurner', 'StoveKnob', 'Dresser'})
+HOLE_LABELS = frozenset({'Sink'})
+
+
+def _rect_mask(xs: np.ndarray, ys: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Cells (centres xs x ys) inside the convex polygon ``poly`` (4, 2, counter-clockwise)."""
+    px, py = np.meshgrid(xs, ys, indexing='ij')
+    inside = np.ones(px.shape, bool)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        inside &= (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]) >= -1e-9
+    return inside
+
+
+def _supporters(scene: Scene, counter: SceneObject) -> list[SceneObject]:
+    lo, hi = counter.box.min, counter.box.max
+    out = []
+    for obj in scene.objects:
+        if obj is counter:
+            continue
+        below = obj.label in SUPPORTER_LABELS and obj.box.max[2] <= hi[2] + 0.1 and obj.box.min[2] < lo[2] + 0.05
+        if not below:
+            continue
+        olo, ohi = obj.box.min, obj.box.max
+        overlap = np.prod(np.clip(np.minimum(hi[:2], ohi[:2]) - np.maximum(lo[:2], olo[:2]), 0, None))
+        if overlap >= 0.3 * max(np.prod(obj.box.size[:2]), 1e-6):
+            out.append(obj)
+    return out
+
+
+def _stretch_to_back(lo: np.ndarray, hi: np.ndarray, olo: np.ndarray, ohi: np.ndarray):
+    """The supporter's box (olo, ohi) stretched to the nearest side of the counter box (lo, hi)."""
+    gaps = [olo[0] - lo[0], hi[0] - ohi[0], olo[1] - lo[1], hi[1] - ohi[1]]
+    side = int(np.argmin(gaps))
+    olo, ohi = olo.copy(), ohi.copy()
+    if side == 0:
+        olo[0] = lo[0]
+    elif side == 1:
+        ohi[0] = hi[0]
+    elif side == 2:
+        olo[1] = lo[1]
+    else:
+        ohi[1] = hi[1]
+    return olo, ohi
+
+
+def _mask_to_rects(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Cover a boolean raster with rectangles (i0, i1, j0, j1), exclusive ends: runs merged across rows."""
+    rects, open_runs = [], {}
+    for i in range(mask.shape[0] + 1):
+        runs = set()
+        if i < mask.shape[0]:
+            row = np.concatenate([[False], mask[i], [False]])
+            edges = np.flatnonzero(row[1:] != row[:-1])
+            runs = {(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])}
+        for run in list(open_runs):
+            if run not in runs:
+                rects.append((open_runs.pop(run), i, run[0], run[1]))
+        for run in runs:
+            open_runs.setdefault(run, i)
+    return rects
+
+
+def counter_pieces(scene: Scene, counter: SceneObject, *, holes: bool = False) -> list[OrientedBox]:
+    """Axis-aligned boxes covering the counter's real footprint (with sink holes when ``holes``)."""
+    from scipy import ndimage
+
+    lo, hi = counter.box.min, counter.box.max
+    nx, ny = max(1, int(math.ceil((hi[0] - lo[0]) / CELL))), max(1, int(math.ceil((hi[1] - lo[1]) / CELL)))
+    xs = lo[0] + (np.arange(nx) + 0.5) * (hi[0] - lo[0]) / nx
+    ys = lo[1] + (np.arange(ny) + 0.5) * (hi[1] - lo[1]) / ny
+    supporters = _supporters(scene, counter) if min(counter.box.size[:2]) >= MIN_TRIM else []
+    mask = np.ones((nx, ny), bool)
+    if supporters:
+        seed = np.zeros((nx, ny), bool)
+        for obj in supporters:
+            olo, ohi = _stretch_to_back(lo, hi, obj.box.min, obj.box.max)
+            seed |= (xs[:, None] >= olo[0] - OVERHANG) & (xs[:, None] <= ohi[0] + OVERHANG) & \
+                    (ys[None, :] >= olo[1] - OVERHANG) & (ys[None, :] <= ohi[1] + OVERHANG)
+        r = int(round(CLOSING / CELL))
+        structure = np.ones((2 * r + 1, 2 * r + 1), bool)
+        padded = np.pad(seed, r + 1)
+        closed = ndimage.binary_closing(padded, structure=structure)[r + 1:-r - 1, r + 1:-r - 1]
+        if closed.mean() < KEEP_FULL:
+            mask = closed
+    if holes:
+        for obj in scene.objects:
+            if obj.label in HOLE_LABELS and obj.box.max[2] <= hi[2] + 0.05 and obj.box.max[2] >= lo[2] - 0.1:
+                mask &= ~_rect_mask(xs, ys, obj.oriented.footprint())
+    dx, dy = (hi[0] - lo[0]) / nx, (hi[1] - lo[1]) / ny
+    out = []
+    for i0, i1, j0, j1 in _mask_to_rects(mask):
+        blo = (lo[0] + i0 * dx, lo[1] + j0 * dy)
+        bhi = (lo[0] + i1 * dx, lo[1] + j1 * dy)
+        out.append(OrientedBox(((blo[0] + bhi[0]) / 2, (blo[1] + bhi[1]) / 2, counter.box.center[2]),
+                               (bhi[0] - blo[0], bhi[1] - blo[1], counter.box.size[2]), np.eye(3)))
+    return out
+
+
+def footprint_boxes(scene: Scene, obj: SceneObject) -> list[OrientedBox]:
+    """The boxes whose footprints are the object's obstacle on the floor."""
+    if obj.label == 'CounterTop':
+        return counter_pieces(scene, obj)
+    return [obj.oriented]
