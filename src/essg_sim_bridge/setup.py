@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'sim_bridge = essg_sim_bridge.sim_bridge_node:main',
         ],
     },
 )

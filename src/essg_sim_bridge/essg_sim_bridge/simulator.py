@@ -120,6 +120,11 @@ class SimulatorBackend(ABC):
             raise NavigationError(f'{self.scene.name}: viewpoint {tuple(vp)} is not reachable')
         return self._observe(vp, blocked=False, action=None)
 
+    def load(self, scene: str) -> Scene:
+        """Make ``scene`` current without starting an episode (viewpoints, transitions, rendering)."""
+        self._load(scene)
+        return self.scene
+
     def _start_viewpoint(self, start, seed: int) -> Viewpoint:
         if start is None:
             return self.random_viewpoint(seed)
@@ -236,11 +241,6 @@ class EmbeddedSimulator(SimulatorBackend):
         if self._current is None:
             raise SimulatorError('no scene loaded: call reset() first')
         return self._current
-
-    def load(self, scene: str) -> Scene:
-        """Load a scene without starting an episode (for viewpoints, transitions, rendering)."""
-        self._load(scene)
-        return self.scene
 
     def _observe(self, viewpoint: Viewpoint, *, blocked: bool, action: int | None) -> Observation:
         cur = self._loaded()
