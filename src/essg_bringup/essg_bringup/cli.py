@@ -13,6 +13,7 @@ import sys
 COMMANDS = {
     'launch': 'essg_bringup.commands.launch',
     'demo': 'essg_bringup.commands.demo',
+    'scene': 'essg_bringup.commands.scene',
 }
 
 

@@ -180,6 +180,8 @@ def _rests(s: RelObject, o: RelObject, receptacle_info: bool) -> str | None:
     if receptacle_info and s.parent_receptacles is not None:
         if o.object_id not in s.parent_receptacles or not _parent_plausible(s, o):
             return None
+        if o.parent_receptacles and s.object_id in o.parent_receptacles and _volume(s) >= _volume(o):
+            return None  # each lists the other (a physics artefact): only the smaller rests on the larger
         inside = o.label in CONTAINERS and _inside_ratio(s, o, CONTAIN_MARGIN) >= PARENT_INSIDE
         return 'in' if inside else 'on'
     if s.label in BUILT_IN:
@@ -196,7 +198,8 @@ def _rests(s: RelObject, o: RelObject, receptacle_info: bool) -> str | None:
 
 def _above(s: RelObject, o: RelObject) -> bool:
     smaller = max(min(_area(s), _area(o)), 1e-6)
-    return s._lo[2] >= o._hi[2] - CONTACT and _footprint_overlap(s, o) >= ABOVE_OVERLAP * smaller
+    return (s._lo[2] >= o._hi[2] - CONTACT and s._lo[2] + s._hi[2] > o._lo[2] + o._hi[2]
+            and _footprint_overlap(s, o) >= ABOVE_OVERLAP * smaller)
 
 
 def relate(subject: RelObject, object: RelObject, *, receptacle_info: bool = True) -> str | None:

@@ -1,5 +1,7 @@
 """Where an object's material really is, where its metadata box only bounds it: L- and U-shaped counters.
 
+(The same holds for the one L-shaped corner desk of the iTHOR set, FloorPlan316's.)
+
 AI2-THOR gives one axis-aligned box per CounterTop; for a counter running along two or three
 walls that box also covers the open floor in the corner (and sometimes an island). The
 counter's real footprint is rebuilt from what it rests on and what rests on it: the base
@@ -8,6 +10,11 @@ back, where the wall is), the union is closed over gaps narrower than ``CLOSING`
 two cabinets of one run) and grown by ``OVERHANG``. Counters narrower than ``MIN_TRIM`` in either direction (a straight run or an
 island cannot be L-shaped), counters without supporters, and counters whose rebuilt footprint
 fills nearly all of the box keep the box.
+
+Wall things (windows, paintings) and shower enclosures get the same treatment when their box is
+deep both ways: such a box bounds two panes meeting at a corner. Their real pieces are two thin
+strips on two sides of the box: the sides nearest the walls for wall things, the sides facing the
+room for shower glass, doors and curtains.
 
 The pieces are used both for rendering (the slab, with holes where sinks are) and for
 navigation (the obstacle footprint), so the agent walks where the picture shows floor.
@@ -39,13 +46,17 @@ def _rect_mask(xs: np.ndarray, ys: np.ndarray, poly: np.ndarray) -> np.ndarray:
 
 
 def _supporters(scene: Scene, counter: SceneObject) -> list[SceneObject]:
+    """What shows where the material is: under a counter its base cabinets, drawers, sinks and
+    burners; for a desk also the drawers and shelves built into it and the things standing on it."""
     lo, hi = counter.box.min, counter.box.max
     out = []
     for obj in scene.objects:
         if obj is counter:
             continue
         below = obj.label in SUPPORTER_LABELS and obj.box.max[2] <= hi[2] + 0.1 and obj.box.min[2] < lo[2] + 0.05
-        if not below:
+        on_desk = counter.label == 'Desk' and (counter.object_id in obj.parent_receptacles
+                                               or obj.label in ('Drawer', 'Shelf', 'Cabinet'))
+        if not (below or on_desk):
             continue
         olo, ohi = obj.box.min, obj.box.max
         overlap = np.prod(np.clip(np.minimum(hi[:2], ohi[:2]) - np.maximum(lo[:2], olo[:2]), 0, None))
@@ -123,8 +134,38 @@ def counter_pieces(scene: Scene, counter: SceneObject, *, holes: bool = False) -
     return out
 
 
+WALL_THINGS = frozenset({'Window', 'Painting', 'Mirror', 'Poster', 'Blinds', 'Curtains'})
+ENCLOSURES = frozenset({'ShowerGlass', 'ShowerDoor', 'ShowerCurtain'})
+CORNER_DEPTH = 0.45      # metres: a wall thing deeper than this both ways is two panes at a corner
+PANE = {'Window': 0.12, 'Painting': 0.05, 'Mirror': 0.04, 'Poster': 0.02, 'Blinds': 0.04, 'Curtains': 0.12,
+        'ShowerGlass': 0.03, 'ShowerDoor': 0.05, 'ShowerCurtain': 0.08}
+
+
+def corner_pieces(scene: Scene, obj: SceneObject) -> list[OrientedBox]:
+    """Two thin strips for an L-shaped wall thing or enclosure; the box itself otherwise."""
+    if obj.label not in WALL_THINGS | ENCLOSURES or min(obj.box.size[:2]) <= CORNER_DEPTH:
+        return [obj.oriented]
+    lo, hi = obj.box.min, obj.box.max
+    xmin, ymin, xmax, ymax = scene.extent
+    toward_walls = obj.label in WALL_THINGS
+    # per axis, the side nearest to its wall (wall things) or farthest from it (enclosures)
+    near_x_low = (lo[0] - xmin) <= (xmax - hi[0])
+    near_y_low = (lo[1] - ymin) <= (ymax - hi[1])
+    x_low = near_x_low if toward_walls else not near_x_low
+    y_low = near_y_low if toward_walls else not near_y_low
+    t = PANE[obj.label]
+    z, h = obj.box.center[2], obj.box.size[2]
+    x0 = lo[0] if x_low else hi[0] - t
+    y0 = lo[1] if y_low else hi[1] - t
+    return [OrientedBox((x0 + t / 2, (lo[1] + hi[1]) / 2, z), (t, hi[1] - lo[1], h), np.eye(3)),
+            OrientedBox(((lo[0] + hi[0]) / 2, y0 + t / 2, z), (hi[0] - lo[0], t, h), np.eye(3))]
+
+
+TRIMMED = frozenset({'CounterTop', 'Desk'})
+
+
 def footprint_boxes(scene: Scene, obj: SceneObject) -> list[OrientedBox]:
     """The boxes whose footprints are the object's obstacle on the floor."""
-    if obj.label == 'CounterTop':
+    if obj.label in TRIMMED:
         return counter_pieces(scene, obj)
-    return [obj.oriented]
+    return corner_pieces(scene, obj)

@@ -42,12 +42,13 @@ def draw_topdown(ax, scene: Scene, *, grid=None, trajectory: Sequence | None = N
     ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=(0.93, 0.91, 0.86),
                            edgecolor=(0.2, 0.2, 0.2), linewidth=3, zorder=0))
     if objects:
+        from essg_sim_bridge.layout import footprint_boxes
         order = sorted(scene.objects, key=lambda o: (o.box.max[2], -o.box.size[0] * o.box.size[1]))
         for z, obj in enumerate(order):
-            poly = obj.oriented.footprint()
             colour = object_colour(scene, obj.index)
-            ax.add_patch(Polygon(poly, closed=True, facecolor=colour, edgecolor=_FURNITURE_EDGE,
-                                 linewidth=0.5, alpha=0.9, zorder=1 + z * 0.01))
+            for piece in footprint_boxes(scene, obj):  # an L-shaped counter or window: its pieces
+                ax.add_patch(Polygon(piece.footprint(), closed=True, facecolor=colour, edgecolor=_FURNITURE_EDGE,
+                                     linewidth=0.5, alpha=0.9, zorder=1 + z * 0.01))
         if labels:
             for obj in scene.objects:
                 area = obj.oriented.size[0] * obj.oriented.size[1]
@@ -112,6 +113,17 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     imsave(path, image)
     return path
+
+
+def depth_picture(depth: np.ndarray, max_depth: float | None = None) -> np.ndarray:
+    """An RGB picture of a depth image (viridis, near dark; NaN black)."""
+    from matplotlib import colormaps
+    d = np.asarray(depth, float)
+    finite = np.isfinite(d)
+    top = max_depth or (float(np.nanmax(d)) if finite.any() else 1.0)
+    rgb = colormaps['viridis'](np.clip(np.where(finite, d, 0) / max(top, 1e-6), 0, 1))[..., :3]
+    rgb[~finite] = 0.0
+    return (rgb * 255).round().astype(np.uint8)
 
 
 def instance_picture(instances: np.ndarray) -> np.ndarray:

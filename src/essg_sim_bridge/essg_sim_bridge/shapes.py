@@ -188,6 +188,15 @@ def table(p: Parts, F, L, U, ctx: Context, *, shelf: bool = False, round_ok: boo
 
 
 def desk(p: Parts, F, L, U, ctx: Context) -> None:
+    from essg_sim_bridge.layout import counter_pieces
+    pieces = counter_pieces(ctx.scene, ctx.obj)
+    if len(pieces) > 1:  # an L-shaped corner desk: a top on panels over each piece
+        for piece in pieces:
+            corners = ctx.to_local(piece.corners())
+            a, c = corners.min(axis=0), corners.max(axis=0)
+            p.box(a[0], c[0], a[1], c[1], c[2] - 0.04, c[2], 0)
+            p.box(a[0] + 0.03, c[0] - 0.03, a[1] + 0.03, c[1] - 0.03, a[2], c[2] - 0.04, 1)
+        return
     b, t = -U / 2, U / 2
     th = _clamp(0.05 * U, 0.02, 0.05)
     p.box(-F / 2, F / 2, -L / 2, L / 2, t - th, t, 0)
@@ -1375,15 +1384,26 @@ def object_frame(scene: Scene, obj: SceneObject) -> tuple[np.ndarray, np.ndarray
 
 def object_mesh(scene: Scene, obj: SceneObject, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(vertices in map (N, 3), triangles (M, 3), material slots (M,)) of one object."""
-    center, rot, (F, L, U) = object_frame(scene, obj)
-    F, L, U = max(F, 1e-3), max(L, 1e-3), max(U, 1e-3)
-    parts = Parts()
-    ctx = Context(scene=scene, obj=obj, rng=rng, center=center, rotation=rot)
-    try:
-        BUILDERS.get(obj.label, rounded_box)(parts, F, L, U, ctx)
-    except (ValueError, IndexError, ZeroDivisionError) as exc:
-        raise ShapeError(f'{scene.name}: cannot build {obj.object_id}: {exc!r}') from exc
-    if parts.count == 0:
-        rounded_box(parts, F, L, U, ctx)
-    v, f, slots = parts.arrays()
-    return center + v @ rot.T, f, slots
+    from essg_sim_bridge.layout import corner_pieces
+    pieces = corner_pieces(scene, obj)
+    if len(pieces) > 1:  # an L-shaped window or shower enclosure: one shape per pane
+        frames = [(np.asarray(p.center, float), p.rotation, tuple(float(v) for v in p.size)) for p in pieces]
+    else:
+        frames = [object_frame(scene, obj)]
+    out_v, out_f, out_s, count = [], [], [], 0
+    for center, rot, (F, L, U) in frames:
+        F, L, U = max(F, 1e-3), max(L, 1e-3), max(U, 1e-3)
+        parts = Parts()
+        ctx = Context(scene=scene, obj=obj, rng=rng, center=center, rotation=rot)
+        try:
+            BUILDERS.get(obj.label, rounded_box)(parts, F, L, U, ctx)
+        except (ValueError, IndexError, ZeroDivisionError) as exc:
+            raise ShapeError(f'{scene.name}: cannot build {obj.object_id}: {exc!r}') from exc
+        if parts.count == 0:
+            rounded_box(parts, F, L, U, ctx)
+        v, f, slots = parts.arrays()
+        out_v.append(center + v @ rot.T)
+        out_f.append(f + count)
+        out_s.append(slots)
+        count += len(v)
+    return np.concatenate(out_v), np.concatenate(out_f), np.concatenate(out_s)
