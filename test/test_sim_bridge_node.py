@@ -119,7 +119,8 @@ def test_max_steps_resend_and_bad_input(nodes, probe):
 
     res = reset(probe, scene='FloorPlan201', random_start=False, start_x=1.13, start_y=2.6, start_yaw=1.4)
     assert res.success, res.message
-    assert res.start_x / 0.25 == pytest.approx(round(res.start_x / 0.25)) and res.start_yaw == pytest.approx(math.pi / 2)
+    assert res.start_x / 0.25 == pytest.approx(round(res.start_x / 0.25))   # snapped to the grid
+    assert res.start_yaw == pytest.approx(math.pi / 2)
     frame_with(frames, 0, count=2)   # no action within resend_timeout: frame 0 again
 
     actions.publish(NavAction(episode=res.episode, step=0, move=12, rotate=0))          # no such move

@@ -1,5 +1,4 @@
 """Rendering: depth against known geometry, instance ids, intrinsics, determinism; the simulator API."""
-import math
 
 import numpy as np
 import pytest

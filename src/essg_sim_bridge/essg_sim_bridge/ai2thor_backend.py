@@ -15,8 +15,8 @@ The mapping, in the same conventions as the embedded backend:
   ``map = (unity.z, -unity.x)``; a move is allowed when its target cell is reachable (the
   engine's own collision check is the ground truth there); rotations are 90 degrees;
 - frames: ``event.frame`` (RGB uint8), ``event.depth_frame`` (float32 metres, AI2-THOR's
-  planar depth), ``event.instance_segmentation_frame`` + ``event.color_to_object_id`` ->
-  our uint16 instance image (object index in the scene, 0 for structure and unknown ids);
+  planar depth; values <= 0, no return, become NaN), ``event.instance_segmentation_frame``
+  + ``event.color_to_object_id`` -> our uint16 instance image (object index in the scene, 0 for structure and unknown ids);
 - camera: ``fieldOfView`` is AI2-THOR's vertical field of view, as our ``fov_deg``; the
   horizon (degrees, down positive) is our pitch.
 """
@@ -123,7 +123,7 @@ def observation_from_event(event: Any, scene: Scene, camera: CameraConfig, *, ep
                  else np.zeros(rgb.shape[:2], np.uint16))
     if instances.shape != rgb.shape[:2]:
         raise EventMappingError(f'segmentation {instances.shape} does not match the frame {rgb.shape}')
-    depth = np.where(depth > 0, depth, np.nan).astype(np.float32)  # AI2-THOR writes 0 where nothing is hit
+    depth = np.where(depth > 0, depth, np.nan).astype(np.float32)  # no return: NaN, as in our frames
     meta = event.metadata
     agent = meta['agent']
     cam = unity_to_map(meta.get('cameraPosition') or agent['position'])

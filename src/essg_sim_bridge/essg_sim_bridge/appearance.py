@@ -59,7 +59,8 @@ CLASS_MATERIALS: dict[str, tuple[str, str, str]] = {
     'Chair': ('wood', 'fabric', 'metal'), 'Stool': ('wood', 'metal', 'fabric'),
     'ArmChair': ('fabric', 'wood', 'fabric'), 'Sofa': ('fabric', 'fabric', 'wood'),
     'Ottoman': ('fabric', 'wood', 'fabric'), 'Footstool': ('fabric', 'wood', 'fabric'),
-    'Bed': ('wood', 'fabric', 'fabric'), 'DogBed': ('fabric', 'fabric', 'fabric'), 'Pillow': ('fabric', 'fabric', 'fabric'),
+    'Bed': ('wood', 'fabric', 'fabric'), 'DogBed': ('fabric', 'fabric', 'fabric'),
+    'Pillow': ('fabric', 'fabric', 'fabric'),
     'CounterTop': ('stone', 'wood', 'stone'), 'Fridge': ('metal', 'painted', 'metal'),
     'Microwave': ('metal', 'dark', 'painted'), 'Toaster': ('metal', 'dark', 'plastic'),
     'CoffeeMachine': ('plastic', 'metal', 'dark'), 'Television': ('dark', 'dark', 'metal'),
@@ -211,7 +212,8 @@ def pattern_factor(pattern: np.ndarray, scale: np.ndarray, points: np.ndarray, n
             f = np.where((np.abs((vv / s) % 1.0) < 0.04), 0.55, f)
         elif name == 'tiles':
             gu, gv = (uu / s) % 1.0, (vv / s) % 1.0
-            tile = _hash01(np.floor(uu / s).astype(np.int64), np.floor(vv / s).astype(np.int64), 2 + np.zeros(len(uu), np.int64))
+            tile = _hash01(np.floor(uu / s).astype(np.int64), np.floor(vv / s).astype(np.int64),
+                           np.full(len(uu), 2, np.int64))
             f = np.where((gu < 0.03) | (gv < 0.03), 0.6, 0.93 + 0.12 * tile)
         else:  # carpet
             q = np.floor(np.stack([uu, vv], 1) * 120.0).astype(np.int64)

@@ -1,15 +1,15 @@
-"""Where an object's material really is, where its metadata box only bounds it: L- and U-shaped counters.
-
-(The same holds for the one L-shaped corner desk of the iTHOR set, FloorPlan316's.)
+"""Where an object's material is, where its metadata box only bounds it: L-shaped counters, corner panes.
 
 AI2-THOR gives one axis-aligned box per CounterTop; for a counter running along two or three
 walls that box also covers the open floor in the corner (and sometimes an island). The
-counter's real footprint is rebuilt from what it rests on and what rests on it: the base
-cabinets, drawers, sinks and burners under or in it. Each supporter's footprint is stretched to the nearest side of the counter box (the
-back, where the wall is), the union is closed over gaps narrower than ``CLOSING`` (between
-two cabinets of one run) and grown by ``OVERHANG``. Counters narrower than ``MIN_TRIM`` in either direction (a straight run or an
-island cannot be L-shaped), counters without supporters, and counters whose rebuilt footprint
-fills nearly all of the box keep the box.
+counter's real footprint is rebuilt from what it rests on: the base cabinets, drawers, sinks
+and burners under or in it. Each supporter's footprint is stretched to the nearest side of the
+counter box (the back, where the wall is), the union is closed over gaps narrower than twice
+``CLOSING`` (between two cabinets of one run) and grown by ``OVERHANG``. Counters narrower than
+``MIN_TRIM`` in either direction (a straight run or an island cannot be L-shaped), counters
+without supporters, and counters whose rebuilt footprint fills nearly all of the box keep the box.
+The one L-shaped corner desk of the iTHOR set (FloorPlan316's) is rebuilt the same way, from
+the drawers and shelves in it and the things on it.
 
 Wall things (windows, paintings) and shower enclosures get the same treatment when their box is
 deep both ways: such a box bounds two panes meeting at a corner. Their real pieces are two thin

@@ -184,10 +184,11 @@ class Renderer:
         if position.shape != (3,) or not np.all(np.isfinite(position)) or not math.isfinite(yaw):
             raise RenderError(f'invalid camera pose: position {position.tolist()}, yaw {yaw}')
         rot = optical_rotation(yaw, pitch).astype(np.float32)
-        dirs = self._rays_optical @ rot.T
         self._rays[:, :3] = position
-        self._rays[:, 3:] = dirs
-        hits = self._scene.cast_rays(self._o3d.core.Tensor(self._rays), nthreads=self.threads)
+        np.matmul(self._rays_optical, rot.T, out=self._rays[:, 3:])
+        dirs = self._rays[:, 3:]
+        # from_numpy shares the buffer: no copy of the rays
+        hits = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays), nthreads=self.threads)
         return self._shade(position.astype(np.float32), dirs, hits['t_hit'].numpy(),
                            hits['primitive_ids'].numpy(), hits['primitive_normals'].numpy())
 

@@ -894,7 +894,8 @@ def utensil(p: Parts, F, L, U, ctx: Context, *, head: str) -> None:
     if head == 'blade':
         _along(p, ax, split, long / 2, -min(short, 0.04) / 2, min(short, 0.04) / 2, b, b + 0.004, 0)
     elif head == 'fork':
-        _along(p, ax, split, split + 0.3 * (long / 2 - split) + 0.02, -short / 2 * 0.8, short / 2 * 0.8, b, b + 0.004, 0)
+        neck = split + 0.3 * (long / 2 - split) + 0.02
+        _along(p, ax, split, neck, -short / 2 * 0.8, short / 2 * 0.8, b, b + 0.004, 0)
         for k in (-1, 0, 1):
             _along(p, ax, split + 0.02, long / 2, k * short * 0.3 - 0.002, k * short * 0.3 + 0.002, b, b + 0.004, 0)
     elif head == 'spoon':

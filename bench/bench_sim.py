@@ -1,0 +1,151 @@
+"""Speed of the embedded simulator: renderer frames/s and the sim_bridge node's lock-step episode.
+
+    source env.sh && python bench/bench_sim.py [--frames 40] [--episodes 4] [--skip-node]
+
+Prints (1) scene set-up time (mesh + navigation grid + ray-casting scene), (2) frames/s of the
+renderer alone and of a full observation (render + instance bookkeeping) at 300x300 and
+640x480, with all cores and with one thread, over random reachable viewpoints of one test
+floorplan per room type, and (3) the node: reset + 40 actions in lock-step from another process
+(frame -> action -> next frame), frames/s and per-step latency. Target: >= 20 frames/s at 300x300
+on 2 cores. These machines are shared: compare figures of one run, not across runs.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+SCENES = ('FloorPlan26', 'FloorPlan226', 'FloorPlan326', 'FloorPlan426')
+SIZES = ((300, 300), (640, 480))
+
+
+def bench_setup() -> None:
+    from essg_sim_bridge.navigation import NavGrid
+    from essg_sim_bridge.render import Renderer, build_scene_mesh
+    from essg_sim_bridge.scenes import load_scene
+    t0 = time.perf_counter()
+    load_scene(SCENES[0])
+    meta = time.perf_counter() - t0
+    rows = []
+    for name in SCENES:
+        scene = load_scene(name)
+        t0 = time.perf_counter()
+        mesh = build_scene_mesh(scene)
+        t1 = time.perf_counter()
+        NavGrid(scene)
+        t2 = time.perf_counter()
+        Renderer(mesh)
+        t3 = time.perf_counter()
+        rows.append((name, len(scene.objects), mesh.num_triangles, t1 - t0, t2 - t1, t3 - t2))
+    print(f'metadata JSON read once: {meta:.2f} s')
+    print(f'{"scene":<13} {"objects":>7} {"triangles":>9} {"mesh s":>7} {"grid s":>7} {"raycast s":>9}')
+    for r in rows:
+        print(f'{r[0]:<13} {r[1]:>7} {r[2]:>9} {r[3]:>7.3f} {r[4]:>7.3f} {r[5]:>9.3f}')
+
+
+def bench_renderer(frames: int) -> None:
+    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    print(f'\nrenderer, {frames} random reachable viewpoints per scene x {len(SCENES)} scenes, '
+          f'{os.cpu_count()} cores here')
+    print(f'{"image":>9} {"threads":>8} {"render fps":>11} {"observation fps":>16} {"ms/frame":>9}')
+    for width, height in SIZES:
+        for threads in (0, 1):
+            sim = EmbeddedSimulator(SimConfig(width=width, height=height, render_threads=threads))
+            render_t, obs_t, n = 0.0, 0.0, 0
+            for name in SCENES:
+                sim.load(name)
+                vps = sim.viewpoints()
+                rng = np.random.default_rng(0)
+                picks = [vps[int(i)] for i in rng.integers(len(vps), size=frames)]
+                renderer = sim._loaded().renderer
+                sim.render(picks[0])  # warm-up
+                t0 = time.perf_counter()
+                for vp in picks:
+                    x, y, yaw = sim.viewpoint_pose(vp)
+                    renderer.render((x, y, sim.scene.floor_z + 1.5), yaw, 0.0)
+                t1 = time.perf_counter()
+                for vp in picks:
+                    sim.render(vp)
+                t2 = time.perf_counter()
+                render_t += t1 - t0
+                obs_t += t2 - t1
+                n += len(picks)
+            label = 'all' if threads == 0 else str(threads)
+            print(f'{width}x{height:<5} {label:>8} {n / render_t:>11.1f} {n / obs_t:>16.1f} {1000 * obs_t / n:>9.1f}')
+
+
+def bench_node(episodes: int) -> None:
+    from essg_bringup.testing import NodeProcesses, RosProbe, isolated_domain
+    from essg_interfaces.msg import NavAction, RGBDFrame
+    from essg_interfaces.srv import ResetEpisode
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    params = str(Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params' / 'sim_bridge.yaml')
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    print(f'\nsim_bridge node, 300x300: reset + 40 actions in lock-step from another process, {episodes} episodes')
+    with isolated_domain() as env, NodeProcesses(env) as nodes, RosProbe(env) as probe:
+        nodes.start('essg_sim_bridge', 'sim_bridge', param_files=[params], params={'resend_timeout': 0.0})
+        probe.wait_for_node('sim_bridge', timeout=60)
+        got = threading.Event()
+        latest: dict = {}
+
+        def on_frame(msg):
+            latest['key'] = (msg.episode, msg.step)
+            got.set()
+
+        def wait_frame(key, timeout: float) -> None:
+            # an event, not polling: a poll interval would quantise the latencies
+            deadline = time.perf_counter() + timeout
+            while latest.get('key') != key:
+                if not got.wait(max(0.0, deadline - time.perf_counter())):
+                    raise RuntimeError(f'no frame {key} within {timeout} s')
+                got.clear()
+
+        probe.node.create_subscription(RGBDFrame, '/essg/frame', on_frame, qos)
+        pub = probe.publisher('/essg/action', NavAction, qos)
+        rng = np.random.default_rng(0)
+        rows = []
+        for k in range(episodes):
+            scene = SCENES[k % len(SCENES)]
+            got.clear()
+            t0 = time.perf_counter()
+            res = probe.call('/essg/reset_episode', ResetEpisode,
+                             ResetEpisode.Request(scene=scene, random_start=True, seed=k), timeout=120)
+            wait_frame((res.episode, 0), 60)
+            t_reset = time.perf_counter() - t0
+            lat = []
+            t1 = time.perf_counter()
+            for step in range(40):
+                move, rotate = int(rng.integers(1, 9)), int(rng.integers(-1, 2))
+                ts = time.perf_counter()
+                pub.publish(NavAction(episode=res.episode, step=step, move=move, rotate=rotate, stop=False))
+                wait_frame((res.episode, step + 1), 30)
+                lat.append(time.perf_counter() - ts)
+            steps_t = time.perf_counter() - t1
+            rows.append((scene, t_reset, 40 / steps_t, statistics.median(lat) * 1000, (t_reset + steps_t)))
+        print(f'{"scene":<13} {"reset s":>8} {"steps fps":>10} {"median ms":>10} {"episode s":>10}')
+        for r in rows:
+            print(f'{r[0]:<13} {r[1]:>8.2f} {r[2]:>10.1f} {r[3]:>10.1f} {r[4]:>10.2f}')
+        print('(the first reset of a process also reads the metadata JSON and builds the scene)')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--frames', type=int, default=40, help='viewpoints per scene for the renderer')
+    parser.add_argument('--episodes', type=int, default=4, help='node episodes (one scene each)')
+    parser.add_argument('--skip-node', action='store_true')
+    args = parser.parse_args()
+    bench_setup()
+    bench_renderer(args.frames)
+    if not args.skip_node:
+        bench_node(args.episodes)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
