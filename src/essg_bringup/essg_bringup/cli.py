@@ -17,6 +17,7 @@ COMMANDS = {
     'record': 'essg_bringup.commands.record',
     'bag': 'essg_bringup.commands.bag',
     'graph': 'essg_bringup.commands.graph',
+    'scene': 'essg_bringup.commands.scene',
 }
 
 
