@@ -51,13 +51,19 @@ def erode(mask: np.ndarray, pixels: int) -> np.ndarray:
 def backproject(frame: Frame, mask: np.ndarray, params: CloudParams = CloudParams(),
                 rays: np.ndarray | None = None) -> np.ndarray:
     """Map-frame (N, 3) points of the valid-depth pixels of ``mask``, before cleaning."""
-    if params.erode_pixels and mask.sum() >= params.min_erode_area:
-        mask = erode(mask, params.erode_pixels)
-    depth = frame.depth[mask]
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return np.zeros((0, 3))
+    # work on the mask's bounding box only: objects are small against the frame
+    window = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    crop = mask[window]
+    if params.erode_pixels and crop.sum() >= params.min_erode_area:
+        crop = erode(np.pad(crop, 1), params.erode_pixels)[1:-1, 1:-1]
+    depth = frame.depth[window][crop]
     ok = np.isfinite(depth) & (depth > 0) & (depth < params.max_depth)
     if rays is None:
         rays = pixel_rays(frame.K, frame.shape)
-    cam = rays[mask][ok] * depth[ok, None]
+    cam = rays[window][crop][ok] * depth[ok, None]
     return cam @ frame.rotation.T + frame.position
 
 
@@ -104,6 +110,7 @@ def object_cloud(frame: Frame, mask: np.ndarray, params: CloudParams = CloudPara
                  rays: np.ndarray | None = None) -> np.ndarray:
     """The cleaned, downsampled map-frame cloud of one instance (may be empty)."""
     points = backproject(frame, mask, params, rays)
-    points = remove_outliers(points, frame.position, params)
+    # downsample first: the robust statistics then run on hundreds of points, not thousands
     points = voxel_downsample(points, params.voxel_size)
+    points = remove_outliers(points, frame.position, params)
     return points if len(points) >= params.min_points else np.zeros((0, 3))

@@ -49,7 +49,7 @@ class Frame:
     @classmethod
     def from_observation(cls, obs) -> 'Frame':
         """From a simulator Observation (essg_sim_bridge.simulator), without any ROS message."""
-        return cls(rgb=obs.rgb, depth=obs.depth, K=np.asarray(obs.intrinsics, float),
+        return cls(rgb=obs.rgb, depth=obs.depth, K=np.asarray(obs.K, float),
                    rotation=optical_rotation(obs.camera_yaw, getattr(obs, 'camera_pitch', 0.0)),
                    position=np.asarray(obs.camera_position, float), episode=getattr(obs, 'episode', 0),
                    step=obs.step, scene=obs.scene, instances=obs.instances,

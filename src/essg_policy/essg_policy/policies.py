@@ -125,17 +125,20 @@ class LearnedPolicy(Policy):
         return int(torch.argmax(logits))
 
 
-def step_inputs(obs: PolicyObservation, start: tuple) -> dict[str, torch.Tensor]:
-    """One step's network inputs, shaped (1, 1, ·)."""
-    vec = {
-        'feature': np.asarray(obs.feature, np.float32),
+def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.ndarray]:
+    """The network inputs of one step as arrays: the one vectorisation for acting and training."""
+    return {
+        'feature': np.zeros(512, np.float32) if obs.feature is None else np.asarray(obs.feature, np.float32),
         'lssg': lssg_vector(obs.local_graph, obs.position, obs.yaw),
         'gssg': gssg_vector(obs.global_graph, obs.position, obs.yaw, obs.step),
         'pose': pose_vector(obs.position, obs.yaw, start[0], start[1]),
+        'prev_action': np.int64(obs.last_action),
     }
-    out = {k: torch.from_numpy(v)[None, None] for k, v in vec.items()}
-    out['prev_action'] = torch.tensor([[obs.last_action]], dtype=torch.long)
-    return out
+
+
+def step_inputs(obs: PolicyObservation, start: tuple) -> dict[str, torch.Tensor]:
+    """One step's network inputs, shaped (1, 1, ·)."""
+    return {k: torch.as_tensor(v)[None, None] for k, v in observation_vectors(obs, start).items()}
 
 
 def heading(yaw: float) -> int:

@@ -1,0 +1,259 @@
+"""The viewpoint cache: every reachable viewpoint of a scene rendered once, for training and evaluation.
+
+Per scene, one directory ``<root>/<scene>/`` holds, for every viewpoint (grid cell x heading):
+
+- ``meta.json``: scene, viewpoints (ix, iy, heading), camera (K, size, height), version;
+- ``transitions.npy`` (V, 27) int32: the viewpoint index each action leads to; ``blocked.npy`` (V, 27);
+- ``thumbs.npy`` (V, S, S, 3) uint8: the RGB frame downscaled, input of the visual encoder;
+- ``scan.npy`` (V, 60) float16: the obstacle scan (essg_policy.scan) of the depth image;
+- ``visible.npz``: CSR of the ground-truth objects in view (GT node id, pixels), all of them;
+- ``nodes.npz``: CSR of the local scene graph nodes (essg_perception.local_graph, RelCls, no edges):
+  label, score, box, number of points, the GT node id of the instance, and their points (float16,
+  at most ``MAX_POINTS`` per node, evenly subsampled);
+- written later by ``essg train``: ``features.npy`` (V, 512) float16 (the frozen ResNet) and
+  ``edges_<predictor>.npz`` (CSR of the predicted local edges per viewpoint).
+
+Building renders each viewpoint exactly once and is resumable scene by scene (a scene is
+complete when its ``meta.json`` exists; it is written last). Episodes read the cache through
+``SceneCache`` and run the same fusion and metrics as the nodes.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX, PREDICATES
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
+from essg_policy.scan import ScanParams, depth_to_scan
+
+VERSION = 1
+THUMB = 96
+MAX_POINTS = 300
+
+
+class CacheError(RuntimeError):
+    """A cache directory is missing, incomplete or from another version."""
+
+
+def _csr(rows: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]:
+    ptr = np.zeros(len(rows) + 1, np.int64)
+    ptr[1:] = np.cumsum([len(r) for r in rows])
+    flat = np.concatenate(rows).astype(dtype) if rows else np.zeros((0,), dtype)
+    return ptr, flat
+
+
+def thumbnail(rgb: np.ndarray, size: int = THUMB) -> np.ndarray:
+    """Area-averaged downscale to (size, size, 3) uint8 (deterministic, no external resizer)."""
+    import cv2
+    return cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def subsample(points: np.ndarray, limit: int = MAX_POINTS) -> np.ndarray:
+    if len(points) <= limit:
+        return points
+    return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
+
+
+def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = ScanParams(),
+                progress=None) -> Path:
+    """Render every viewpoint of ``scene`` with ``sim`` and write its cache directory."""
+    out = Path(root) / scene
+    if (out / 'meta.json').is_file():
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    sim.load(scene)
+    gt = sim.ground_truth()
+    gt_of = {n.object_id: i for i, n in gt.nodes.items()}
+    vps = sim.viewpoints()
+    index = {tuple(vp): i for i, vp in enumerate(vps)}
+    transitions = np.zeros((len(vps), 27), np.int32)
+    blocked = np.zeros((len(vps), 27), bool)
+    thumbs = np.zeros((len(vps), THUMB, THUMB, 3), np.uint8)
+    scans = np.zeros((len(vps), scan_params.n_bins), np.float16)
+    vis_rows, node_rows, point_rows = [], [], []
+    from essg_perception.frame import Frame
+    K = None
+    for i, vp in enumerate(vps):
+        for a in range(27):
+            nxt, was_blocked = sim.transition(vp, a)
+            transitions[i, a], blocked[i, a] = index[tuple(nxt)], was_blocked
+        obs = sim.render(vp)
+        K = obs.K
+        thumbs[i] = thumbnail(obs.rgb)
+        frame = Frame.from_observation(obs)
+        scans[i] = depth_to_scan(obs.depth, obs.K, frame.rotation, float(obs.camera_position[2]), scan_params)
+        ids, counts = np.unique(obs.instances, return_counts=True)
+        vis_rows.append(np.array([(gt_of[obs.instance_object_ids[k]], c) for k, c in zip(ids.tolist(), counts.tolist())
+                                  if k and obs.instance_object_ids.get(k) in gt_of], np.int64).reshape(-1, 2))
+        result = builder.build(frame)
+        rows, pts = [], []
+        for nid, node in result.local.graph.nodes.items():
+            cloud = subsample(result.local.points[nid])
+            rows.append([CLASS_INDEX[node.label], node.score, *node.box.center, *node.box.size, node.num_points,
+                         gt_of.get(frame.instance_object_ids.get(nid, ''), -1), len(cloud)])
+            pts.append(cloud)
+        node_rows.append(np.array(rows, np.float64).reshape(-1, 11))
+        point_rows.append(np.concatenate(pts) if pts else np.zeros((0, 3)))
+        if progress is not None:
+            progress.update(1)
+    np.save(out / 'transitions.npy', transitions)
+    np.save(out / 'blocked.npy', blocked)
+    np.save(out / 'thumbs.npy', thumbs)
+    np.save(out / 'scan.npy', scans)
+    vptr, vis = _csr(vis_rows, np.int64)
+    np.savez(out / 'visible.npz', ptr=vptr, data=vis)
+    nptr, nodes = _csr(node_rows, np.float64)
+    pptr, points = _csr(point_rows, np.float16)
+    np.savez(out / 'nodes.npz', ptr=nptr, data=nodes.astype(np.float32), point_ptr=pptr, points=points)
+    gt.save_json(out / 'ground_truth.json')
+    meta = {'version': VERSION, 'scene': scene, 'viewpoints': [list(map(int, vp)) for vp in vps],
+            'K': np.asarray(K).tolist(), 'width': int(obs.rgb.shape[1]), 'height': int(obs.rgb.shape[0]),
+            'grid': float(sim.grid_size), 'camera_height': float(obs.camera_position[2]),
+            'scan_bins': scan_params.n_bins, 'thumb': THUMB, 'max_points': MAX_POINTS}
+    tmp = out / 'meta.json.tmp'
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, out / 'meta.json')  # written last: a scene with meta.json is complete
+    return out
+
+
+@dataclass
+class SceneCache:
+    """Read access to one scene's cache (memory-mapped arrays, local graphs on demand)."""
+
+    root: Path
+    meta: dict
+    transitions: np.ndarray
+    blocked: np.ndarray
+    scan: np.ndarray
+    _vis: tuple[np.ndarray, np.ndarray]
+    _nodes: dict
+
+    @classmethod
+    def open(cls, root: str | Path, scene: str) -> 'SceneCache':
+        d = Path(root) / scene
+        try:
+            meta = json.loads((d / 'meta.json').read_text())
+        except FileNotFoundError:
+            raise CacheError(f'{d}: no cache for {scene} (run: essg train cache --scenes {scene})') from None
+        if meta.get('version') != VERSION:
+            raise CacheError(f'{d}: cache version {meta.get("version")}, expected {VERSION}; rebuild it')
+        vis = np.load(d / 'visible.npz')
+        nodes = dict(np.load(d / 'nodes.npz'))
+        return cls(root=d, meta=meta, transitions=np.load(d / 'transitions.npy'),
+                   blocked=np.load(d / 'blocked.npy'), scan=np.load(d / 'scan.npy'),
+                   _vis=(vis['ptr'], vis['data']), _nodes=nodes)
+
+    @property
+    def scene(self) -> str:
+        return self.meta['scene']
+
+    @property
+    def num_viewpoints(self) -> int:
+        return len(self.meta['viewpoints'])
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.asarray(self.meta['K'])
+
+    def viewpoint(self, v: int) -> tuple[int, int, int]:
+        return tuple(self.meta['viewpoints'][v])
+
+    def index_of(self, viewpoint) -> int:
+        if not hasattr(self, '_index'):
+            self._index = {tuple(vp): i for i, vp in enumerate(self.meta['viewpoints'])}
+        return self._index[tuple(int(x) for x in viewpoint)]
+
+    def pose(self, v: int) -> tuple[tuple[float, float, float], float]:
+        ix, iy, h = self.viewpoint(v)
+        g = self.meta['grid']
+        return (ix * g, iy * g, self.meta['camera_height']), h * math.pi / 2
+
+    def ground_truth(self) -> SceneGraph:
+        return SceneGraph.load_json(self.root / 'ground_truth.json')
+
+    def visible(self, v: int, min_pixels: int = 1) -> dict[int, int]:
+        """GT node id -> pixels of the objects in view at viewpoint ``v``."""
+        ptr, data = self._vis
+        rows = data[ptr[v]:ptr[v + 1]]
+        return {int(i): int(c) for i, c in rows if c >= min_pixels}
+
+    def thumbs(self) -> np.ndarray:
+        return np.load(self.root / 'thumbs.npy', mmap_mode='r')
+
+    def features(self) -> np.ndarray:
+        path = self.root / 'features.npy'
+        if not path.is_file():
+            raise CacheError(f'{path} missing: run essg train features')
+        return np.load(path, mmap_mode='r')
+
+    def local_nodes(self, v: int) -> tuple[list[ObjectNode], dict[int, np.ndarray], list[int]]:
+        """The LSSG nodes of viewpoint ``v`` (ids 1..n), their points, and their GT node ids."""
+        ptr, data = self._nodes['ptr'], self._nodes['data']
+        pptr, pts = self._nodes['point_ptr'], self._nodes['points']
+        rows = data[ptr[v]:ptr[v + 1]]
+        first = int(ptr[v])
+        (pos, yaw) = self.pose(v)
+        vp = viewpoint_key(pos[0], pos[1], yaw)
+        nodes, points, gt_ids = [], {}, []
+        for k, row in enumerate(rows):
+            nid = k + 1
+            label = OBJECT_CLASSES[int(row[0])]
+            nodes.append(ObjectNode(id=nid, label=label, box=Box3D(tuple(row[2:5]), tuple(row[5:8])),
+                                    score=float(row[1]), class_scores={label: float(row[1])},
+                                    num_points=int(row[8]), viewpoints={vp}))
+            points[nid] = pts[pptr[first + k]:pptr[first + k + 1]].astype(np.float64)
+            gt_ids.append(int(row[9]))
+        return nodes, points, gt_ids
+
+    def edges(self, predictor: str) -> tuple[np.ndarray, np.ndarray] | None:
+        path = self.root / f'edges_{predictor}.npz'
+        if not path.is_file():
+            return None
+        z = np.load(path)
+        return z['ptr'], z['data']
+
+    def local_graph(self, v: int, predictor: str, step: int = 0, episode: int = 0,
+                    _edges: dict = {}) -> LocalSceneGraph:
+        """The LSSG of viewpoint ``v`` with the edges of ``predictor`` (cached)."""
+        nodes, points, _ = self.local_nodes(v)
+        graph = SceneGraph(scene=self.scene, episode=episode, step=step)
+        for n in nodes:
+            n.observed_steps = [step]
+            graph.add_node(n)
+        key = (str(self.root), predictor)
+        if key not in _edges:
+            _edges[key] = self.edges(predictor)
+        cached = _edges[key]
+        if cached is None:
+            raise CacheError(f'{self.root}: no edges for predictor {predictor!r}: run essg train edges')
+        ptr, data = cached
+        for s, o, p, score in data[ptr[v]:ptr[v + 1]]:
+            graph.add_edge(Relation(int(s), int(o), PREDICATES[int(p)], float(score)))
+        pos, yaw = self.pose(v)
+        return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(pos[0], pos[1], yaw),
+                               camera_position=pos, camera_yaw=yaw)
+
+
+def write_edges(cache: SceneCache, predictor, name: str) -> Path:
+    """Predict the local edges of every viewpoint with ``predictor`` and store them."""
+    rows = []
+    for v in range(cache.num_viewpoints):
+        nodes, _, _ = cache.local_nodes(v)
+        pos, yaw = cache.pose(v)
+        rels = predictor.predict(nodes, np.asarray(pos), yaw)
+        rows.append(np.array([(r.subject, r.object, PREDICATE_INDEX[r.predicate], r.score) for r in rels],
+                             np.float32).reshape(-1, 4))
+    ptr, data = _csr(rows, np.float32)
+    path = cache.root / f'edges_{name}.npz'
+    np.savez(path, ptr=ptr, data=data.reshape(-1, 4))
+    return path
+
+
+def complete_scenes(root: str | Path, scenes: Iterable[str]) -> list[str]:
+    return [s for s in scenes if (Path(root) / s / 'meta.json').is_file()]

@@ -1,0 +1,76 @@
+"""The visual encoder of the policy: a torchvision ResNet-18 trained on the simulator's frames.
+
+No pretrained weights can be downloaded here, so the ResNet (weights=None) is trained from
+scratch on the training floorplans' frames with a multi-label task: which object classes are
+visible (at least ``min_pixels`` pixels) in the frame. The task was chosen because it is
+exactly the visual knowledge the exploration needs (what is in view, so what is not yet),
+needs no extra labels (the cache's visibility data), and forces features that separate object
+classes rather than room layouts. Once trained it is frozen; its 512-d global-average-pooled
+features are cached for every viewpoint.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import torchvision
+from torch import nn
+
+from essg_graph.labels import OBJECT_CLASSES
+
+FEATURE_DIM = 512
+MEAN = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
+STD = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
+
+
+class VisualEncoder(nn.Module):
+    """ResNet-18 trunk -> 512-d feature; a linear multi-label head over the object classes."""
+
+    def __init__(self):
+        super().__init__()
+        net = torchvision.models.resnet18(weights=None)
+        net.fc = nn.Identity()
+        self.trunk = net
+        self.head = nn.Linear(FEATURE_DIM, len(OBJECT_CLASSES))
+
+    @staticmethod
+    def preprocess(thumbs: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """(B, S, S, 3) uint8 -> normalised (B, 3, S, S) float."""
+        x = torch.as_tensor(np.asarray(thumbs)).permute(0, 3, 1, 2).float() / 255.0
+        return (x - MEAN) / STD
+
+    def features(self, thumbs) -> torch.Tensor:
+        return self.trunk(self.preprocess(thumbs))
+
+    def forward(self, thumbs) -> tuple[torch.Tensor, torch.Tensor]:
+        f = self.features(thumbs)
+        return f, self.head(f)
+
+
+@torch.no_grad()
+def encode(model: VisualEncoder, thumbs: np.ndarray, batch: int = 128) -> np.ndarray:
+    """(V, 512) float16 features of (V, S, S, 3) thumbnails."""
+    model.eval()
+    out = [model.features(thumbs[i:i + batch]).numpy().astype(np.float16) for i in range(0, len(thumbs), batch)]
+    return np.concatenate(out) if out else np.zeros((0, FEATURE_DIM), np.float16)
+
+
+def save_encoder(model: VisualEncoder, path: str | Path, **meta) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({'state_dict': model.state_dict(), 'classes': list(OBJECT_CLASSES), 'meta': meta}, path)
+    return path
+
+
+def load_encoder(path: str | Path) -> VisualEncoder:
+    ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
+    model = VisualEncoder()
+    model.load_state_dict(ckpt['state_dict'])
+    return model.eval()
+
+
+def thumbnail_frame(rgb: np.ndarray) -> np.ndarray:
+    """The encoder's input of one live frame (the same downscale as the cache)."""
+    from essg_policy.cache import thumbnail
+    return thumbnail(rgb)[None]

@@ -1,0 +1,129 @@
+"""Episodes on the viewpoint cache: the lock-step loop of the node graph without rendering or ROS.
+
+The same fusion (essg_graph.fusion) and metrics (essg_graph.metrics) as the nodes; the
+reward is the paper's: r_t = p_t - p_{t-1} with p_t of eq. 4 (Sim of eq. 2, Div of eq. 3,
+the step penalty rho t). An episode starts at a viewpoint (frame 0 is fused), then each action
+moves the agent (or not, when blocked) and fuses the new frame; the stop action or
+``max_steps`` actions end it. NoS counts the actions taken, the stop included.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from essg_graph.fusion import FusionParams, GlobalGraphFusion
+from essg_graph.metrics import GraphMetrics, GroundTruthIndex, score
+from essg_policy.cache import SceneCache
+from essg_policy.models import START_ACTION
+from essg_policy.policies import STOP, Policy, PolicyObservation
+
+
+@dataclass
+class EpisodeResult:
+    scene: str
+    start: int
+    policy: str
+    actions: list[int] = field(default_factory=list)
+    viewpoints: list[int] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    metrics: GraphMetrics | None = None
+    stopped: bool = False
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+
+class CachedEpisode:
+    """One scene's episodes; ``reset`` then ``step`` until ``done``."""
+
+    def __init__(self, cache: SceneCache, *, predictor: str = 'gcn', max_steps: int = 40,
+                 fusion: FusionParams | None = None, gt: GroundTruthIndex | None = None):
+        self.cache = cache
+        self.predictor = predictor
+        self.max_steps = max_steps
+        self.fusion = GlobalGraphFusion(fusion)
+        self.gt = gt or GroundTruthIndex(cache.ground_truth())
+        try:
+            self.features = cache.features()
+        except Exception:  # baselines without a visual encoder do not need them
+            self.features = None
+        self.width = int(cache.meta['width'])
+
+    def reset(self, start: int) -> PolicyObservation:
+        self.fusion.reset(scene=self.cache.scene)
+        self.v, self.t, self.done, self.last_action = int(start), 0, False, START_ACTION
+        self.blocked = False
+        self._fuse()
+        self.p = self._score()
+        return self.observation()
+
+    def _fuse(self) -> None:
+        self.local = self.cache.local_graph(self.v, self.predictor, step=self.t)
+        self.fusion.fuse(self.local, self.t)
+
+    def _score(self) -> float:
+        self.metrics = self.gt.evaluate(self.fusion.graph)
+        return score(self.metrics, self.fusion.graph, self.t)
+
+    def observation(self) -> PolicyObservation:
+        pos, yaw = self.cache.pose(self.v)
+        return PolicyObservation(
+            step=self.t, position=pos, yaw=yaw,
+            feature=None if self.features is None else np.asarray(self.features[self.v], np.float32),
+            local_graph=self.local.graph, global_graph=self.fusion.graph,
+            scan=np.asarray(self.cache.scan[self.v], np.float32), K=self.cache.K, width=self.width,
+            last_action=self.last_action, blocked=self.blocked)
+
+    def step(self, action: int) -> tuple[PolicyObservation, float, bool]:
+        if self.done:
+            raise RuntimeError('step() on a finished episode')
+        action = int(action)
+        self.last_action = action
+        if action == STOP:
+            self.done = True
+            return self.observation(), 0.0, True
+        self.blocked = bool(self.cache.blocked[self.v, action])
+        self.v = int(self.cache.transitions[self.v, action])
+        self.t += 1
+        self._fuse()
+        p = self._score()
+        reward, self.p = p - self.p, p
+        self.done = self.t >= self.max_steps
+        return self.observation(), reward, self.done
+
+
+def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0) -> EpisodeResult:
+    """Roll ``policy`` out from ``start``; the policy object is reset with ``seed``."""
+    policy.reset(seed)
+    obs = env.reset(start)
+    result = EpisodeResult(scene=env.cache.scene, start=start, policy=policy.name, viewpoints=[start])
+    done = False
+    while not done:
+        action = policy.act(obs)
+        obs, reward, done = env.step(action)
+        result.actions.append(action)
+        result.rewards.append(reward)
+        result.viewpoints.append(env.v)
+        result.stopped = action == STOP
+    result.metrics = env.metrics
+    return result
+
+
+def traverse(env: CachedEpisode) -> EpisodeResult:
+    """The Traverse oracle: every viewpoint of the scene fused, in cache order (NoS = viewpoints)."""
+    env.fusion.reset(scene=env.cache.scene)
+    for v in range(env.cache.num_viewpoints):
+        env.v, env.t = v, v
+        env._fuse()
+    env.metrics = env.gt.evaluate(env.fusion.graph)
+    n = env.cache.num_viewpoints
+    return EpisodeResult(scene=env.cache.scene, start=0, policy='traverse', actions=[0] * n,
+                         viewpoints=list(range(n)), metrics=env.metrics)
+
+
+def start_viewpoints(cache: SceneCache, n: int, seed: int) -> list[int]:
+    """``n`` seeded start viewpoints of a scene (the same for every policy)."""
+    rng = np.random.default_rng(seed)
+    return rng.choice(cache.num_viewpoints, size=min(n, cache.num_viewpoints), replace=False).tolist()

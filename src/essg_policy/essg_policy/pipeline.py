@@ -1,0 +1,266 @@
+"""The training pipeline, stage by stage; each stage is resumable and skips work already done.
+
+    cache    render every viewpoint of the scenes once (viewpoint cache)
+    encoder  train the ResNet-18 on the training scenes' thumbnails (multi-label visible classes)
+    features encode every cached viewpoint with the frozen encoder
+    gcn      train the local scene graph GCN on the training scenes' local graphs
+    edges    predict the local edges of every cached viewpoint (gcn and geometric)
+    demos    expert demonstrations (section 5.2.1) for the training (and validation) scenes
+    il / rl  imitation learning (eq. 1), REINFORCE fine-tuning (eqs. 2-5) per policy variant
+
+``essg train <stage>`` runs one (essg_bringup/commands/train.py); paths default to ``data/``.
+"""
+from __future__ import annotations
+
+import json
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from essg_graph.labels import CLASS_INDEX, NO_RELATION, PREDICATE_INDEX
+from essg_policy.cache import SceneCache, build_scene, write_edges
+from essg_policy.expert import Demonstration, expert_demonstration
+
+MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's notion of "seen"
+
+
+@dataclass
+class Paths:
+    root: Path = Path('data')
+
+    @property
+    def cache(self) -> Path:
+        return self.root / 'cache'
+
+    @property
+    def models(self) -> Path:
+        return self.root / 'models'
+
+    @property
+    def runs(self) -> Path:
+        return self.root / 'runs'
+
+
+def timed(fn):
+    def wrapper(*args, **kw):
+        t0 = time.time()
+        out = fn(*args, **kw)
+        print(f'[{fn.__name__}] {time.time() - t0:.0f} s')
+        return out
+    return wrapper
+
+
+# cache ------------------------------------------------------------------------------------------------
+@timed
+def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0) -> None:
+    from essg_perception.detectors import RelClsDetector
+    from essg_perception.local_graph import LocalGraphBuilder
+    from essg_perception.predicates import NoRelations
+    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    sim = EmbeddedSimulator(SimConfig(render_threads=render_threads))
+    builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
+    todo = [s for s in scenes if not (paths.cache / s / 'meta.json').is_file()]
+    with tqdm(desc='viewpoint cache', unit='vp') as bar:
+        for scene in tqdm(todo, desc='scenes', unit='scene', position=1, leave=False):
+            build_scene(sim, scene, paths.cache, builder, progress=bar)
+
+
+# encoder ----------------------------------------------------------------------------------------------
+def visible_labels(cache: SceneCache, min_pixels: int = MIN_PIXELS) -> np.ndarray:
+    """(V, 117) multi-hot of the classes visible at each viewpoint."""
+    gt = cache.ground_truth()
+    out = np.zeros((cache.num_viewpoints, len(CLASS_INDEX)), np.float32)
+    for v in range(cache.num_viewpoints):
+        for node_id in cache.visible(v, min_pixels):
+            out[v, CLASS_INDEX[gt.nodes[node_id].label]] = 1.0
+    return out
+
+
+@timed
+def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 4,
+                  stride: int = 2, batch: int = 64, seed: int = 0) -> Path:
+    """Multi-label training of the ResNet-18 on every ``stride``-th viewpoint of the training scenes."""
+    from essg_policy.encoder import VisualEncoder, save_encoder
+    from essg_policy.training import Curves
+    out = paths.models / 'encoder.pt'
+    if out.is_file():
+        return out
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+
+    def load(scenes):
+        xs, ys = [], []
+        for s in scenes:
+            c = SceneCache.open(paths.cache, s)
+            idx = np.arange(0, c.num_viewpoints, stride)
+            xs.append(np.asarray(c.thumbs()[idx]))
+            ys.append(visible_labels(c)[idx])
+        return np.concatenate(xs), np.concatenate(ys)
+
+    x_train, y_train = load(train)
+    x_val, y_val = load(val)
+    model = VisualEncoder()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=1e-4)
+    steps = epochs * int(np.ceil(len(x_train) / batch))
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=2e-3, total_steps=steps)
+    loss_fn = torch.nn.BCEWithLogitsLoss()
+    run = paths.runs / 'encoder'
+    run.mkdir(parents=True, exist_ok=True)
+    curves = Curves(run / 'curves.csv')
+    for epoch in range(epochs):
+        model.train()
+        order = rng.permutation(len(x_train))
+        losses = []
+        for i in tqdm(range(0, len(order), batch), desc=f'encoder epoch {epoch + 1}/{epochs}', unit='batch'):
+            j = order[i:i + batch]
+            thumbs = x_train[j]
+            if rng.random() < 0.5:  # horizontal flips: the task is symmetric
+                thumbs = thumbs[:, :, ::-1]
+            _, logits = model(np.ascontiguousarray(thumbs))
+            loss = loss_fn(logits, torch.from_numpy(y_train[j]))
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            schedule.step()
+            losses.append(float(loss))
+        f1 = encoder_f1(model, x_val, y_val)
+        curves.add(epoch=epoch + 1, loss=float(np.mean(losses)), val_micro_f1=f1)
+        print(f'encoder epoch {epoch + 1}: loss {np.mean(losses):.4f}, validation micro-F1 {f1:.3f}')
+    curves.plot('epoch', ['loss', 'val_micro_f1'], 'visual encoder (multi-label visible classes)')
+    return save_encoder(model, out, epochs=epochs, train_frames=len(x_train), val_micro_f1=f1)
+
+
+@torch.no_grad()
+def encoder_f1(model, x, y, batch: int = 256) -> float:
+    model.eval()
+    pred = np.concatenate([(model(x[i:i + batch])[1] > 0).numpy() for i in range(0, len(x), batch)])
+    tp = (pred & (y > 0)).sum()
+    return float(2 * tp / max(pred.sum() + (y > 0).sum(), 1))
+
+
+@timed
+def stage_features(scenes: Sequence[str], paths: Paths) -> None:
+    from essg_policy.encoder import encode, load_encoder
+    model = load_encoder(paths.models / 'encoder.pt')
+    for s in tqdm(scenes, desc='features', unit='scene'):
+        c = SceneCache.open(paths.cache, s)
+        target = c.root / 'features.npy'
+        if not target.is_file():
+            np.save(target, encode(model, np.asarray(c.thumbs())))
+
+
+# gcn --------------------------------------------------------------------------------------------------
+def gcn_samples(cache: SceneCache, stride: int = 1) -> list:
+    """GraphSamples of the cached local graphs with the ground-truth predicate of each candidate pair."""
+    from essg_perception.gcn import make_sample
+    from essg_perception.predicates import candidate_pairs
+    gt = cache.ground_truth()
+    out = []
+    for v in range(0, cache.num_viewpoints, stride):
+        nodes, _, gt_ids = cache.local_nodes(v)
+        if len(nodes) < 2:
+            continue
+        pairs = candidate_pairs(nodes)
+        targets = []
+        for i, j in pairs:
+            rel = gt.edges.get((gt_ids[i], gt_ids[j]))
+            targets.append(PREDICATE_INDEX[rel.predicate] if rel is not None else NO_RELATION)
+        pos, yaw = cache.pose(v)
+        out.append(make_sample(nodes, pairs, np.asarray(pos), yaw, targets))
+    return out
+
+
+@timed
+def stage_gcn(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 12, stride: int = 3) -> dict:
+    """Train the GCN; report it and the geometric predictor on the validation scenes."""
+    from essg_perception.gcn_predictor import load_gcn
+    from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_predictions, train_gcn
+    out = paths.models / 'lssg_gcn.pt'
+    train_s = [s for sc in tqdm(train, desc='GCN samples (train)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
+    val_s = [s for sc in tqdm(val, desc='GCN samples (val)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
+    rows = []
+    if not out.is_file():
+        _, rows = train_gcn(train_s, val_s, out, GCNTrainConfig(epochs=epochs))
+    targets = np.concatenate([s.targets for s in val_s])
+    gcn = score_predictions(predict_classes(load_gcn(out), val_s), targets)
+    geo = score_predictions(geometric_classes(val, paths, stride), targets)
+    report = {'gcn': gcn.__dict__, 'geometric': geo.__dict__, 'train_graphs': len(train_s),
+              'val_graphs': len(val_s), 'curve': rows}
+    (paths.runs / 'gcn').mkdir(parents=True, exist_ok=True)
+    (paths.runs / 'gcn' / 'report.json').write_text(json.dumps(report, indent=1))
+    print('validation, candidate pairs of the local graphs:')
+    print(f'  GCN       {gcn.row()}')
+    print(f'  geometric {geo.row()}')
+    return report
+
+
+def geometric_classes(scenes: Sequence[str], paths: Paths, stride: int) -> np.ndarray:
+    """The geometric predictor's class for the same candidate pairs as gcn_samples (same order)."""
+    from essg_perception.predicates import GeometricPredictor, candidate_pairs
+    predictor = GeometricPredictor()
+    out = []
+    for sc in scenes:
+        cache = SceneCache.open(paths.cache, sc)
+        for v in range(0, cache.num_viewpoints, stride):
+            nodes, _, _ = cache.local_nodes(v)
+            if len(nodes) < 2:
+                continue
+            pos, yaw = cache.pose(v)
+            rels = {(r.subject, r.object): r.predicate for r in predictor.predict(nodes, np.asarray(pos), yaw)}
+            for i, j in candidate_pairs(nodes):
+                p = rels.get((nodes[i].id, nodes[j].id))
+                out.append(PREDICATE_INDEX[p] if p else NO_RELATION)
+    return np.asarray(out, np.int64)
+
+
+@timed
+def stage_edges(scenes: Sequence[str], paths: Paths, predictors: Sequence[str] = ('gcn', 'geometric')) -> None:
+    from essg_perception.factory import make_predictor
+    made = {name: make_predictor(name, checkpoint=paths.models / 'lssg_gcn.pt' if name == 'gcn' else '')
+            for name in predictors}
+    for s in tqdm(scenes, desc='local edges', unit='scene'):
+        c = SceneCache.open(paths.cache, s)
+        for name, predictor in made.items():
+            if not (c.root / f'edges_{name}.npz').is_file():
+                write_edges(c, predictor, name)
+
+
+# demonstrations ---------------------------------------------------------------------------------------
+def scene_demos(cache: SceneCache, starts: Sequence[int], max_steps: int = 40) -> list[Demonstration]:
+    visible = [frozenset(cache.visible(v, MIN_PIXELS)) for v in range(cache.num_viewpoints)]
+    return [expert_demonstration(cache.scene, cache.transitions, visible, s, max_steps) for s in starts]
+
+
+@timed
+def stage_demos(scenes: Sequence[str], paths: Paths, per_scene: int = 10, seed: int = 0) -> Path:
+    from essg_policy.episode import start_viewpoints
+    out = paths.root / 'demos.json'
+    done = json.loads(out.read_text()) if out.is_file() else {}
+    for s in tqdm(scenes, desc='expert demonstrations', unit='scene'):
+        if s in done:
+            continue
+        c = SceneCache.open(paths.cache, s)
+        starts = start_viewpoints(c, per_scene, seed + hash_scene(s))
+        done[s] = [d.__dict__ for d in scene_demos(c, starts)]
+        out.write_text(json.dumps(done))
+    return out
+
+
+def hash_scene(name: str) -> int:
+    """A stable per-scene seed offset (Python's hash() is salted per process)."""
+    return sum((i + 1) * ord(ch) for i, ch in enumerate(name)) % 100003
+
+
+def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
+    data = json.loads((paths.root / 'demos.json').read_text())
+    return [Demonstration(**d) for s in scenes for d in data.get(s, [])]
+
+
+def seeded(seed: int) -> random.Random:
+    return random.Random(seed)

@@ -1,0 +1,298 @@
+"""Imitation learning (eq. 1) and REINFORCE fine-tuning (eqs. 2-5) of the navigation model.
+
+Both train on cached episodes (essg_policy.episode), so the observations are exactly the
+node graph's: the same local graphs, fusion, vectorisation and reward. Runs are seeded,
+show progress, checkpoint every epoch / update block, resume from the last checkpoint, and
+write their curves (CSV + PNG) next to the checkpoints.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import random
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from essg_policy.episode import CachedEpisode
+from essg_policy.expert import Demonstration
+from essg_policy.models import PolicyConfig, PolicyNet, save_policy
+from essg_policy.policies import observation_vectors
+
+KEYS = ('feature', 'lssg', 'gssg', 'pose', 'prev_action')
+
+
+@dataclass
+class Sequence_:
+    """One episode's network inputs (T steps) and the actions taken (targets)."""
+
+    inputs: dict[str, np.ndarray]
+    actions: np.ndarray
+
+
+def demo_sequence(env: CachedEpisode, demo: Demonstration) -> Sequence_:
+    """Replay a demonstration through the cached episode and record the inputs of every step."""
+    obs = env.reset(demo.start)
+    start = (obs.position, obs.yaw)
+    steps = []
+    for action in demo.actions:
+        steps.append(observation_vectors(obs, start))
+        obs, _, done = env.step(action)
+        if done:
+            break
+    inputs = {k: np.stack([s[k] for s in steps]) for k in KEYS}
+    return Sequence_(inputs, np.asarray(demo.actions[:len(steps)], np.int64))
+
+
+def collate(seqs: Sequence[Sequence_]) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
+    """Pad to the longest sequence; mask (B, T) marks real steps."""
+    T = max(len(s.actions) for s in seqs)
+    batch = {}
+    for k in KEYS:
+        first = seqs[0].inputs[k]
+        out = np.zeros((len(seqs), T) + first.shape[1:], first.dtype)
+        for i, s in enumerate(seqs):
+            out[i, :len(s.actions)] = s.inputs[k]
+        batch[k] = torch.from_numpy(out)
+    actions = torch.zeros(len(seqs), T, dtype=torch.long)
+    mask = torch.zeros(len(seqs), T, dtype=torch.bool)
+    for i, s in enumerate(seqs):
+        actions[i, :len(s.actions)] = torch.from_numpy(s.actions)
+        mask[i, :len(s.actions)] = True
+    return batch, actions, mask
+
+
+def sequence_log_probs(model: PolicyNet, seqs: Sequence[Sequence_]) -> tuple[torch.Tensor, torch.Tensor]:
+    """log pi(a_t | history) (B, T) of the recorded actions, and the mask."""
+    batch, actions, mask = collate(seqs)
+    logits, _ = model(batch)
+    logp = torch.log_softmax(logits, dim=-1).gather(-1, actions[..., None])[..., 0]
+    return logp, mask
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 30
+    batch_size: int = 16
+    lr: float = 1e-3
+    seed: int = 0
+    weight_decay: float = 1e-5
+
+
+class Curves:
+    """Rows of training figures, appended to CSV and drawn as PNG."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.rows: list[dict] = []
+        if self.path.is_file():
+            with open(self.path) as f:
+                self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+    def add(self, **row) -> None:
+        self.rows.append(row)
+        with open(self.path, 'w', newline='') as f:
+            writer = csv.DictWriter(f, fieldnames=list(self.rows[0]))
+            writer.writeheader()
+            writer.writerows(self.rows)
+
+    def plot(self, x: str, ys: Sequence[str], title: str) -> Path:
+        import matplotlib
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(1, len(ys), figsize=(4.5 * len(ys), 3.5), squeeze=False)
+        for ax, y in zip(axes[0], ys):
+            ax.plot([r[x] for r in self.rows], [r[y] for r in self.rows])
+            ax.set_xlabel(x)
+            ax.set_ylabel(y)
+            ax.grid(alpha=0.3)
+        fig.suptitle(title)
+        fig.tight_layout()
+        out = self.path.with_suffix('.png')
+        fig.savefig(out, dpi=100)
+        plt.close(fig)
+        return out
+
+
+def _seed(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _resume(out: Path, model: nn.Module, optimizer) -> int:
+    state = out / 'last.pt'
+    if not state.is_file():
+        return 0
+    ckpt = torch.load(state, map_location='cpu', weights_only=False)
+    model.load_state_dict(ckpt['model'])
+    optimizer.load_state_dict(ckpt['optimizer'])
+    torch.set_rng_state(ckpt['torch_rng'])
+    np.random.set_state(ckpt['numpy_rng'])
+    random.setstate(ckpt['python_rng'])
+    return int(ckpt['progress'])
+
+
+def _save_state(out: Path, model: nn.Module, optimizer, progress: int) -> None:
+    tmp = out / 'last.pt.tmp'
+    torch.save({'model': model.state_dict(), 'optimizer': optimizer.state_dict(), 'progress': progress,
+                'torch_rng': torch.get_rng_state(), 'numpy_rng': np.random.get_state(),
+                'python_rng': random.getstate()}, tmp)
+    tmp.replace(out / 'last.pt')
+
+
+def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig, out: Path,
+              tc: TrainConfig = TrainConfig(), name: str = '') -> Path:
+    """Behaviour cloning with the loss of eq. 1; keeps the checkpoint with the best validation loss."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _seed(tc.seed)
+    model = PolicyNet(config)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    start = _resume(out, model, optimizer)
+    curves = Curves(out / 'il_curves.csv')
+    best = min((r['val_loss'] for r in curves.rows), default=math.inf)
+    for epoch in tqdm(range(start, tc.epochs), desc=f'IL {name or config.variant}', initial=start,
+                      total=tc.epochs, unit='epoch'):
+        model.train()
+        order = np.random.permutation(len(train))
+        losses = []
+        for i in range(0, len(order), tc.batch_size):
+            logp, mask = sequence_log_probs(model, [train[j] for j in order[i:i + tc.batch_size]])
+            loss = -(logp * mask).sum() / mask.sum()     # eq. 1, averaged over steps
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+            optimizer.step()
+            losses.append(float(loss))
+        val_loss, val_acc = evaluate_imitation(model, val)
+        curves.add(epoch=epoch + 1, train_loss=float(np.mean(losses)), val_loss=val_loss, val_accuracy=val_acc)
+        if val_loss < best:
+            best = val_loss
+            save_policy(model, out / 'il_best.pt', name=name or config.variant, stage='il', epoch=epoch + 1,
+                        val_loss=val_loss)
+        _save_state(out, model, optimizer, epoch + 1)
+    curves.plot('epoch', ['train_loss', 'val_loss', 'val_accuracy'], f'imitation: {name or config.variant}')
+    return out / 'il_best.pt'
+
+
+@torch.no_grad()
+def evaluate_imitation(model: PolicyNet, seqs: list[Sequence_], batch: int = 64) -> tuple[float, float]:
+    model.eval()
+    total = correct = nll = 0.0
+    for i in range(0, len(seqs), batch):
+        chunk = seqs[i:i + batch]
+        b, actions, mask = collate(chunk)
+        logits, _ = model(b)
+        logp = torch.log_softmax(logits, -1)
+        nll += float(-(logp.gather(-1, actions[..., None])[..., 0] * mask).sum())
+        correct += float(((logits.argmax(-1) == actions) & mask).sum())
+        total += float(mask.sum())
+    return nll / max(total, 1), correct / max(total, 1)
+
+
+@dataclass
+class RLConfig:
+    updates: int = 200
+    episodes_per_update: int = 16
+    lr: float = 1e-4            # the paper's SGD learning rate
+    momentum: float = 0.9
+    gamma: float = 0.99         # eq. 5
+    entropy: float = 0.01
+    seed: int = 0
+    max_steps: int = 40
+
+
+def discounted_returns(rewards: Sequence[float], gamma: float) -> np.ndarray:
+    """R_t = r_t + sum_{t' > t} gamma^(t'-t) r_t' (eq. 5)."""
+    out = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        out[t] = running
+    return out
+
+
+def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.Generator,
+            greedy: bool = False) -> tuple[Sequence_, list[float]]:
+    """Sample an episode with the current model; return its inputs/actions and rewards."""
+    model.eval()
+    obs = env.reset(start)
+    origin = (obs.position, obs.yaw)
+    steps, actions, rewards, state, done = [], [], [], None, False
+    with torch.no_grad():
+        while not done:
+            vec = observation_vectors(obs, origin)
+            logits, state = model({k: torch.as_tensor(v)[None, None] for k, v in vec.items()}, state)
+            probs = torch.softmax(logits[0, -1], 0)
+            action = int(probs.argmax()) if greedy else int(torch.multinomial(probs, 1, generator=generator))
+            steps.append(vec)
+            actions.append(action)
+            obs, reward, done = env.step(action)
+            rewards.append(reward)
+    inputs = {k: np.stack([s[k] for s in steps]) for k in KEYS}
+    return Sequence_(inputs, np.asarray(actions, np.int64)), rewards
+
+
+def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int, random.Random], tuple[int, int]],
+              out: Path, rc: RLConfig = RLConfig(), name: str = '',
+              validate: Callable[[PolicyNet], dict] | None = None, validate_every: int = 25) -> Path:
+    """REINFORCE with the reward of eqs. 2-5 (normalised advantages, an entropy bonus)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _seed(rc.seed)
+    optimizer = torch.optim.SGD(model.parameters(), lr=rc.lr, momentum=rc.momentum)
+    done_updates = _resume(out, model, optimizer)
+    curves = Curves(out / 'rl_curves.csv')
+    pick = random.Random(rc.seed * 7919 + done_updates)
+    generator = torch.Generator().manual_seed(rc.seed * 104729 + done_updates)
+    best = max((r.get('val_score', -math.inf) for r in curves.rows), default=-math.inf)
+    for update in tqdm(range(done_updates, rc.updates), desc=f'RL {name or model.config.variant}',
+                       initial=done_updates, total=rc.updates, unit='update'):
+        seqs, returns, totals, lengths = [], [], [], []
+        for _ in range(rc.episodes_per_update):
+            env_index, start = starts(update, pick)
+            seq, rewards = rollout(model, envs[env_index], start, generator)
+            seqs.append(seq)
+            returns.append(discounted_returns(rewards, rc.gamma))
+            totals.append(sum(rewards))
+            lengths.append(len(rewards))
+        model.train()
+        batch, actions, mask = collate(seqs)
+        logits, _ = model(batch)
+        log_pi = torch.log_softmax(logits, -1)
+        logp = log_pi.gather(-1, actions[..., None])[..., 0]
+        entropy = -(log_pi.exp() * log_pi).sum(-1)
+        R = torch.zeros_like(logp)
+        for i, r in enumerate(returns):
+            R[i, :len(r)] = torch.from_numpy(r).float()
+        flat = R[mask]
+        adv = (R - flat.mean()) / (flat.std() + 1e-8)
+        loss = -((logp * adv + rc.entropy * entropy) * mask).sum() / mask.sum()
+        optimizer.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+        optimizer.step()
+        row = {'update': update + 1, 'return': float(np.mean(totals)), 'steps': float(np.mean(lengths)),
+               'loss': float(loss)}
+        if validate is not None and ((update + 1) % validate_every == 0 or update + 1 == rc.updates):
+            row.update(validate(model))
+            if row.get('val_score', -math.inf) > best:
+                best = row['val_score']
+                save_policy(model, out / 'rl_best.pt', name=name or model.config.variant, stage='rl',
+                            update=update + 1, **{k: v for k, v in row.items() if k.startswith('val_')})
+        curves.add(**{k: row.get(k, math.nan) for k in ('update', 'return', 'steps', 'loss', 'val_score')})
+        _save_state(out, model, optimizer, update + 1)
+    save_policy(model, out / 'rl_last.pt', name=name or model.config.variant, stage='rl', update=rc.updates)
+    curves.plot('update', ['return', 'steps', 'val_score'], f'REINFORCE: {name or model.config.variant}')
+    return out / 'rl_best.pt' if (out / 'rl_best.pt').is_file() else out / 'rl_last.pt'
+
+
+def write_json(path: Path, data: dict) -> None:
+    Path(path).write_text(json.dumps(data, indent=1, default=lambda o: asdict(o) if hasattr(o, '__dataclass_fields__') else str(o)))
