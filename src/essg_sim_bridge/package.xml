@@ -19,6 +19,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-open3d</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <!-- the scene metadata: pip install --no-deps procthor (no rosdep key); ai2thor is optional -->
 
   <test_depend>python3-pytest</test_depend>
 

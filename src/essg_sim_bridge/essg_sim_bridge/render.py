@@ -168,7 +168,8 @@ class Renderer:
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         self._scene.add_triangles(o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.triangles))
         rays = camera.optical_rays().reshape(-1, 3)
-        self._rays_optical = rays.astype(np.float32)
+        self._u = rays[:, 0:1].astype(np.float32)
+        self._v = rays[:, 1:2].astype(np.float32)
         self._inv_norm = (1.0 / np.linalg.norm(rays, axis=1)).astype(np.float32)[:, None]
         self._rays = np.empty((len(rays), 6), np.float32)
         # per-triangle material attributes: one gather per pixel instead of two
@@ -184,9 +185,13 @@ class Renderer:
         if position.shape != (3,) or not np.all(np.isfinite(position)) or not math.isfinite(yaw):
             raise RenderError(f'invalid camera pose: position {position.tolist()}, yaw {yaw}')
         rot = optical_rotation(yaw, pitch).astype(np.float32)
+        # optical (u, v, 1) -> map: u * right + v * down + forward (numpy's float32 (N, 3) @ (3, 3)
+        # is several times slower than these three broadcasts)
+        dirs = self._u * rot[:, 0]
+        dirs += self._v * rot[:, 1]
+        dirs += rot[:, 2]
         self._rays[:, :3] = position
-        np.matmul(self._rays_optical, rot.T, out=self._rays[:, 3:])
-        dirs = self._rays[:, 3:]
+        self._rays[:, 3:] = dirs
         # from_numpy shares the buffer: no copy of the rays
         hits = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays), nthreads=self.threads)
         return self._shade(position.astype(np.float32), dirs, hits['t_hit'].numpy(),
@@ -201,7 +206,7 @@ class Renderer:
         instances = self.mesh.instance[tri]
         dn = dirs * self._inv_norm
         cos_view = np.einsum('ij,ij->i', normals, dn)
-        facing_sun = normals @ self._sun
+        facing_sun = np.einsum('ij,j->i', normals, self._sun)
         # the normal that faces the camera is -sign(cos_view) * normal
         light = AMBIENT + SUN_WEIGHT * np.clip(np.where(cos_view > 0, -facing_sun, facing_sun), 0, None) \
             + HEAD_WEIGHT * np.abs(cos_view)

@@ -248,7 +248,7 @@ class EmbeddedSimulator(SimulatorBackend):
         position = (x, y, cur.scene.floor_z + self.config.camera_height)
         pitch = math.radians(self.config.camera_pitch_deg)
         frame = cur.renderer.render(position, yaw, pitch)
-        ids = [int(i) for i in np.unique(frame.instances) if i]
+        ids = [int(i) for i in np.flatnonzero(np.bincount(frame.instances.ravel())) if i]
         return Observation(
             rgb=frame.rgb, depth=frame.depth, instances=frame.instances,
             instance_labels={i: cur.labels[i] for i in ids}, instance_object_ids={i: cur.object_ids[i] for i in ids},
