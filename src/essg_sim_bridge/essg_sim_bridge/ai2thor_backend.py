@@ -16,7 +16,8 @@ The mapping, in the same conventions as the embedded backend:
   engine's own collision check is the ground truth there); rotations are 90 degrees;
 - frames: ``event.frame`` (RGB uint8), ``event.depth_frame`` (float32 metres, AI2-THOR's
   planar depth; values <= 0, no return, become NaN), ``event.instance_segmentation_frame``
-  + ``event.color_to_object_id`` -> our uint16 instance image (object index in the scene, 0 for structure and unknown ids);
+  + ``event.color_to_object_id`` -> our uint16 instance image (object index in the scene, 0 for
+  structure and unknown ids);
 - camera: ``fieldOfView`` is AI2-THOR's vertical field of view, as our ``fov_deg``; the
   horizon (degrees, down positive) is our pitch.
 """

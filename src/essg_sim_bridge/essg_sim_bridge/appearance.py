@@ -153,7 +153,7 @@ def instance_appearance(scene: str, object_id: str, label: str) -> Appearance:
 
 @functools.lru_cache(maxsize=512)
 def structure_appearance(scene: str, room_type: str) -> dict[str, tuple[np.ndarray, int, float]]:
-    """Colour, pattern and scale of the scene's floor, walls and ceiling."""
+    """Colour, pattern and scale of the scene's floor, walls, ceiling, stoves and counter carcasses."""
     rng = seeded_rng('structure', scene)
     if room_type == 'bathroom' or room_type == 'kitchen' and rng.random() < 0.5:
         floor = (_jitter(FAMILIES['stone'][0][int(rng.integers(6))], rng), PATTERN_INDEX['tiles'],
@@ -166,7 +166,11 @@ def structure_appearance(scene: str, room_type: str) -> dict[str, tuple[np.ndarr
     wall_colours = FAMILIES['painted'][0]
     wall = (_jitter(wall_colours[int(rng.integers(len(wall_colours)))], rng, sat=0.3), PATTERN_INDEX['plain'], 1.0)
     ceiling = (_jitter((0.95, 0.95, 0.93), rng, sat=0.0, val=0.03), PATTERN_INDEX['plain'], 1.0)
-    return {'floor': floor, 'wall': wall, 'ceiling': ceiling}
+    metals = FAMILIES['metal'][0]
+    stove = (_jitter(metals[int(rng.integers(len(metals)))], rng), PATTERN_INDEX['plain'], 1.0)
+    carcass = (_jitter(FAMILIES['painted'][0][int(rng.integers(len(FAMILIES['painted'][0])))], rng) * 0.8,
+               PATTERN_INDEX['plain'], 1.0)
+    return {'floor': floor, 'wall': wall, 'ceiling': ceiling, 'stove': stove, 'carcass': carcass}
 
 
 # textures ----------------------------------------------------------------------------------------

@@ -16,6 +16,12 @@ deep both ways: such a box bounds two panes meeting at a corner. Their real piec
 strips on two sides of the box: the sides nearest the walls for wall things, the sides facing the
 room for shower glass, doors and curtains.
 
+The carcass under a counter is not an object either: ``counter_bodies`` adds it.
+The stove under the burners is not an AI2-THOR object (it is part of the room's mesh), and in 97
+of the 123 iTHOR burners no counter is under them either: ``stove_bodies`` adds a block from
+the floor to the burners under each group of burners that no counter carries. It is
+structure (instance 0), like the walls.
+
 The pieces are used both for rendering (the slab, with holes where sinks are) and for
 navigation (the obstacle footprint), so the agent walks where the picture shows floor.
 """
@@ -34,6 +40,7 @@ MIN_TRIM = 1.2           # metres: only boxes at least this deep both ways may b
 KEEP_FULL = 0.85          # keep the whole box when the rebuilt footprint covers this fraction
 SUPPORTER_LABELS = frozenset({'Cabinet', 'Drawer', 'Sink', 'SinkBasin', 'StoveBurner', 'StoveKnob', 'Dresser'})
 HOLE_LABELS = frozenset({'Sink'})
+BODY_INSET = 0.06         # metres: the carcass under a counter stays this far behind its edges
 
 
 def _rect_mask(xs: np.ndarray, ys: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -98,8 +105,11 @@ def _mask_to_rects(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
     return rects
 
 
-def counter_pieces(scene: Scene, counter: SceneObject, *, holes: bool = False) -> list[OrientedBox]:
-    """Axis-aligned boxes covering the counter's real footprint (with sink holes when ``holes``)."""
+def _counter_mask(scene: Scene, counter: SceneObject, holes: bool):
+    """(mask, lo, cell sizes) of the counter's footprint raster (cached on the scene)."""
+    key = ('counter_mask', counter.index, holes)
+    if key in scene.cache:
+        return scene.cache[key]
     from scipy import ndimage
 
     lo, hi = counter.box.min, counter.box.max
@@ -124,13 +134,45 @@ def counter_pieces(scene: Scene, counter: SceneObject, *, holes: bool = False) -
         for obj in scene.objects:
             if obj.label in HOLE_LABELS and obj.box.max[2] <= hi[2] + 0.05 and obj.box.max[2] >= lo[2] - 0.1:
                 mask &= ~_rect_mask(xs, ys, obj.oriented.footprint())
-    dx, dy = (hi[0] - lo[0]) / nx, (hi[1] - lo[1]) / ny
+    out = (mask, lo, ((hi[0] - lo[0]) / nx, (hi[1] - lo[1]) / ny))
+    scene.cache[key] = out
+    return out
+
+
+def _mask_boxes(mask: np.ndarray, lo, cell, z0: float, z1: float) -> list[OrientedBox]:
+    dx, dy = cell
     out = []
     for i0, i1, j0, j1 in _mask_to_rects(mask):
         blo = (lo[0] + i0 * dx, lo[1] + j0 * dy)
         bhi = (lo[0] + i1 * dx, lo[1] + j1 * dy)
-        out.append(OrientedBox(((blo[0] + bhi[0]) / 2, (blo[1] + bhi[1]) / 2, counter.box.center[2]),
-                               (bhi[0] - blo[0], bhi[1] - blo[1], counter.box.size[2]), np.eye(3)))
+        out.append(OrientedBox(((blo[0] + bhi[0]) / 2, (blo[1] + bhi[1]) / 2, (z0 + z1) / 2),
+                               (bhi[0] - blo[0], bhi[1] - blo[1], z1 - z0), np.eye(3)))
+    return out
+
+
+def counter_pieces(scene: Scene, counter: SceneObject, *, holes: bool = False) -> list[OrientedBox]:
+    """Axis-aligned boxes covering the counter's real footprint (with sink holes when ``holes``)."""
+    mask, lo, cell = _counter_mask(scene, counter, holes)
+    return _mask_boxes(mask, lo, cell, float(counter.box.min[2]), float(counter.box.max[2]))
+
+
+def counter_bodies(scene: Scene) -> list[OrientedBox]:
+    """The carcass under every counter, ``BODY_INSET`` behind its edges, from the floor to the slab.
+
+    AI2-THOR's base cabinets and drawers are objects, but the carcass around them (and the
+    dishwasher or oven between them, and an island's base) is the room's mesh: without it a
+    counter floats. The carcass stays behind the cabinet fronts and leaves the sinks' holes open.
+    """
+    from scipy import ndimage
+    out = []
+    for counter in scene.objects:
+        bottom = float(counter.box.min[2])
+        if counter.label != 'CounterTop' or bottom - scene.floor_z < 0.3:
+            continue
+        mask, lo, cell = _counter_mask(scene, counter, True)
+        r = max(1, int(round(BODY_INSET / CELL)))
+        inner = ndimage.binary_erosion(np.pad(mask, 1), structure=np.ones((2 * r + 1, 2 * r + 1), bool))[1:-1, 1:-1]
+        out += _mask_boxes(inner, lo, cell, scene.floor_z, bottom - 0.002)
     return out
 
 
@@ -169,3 +211,49 @@ def footprint_boxes(scene: Scene, obj: SceneObject) -> list[OrientedBox]:
     if obj.label in TRIMMED:
         return counter_pieces(scene, obj)
     return corner_pieces(scene, obj)
+
+
+STOVE_GROUP = 0.5        # metres: burners this close form one stove
+STOVE_KNOBS = 0.35       # metres: knobs this close to a stove's burners belong to its front
+STOVE_MARGIN = 0.04      # metres: the body is this much larger than its burners and knobs
+
+
+def _over_counter(scene: Scene, obj: SceneObject) -> bool:
+    c = np.asarray(obj.box.center[:2])
+    for counter in scene.objects:
+        if counter.label != 'CounterTop':
+            continue
+        for piece in counter_pieces(scene, counter):
+            corners = piece.corners()
+            if np.all(c >= corners.min(axis=0)[:2] - 0.02) and np.all(c <= corners.max(axis=0)[:2] + 0.02):
+                return True
+    return False
+
+
+def stove_bodies(scene: Scene) -> list[OrientedBox]:
+    """Blocks under the groups of burners that no counter carries (cached on the scene)."""
+    if 'stove_bodies' in scene.cache:
+        return scene.cache['stove_bodies']
+    burners = [o for o in scene.objects if o.label == 'StoveBurner' and not _over_counter(scene, o)]
+    groups: list[list[SceneObject]] = []
+    for b in burners:  # single linkage: join every group within STOVE_GROUP
+        near = [g for g in groups if any(b.box.gap(o.box) <= STOVE_GROUP for o in g)]
+        merged = [b] + [o for g in near for o in g]
+        groups = [g for g in groups if g not in near] + [merged]
+    out = []
+    for group in groups:
+        lo = np.min([o.box.min for o in group], axis=0)
+        hi = np.max([o.box.max for o in group], axis=0)
+        for knob in scene.objects:
+            if knob.label == 'StoveKnob':
+                d = np.maximum(0, np.maximum(lo[:2] - knob.box.max[:2], knob.box.min[:2] - hi[:2]))
+                if np.hypot(*d) <= STOVE_KNOBS:
+                    lo[:2], hi[:2] = np.minimum(lo[:2], knob.box.min[:2]), np.maximum(hi[:2], knob.box.max[:2])
+        top = float(min(o.box.min[2] for o in group))
+        if top - scene.floor_z < 0.3:
+            continue
+        lo2, hi2 = lo[:2] - STOVE_MARGIN, hi[:2] + STOVE_MARGIN
+        out.append(OrientedBox(((lo2[0] + hi2[0]) / 2, (lo2[1] + hi2[1]) / 2, (scene.floor_z + top) / 2),
+                               (hi2[0] - lo2[0], hi2[1] - lo2[1], top - scene.floor_z), np.eye(3)))
+    scene.cache['stove_bodies'] = out
+    return out

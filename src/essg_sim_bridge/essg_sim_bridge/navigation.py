@@ -20,7 +20,7 @@ import numpy as np
 
 from essg_graph.scene_graph import VIEWPOINT_GRID
 from essg_sim_bridge.actions import NUM_ACTIONS, decode_action, world_offset
-from essg_sim_bridge.layout import footprint_boxes
+from essg_sim_bridge.layout import footprint_boxes, stove_bodies
 from essg_sim_bridge.scenes import Scene
 
 SEGMENT_SAMPLES = 6           # points checked along a move (ends included)
@@ -94,6 +94,8 @@ class NavGrid:
                 local = corners @ np.stack([fwd, [-fwd[1], fwd[0]]], axis=1)
                 half = np.abs(local).max(axis=0)
                 rows.append([ob.center[0], ob.center[1], fwd[0], fwd[1], half[0], half[1]])
+        for ob in stove_bodies(self.scene):  # structure that is not an object
+            rows.append([ob.center[0], ob.center[1], 1.0, 0.0, ob.size[0] / 2, ob.size[1] / 2])
         return np.array(rows, float).reshape(-1, 6)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:

@@ -29,7 +29,7 @@ from essg_sim_bridge.shapes import object_mesh
 WALL_THICKNESS = 0.1
 SUN = np.array([0.35, 0.2, 1.0]) / np.linalg.norm([0.35, 0.2, 1.0])  # light from the ceiling
 AMBIENT, SUN_WEIGHT, HEAD_WEIGHT = 0.34, 0.30, 0.42
-STRUCTURE_MATERIALS = ('floor', 'wall', 'ceiling')
+STRUCTURE_MATERIALS = ('floor', 'wall', 'ceiling', 'stove', 'carcass')
 
 
 class RenderError(Exception):
@@ -98,10 +98,13 @@ def _box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 
 
 def structure_boxes(scene: Scene) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(material, lo, hi) of the floor slab, the 4 walls just outside the extent and the ceiling."""
+    """(material, lo, hi) of stoves, counter carcasses, the floor, the 4 walls (outside the extent), the ceiling."""
+    from essg_sim_bridge.layout import counter_bodies, stove_bodies
     xmin, ymin, xmax, ymax = scene.extent
     z0, z1, w = scene.floor_z, scene.ceiling_z, WALL_THICKNESS
-    return [
+    extra = [(name, np.asarray(b.center) - np.asarray(b.size) / 2, np.asarray(b.center) + np.asarray(b.size) / 2)
+             for name, boxes in (('stove', stove_bodies(scene)), ('carcass', counter_bodies(scene))) for b in boxes]
+    return extra + [
         ('floor', np.array([xmin - w, ymin - w, z0 - w]), np.array([xmax + w, ymax + w, z0])),
         ('ceiling', np.array([xmin - w, ymin - w, z1]), np.array([xmax + w, ymax + w, z1 + w])),
         ('wall', np.array([xmin - w, ymin - w, z0 - w]), np.array([xmin, ymax + w, z1 + w])),
