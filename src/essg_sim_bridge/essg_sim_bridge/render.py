@@ -29,7 +29,7 @@ from essg_sim_bridge.shapes import object_mesh
 WALL_THICKNESS = 0.1
 SUN = np.array([0.35, 0.2, 1.0]) / np.linalg.norm([0.35, 0.2, 1.0])  # light from the ceiling
 AMBIENT, SUN_WEIGHT, HEAD_WEIGHT = 0.34, 0.30, 0.42
-STRUCTURE_MATERIALS = ('floor', 'wall', 'ceiling')
+STRUCTURE_MATERIALS = ('floor', 'wall', 'ceiling', 'stove', 'carcass')
 
 
 class RenderError(Exception):
@@ -98,10 +98,13 @@ def _box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 
 
 def structure_boxes(scene: Scene) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(material, lo, hi) of the floor slab, the 4 walls just outside the extent and the ceiling."""
+    """(material, lo, hi) of stoves, counter carcasses, the floor, the 4 walls (outside the extent), the ceiling."""
+    from essg_sim_bridge.layout import counter_bodies, stove_bodies
     xmin, ymin, xmax, ymax = scene.extent
     z0, z1, w = scene.floor_z, scene.ceiling_z, WALL_THICKNESS
-    return [
+    extra = [(name, np.asarray(b.center) - np.asarray(b.size) / 2, np.asarray(b.center) + np.asarray(b.size) / 2)
+             for name, boxes in (('stove', stove_bodies(scene)), ('carcass', counter_bodies(scene))) for b in boxes]
+    return extra + [
         ('floor', np.array([xmin - w, ymin - w, z0 - w]), np.array([xmax + w, ymax + w, z0])),
         ('ceiling', np.array([xmin - w, ymin - w, z1]), np.array([xmax + w, ymax + w, z1 + w])),
         ('wall', np.array([xmin - w, ymin - w, z0 - w]), np.array([xmin, ymax + w, z1 + w])),
@@ -168,7 +171,8 @@ class Renderer:
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         self._scene.add_triangles(o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.triangles))
         rays = camera.optical_rays().reshape(-1, 3)
-        self._rays_optical = rays.astype(np.float32)
+        self._u = rays[:, 0:1].astype(np.float32)
+        self._v = rays[:, 1:2].astype(np.float32)
         self._inv_norm = (1.0 / np.linalg.norm(rays, axis=1)).astype(np.float32)[:, None]
         self._rays = np.empty((len(rays), 6), np.float32)
         # per-triangle material attributes: one gather per pixel instead of two
@@ -184,9 +188,13 @@ class Renderer:
         if position.shape != (3,) or not np.all(np.isfinite(position)) or not math.isfinite(yaw):
             raise RenderError(f'invalid camera pose: position {position.tolist()}, yaw {yaw}')
         rot = optical_rotation(yaw, pitch).astype(np.float32)
+        # optical (u, v, 1) -> map: u * right + v * down + forward (numpy's float32 (N, 3) @ (3, 3)
+        # is several times slower than these three broadcasts)
+        dirs = self._u * rot[:, 0]
+        dirs += self._v * rot[:, 1]
+        dirs += rot[:, 2]
         self._rays[:, :3] = position
-        np.matmul(self._rays_optical, rot.T, out=self._rays[:, 3:])
-        dirs = self._rays[:, 3:]
+        self._rays[:, 3:] = dirs
         # from_numpy shares the buffer: no copy of the rays
         hits = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays), nthreads=self.threads)
         return self._shade(position.astype(np.float32), dirs, hits['t_hit'].numpy(),
@@ -201,7 +209,7 @@ class Renderer:
         instances = self.mesh.instance[tri]
         dn = dirs * self._inv_norm
         cos_view = np.einsum('ij,ij->i', normals, dn)
-        facing_sun = normals @ self._sun
+        facing_sun = np.einsum('ij,j->i', normals, self._sun)
         # the normal that faces the camera is -sign(cos_view) * normal
         light = AMBIENT + SUN_WEIGHT * np.clip(np.where(cos_view > 0, -facing_sun, facing_sun), 0, None) \
             + HEAD_WEIGHT * np.abs(cos_view)
