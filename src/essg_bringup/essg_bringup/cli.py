@@ -18,6 +18,8 @@ COMMANDS = {
     'bag': 'essg_bringup.commands.bag',
     'graph': 'essg_bringup.commands.graph',
     'scene': 'essg_bringup.commands.scene',
+    'train': 'essg_bringup.commands.train',
+    'evaluate': 'essg_bringup.commands.evaluate',
 }
 
 

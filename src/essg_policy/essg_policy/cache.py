@@ -109,8 +109,10 @@ def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = 
     vptr, vis = _csr(vis_rows, np.int64)
     np.savez(out / 'visible.npz', ptr=vptr, data=vis)
     nptr, nodes = _csr(node_rows, np.float64)
-    pptr, points = _csr(point_rows, np.float16)
-    np.savez(out / 'nodes.npz', ptr=nptr, data=nodes.astype(np.float32), point_ptr=pptr, points=points)
+    _, points = _csr(point_rows, np.float16)
+    # points of node k (in viewpoint order) are points[node_point_ptr[k]:node_point_ptr[k + 1]]
+    node_point_ptr = np.concatenate([[0], np.cumsum(nodes[:, 10] if len(nodes) else [])]).astype(np.int64)
+    np.savez(out / 'nodes.npz', ptr=nptr, data=nodes.astype(np.float32), point_ptr=node_point_ptr, points=points)
     gt.save_json(out / 'ground_truth.json')
     meta = {'version': VERSION, 'scene': scene, 'viewpoints': [list(map(int, vp)) for vp in vps],
             'K': np.asarray(K).tolist(), 'width': int(obs.rgb.shape[1]), 'height': int(obs.rgb.shape[0]),

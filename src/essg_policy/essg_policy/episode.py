@@ -20,7 +20,7 @@ from essg_policy.policies import STOP, Policy, PolicyObservation
 
 
 @dataclass
-class EpisodeResult:
+class Rollout:
     scene: str
     start: int
     policy: str
@@ -94,11 +94,11 @@ class CachedEpisode:
         return self.observation(), reward, self.done
 
 
-def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0) -> EpisodeResult:
+def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0) -> Rollout:
     """Roll ``policy`` out from ``start``; the policy object is reset with ``seed``."""
     policy.reset(seed)
     obs = env.reset(start)
-    result = EpisodeResult(scene=env.cache.scene, start=start, policy=policy.name, viewpoints=[start])
+    result = Rollout(scene=env.cache.scene, start=start, policy=policy.name, viewpoints=[start])
     done = False
     while not done:
         action = policy.act(obs)
@@ -111,7 +111,7 @@ def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0) -
     return result
 
 
-def traverse(env: CachedEpisode) -> EpisodeResult:
+def traverse(env: CachedEpisode) -> Rollout:
     """The Traverse oracle: every viewpoint of the scene fused, in cache order (NoS = viewpoints)."""
     env.fusion.reset(scene=env.cache.scene)
     for v in range(env.cache.num_viewpoints):
@@ -119,7 +119,7 @@ def traverse(env: CachedEpisode) -> EpisodeResult:
         env._fuse()
     env.metrics = env.gt.evaluate(env.fusion.graph)
     n = env.cache.num_viewpoints
-    return EpisodeResult(scene=env.cache.scene, start=0, policy='traverse', actions=[0] * n,
+    return Rollout(scene=env.cache.scene, start=0, policy='traverse', actions=[0] * n,
                          viewpoints=list(range(n)), metrics=env.metrics)
 
 

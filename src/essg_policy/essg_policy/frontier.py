@@ -50,6 +50,7 @@ class FrontierExplorer:
         self.origin = np.asarray(origin, float) - self.p.size / 2
         self.blocked: set[tuple[int, int]] = set()
         self.last: tuple[tuple[int, int], int] | None = None  # (cell, move) of the previous action
+        self.turns = 0
         self._bearings: np.ndarray | None = None
 
     # occupancy --------------------------------------------------------------------------------
@@ -92,12 +93,12 @@ class FrontierExplorer:
         return bool((self._window(cell, self.p.frontier_radius) == UNKNOWN).any())
 
     def plan(self, start: tuple[int, int], max_cells: int = 4000) -> list[tuple[int, int]] | None:
-        """Cells from start to the closest frontier (start itself when it is one); None: no frontier."""
+        """Cells from ``start`` to the closest frontier cell other than ``start``; None: no frontier."""
         parent = {start: start}
         queue = deque([start])
         while queue and len(parent) < max_cells:
             cell = queue.popleft()
-            if self.is_frontier(cell) and (cell != start or len(parent) == 1):
+            if cell != start and self.is_frontier(cell):
                 path = [cell]
                 while path[-1] != start:
                     path.append(parent[path[-1]])
@@ -113,31 +114,45 @@ class FrontierExplorer:
     # acting -----------------------------------------------------------------------------------
     def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> int:
         cell = self._agent_cell(position)
+        heading = int(round(yaw / (math.pi / 2))) % 4
         if self.last is not None and self.last[0] == cell and self.last[1] != 0:
             forward, left = MOVE_OFFSETS[self.last[1]]
             self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
+        self._mark_footprint(position)
         self.integrate(position, yaw, scan, K, width)
-        path = self.plan(cell)
-        if path is None:
-            return action_index(0, 0)  # nothing left to explore: stop
-        heading = int(round(yaw / (math.pi / 2))) % 4
-        if len(path) == 1:  # on a frontier: turn towards the most unknown side
-            move, rotate = 0, self._turn_to_unknown(cell, heading)
+        self.turns = self.turns + 1 if self.last is not None and self.last[0] == cell else 0
+        rotate = self._turn_to_unknown(cell, heading)
+        if rotate and self.turns < 3:      # first look around where we stand
+            move = 0
         else:
+            path = self.plan(cell)
+            if path is None:
+                return action_index(0, 0)  # nothing left to explore: stop
             move = _move_towards(cell, path[1], heading)
             rotate = _rotation_towards(heading, path[1][0] - cell[0], path[1][1] - cell[1])
         self.last = (cell, move)
         return action_index(move, rotate)
 
-    def _turn_to_unknown(self, cell: tuple[int, int], heading: int) -> int:
+    def _mark_footprint(self, position) -> None:
+        """The agent stands here: the cells under it are free."""
+        n = self.grid.shape[0]
+        lo = np.clip(self._cells(np.asarray(position[:2]) - self.p.agent_radius), 0, n - 1)
+        hi = np.clip(self._cells(np.asarray(position[:2]) + self.p.agent_radius), 0, n - 1)
+        window = self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
+        window[window == UNKNOWN] = FREE
+
+    def _turn_to_unknown(self, cell: tuple[int, int], heading: int, min_unknown: int = 12) -> int:
+        """+1 / -1 to face the side with the most unknown space nearby; 0 when the view ahead is best."""
         scores = {}
-        for rotate in (1, -1, 0):
+        for rotate in (0, 1, -1, 2):
             h = (heading + rotate) % 4
             dx, dy = ((1, 0), (0, 1), (-1, 0), (0, -1))[h]
-            ahead = (cell[0] + 2 * dx, cell[1] + 2 * dy)
+            ahead = (cell[0] + 3 * dx, cell[1] + 3 * dy)
             scores[rotate] = int((self._window(ahead, 0.75) == UNKNOWN).sum())
-        best = max(scores, key=lambda r: (scores[r], r != 0))
-        return best if scores[best] > 0 or best != 0 else 1
+        best = max(scores, key=lambda r: (scores[r], -abs(r)))
+        if best == 0 or scores[best] < min_unknown:
+            return 0
+        return 1 if best == 2 else best
 
 
 def _offset_cell(cell, yaw: float, forward: int, left: int) -> tuple[int, int]:

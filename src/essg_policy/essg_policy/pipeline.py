@@ -264,3 +264,71 @@ def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
 
 def seeded(seed: int) -> random.Random:
     return random.Random(seed)
+
+
+# policies ---------------------------------------------------------------------------------------------
+def environments(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn'):
+    from essg_policy.episode import CachedEpisode
+    return [CachedEpisode(SceneCache.open(paths.cache, s), predictor=predictor) for s in scenes]
+
+
+def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') -> list:
+    from essg_policy.training import demo_sequence
+    envs = {e.cache.scene: e for e in environments(scenes, paths, predictor)}
+    demos = load_demos(paths, scenes)
+    return [demo_sequence(envs[d.scene], d) for d in tqdm(demos, desc='demonstration inputs', unit='demo')]
+
+
+def validation_fn(envs, starts_per_scene: int = 2, seed: int = 1):
+    """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end."""
+    from essg_policy.episode import start_viewpoints
+    from essg_policy.training import rollout
+    plan = [(i, s) for i, e in enumerate(envs) for s in start_viewpoints(e.cache, starts_per_scene, seed)]
+
+    def validate(model) -> dict:
+        scores, steps = [], []
+        g = torch.Generator().manual_seed(0)
+        for i, s in plan:
+            seq, _ = rollout(model, envs[i], s, g, greedy=True)
+            m = envs[i].metrics
+            scores.append((m.f1_node + m.f1_edge) / 2)
+            steps.append(len(seq.actions))
+        return {'val_score': float(np.mean(scores)), 'val_steps': float(np.mean(steps))}
+    return validate
+
+
+@timed
+def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
+                 rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, seed: int = 0) -> Path:
+    """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt."""
+    from essg_policy.evaluation import policy_checkpoint
+    from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
+    from essg_policy.training import RLConfig, TrainConfig, imitation, reinforce
+    stage = 'il_rl' if il and rl else ('il' if il else 'rl')
+    target = policy_checkpoint(paths.models, variant, stage)
+    if target.is_file():
+        return target
+    config = PolicyConfig.for_variant(variant)
+    run = paths.runs / f'policy_{variant}'
+    model = PolicyNet(config)
+    if il:
+        il_out = policy_checkpoint(paths.models, variant, 'il')
+        if not il_out.is_file():
+            best = imitation(demo_sequences(train, paths), demo_sequences(val, paths), config, run / 'il',
+                             TrainConfig(epochs=il_epochs, seed=seed), name=f'{variant}:il')
+            model, meta = load_policy(best)
+            save_policy(model, il_out, **{**meta, 'name': f'{variant}:il'})
+        model, _ = load_policy(il_out)
+        if not rl:
+            return il_out
+    train_envs, val_envs = environments(train, paths), environments(val, paths)
+
+    def starts(update, rng):
+        i = rng.randrange(len(train_envs))
+        return i, rng.randrange(train_envs[i].cache.num_viewpoints)
+
+    best = reinforce(model, train_envs, starts, run / stage, RLConfig(updates=rl_updates, seed=seed),
+                     name=f'{variant}:{stage}', validate=validation_fn(val_envs))
+    model, meta = load_policy(best)
+    save_policy(model, target, **{**meta, 'name': f'{variant}:{stage}'})
+    return target

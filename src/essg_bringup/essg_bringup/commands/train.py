@@ -1,0 +1,49 @@
+"""`essg train STAGE`: the training pipeline (essg_policy.pipeline), stage by stage, resumable."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = 'train: viewpoint cache, visual encoder, LSSG GCN, demonstrations, policies (IL / RL / IL+RL)'
+STAGES = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'all')
+VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose')
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('stage', choices=STAGES, help='which stage (all: every stage in order)')
+    parser.add_argument('--data', type=Path, default=Path('data'), help='data directory (default: data/)')
+    parser.add_argument('--scenes', nargs='*', help='scenes of the cache/features/edges stages (default: all iTHOR)')
+    parser.add_argument('--variant', choices=VARIANTS, default='lssg_gssg', help='policy inputs (Table 2)')
+    parser.add_argument('--paradigm', choices=('il', 'rl', 'il_rl'), default='il_rl', help='training (Table 3)')
+    parser.add_argument('--il-epochs', type=int, default=30)
+    parser.add_argument('--rl-updates', type=int, default=150)
+    parser.add_argument('--encoder-epochs', type=int, default=4)
+    parser.add_argument('--gcn-epochs', type=int, default=12)
+    parser.add_argument('--demos-per-scene', type=int, default=10)
+    parser.add_argument('--seed', type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    from essg_policy import pipeline as p
+    from essg_sim_bridge.scenes import scene_names
+    paths = p.Paths(args.data)
+    train, val, test = scene_names('train'), scene_names('val'), scene_names('test')
+    everything = args.scenes or train + val + test
+    stages = STAGES[:-1] if args.stage == 'all' else (args.stage,)
+    for stage in stages:
+        if stage == 'cache':
+            p.stage_cache(everything, paths)
+        elif stage == 'encoder':
+            p.stage_encoder(train, val, paths, epochs=args.encoder_epochs, seed=args.seed)
+        elif stage == 'features':
+            p.stage_features(everything, paths)
+        elif stage == 'gcn':
+            p.stage_gcn(train, val, paths, epochs=args.gcn_epochs)
+        elif stage == 'edges':
+            p.stage_edges(everything, paths)
+        elif stage == 'demos':
+            p.stage_demos(train + val, paths, per_scene=args.demos_per_scene, seed=args.seed)
+        elif stage == 'policy':
+            p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
+                           il_epochs=args.il_epochs, rl_updates=args.rl_updates, seed=args.seed)
+    return 0
