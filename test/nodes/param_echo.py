@@ -23,6 +23,8 @@ def main():
             rclpy.spin_once(node, timeout_sec=0.1)
             done = time.monotonic() > deadline
     except KeyboardInterrupt:
+        pass
+    if not done:  # SIGINT reached us: rclpy either raised KeyboardInterrupt or shut the context down
         print('INTERRUPTED cleanly', flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
