@@ -41,8 +41,11 @@ def draw_topdown(ax, scene: Scene, *, grid=None, trajectory: Sequence | None = N
     xmin, ymin, xmax, ymax = scene.extent
     ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=(0.93, 0.91, 0.86),
                            edgecolor=(0.2, 0.2, 0.2), linewidth=3, zorder=0))
+    from essg_sim_bridge.layout import footprint_boxes, stove_bodies
+    for stove in stove_bodies(scene):  # structure under free-standing burners
+        ax.add_patch(Polygon(stove.footprint(), closed=True, facecolor=(0.45, 0.45, 0.47), edgecolor=_FURNITURE_EDGE,
+                             linewidth=0.5, zorder=0.9))
     if objects:
-        from essg_sim_bridge.layout import footprint_boxes
         order = sorted(scene.objects, key=lambda o: (o.box.max[2], -o.box.size[0] * o.box.size[1]))
         for z, obj in enumerate(order):
             colour = object_colour(scene, obj.index)
