@@ -117,6 +117,7 @@ class SimBridge(Node):
         period = min(0.25, p['resend_timeout'] / 4) if p['resend_timeout'] > 0 else 0.25
         self.create_timer(period, self._tick, clock=self._steady)
         self._auto_pending = bool(p['auto_reset'])
+        self._preload_timer = self.create_timer(0.01, self._preload, clock=self._steady)
         self.get_logger().info(f'sim_bridge ready: backend {p["backend"]}, {p["width"]}x{p["height"]}, '
                                f'fov {p["fov_deg"]} deg, max_steps {p["max_steps"]}')
 
@@ -143,6 +144,14 @@ class SimBridge(Node):
         except ImportError:
             return None
         return TransformBroadcaster(self)
+
+    def _preload(self) -> None:
+        """Load the default scene once the node is up, so the first reset does not pay for it."""
+        self._preload_timer.cancel()
+        try:
+            self.sim.load(self.params['scene'])
+        except (SceneError, SimulatorError, LookupError) as exc:
+            self.get_logger().error(f'parameter scene: {exc}')
 
     # time --------------------------------------------------------------------------------------------------
     def _stamp(self) -> Time:
