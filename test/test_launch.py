@@ -47,6 +47,8 @@ def test_parameters_from_yaml_and_arguments(ros_env):
 def test_ctrl_c_stops_every_node_cleanly(ros_env):
     proc = launch(ros_env)
     wait_until(lambda: 'all 2 nodes are up' in proc.output(), 60, 'both nodes up')
+    # up in the graph is not done initialising: wait until both spin
+    wait_until(lambda: proc.output().count('PARAMS') == 2, 30, 'both nodes to log their parameters')
     kids = children_of(proc.pid)
     assert len(kids) >= 2
     proc.send(signal.SIGINT)
