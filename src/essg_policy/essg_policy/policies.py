@@ -112,8 +112,6 @@ class LearnedPolicy(Policy):
     def inputs(self, obs: PolicyObservation) -> dict[str, torch.Tensor]:
         if self.start is None:
             self.start = (obs.position, obs.yaw)
-        if obs.feature is None:
-            raise PolicyError(f'{self.name} needs the RGB feature of each frame')
         return step_inputs(obs, self.start)
 
     @torch.no_grad()
@@ -127,8 +125,10 @@ class LearnedPolicy(Policy):
 
 def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.ndarray]:
     """The network inputs of one step as arrays: the one vectorisation for acting and training."""
+    if obs.feature is None:
+        raise PolicyError('the learned policies need the RGB feature of each frame (run essg train features)')
     return {
-        'feature': np.zeros(512, np.float32) if obs.feature is None else np.asarray(obs.feature, np.float32),
+        'feature': np.asarray(obs.feature, np.float32),
         'lssg': lssg_vector(obs.local_graph, obs.position, obs.yaw),
         'gssg': gssg_vector(obs.global_graph, obs.position, obs.yaw, obs.step),
         'pose': pose_vector(obs.position, obs.yaw, start[0], start[1]),

@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--gcn-epochs', type=int, default=12)
     parser.add_argument('--demos-per-scene', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--render-threads', type=int, default=0,
+                        help='cache: ray-casting threads (0 = all cores; 1 when running two caches side by side)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     stages = STAGES[:-1] if args.stage == 'all' else (args.stage,)
     for stage in stages:
         if stage == 'cache':
-            p.stage_cache(everything, paths)
+            p.stage_cache(everything, paths, render_threads=args.render_threads)
         elif stage == 'encoder':
             p.stage_encoder(train, val, paths, epochs=args.encoder_epochs, seed=args.seed)
         elif stage == 'features':
