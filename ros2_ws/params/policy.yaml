@@ -1,0 +1,11 @@
+# Parameters of the policy node (essg_policy/policy_node.py).
+/**:
+  ros__parameters:
+    policy: ours              # ours | random | frontier | lstm_act_pose | <variant>[:il|rl|il_rl] | a .pt path
+    models_dir: ''            # '' = share/essg_policy/models (the committed checkpoints)
+    encoder: ''               # '' = <models_dir>/encoder.pt
+    mode: lockstep            # lockstep (simulation) or free (robot: act on every new global graph)
+    max_steps: 40             # the action of this step is a stop
+    seed: 0                   # random policy: seed + episode number
+    grid: 0.25                # move step (m) for the goal pose
+    sample: false             # sample the learned policy instead of its most likely action

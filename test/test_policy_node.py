@@ -1,0 +1,60 @@
+"""The policy node in a real process: one action per lock-step (episode, step), stop at the budget, goals."""
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
+
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg
+from essg_graph.scene_graph import Box3D, ObjectNode, SceneGraph
+from essg_interfaces.msg import NavAction, RGBDFrame
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+from sim_messages import frame_msg
+
+PARAMS = str(Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params' / 'policy.yaml')
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def graph(episode, step, n=2):
+    g = SceneGraph(episode=episode, step=step, scene='FloorPlan1')
+    for i in range(1, n + 1):
+        g.add_node(ObjectNode(i, 'Chair', Box3D((i, 0.0, 0.5), (0.5, 0.5, 1.0))))
+    return graph_to_msg(g)
+
+
+def test_policy_acts_once_per_step_and_stops_at_the_budget(nodes, probe):
+    obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
+    proc = nodes.start('essg_policy', 'policy', param_files=[PARAMS], params={'policy': 'frontier', 'max_steps': 3})
+    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=60)
+    goals = probe.subscribe('/essg/goal', PoseStamped, 10, wait_for_publishers=1)
+    stop = probe.subscribe('/essg/stop', Bool, LATCHED, wait_for_publishers=1)
+    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
+    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
+    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+
+    for step in range(4):
+        frames.publish(frame_msg(obs, episode=1, step=step))
+        locals_.publish(graph(1, step))
+        if step == 1:   # a repeated local graph and frame must not give a second action
+            locals_.publish(graph(1, step))
+        globals_.publish(graph(1, step, n=2 + step))
+        wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
+    assert [a.step for a in actions] == [0, 1, 2, 3]
+    assert all(a.episode == 1 and a.policy == 'frontier' for a in actions)
+    assert actions[-1].stop and not any(a.stop for a in actions[:-1])   # step 3 = max_steps: stop
+    assert wait_until(lambda: stop and stop[-1].data, 10, 'the stop decision')
+    assert len(goals) >= 4 and abs(goals[0].pose.position.z) < 1e-9
+    heading_ok = [abs(np.hypot(g.pose.orientation.z, g.pose.orientation.w) - 1) < 1e-6 for g in goals]
+    assert all(heading_ok)
+
+    bad = frame_msg(obs, episode=2, step=0)
+    bad.depth.encoding = 'mono8'
+    frames.publish(bad)
+    locals_.publish(graph(2, 0))
+    globals_.publish(graph(2, 0))
+    wait_until(lambda: 'cannot act on step 0 of episode 2' in proc.output(), 30, 'the error about the bad frame')
+    assert proc.alive() and not any(a.episode == 2 for a in actions)
