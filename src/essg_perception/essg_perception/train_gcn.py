@@ -113,7 +113,7 @@ def train_gcn(train: list[GraphSample], val: list[GraphSample], out: Path,
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         schedule.step()
         scores = score_predictions(predict_classes(model, val), val_targets)
         rows.append({'epoch': epoch + 1, 'loss': float(np.mean(losses)), 'val_f1': scores.f1,

@@ -37,7 +37,7 @@ class VisualEncoder(nn.Module):
     @staticmethod
     def preprocess(thumbs: np.ndarray | torch.Tensor) -> torch.Tensor:
         """(B, S, S, 3) uint8 -> normalised (B, 3, S, S) float."""
-        x = torch.as_tensor(np.asarray(thumbs)).permute(0, 3, 1, 2).float() / 255.0
+        x = torch.from_numpy(np.array(thumbs, dtype=np.uint8)).permute(0, 3, 1, 2).float() / 255.0
         return (x - MEAN) / STD
 
     def features(self, thumbs) -> torch.Tensor:

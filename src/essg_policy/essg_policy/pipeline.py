@@ -58,12 +58,13 @@ def timed(fn):
 
 # cache ------------------------------------------------------------------------------------------------
 @timed
-def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0) -> None:
+def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0, width: int = 300,
+                height: int = 300) -> None:
     from essg_perception.detectors import RelClsDetector
     from essg_perception.local_graph import LocalGraphBuilder
     from essg_perception.predicates import NoRelations
     from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
-    sim = EmbeddedSimulator(SimConfig(render_threads=render_threads))
+    sim = EmbeddedSimulator(SimConfig(render_threads=render_threads, width=width, height=height))
     builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
     todo = [s for s in scenes if not (paths.cache / s / 'meta.json').is_file()]
     with tqdm(desc='viewpoint cache', unit='vp') as bar:
@@ -128,7 +129,7 @@ def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs
             loss.backward()
             optimizer.step()
             schedule.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         f1 = encoder_f1(model, x_val, y_val)
         curves.add(epoch=epoch + 1, loss=float(np.mean(losses)), val_micro_f1=f1)
         print(f'encoder epoch {epoch + 1}: loss {np.mean(losses):.4f}, validation micro-F1 {f1:.3f}')

@@ -170,7 +170,7 @@ def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 5.0)
             optimizer.step()
-            losses.append(float(loss))
+            losses.append(loss.item())
         val_loss, val_acc = evaluate_imitation(model, val)
         curves.add(epoch=epoch + 1, train_loss=float(np.mean(losses)), val_loss=val_loss, val_accuracy=val_acc)
         if val_loss < best:
@@ -280,7 +280,7 @@ def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int
         nn.utils.clip_grad_norm_(model.parameters(), 5.0)
         optimizer.step()
         row = {'update': update + 1, 'return': float(np.mean(totals)), 'steps': float(np.mean(lengths)),
-               'loss': float(loss)}
+               'loss': loss.item()}
         if validate is not None and ((update + 1) % validate_every == 0 or update + 1 == rc.updates):
             row.update(validate(model))
             if row.get('val_score', -math.inf) > best:

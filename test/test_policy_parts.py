@@ -1,0 +1,106 @@
+"""Pure parts of the policy: the expert (5.2.1), vectorisation, the Fig. 4 model, returns, the frontier explorer."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
+from essg_policy.expert import STOP_ACTION, bfs, expert_demonstration, interpolate, next_waypoint
+from essg_policy.frontier import FREE, OCCUPIED, FrontierExplorer
+from essg_policy.models import NUM_ACTIONS, PolicyConfig, PolicyNet
+from essg_policy.training import discounted_returns
+from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, gssg_vector, lssg_vector, pose_vector
+
+
+def corridor(n=6):
+    """Viewpoints 0..n-1 on a line: action 3 goes right, 4 goes left, everything else stays (or stops)."""
+    t = np.tile(np.arange(n)[:, None], (1, 27))
+    t[:, 3] = np.minimum(np.arange(n) + 1, n - 1)
+    t[:, 4] = np.maximum(np.arange(n) - 1, 0)
+    return t
+
+
+def test_waypoint_is_the_closest_viewpoint_with_unseen_objects():
+    visible = [frozenset(), frozenset(), frozenset({'a'}), frozenset(), frozenset({'b', 'c', 'd'}), frozenset()]
+    assert next_waypoint(corridor(), visible, 0, set()) == (2, 2)        # closest wins over the richer one
+    assert next_waypoint(corridor(), visible, 0, {'a'}) == (4, 4)
+    assert next_waypoint(corridor(), visible, 0, {'a', 'b', 'c', 'd'}) is None
+    assert bfs(corridor(), 5, reverse=True).tolist() == [5, 4, 3, 2, 1, 0]
+
+
+def test_beam_search_prefers_the_path_that_sees_more():
+    # two 2-step routes 0 -> 3: via 1 (sees x) or via 2 (sees nothing)
+    t = np.tile(np.arange(4)[:, None], (1, 27))
+    t[0, 5], t[0, 6], t[1, 7], t[2, 7] = 2, 1, 3, 3
+    visible = [frozenset(), frozenset({'x'}), frozenset(), frozenset({'y'})]
+    assert interpolate(t, visible, 0, 3, 2, set()) == [6, 7]
+
+
+def test_expert_visits_everything_then_stops_within_budget():
+    visible = [frozenset(), frozenset(), frozenset({'a'}), frozenset(), frozenset({'b'}), frozenset({'c'})]
+    demo = expert_demonstration('test', corridor(), visible, 0, max_steps=40)
+    assert demo.actions == [3, 3, 3, 3, 3, STOP_ACTION] and demo.seen == 3 and demo.waypoints == [2, 4, 5]
+    short = expert_demonstration('test', corridor(), visible, 0, max_steps=3)
+    assert len(short.actions) == 3
+
+
+def graph_with(nodes, edges=()):
+    g = SceneGraph()
+    for i, (label, center) in enumerate(nodes, 1):
+        g.add_node(ObjectNode(i, label, Box3D(center, (0.2, 0.2, 0.2)), viewpoints={(0, 0, i)}))
+    for s, o, p in edges:
+        g.add_edge(Relation(s, o, p))
+    return g
+
+
+def test_vectors_count_classes_predicates_and_where_objects_are():
+    g = graph_with([('Chair', (1.0, 0.0, 0.5)), ('Chair', (0.0, 2.0, 0.5)), ('Apple', (-3.0, 0.0, 1.0))],
+                   [(1, 2, 'next_to')])
+    l_vec = lssg_vector(g, (0.0, 0.0, 1.5), 0.0)
+    g_vec = gssg_vector(g, (0.0, 0.0, 1.5), 0.0, step=20)
+    assert l_vec.shape == (LSSG_DIM,) and g_vec.shape == (GSSG_DIM,)
+    from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
+    assert l_vec[CLASS_INDEX['Chair']] == pytest.approx(math.log1p(2))
+    assert l_vec[117 + PREDICATE_INDEX['next_to']] == pytest.approx(math.log1p(1))
+    sectors = l_vec[133:141]
+    assert sectors[0] > 0 and sectors[2] > 0 and sectors[4] > 0   # ahead, left (+y), behind
+    turned = lssg_vector(g, (0.0, 0.0, 1.5), math.pi / 2)[133:141]
+    assert turned[0] > 0 and turned[6] > 0                         # the +y chair is now ahead, +x on the right
+    assert g_vec[-1] == pytest.approx(0.5)                         # step / 40
+    assert np.allclose(pose_vector((1.0, 0.0, 0), 0.0, (0.0, 0.0, 0), math.pi / 2), [0.0, -0.2, 0.0, -1.0], atol=1e-6)
+
+
+@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose'])
+def test_model_variants_step_by_step_equals_whole_sequence(variant):
+    torch.manual_seed(0)
+    model = PolicyNet(PolicyConfig.for_variant(variant)).eval()
+    T = 5
+    inputs = {'feature': torch.randn(1, T, 512), 'lssg': torch.randn(1, T, LSSG_DIM),
+              'gssg': torch.randn(1, T, GSSG_DIM), 'pose': torch.randn(1, T, 4),
+              'prev_action': torch.randint(0, NUM_ACTIONS + 1, (1, T))}
+    with torch.no_grad():
+        whole, _ = model(inputs)
+        state, steps = None, []
+        for t in range(T):
+            out, state = model({k: v[:, t:t + 1] for k, v in inputs.items()}, state)
+            steps.append(out)
+    assert whole.shape == (1, T, NUM_ACTIONS)
+    assert torch.allclose(whole, torch.cat(steps, 1), atol=1e-5)
+    assert model.config.variant == variant
+
+
+def test_discounted_returns_follow_eq_5():
+    assert np.allclose(discounted_returns([1.0, 0.0, 2.0], 0.5), [1.5, 1.0, 2.0])
+
+
+def test_frontier_marks_free_and_occupied_and_stops_when_known():
+    explorer = FrontierExplorer()
+    K = np.array([[150.0, 0, 149.5], [0, 150.0, 149.5], [0, 0, 1]])
+    scan = np.full(60, 1.0, np.float32)     # a wall 1 m ahead across the view
+    explorer.integrate((0.0, 0.0, 1.5), 0.0, scan, K, 300)
+    cell = explorer._cells(np.array([0.5, 0.0]))
+    wall = explorer._cells(np.array([0.999, 0.03]))   # just inside the wall's cell (not on a cell border)
+    assert explorer.grid[cell[0], cell[1]] == FREE and explorer.grid[wall[0], wall[1]] == OCCUPIED
+    action = explorer.act((0.0, 0.0, 1.5), 0.0, scan, K, 300)
+    assert action != 1                       # unknown all around: it looks or moves, it does not stop

@@ -1,0 +1,78 @@
+"""The training pipeline end to end on one small floorplan with tiny budgets: every stage runs, resumes, and
+the trained policy and the baselines evaluate through the same cached episodes."""
+import json
+
+
+from essg_policy import pipeline as p
+from essg_policy.cache import SceneCache
+from essg_policy.episode import CachedEpisode, run_episode, traverse
+from essg_policy.evaluation import evaluate, make_policy
+
+SCENE = 'FloorPlan25'   # the smallest iTHOR kitchen (37 reachable cells)
+
+
+def test_pipeline_stages_resume_and_evaluate(tmp_path):
+    paths = p.Paths(tmp_path)
+    p.stage_cache([SCENE], paths, width=64, height=64)
+    cache = SceneCache.open(paths.cache, SCENE)
+    meta = json.loads((paths.cache / SCENE / 'meta.json').read_text())
+    assert cache.num_viewpoints == len(meta['viewpoints']) and cache.num_viewpoints % 4 == 0
+    assert cache.transitions.shape == (cache.num_viewpoints, 27)
+    # the stop action and pure rotations never change the cell
+    v = 0
+    assert cache.transitions[v, 1] == v and cache.viewpoint(int(cache.transitions[v, 2]))[:2] == cache.viewpoint(v)[:2]
+    mtime = (paths.cache / SCENE / 'meta.json').stat().st_mtime
+    p.stage_cache([SCENE], paths, width=64, height=64)                      # complete: skipped
+    assert (paths.cache / SCENE / 'meta.json').stat().st_mtime == mtime
+
+    p.stage_encoder([SCENE], [SCENE], paths, epochs=1, stride=8, batch=16)
+    p.stage_features([SCENE], paths)
+    assert cache.features().shape == (cache.num_viewpoints, 512)
+    report = p.stage_gcn([SCENE], [SCENE], paths, epochs=1, stride=4)
+    assert 0 <= report['gcn']['f1'] <= 1 and report['geometric']['pairs'] == report['gcn']['pairs']
+    p.stage_edges([SCENE], paths)
+    p.stage_demos([SCENE], paths, per_scene=2)
+    demos = p.load_demos(paths, [SCENE])
+    assert len(demos) == 2 and all(len(d.actions) <= 40 for d in demos)
+
+    # the expert sees more than a random walk from the same start
+    env = CachedEpisode(SceneCache.open(paths.cache, SCENE), predictor='gcn')
+    expert = run_episode(env, _Replay(demos[0].actions), demos[0].start)
+    rand = run_episode(env, make_policy('random', paths.models), demos[0].start, seed=3)
+    assert expert.metrics.r_node >= rand.metrics.r_node
+
+    target = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl_updates=2)
+    assert target.is_file()
+    curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
+    assert len(curves) == 3                                                  # header + 2 epochs
+    # resume: asking for more epochs continues from the saved state instead of starting over
+    from essg_policy.training import TrainConfig, imitation
+    from essg_policy.models import PolicyConfig
+    seqs = p.demo_sequences([SCENE], paths)
+    imitation(seqs, seqs, PolicyConfig(), paths.runs / 'policy_lssg_gssg' / 'il', TrainConfig(epochs=3))
+    curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
+    assert [float(line.split(',')[0]) for line in curves[1:]] == [1, 2, 3]
+
+    table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2)
+    rows = table.summary()
+    assert set(rows) == {'random', 'frontier', 'ours', 'traverse'} and rows['ours']['episodes'] == 2
+    assert all(r.steps <= 40 for r in rollouts)
+    assert rows['traverse']['NoS'] == cache.num_viewpoints
+    t = traverse(env)
+    assert t.metrics.r_node >= max(r.metrics.r_node for r in rollouts) - 1e-9   # nothing sees more than all
+
+
+class _Replay:
+    """A policy that replays fixed actions (the expert's)."""
+
+    name = 'replay'
+
+    def __init__(self, actions):
+        self.actions = list(actions)
+
+    def reset(self, seed=0):
+        self.i = 0
+
+    def act(self, obs):
+        self.i += 1
+        return self.actions[self.i - 1]
