@@ -13,6 +13,7 @@ import sys
 COMMANDS = {
     'launch': 'essg_bringup.commands.launch',
     'demo': 'essg_bringup.commands.demo',
+    'replay': 'essg_bringup.commands.replay',
     'caption': 'essg_bringup.commands.caption',
     'record': 'essg_bringup.commands.record',
     'bag': 'essg_bringup.commands.bag',

@@ -1,14 +1,20 @@
-"""`essg evaluate`: policies over the test floorplans as the paper's table (text and CSV)."""
+"""`essg evaluate`: the paper's table (text and CSV), from the viewpoint cache (--policies) or recorded bags (--bags)."""
 from __future__ import annotations
 
 import argparse
 import sys
 from pathlib import Path
 
-HELP = 'evaluate policies on the test floorplans (NoS, P/R/F1 of nodes and edges) from the viewpoint cache'
+HELP = 'the paper\'s table (NoS, P/R/F1 of nodes and edges): policies on the viewpoint cache, or recorded bags'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--bags', nargs='+', type=Path, metavar='DIR',
+                        help='evaluate recorded episodes instead: every bag at or below these directories; '
+                             'each episode\'s final recorded global graph against its recorded ground truth, '
+                             'rows grouped by the policy named in its actions')
+    parser.add_argument('--complete-only', action='store_true',
+                        help='--bags: leave out episodes the recording cut short')
     parser.add_argument('--policies', nargs='+', default=['random', 'frontier', 'lstm_act_pose', 'ours'],
                         help='random, frontier, ours, <variant>[:il|rl|il_rl], or checkpoint paths')
     parser.add_argument('--data', type=Path, default=Path('data'))
@@ -23,6 +29,34 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    return _bags(args) if args.bags else _cache(args)
+
+
+def _bags(args: argparse.Namespace) -> int:
+    from essg_bringup.episodes import EpisodeBagError, evaluate_bags, find_bags
+
+    try:
+        bags = find_bags(args.bags)
+    except EpisodeBagError as exc:
+        print(f'essg evaluate: {exc}', file=sys.stderr)
+        return 1
+    result = evaluate_bags(bags, include_incomplete=not args.complete_only, progress=len(bags) > 3)
+    for line in result.skipped:
+        print(f'skipped {line}', file=sys.stderr)
+    if not result.table.results:
+        print('essg evaluate: no episode to evaluate in ' + ', '.join(map(str, args.bags)), file=sys.stderr)
+        return 1
+    cut = sum(not ep.complete for ep, _ in result.episodes)
+    title = args.title or (f'recorded episodes: {len(result.episodes)} in {len(bags)} bag(s)'
+                           + (f', {cut} cut short' if cut else ''))
+    print(result.table.to_text(title))
+    if args.csv:
+        result.table.to_csv(args.csv)
+        print(f'CSV: {args.csv}')
+    return 0
+
+
+def _cache(args: argparse.Namespace) -> int:
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths

@@ -1,0 +1,60 @@
+# The demo's node set: one simulated episode end to end, every node its own process.
+#   essg demo [--scene FloorPlan26 --seed 0 --policy auto]      (starts this, drives the episode, writes the report)
+#   essg launch demo [name:=value ...]                          (only the nodes: reset an episode yourself)
+# Parameter files are relative to this file (the source tree; colcon --symlink-install keeps the
+# installed copy pointing here): ros2_ws/params/<node>.yaml, then the inline values below (the last
+# one wins). docs/demo.md explains the arguments; `essg demo` chooses policy and predictor for you
+# (the trained checkpoints when installed, else the frontier baseline and the geometric rules).
+arguments:
+  scene: FloorPlan26          # held-out test floorplan (split test: FloorPlan26-30, 226-230, ...)
+  seed: '0'                   # seed of the random start (auto_reset) and of the random policy
+  policy: frontier            # ours | frontier | random | <variant>[:il|rl|il_rl] | a .pt path
+  predictor: geometric        # gcn (needs share/essg_perception/models/lssg_gcn.pt) | geometric | none
+  max_steps: '40'             # the episode's step budget (sim_bridge and policy)
+  width: '300'                # image size (px)
+  height: '300'
+  resend_timeout: '2.0'       # sim_bridge resends the current frame after this many s without an action
+  auto_reset: 'false'         # true: sim_bridge starts the episode by itself (for essg launch demo)
+  use_sim_time: 'false'       # nodes on /clock (sim time = frames x 0.1 s); the recorder stays on wall time
+  bag_dir: ''                 # recorder output directory ('' = $ESSG_ROOT/out/bags)
+  bag_name: ''                # '' = essg_<date>_<time>; an existing bag is never overwritten
+parameters:
+  - {use_sim_time: $(arg use_sim_time)}
+nodes:
+  - package: essg_sim_bridge
+    executable: sim_bridge
+    parameters:
+      - ../../../ros2_ws/params/sim_bridge.yaml
+      - {scene: $(arg scene), seed: $(arg seed), random_start: true, auto_reset: $(arg auto_reset),
+         max_steps: $(arg max_steps), width: $(arg width), height: $(arg height),
+         resend_timeout: $(arg resend_timeout)}
+  - package: essg_perception
+    executable: perception
+    parameters:
+      - ../../../ros2_ws/params/perception.yaml
+      - {predictor: $(arg predictor)}
+  - package: essg_graph
+    executable: global_graph
+    parameters:
+      - ../../../ros2_ws/params/global_graph.yaml
+  - package: essg_policy
+    executable: policy
+    parameters:
+      - ../../../ros2_ws/params/policy.yaml
+      - {policy: $(arg policy), max_steps: $(arg max_steps), seed: $(arg seed), mode: lockstep}
+  - package: essg_graph
+    executable: captioner
+    required: false             # captions are a by-product: the episode goes on without them
+    parameters:
+      - ../../../ros2_ws/params/captioner.yaml
+      # one caption_delta per captioned step (empty when nothing new): `essg demo` waits for the last one
+      - {publish_empty_deltas: true}
+  - package: essg_bringup
+    executable: recorder
+    required: false             # the episode goes on if the recorder stops (disk full, ...)
+    parameters:
+      - ../../../ros2_ws/params/recorder.yaml
+      # every topic; bag timestamps are receive times on the wall clock even under use_sim_time,
+      # so the per-node timings of the report can be read from the bag (header stamps keep sim time)
+      - {output_dir: $(arg bag_dir), bag_name: $(arg bag_name), use_sim_time: false, discovery_period: 0.2,
+         status_period: 0.0}

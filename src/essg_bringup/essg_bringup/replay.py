@@ -1,0 +1,391 @@
+"""Replay a recorded bag's frames through perception and the global graph, and evaluate the result.
+
+Two paths compute the same graph:
+
+- **online** (``replay_online``): perception and global_graph run as processes (config/replay.yaml,
+  the nodes' parameter files); the bag's ``/essg/frame`` messages are published back as the raw
+  bytes that were recorded, in lock-step (frame t, then wait for the global graph of step t) or
+  at the recorded rate; the final global graph of each episode comes from the latched
+  ``/essg/global_graph``.
+- **offline** (``replay_offline``): no ROS graph at all, the nodes' pure modules in one process:
+  ``frame_from_msg`` on the deserialised frames, ``LocalGraphBuilder`` with the detector and
+  predictor of the perception parameters, the local graph through the message conversion and
+  serialization the node's output goes through (float32 scores: fusion sees bit-identical
+  input), ``GlobalGraphFusion`` with global_graph's parameters.
+
+Each replayed episode's final graph is evaluated against the bag's ``/essg/ground_truth`` and
+compared with the recorded final graph (``matches_recording``). A frame recorded twice (the
+bridge resends a frame when no action comes) is replayed once.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, TextIO
+
+from essg_bringup.bags import BagError, RawBagMessage, deserialize_rclpy, read_raw_messages, summarize
+from essg_bringup.episodes import FRAME, GLOBAL, TRUTH
+from essg_bringup.params import load_node_params, params_dir
+from essg_graph.metrics import GraphMetrics, MatchRule, evaluate
+from essg_graph.scene_graph import SceneGraph
+
+RATES = ('lockstep', 'recorded')
+PREDICTORS = ('auto', 'gcn', 'geometric', 'none')
+
+
+class ReplayError(Exception):
+    """A bag has no frames to replay, or the replayed graph did not come back in time."""
+
+
+@dataclass
+class ReplayedEpisode:
+    """One episode's replayed final graph and its evaluation."""
+
+    episode: int
+    scene: str
+    steps: list[int]                        # the steps replayed (one frame each)
+    graph: SceneGraph                       # the final global graph, as the node publishes it
+    ground_truth: SceneGraph | None
+    recorded_graph: SceneGraph | None       # the final global graph recorded in the bag
+    metrics: GraphMetrics | None = None
+
+    @property
+    def digest(self) -> str:
+        return graph_digest(self.graph)
+
+    @property
+    def matches_recording(self) -> bool | None:
+        """Whether the replay reproduced the recorded final graph (None: the bag has none)."""
+        return None if self.recorded_graph is None else graph_digest(self.recorded_graph) == self.digest
+
+
+@dataclass
+class ReplayResult:
+    bag: Path
+    mode: str                               # 'offline', 'lockstep' or 'recorded'
+    predictor: str
+    episodes: list[ReplayedEpisode]
+    wall_s: float = 0.0
+    timings: dict[str, float] = field(default_factory=dict)   # phase -> seconds
+
+
+def graph_digest(graph: SceneGraph) -> str:
+    """A short fingerprint of a graph's content (node-link JSON, sorted): equal graphs, equal digests."""
+    text = json.dumps(graph.to_node_link(), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def over_the_wire(msg):
+    """``msg`` serialized and deserialized (float32 fields rounded), as a subscriber receives it."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+def as_published(graph: SceneGraph) -> SceneGraph:
+    """The graph as a subscriber of the global_graph node receives it (SceneGraph message, CDR, back)."""
+    from essg_graph.conversions import graph_to_msg, msg_to_graph
+    return msg_to_graph(over_the_wire(graph_to_msg(graph)))
+
+
+def choose_predictor(requested: str = 'auto') -> tuple[str, str]:
+    """(predictor, why): ``auto`` is the GCN when its checkpoint is installed, else the geometric rules."""
+    if requested != 'auto':
+        return requested, 'as requested'
+    from essg_perception.factory import default_checkpoint
+    path = default_checkpoint()
+    if path.is_file():
+        return 'gcn', f'the trained GCN ({path})'
+    return 'geometric', f'no GCN checkpoint at {path}: the geometric rules'
+
+
+# the bag's content ---------------------------------------------------------------------------------
+@dataclass
+class BagFrames:
+    """The frames of a bag to replay (first copy of each (episode, step)), with the recorded truths."""
+
+    frames: list[tuple[int, int, RawBagMessage]]        # (episode, step, raw frame) in recorded order
+    ground_truth: dict[int, SceneGraph]
+    recorded_final: dict[int, SceneGraph]
+    scenes: dict[int, str]
+
+
+def load_frames(bag: str | Path) -> BagFrames:
+    """Read once: every frame (raw), each episode's ground truth and its recorded final global graph."""
+    from essg_graph.conversions import msg_to_graph
+    path = Path(bag)
+    try:
+        present = set(summarize(path).topics)
+        if FRAME not in present:
+            raise ReplayError(f'bag {path} has no {FRAME} messages to replay')
+        frames, seen = [], set()
+        truths, finals, final_steps, scenes = {}, {}, {}, {}
+        for raw in read_raw_messages(path, topics=[t for t in (FRAME, TRUTH, GLOBAL) if t in present]):
+            if raw.topic == FRAME:
+                episode, step = _frame_key(raw)
+                if (episode, step) not in seen:
+                    seen.add((episode, step))
+                    frames.append((episode, step, raw))
+                continue
+            msg = deserialize_rclpy(raw.data, raw.msgtype)
+            episode = int(msg.episode)
+            if raw.topic == TRUTH:
+                truths[episode], scenes[episode] = msg_to_graph(msg), msg.scene
+            elif int(msg.step) >= final_steps.get(episode, -1):
+                final_steps[episode], finals[episode] = int(msg.step), msg
+    except BagError as exc:
+        raise ReplayError(str(exc)) from exc
+    return BagFrames(frames, truths, {e: msg_to_graph(m) for e, m in finals.items()}, scenes)
+
+
+def _frame_key(raw: RawBagMessage) -> tuple[int, int]:
+    """(episode, step) of a serialized RGBDFrame, read from the CDR without decoding its images.
+
+    Decoding a 300x300 frame takes ~20 ms and the online replay only needs these two numbers.
+    Little-endian CDR (what every x86 publisher writes): 4 bytes of encapsulation, the header
+    (int32 sec, uint32 nanosec, frame_id as uint32 length + bytes + NUL), then uint32 episode and
+    uint32 step, aligned to 4 from the end of the encapsulation. Anything else is decoded properly.
+    """
+    import struct
+    data = raw.data
+    if len(data) >= 16 and data[:2] == b'\x00\x01':
+        (length,) = struct.unpack_from('<I', data, 12)
+        offset = 4 + ((12 + length + 3) & ~3)
+        if offset + 8 <= len(data):
+            return struct.unpack_from('<II', data, offset)
+    msg = deserialize_rclpy(data, raw.msgtype)
+    return int(msg.episode), int(msg.step)
+
+
+def _results(bag: Path, mode: str, predictor: str, content: BagFrames, graphs: Mapping[int, SceneGraph],
+             rule: MatchRule | None) -> list[ReplayedEpisode]:
+    out = []
+    for episode, graph in sorted(graphs.items()):
+        truth = content.ground_truth.get(episode)
+        out.append(ReplayedEpisode(
+            episode=episode, scene=content.scenes.get(episode, graph.scene),
+            steps=[s for e, s, _ in content.frames if e == episode], graph=graph, ground_truth=truth,
+            recorded_graph=content.recorded_final.get(episode),
+            metrics=evaluate(graph, truth, rule) if truth is not None else None))
+    return out
+
+
+# offline -------------------------------------------------------------------------------------------
+def offline_pipeline(predictor: str, param_files: Path | None = None):
+    """(LocalGraphBuilder, FusionParams) made from the perception and global_graph parameter files."""
+    from essg_graph.fusion import FusionParams
+    from essg_perception.backprojection import CloudParams
+    from essg_perception.factory import make_detector, make_predictor
+    from essg_perception.local_graph import LocalGraphBuilder
+
+    where = param_files or params_dir()
+    p = load_node_params(where / 'perception.yaml', 'perception', {'predictor': predictor})
+    defaults = CloudParams()
+    cloud = CloudParams(voxel_size=float(p.get('voxel_size', defaults.voxel_size)),
+                        max_depth=float(p.get('max_depth', defaults.max_depth)),
+                        min_points=int(p.get('min_points', defaults.min_points)))
+    builder = LocalGraphBuilder(make_detector(p.get('detector', 'relcls'), min_pixels=int(p.get('min_pixels', 50))),
+                                make_predictor(p['predictor'], checkpoint=p.get('gcn_checkpoint', '')), cloud)
+    g = load_node_params(where / 'global_graph.yaml', 'global_graph')
+    fusion = FusionParams(**{k.removeprefix('fusion.'): v for k, v in g.items() if k.startswith('fusion.')})
+    return builder, fusion
+
+
+def replay_offline(bag: str | Path, *, predictor: str = 'auto', rule: MatchRule | None = None,
+                   param_files: Path | None = None, progress: bool = False) -> ReplayResult:
+    """The bag's frames through the pure perception and fusion modules, in this process (no ROS graph)."""
+    from tqdm import tqdm
+
+    from essg_graph.conversions import graph_to_msg, msg_to_local_graph
+    from essg_graph.fusion import GlobalGraphFusion
+    from essg_perception.frame import frame_from_msg
+
+    t0 = time.perf_counter()
+    predictor, _why = choose_predictor(predictor)
+    content = load_frames(bag)
+    t_read = time.perf_counter()
+    builder, params = offline_pipeline(predictor, param_files)
+    fusions: dict[int, GlobalGraphFusion] = {}
+    for episode, step, raw in tqdm(content.frames, desc='replay', unit='frame', disable=not progress):
+        msg = deserialize_rclpy(raw.data, raw.msgtype)
+        result = builder.build(frame_from_msg(msg))
+        # what the perception node publishes and the global_graph node receives and converts back
+        local_msg = graph_to_msg(result.local.graph, header=msg.header, local=result.local)
+        if episode not in fusions:   # the node starts a new graph on a new episode number
+            fusions[episode] = GlobalGraphFusion(params)
+            fusions[episode].reset(scene=local_msg.scene, episode=episode)
+        fusions[episode].fuse(msg_to_local_graph(over_the_wire(local_msg)), step)
+    graphs = {e: as_published(f.graph) for e, f in fusions.items()}
+    t_end = time.perf_counter()
+    episodes = _results(Path(bag), 'offline', predictor, content, graphs, rule)
+    return ReplayResult(Path(bag), 'offline', predictor, episodes, wall_s=time.perf_counter() - t0,
+                        timings={'read bag': t_read - t0, 'perception + fusion': t_end - t_read,
+                                 'frames': float(len(content.frames))})
+
+
+# online --------------------------------------------------------------------------------------------
+def replay_launch_file() -> Path:
+    """config/replay.yaml of essg_bringup (installed share, else the source tree)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory('essg_bringup')) / 'config' / 'replay.yaml'
+        if path.is_file():
+            return path
+    except (ImportError, LookupError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / 'config' / 'replay.yaml'
+
+
+def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lockstep',
+                  rule: MatchRule | None = None, env: Mapping[str, str] | None = None,
+                  sink: TextIO | None = None, step_timeout: float = 60.0, resend_after: float = 2.0,
+                  up_timeout: float = 120.0, progress: bool = False) -> ReplayResult:
+    """Perception and global_graph as processes; the bag's frames published back as recorded bytes.
+
+    ``rate='lockstep'``: publish frame t, wait for the global graph of (episode, t) (publishing
+    the frame again after ``resend_after`` s, as sim_bridge would), then the next frame.
+    ``rate='recorded'``: publish with the recorded inter-arrival times and wait for the last
+    graph of each episode only (a node slower than the recording may then drop frames).
+    """
+    import os
+
+    from tqdm import tqdm
+
+    from essg_bringup.launch_config import load
+    from essg_bringup.launcher import Launcher
+    from essg_bringup.testing import HarnessError, RosProbe, wait_until
+    from essg_graph.conversions import msg_to_graph
+    from essg_interfaces.msg import RGBDFrame
+    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    if rate not in RATES:
+        raise ReplayError(f'rate {rate!r} is not one of {RATES}')
+    t0 = time.perf_counter()
+    predictor, _why = choose_predictor(predictor)
+    content = load_frames(bag)
+    env = _ros_env(env if env is not None else os.environ)
+    config = load(replay_launch_file(), {'predictor': predictor})
+    frame_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    timings: dict[str, float] = {}
+    with Launcher(config, sink=sink, env=env, up_timeout=up_timeout) as launch:
+        launch.wait_until_up()
+        with RosProbe(env, name='essg_replay') as probe:
+            try:
+                graphs = probe.subscribe('/essg/global_graph', SceneGraphMsg, latched, wait_for_publishers=1,
+                                         timeout=up_timeout)
+                frames = probe.publisher('/essg/frame', RGBDFrame, frame_qos, timeout=up_timeout)
+                probe.wait_for_subscriber('/essg/local_graph', timeout=up_timeout)
+            except HarnessError as exc:
+                raise ReplayError(f'the replay graph did not come up: {exc}') from None
+            timings['start-up'] = time.perf_counter() - t0
+            t_play = time.perf_counter()
+
+            def got(episode: int, step: int) -> bool:
+                return any(g.episode == episode and g.step == step for g in list(graphs))
+
+            def alive() -> None:
+                dead = [f'{p.name} (exit {p.poll()})' for p in launch.processes if p.poll() is not None]
+                if dead:
+                    raise ReplayError(f'replay node(s) exited: {", ".join(dead)}')
+
+            bar = tqdm(content.frames, desc=f'replay ({rate})', unit='frame', disable=not progress)
+            start_ns = content.frames[0][2].timestamp if content.frames else 0
+            for episode, step, raw in bar:
+                if rate == 'recorded':
+                    delay = (raw.timestamp - start_ns) / 1e9 - (time.perf_counter() - t_play)
+                    if delay > 0:
+                        time.sleep(delay)   # the recorded timing is the point here, not a synchronisation
+                    frames.publish(raw.data)
+                    continue
+                _publish_until(frames, raw.data, lambda: got(episode, step), alive, step_timeout, resend_after,
+                               f'the global graph of episode {episode} step {step}')
+            bar.close()
+            last = {}
+            for episode, step, _raw in content.frames:
+                last[episode] = step
+            for episode, step in last.items():
+                try:
+                    wait_until(lambda: got(episode, step), step_timeout,
+                               f'the global graph of episode {episode} step {step}')
+                except HarnessError as exc:
+                    raise ReplayError(str(exc)) from None
+            timings['frames'] = time.perf_counter() - t_play
+            result_graphs = {e: msg_to_graph(next(g for g in reversed(list(graphs))
+                                                  if g.episode == e and g.step == s))
+                             for e, s in last.items()}
+    timings['frames replayed'] = float(len(content.frames))
+    episodes = _results(Path(bag), rate, predictor, content, result_graphs, rule)
+    return ReplayResult(Path(bag), rate, predictor, episodes, wall_s=time.perf_counter() - t0, timings=timings)
+
+
+def _publish_until(publisher, data: bytes, done: Callable[[], bool], alive: Callable[[], None],
+                   timeout: float, resend_after: float, what: str) -> None:
+    """Publish ``data`` and wait for ``done``; publish it again every ``resend_after`` s (the nodes
+    answer a repeated frame without computing twice); ReplayError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    publisher.publish(data)
+    sent = time.monotonic()
+    while not done():
+        alive()
+        now = time.monotonic()
+        if now > deadline:
+            raise ReplayError(f'timed out after {timeout:.0f} s waiting for {what}')
+        if now - sent > resend_after:
+            publisher.publish(data)
+            sent = now
+        time.sleep(0.005)
+
+
+def _ros_env(base: Mapping[str, str]) -> dict[str, str]:
+    """The environment of the replay's processes: the caller's domain; localhost discovery unless set."""
+    env = dict(base)
+    env.setdefault('ROS_DOMAIN_ID', '0')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return env
+
+
+# reporting -----------------------------------------------------------------------------------------
+def summary_text(result: ReplayResult) -> str:
+    """The table of a replay (one row per episode) and how each episode compares with the recording."""
+    from essg_graph.metrics import ResultsTable
+    lines = [f'replay of {result.bag} ({result.mode}, predicates: {result.predictor}) in {result.wall_s:.1f} s']
+    table = ResultsTable()
+    for ep in result.episodes:
+        if ep.metrics is not None:
+            table.add(f'episode {ep.episode}', len(ep.steps) - 1 if ep.steps else 0, ep.metrics, ep.scene)
+    if table.results:
+        lines.append(table.to_text())
+    for ep in result.episodes:
+        same = {True: 'equals the recorded final graph', False: 'DIFFERS from the recorded final graph',
+                None: 'no recorded final graph to compare'}[ep.matches_recording]
+        lines.append(f'episode {ep.episode} ({ep.scene}): {len(ep.steps)} frames, {len(ep.graph.nodes)} nodes, '
+                     f'{len(ep.graph.edges)} edges, graph {ep.digest}: {same}')
+    return '\n'.join(lines)
+
+
+def save_outputs(result: ReplayResult, out: str | Path) -> list[Path]:
+    """Each episode's graph as node-link JSON and PNG, and the summary, into ``out``."""
+    from essg_graph.drawing import draw_graph
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for ep in result.episodes:
+        stem = out / f'graph_e{ep.episode}_{result.mode}'
+        written.append(ep.graph.save_json(stem.with_suffix('.json')))
+        written.append(draw_graph(ep.graph, stem.with_suffix('.png'),
+                                  title=f'{ep.scene} episode {ep.episode}, replayed ({result.mode}): '
+                                        f'{len(ep.graph.nodes)} nodes, {len(ep.graph.edges)} edges'))
+    summary = out / f'replay_{result.mode}.txt'
+    summary.write_text(summary_text(result) + '\n')
+    written.append(summary)
+    return written
+
+
+def print_summary(result: ReplayResult, file: TextIO = sys.stdout) -> None:
+    print(summary_text(result), file=file)
