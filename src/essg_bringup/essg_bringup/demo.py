@@ -76,6 +76,7 @@ class DemoResult:
     predictor: Choice
     phases: list[tuple[str, float]] = field(default_factory=list)
     exit_codes: dict[str, int] = field(default_factory=dict)
+    cpu: dict[str, float] = field(default_factory=dict)       # node -> CPU seconds during the episode
 
 
 # choices -------------------------------------------------------------------------------------------
@@ -247,12 +248,13 @@ class DemoGraph:
         return [(t, n) for t, n in wanted if n not in have[t]]
 
     # the episode -------------------------------------------------------------------------------
-    def reset(self):
-        """Start the episode (random start of the seed); DemoError when the bridge refuses."""
+    def reset(self, seed: int | None = None):
+        """Start an episode (random start of ``seed``, default the config's); DemoError when refused."""
         from essg_bringup.testing import HarnessError
         from essg_interfaces.srv import ResetEpisode
         self.cpu_at_reset = self.cpu_seconds()
-        request = ResetEpisode.Request(scene=self.config.scene, random_start=True, seed=int(self.config.seed))
+        seed = self.config.seed if seed is None else seed
+        request = ResetEpisode.Request(scene=self.config.scene, random_start=True, seed=int(seed))
         try:
             reply = self.probe.call('/essg/reset_episode', ResetEpisode, request, timeout=self.config.up_timeout)
         except HarnessError as exc:
@@ -422,7 +424,7 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
     text += f'\n(total {total:.1f} s, of which the report {phases[-1][1]:.1f} s)\n'
     _link_latest(out)
     return DemoResult(out=out, bag=out / 'bag', report=text, files=files, episode=ep, policy=policy,
-                      predictor=predictor, phases=phases, exit_codes=codes)
+                      predictor=predictor, phases=phases, exit_codes=codes, cpu=cpu)
 
 
 def _check_scene(name: str) -> None:

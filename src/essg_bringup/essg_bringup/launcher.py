@@ -111,7 +111,8 @@ class Launcher:
 
         wanted = {spec.fqn for spec in self.config.nodes}
         context = rclpy.Context()
-        rclpy.init(context=context)
+        domain = self.env.get('ROS_DOMAIN_ID')   # the nodes' domain, which need not be this process's
+        rclpy.init(context=context, domain_id=int(domain) if domain else None)
         try:
             probe = Node('essg_launch_probe', context=context, enable_rosout=False,
                          start_parameter_services=False)

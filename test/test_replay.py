@@ -1,0 +1,115 @@
+"""Replay and bag evaluation on a real recording: determinism, online == offline == recorded, cut-short bags.
+
+The module records one bag with the demo's six node processes (96x96, the frontier baseline):
+episode 1 runs to its step budget; episode 2 is cut short by SIGKILLing every node but the
+recorder after two steps, and the recorder is then stopped (SIGINT) as a launcher would.
+"""
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.serialization import serialize_message
+
+from essg_bringup.bags import BagWriter, make_typestore, read_messages, read_stats
+from essg_bringup.cli import main as essg
+from essg_bringup.demo import DemoConfig, DemoGraph, prepare_out
+from essg_bringup.episodes import evaluate_bags, find_bags, read_episodes
+from essg_bringup.replay import graph_digest, replay_offline, replay_online
+from essg_bringup.testing import isolated_domain, wait_until
+from essg_graph.conversions import graph_to_msg
+from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
+from essg_interfaces.msg import EpisodeStatus, NavAction
+
+STEPS = 4
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory) -> Path:
+    config = DemoConfig(max_steps=STEPS, width=96, height=96, out=tmp_path_factory.mktemp('replay') / 'run',
+                        up_timeout=60, progress=False)
+    out = prepare_out(config)
+    with isolated_domain() as env, DemoGraph(config, policy='frontier', predictor='geometric', out=out,
+                                             env=env) as graph:
+        graph.wait_ready()
+        graph.reset()
+        assert not graph.settle(graph.follow())
+        graph.reset(seed=7)
+        wait_until(lambda: graph.latest_step() >= 2, 60, 'step 2 of episode 2')
+        graph_nodes = [p for p in graph.launch.processes if p.name != 'recorder']
+        for proc in graph_nodes:
+            proc.send(signal.SIGKILL)
+        for proc in graph_nodes:
+            proc.popen.wait(10)
+        codes = graph.close()     # SIGINT to the recorder, as the launcher does
+    assert codes['recorder'] == 0, codes
+    return out / 'bag'
+
+
+def test_a_bag_cut_short_by_killing_the_graph_is_readable(recorded):
+    stats = read_stats(recorded)
+    assert stats['complete'] and stats['stop_reason'] == 'SIGINT'
+    assert sum(1 for _ in read_messages(recorded)) == stats['totals']['written']
+    first, cut = read_episodes(recorded)
+    assert (first.end, first.steps, first.final_graph.step) == ('MAX_STEPS', STEPS, STEPS)
+    assert cut.end == 'RUNNING' and cut.steps >= 2 and not cut.complete
+    assert cut.final_graph is not None and cut.final_graph.step >= 2
+    assert first.policy == cut.policy == 'frontier'
+
+
+def test_offline_replay_is_deterministic_and_reproduces_the_recording(recorded):
+    once, twice = replay_offline(recorded, predictor='geometric'), replay_offline(recorded, predictor='geometric')
+    assert [e.digest for e in once.episodes] == [e.digest for e in twice.episodes]
+    first = once.episodes[0]
+    assert first.episode == 1 and first.steps == list(range(STEPS + 1))
+    assert first.matches_recording, 'the offline replay differs from the recorded final graph'
+    assert first.metrics == read_episodes(recorded)[0].metrics()
+    assert len(once.episodes) == 2 and once.episodes[1].graph.nodes
+
+
+def test_online_replays_equal_the_offline_one(recorded, ros_env):
+    offline = [e.digest for e in replay_offline(recorded, predictor='geometric').episodes]
+    lockstep = replay_online(recorded, predictor='geometric', rate='lockstep', env=ros_env, up_timeout=60)
+    assert [e.digest for e in lockstep.episodes] == offline
+    assert lockstep.episodes[0].matches_recording
+    # at the recorded rate (the nodes keep up with a few small frames): the same graphs again
+    timed = replay_online(recorded, predictor='geometric', rate='recorded', env=ros_env, up_timeout=60)
+    assert [e.digest for e in timed.episodes] == offline
+
+
+def synthetic_bag(path: Path, policy: str) -> SceneGraph:
+    """A bag of one perfect episode: the final global graph is the ground truth (stopped at step 7)."""
+    truth = SceneGraph(scene='FloorPlan1', episode=1, step=0)
+    for i, label in enumerate(['DiningTable', 'Apple', 'Chair'], start=1):
+        truth.add_node(ObjectNode(i, label, Box3D((float(i), 0.0, 0.5), (0.4, 0.4, 0.4))))
+    truth.add_edge(Relation(2, 1, 'on'))
+    truth.add_edge(Relation(3, 1, 'next_to'))
+    final = SceneGraph(nodes=dict(truth.nodes), edges=dict(truth.edges), scene='FloorPlan1', episode=1, step=7)
+    topics = {'/essg/ground_truth': ('essg_interfaces/msg/SceneGraph', graph_to_msg(truth)),
+              '/essg/global_graph': ('essg_interfaces/msg/SceneGraph', graph_to_msg(final)),
+              '/essg/action': ('essg_interfaces/msg/NavAction', NavAction(episode=1, step=7, stop=True, policy=policy)),
+              '/essg/episode': ('essg_interfaces/msg/EpisodeStatus',
+                                EpisodeStatus(episode=1, step=7, state=EpisodeStatus.STOPPED, scene='FloorPlan1'))}
+    with BagWriter(path, typestore=make_typestore()) as bag:
+        for k, (topic, (msgtype, msg)) in enumerate(topics.items()):
+            bag.add_topic(topic, msgtype)
+            bag.write(topic, time.time_ns() + k, serialize_message(msg))
+    return truth
+
+
+def test_evaluate_bags_makes_the_table_per_policy(recorded, tmp_path, capsys):
+    synthetic_bag(tmp_path / 'more' / 'oracle_bag', 'oracle')
+    dirs = [recorded.parent, tmp_path / 'more']
+    assert find_bags(dirs) == sorted([recorded, tmp_path / 'more' / 'oracle_bag'])
+    result = evaluate_bags(find_bags(dirs))
+    summary = result.table.summary()
+    assert summary['frontier']['episodes'] == 2 and summary['oracle']['episodes'] == 1
+    assert summary['oracle']['F1_node'] == summary['oracle']['F1_edge'] == 1.0
+    assert summary['oracle']['NoS'] == 7.0
+    csv = tmp_path / 'table.csv'
+    assert essg(['evaluate', '--bags', *map(str, dirs), '--csv', str(csv), '--complete-only']) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line.split() for line in out.splitlines() if line.startswith(('frontier', 'oracle'))}
+    assert lines['frontier'][-1] == '1' and lines['oracle'][1:] == ['7.000'] + ['1.000'] * 6 + ['1']
+    assert csv.read_text().splitlines()[0] == 'method,episodes,NoS,P_node,R_node,F1_node,P_edge,R_edge,F1_edge'
+    assert essg(['evaluate', '--bags', str(tmp_path / 'nothing_here')]) == 1
