@@ -154,20 +154,23 @@ class DemoGraph:
     """
 
     def __init__(self, config: DemoConfig, *, policy: str, predictor: str, out: Path,
-                 env: Mapping[str, str] | None = None, sink: TextIO | None = None,
-                 say: Callable[[str], None] = print):
+                 env: Mapping[str, str] | None = None, sink: TextIO | None = None):
         from essg_bringup.launch_config import load
         self.config = config
         self.out = out
         self.bag = out / 'bag'
         self.env = ros_env(env)
-        self.say = say
         self.launch_config = load(demo_launch_file(), launch_arguments(config, policy, predictor, out))
         self.sink = sink
         self.launch = None
         self.probe = None
         self.episode: int | None = None
         self.cpu_at_reset: dict[str, float] = {}
+        # filled by our subscriptions once wired: statuses, (episode, step) of global graphs, caption deltas
+        self.status: list = []
+        self.graphs: list[tuple[int, int]] = []
+        self.deltas: list = []
+        self.deltas_at_reset = 0
 
     # lifecycle -------------------------------------------------------------------------------
     def __enter__(self) -> 'DemoGraph':
@@ -318,9 +321,10 @@ class DemoGraph:
         import json
 
         from std_srvs.srv import Trigger
+        from essg_bringup.testing import HarnessError
         try:
             reply = self.probe.call('/recorder/stats', Trigger, Trigger.Request(), timeout=5.0)
-        except AssertionError:
+        except HarnessError:
             return False
         topics = json.loads(reply.message).get('topics', {})
 
@@ -380,9 +384,9 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
     warnings: list[str] = []
     try:
         with _interrupts_as_errors(), DemoGraph(config, policy=policy.value, predictor=predictor.value, out=out,
-                                                env=env, sink=sink, say=say) as graph:
+                                                env=env, sink=sink) as graph:
             graph.wait_ready()
-            phase('start the 6 node processes, wait until wired')
+            phase(f'start the {len(graph.launch_config.nodes)} node processes, wait until wired')
             reply = graph.reset()
             say(f'episode {reply.episode} started at x {reply.start_x:.2f} m, y {reply.start_y:.2f} m, '
                 f'yaw {reply.start_yaw:.2f} rad')
