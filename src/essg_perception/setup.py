@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'rgbd_sync = essg_perception.rgbd_sync_node:main',
         ],
     },
 )
