@@ -7,8 +7,8 @@
     color_topic: camera/color/image_raw         # sensor_msgs/Image rgb8 | bgr8 | rgba8 | bgra8
     depth_topic: camera/depth/image_raw         # sensor_msgs/Image 16UC1 (mm) | 32FC1 (m), registered to colour
     camera_info_topic: camera/color/camera_info # sensor_msgs/CameraInfo of the colour image
-    pose_topic: camera/pose                     # geometry_msgs/PoseStamped or nav_msgs/Odometry
-    pose_type: pose                             # 'pose' | 'odometry'
+    pose_topic: camera/pose                     # a pose at about camera rate (type: pose_type)
+    pose_type: pose                             # 'pose' | 'odometry' | 'pose_cov' (PoseWithCovarianceStamped)
     instances_topic: ''                         # essg_interfaces/DetectionArray (simulation/test aid); '' = off
     output_topic: essg/frame                    # essg_interfaces/RGBDFrame, reliable, depth 5
     input_reliability: best_effort              # 'best_effort' (sensor data) | 'reliable'

@@ -292,10 +292,9 @@ class CameraMount:
 
 
 def pose_of(msg) -> tuple[str, Any]:
-    """(frame_id, geometry_msgs/Pose) of a PoseStamped or an Odometry message."""
-    if hasattr(msg, 'child_frame_id'):          # nav_msgs/Odometry
-        return msg.header.frame_id, msg.pose.pose
-    return msg.header.frame_id, msg.pose
+    """(frame_id, geometry_msgs/Pose) of a PoseStamped, PoseWithCovarianceStamped or Odometry message."""
+    pose = msg.pose
+    return msg.header.frame_id, pose.pose if hasattr(pose, 'pose') else pose   # the latter two nest it
 
 
 def optical_pose_msg(pose, mount: CameraMount):

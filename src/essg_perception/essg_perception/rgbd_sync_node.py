@@ -4,7 +4,8 @@ In (sensor-data QoS, best effort by default; names are parameters, relative name
     color_topic        sensor_msgs/Image rgb8 | bgr8 | rgba8 | bgra8
     depth_topic        sensor_msgs/Image 16UC1 (mm) | 32FC1 (m), registered to the colour image
     camera_info_topic  sensor_msgs/CameraInfo of the colour image
-    pose_topic         geometry_msgs/PoseStamped (pose_type 'pose') | nav_msgs/Odometry ('odometry')
+    pose_topic         geometry_msgs/PoseStamped (pose_type 'pose') | nav_msgs/Odometry ('odometry') |
+                       geometry_msgs/PoseWithCovarianceStamped ('pose_cov'); at (about) camera rate
     instances_topic    essg_interfaces/DetectionArray (optional, '' = off): ground-truth instances for
                        RelCls in simulation and tests, or an external detector's masks
 Out: essg/frame (RGBDFrame, reliable, depth 5): one per colour image that found partners within
@@ -26,7 +27,7 @@ from collections import Counter
 from functools import partial
 
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -42,14 +43,16 @@ from essg_perception.rgbd_sync import (ApproximateSync, CameraMount, Drop, Frame
                                        SyncParams, assemble_frame, stamp_ns)
 
 FRAME_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
+POSE_TYPES = {'pose': PoseStamped, 'odometry': Odometry, 'pose_cov': PoseWithCovarianceStamped}
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 PARAMS = {  # name: (default, description)
     'color_topic': ('camera/color/image_raw', 'colour image (rgb8, bgr8, rgba8, bgra8)'),
     'depth_topic': ('camera/depth/image_raw', 'depth image registered to colour: 16UC1 mm or 32FC1 m'),
     'camera_info_topic': ('camera/color/camera_info', 'CameraInfo of the colour image'),
-    'pose_topic': ('camera/pose', 'camera or robot pose: PoseStamped or Odometry (pose_type)'),
-    'pose_type': ('pose', "'pose' (geometry_msgs/PoseStamped) or 'odometry' (nav_msgs/Odometry)"),
+    'pose_topic': ('camera/pose', 'camera or robot pose at about camera rate (type: pose_type)'),
+    'pose_type': ('pose', "'pose' (geometry_msgs/PoseStamped), 'odometry' (nav_msgs/Odometry) or 'pose_cov' "
+                          "(geometry_msgs/PoseWithCovarianceStamped)"),
     'instances_topic': ('', 'essg_interfaces/DetectionArray with instance masks + labels (RelCls in '
                             'simulation/tests, or an external detector); empty: off'),
     'output_topic': ('essg/frame', 'the assembled RGBDFrames'),
@@ -92,19 +95,23 @@ class RgbdSyncNode(Node):
 
         self.pub = self.create_publisher(RGBDFrame, p['output_topic'], FRAME_QOS)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p['input_depth']), reliability=reliability)
-        pose_type = PoseStamped if p['pose_type'] == 'pose' else Odometry
+        pose_type = POSE_TYPES[p['pose_type']]
         inputs = [('rgb', Image, p['color_topic']), ('depth', Image, p['depth_topic']),
                   ('pose', pose_type, p['pose_topic'])]
         if p['instances_topic']:
             inputs.append(('instances', DetectionArray, p['instances_topic']))
+        self.subscriptions_by_stream = {}
         for stream, msg_type, topic in inputs:
-            self.create_subscription(msg_type, topic, partial(self.on_message, stream), qos)
+            self.subscriptions_by_stream[stream] = self.create_subscription(
+                msg_type, topic, partial(self.on_message, stream), qos)
         if 'info' in streams:
-            self.create_subscription(CameraInfo, p['camera_info_topic'], partial(self.on_message, 'info'), qos)
+            self.subscriptions_by_stream['info'] = self.create_subscription(
+                CameraInfo, p['camera_info_topic'], partial(self.on_message, 'info'), qos)
         else:
             # latest mode: a best-effort subscription matches every publisher; a reliable transient-local
             # one also gets the sample a latched publisher sent before we started
-            self.create_subscription(CameraInfo, p['camera_info_topic'], self.on_latest_info, qos)
+            self.subscriptions_by_stream['info'] = self.create_subscription(
+                CameraInfo, p['camera_info_topic'], self.on_latest_info, qos)
             self.create_subscription(CameraInfo, p['camera_info_topic'], self.on_latest_info, LATCHED_QOS)
         self.create_service(Trigger, '~/stats', self.on_stats)
         self.create_timer(min(0.1, float(p['max_delay']) / 2), self._flush_if_idle, clock=self._steady)
@@ -119,8 +126,8 @@ class RgbdSyncNode(Node):
     @staticmethod
     def _configure(p: dict):
         """Validated settings; SyncError names the offending parameter value."""
-        if p['pose_type'] not in ('pose', 'odometry'):
-            raise SyncError(f"pose_type must be 'pose' or 'odometry', got {p['pose_type']!r}")
+        if p['pose_type'] not in POSE_TYPES:
+            raise SyncError(f"pose_type must be one of {sorted(POSE_TYPES)}, got {p['pose_type']!r}")
         if p['camera_info_mode'] not in ('sync', 'latest'):
             raise SyncError(f"camera_info_mode must be 'sync' or 'latest', got {p['camera_info_mode']!r}")
         if p['input_reliability'] not in ('best_effort', 'reliable'):
@@ -183,6 +190,11 @@ class RgbdSyncNode(Node):
         s = self.sync.stats()
         s['frames_out'] = self.frames_out
         s['dropped'] = dict(sorted((Counter(s['dropped']) + self.node_drops).items()))
+        # which topics the node listens to and how many publishers it sees there (0: check the names)
+        s['inputs'] = {stream: {'topic': sub.topic_name, 'publishers': sub.get_publisher_count()}
+                       for stream, sub in self.subscriptions_by_stream.items()}
+        if self.p['camera_info_mode'] == 'latest':
+            s['camera_info_received'] = self.latest_info is not None
         return s
 
     def on_stats(self, request, response):

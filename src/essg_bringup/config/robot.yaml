@@ -1,0 +1,60 @@
+# The ESSG node graph on a robot: its own camera, pose and navigation stack, free-running.
+#   essg launch robot [name:=value ...]                              (PyPI install; essg launch)
+#   ros2 launch essg_bringup explore.launch.py [name:=value ...]     (full ROS install, docker/)
+# Both read this file. docs/robot.md: topics, frames, parameters, recording and replay.
+# Parameter files are relative to this file (the source tree; colcon --symlink-install keeps
+# the installed copy pointing here): ros2_ws/params/<node>.yaml, then the robot's overrides in
+# ros2_ws/params/robot/<node>.yaml, then the inline values below (the last one wins).
+arguments:
+  # the robot's topics (default: a RealSense D4xx with colour-aligned depth and wheel odometry)
+  color_topic: /camera/camera/color/image_raw
+  depth_topic: /camera/camera/aligned_depth_to_color/image_raw
+  camera_info_topic: /camera/camera/color/camera_info
+  pose_topic: /odom
+  pose_type: odometry               # 'odometry' (nav_msgs/Odometry) or 'pose' (geometry_msgs/PoseStamped)
+  map_frame: odom                   # the frame of pose_topic's poses: the graph is built in it
+  use_sim_time: 'false'             # true when replaying a bag with `ros2 bag play --clock`
+  bag_dir: ''                       # recorder output directory ('' = $ESSG_ROOT/out/bags)
+  bag_name: ''                      # '' = essg_<date>_<time>
+parameters:
+  - {use_sim_time: $(arg use_sim_time)}
+nodes:
+  - package: essg_perception
+    executable: rgbd_sync
+    parameters:
+      - ../../../ros2_ws/params/rgbd_sync.yaml
+      - ../../../ros2_ws/params/robot/rgbd_sync.yaml
+      - {color_topic: $(arg color_topic), depth_topic: $(arg depth_topic),
+         camera_info_topic: $(arg camera_info_topic), pose_topic: $(arg pose_topic),
+         pose_type: $(arg pose_type), frame_id: $(arg map_frame)}
+  - package: essg_perception
+    executable: perception
+    parameters:
+      - ../../../ros2_ws/params/robot/perception.yaml
+  - package: essg_graph
+    executable: global_graph
+    parameters:
+      - ../../../ros2_ws/params/global_graph.yaml
+      - ../../../ros2_ws/params/robot/global_graph.yaml
+      - {frame_id: $(arg map_frame)}
+  - package: essg_policy
+    executable: policy
+    parameters:
+      - ../../../ros2_ws/params/robot/policy.yaml
+      - {frame_id: $(arg map_frame)}
+  - package: essg_graph
+    executable: captioner
+    required: false                 # captions are a by-product: the graph goes on without them
+    parameters:
+      - ../../../ros2_ws/params/captioner.yaml
+  - package: essg_bringup
+    executable: recorder
+    required: false                 # the graph goes on if the recorder stops (disk full, ...)
+    parameters:
+      - ../../../ros2_ws/params/recorder.yaml
+      - ../../../ros2_ws/params/robot/recorder.yaml
+      - {output_dir: $(arg bag_dir), bag_name: $(arg bag_name),
+         topics: [$(arg color_topic), $(arg depth_topic), $(arg camera_info_topic), $(arg pose_topic),
+                  /essg/frame, /essg/local_graph, /essg/global_graph, /essg/graph_update,
+                  /essg/detections, /essg/goal, /essg/action, /essg/stop, /essg/caption, /essg/caption_delta,
+                  /tf, /tf_static]}

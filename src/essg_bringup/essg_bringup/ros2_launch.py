@@ -1,0 +1,81 @@
+"""The launch YAML of `essg launch` as `ros2 launch` actions: one schema, two launchers.
+
+``launch/explore.launch.py`` (a full ROS install) reads the same ``config/*.yaml`` with
+``essg_bringup.launch_config.load`` and turns each NodeSpec into the keyword arguments of a
+``launch_ros.actions.Node`` (package/executable entries) or a ``launch.actions.ExecuteProcess``
+(``cmd`` entries). This module builds those keyword arguments without importing launch or
+launch_ros (not on PyPI), so the translation is unit-tested here; the launch file only
+instantiates the classes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from essg_bringup.launch_config import LaunchConfig, LaunchConfigError, NodeSpec, load
+
+
+@dataclass
+class LaunchAction:
+    """One action of the launch description: which class, its keyword arguments, and whether
+    its exit shuts everything down (``required``, as in `essg launch`)."""
+
+    kind: str                      # 'node' (launch_ros.actions.Node) or 'process' (ExecuteProcess)
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    required: bool = True
+
+
+def node_kwargs(spec: NodeSpec) -> dict[str, Any]:
+    """launch_ros.actions.Node(**kwargs) for a package/executable entry.
+
+    Parameter files come first and the inline parameters last, so inline values win: the order
+    `essg launch` uses (a file per node written after the listed files).
+    """
+    parameters: list[Any] = [str(p) for p in spec.param_files]
+    if spec.inline_params:
+        parameters.append(dict(spec.inline_params))
+    kwargs: dict[str, Any] = {'package': spec.package, 'executable': spec.executable, 'name': spec.name,
+                              'output': 'screen', 'emulate_tty': True}
+    if spec.namespace.strip('/'):
+        kwargs['namespace'] = spec.namespace.strip('/')
+    if parameters:
+        kwargs['parameters'] = parameters
+    if spec.remappings:
+        kwargs['remappings'] = list(spec.remappings.items())
+    if spec.arguments:
+        kwargs['arguments'] = list(spec.arguments)
+    if spec.env:
+        kwargs['additional_env'] = dict(spec.env)
+    return kwargs
+
+
+def process_kwargs(spec: NodeSpec, param_dir: Path) -> dict[str, Any]:
+    """launch.actions.ExecuteProcess(**kwargs) for a ``cmd`` entry (same command line as `essg launch`)."""
+    from essg_bringup.launcher import node_command
+    kwargs: dict[str, Any] = {'cmd': node_command(spec, param_dir), 'name': spec.name, 'output': 'screen',
+                              'emulate_tty': True}
+    if spec.env:
+        kwargs['additional_env'] = dict(spec.env)
+    return kwargs
+
+
+def launch_actions(config: LaunchConfig, param_dir: Path) -> list[LaunchAction]:
+    """The actions of every node of ``config``; ``cmd`` entries' inline parameters go to ``param_dir``."""
+    return [LaunchAction('process', process_kwargs(spec, param_dir), spec.required) if spec.cmd
+            else LaunchAction('node', node_kwargs(spec), spec.required) for spec in config.nodes]
+
+
+def load_with_launch_configurations(path: str | Path, configurations: Mapping[str, str]) -> LaunchConfig:
+    """Load a launch YAML with the values of its declared arguments taken from ``configurations``.
+
+    ``configurations`` are ros2 launch's launch configurations (``name:=value`` on its command
+    line, plus everything else ros2 launch declares): only the YAML's own arguments are used.
+    """
+    declared = load(path).arguments
+    overrides = {name: str(configurations[name]) for name in declared if name in configurations}
+    return load(path, overrides)
+
+
+__all__ = ['LaunchAction', 'LaunchConfigError', 'launch_actions', 'load_with_launch_configurations',
+           'node_kwargs', 'process_kwargs']
