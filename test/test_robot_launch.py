@@ -1,0 +1,97 @@
+"""The robot launch YAML, its parameter files, and its translation for `ros2 launch` (explore.launch.py)."""
+import py_compile
+from pathlib import Path
+
+import yaml
+from essg_bringup.launch_config import load
+from essg_bringup.launcher import node_command
+from essg_bringup.ros2_launch import launch_actions, load_with_launch_configurations, node_kwargs
+from essg_perception.rgbd_sync_node import PARAMS as RGBD_SYNC_PARAMS
+
+REPO = Path(__file__).resolve().parents[1]
+ROBOT = REPO / 'src' / 'essg_bringup' / 'config' / 'robot.yaml'
+PARAMS = REPO / 'ros2_ws' / 'params'
+
+
+def ros_parameters(path):
+    """The ros__parameters of a ROS 2 parameter file with one node section."""
+    data = yaml.safe_load(path.read_text())
+    assert isinstance(data, dict) and len(data) == 1, path
+    (section,) = data.values()
+    return section['ros__parameters']
+
+
+def test_robot_launch_file_starts_the_robot_node_set():
+    config = load(ROBOT)
+    assert [(n.package, n.executable) for n in config.nodes] == [
+        ('essg_perception', 'rgbd_sync'), ('essg_perception', 'perception'), ('essg_graph', 'global_graph'),
+        ('essg_policy', 'policy'), ('essg_graph', 'captioner'), ('essg_bringup', 'recorder')]
+    assert {n.name: n.required for n in config.nodes} == {
+        'rgbd_sync': True, 'perception': True, 'global_graph': True, 'policy': True, 'captioner': False,
+        'recorder': False}
+    for node in config.nodes:
+        assert node.param_files and all(p.is_file() for p in node.param_files), node
+        assert node.inline_params['use_sim_time'] is False
+    sync = config.nodes[0]
+    assert sync.inline_params['pose_topic'] == '/odom' and sync.inline_params['frame_id'] == 'odom'
+    assert config.nodes[2].inline_params['frame_id'] == 'odom'   # the graph is built in the pose's frame
+
+
+def test_launch_arguments_reach_the_nodes():
+    config = load(ROBOT, {'color_topic': '/rgb', 'pose_topic': '/slam/odometry', 'map_frame': 'map',
+                          'use_sim_time': 'true'})
+    sync, recorder = config.nodes[0], config.nodes[-1]
+    assert (sync.inline_params['color_topic'], sync.inline_params['pose_topic']) == ('/rgb', '/slam/odometry')
+    assert {'/rgb', '/slam/odometry', '/essg/frame', '/essg/global_graph'} <= set(recorder.inline_params['topics'])
+    assert all(n.inline_params['use_sim_time'] is True for n in config.nodes)
+    assert {n.inline_params.get('frame_id') for n in config.nodes[:4]} == {'map', None}
+
+
+def test_robot_parameter_files_only_set_declared_rgbd_sync_parameters():
+    for path in (PARAMS / 'rgbd_sync.yaml', PARAMS / 'robot' / 'rgbd_sync.yaml'):
+        unknown = set(ros_parameters(path)) - set(RGBD_SYNC_PARAMS)
+        assert not unknown, f'{path.name}: {sorted(unknown)} are not rgbd_sync parameters'
+    defaults = ros_parameters(PARAMS / 'rgbd_sync.yaml')
+    assert defaults == {name: value for name, (value, _) in RGBD_SYNC_PARAMS.items()}   # the file says the defaults
+    for path in sorted((PARAMS / 'robot').glob('*.yaml')):
+        ros_parameters(path)   # every robot file is a valid one-section parameter file
+
+
+def test_ros2_launch_actions_match_what_essg_launch_runs(tmp_path):
+    config = load(ROBOT)
+    actions = launch_actions(config, tmp_path)
+    assert [a.kind for a in actions] == ['node'] * len(config.nodes)
+    assert [a.required for a in actions] == [n.required for n in config.nodes]
+    for spec, action in zip(config.nodes, actions):
+        kw = action.kwargs
+        assert (kw['package'], kw['executable'], kw['name']) == (spec.package, spec.executable, spec.name)
+        # files in order, then the inline values: the order `essg launch` gives --params-file
+        assert kw['parameters'][:-1] == [str(p) for p in spec.param_files]
+        assert kw['parameters'][-1] == spec.inline_params
+    sync = node_kwargs(load(ROBOT, {'depth_topic': '/d'}).nodes[0])
+    assert sync['parameters'][-1]['depth_topic'] == '/d'
+
+
+def test_cmd_entries_become_processes_with_the_same_command_line(tmp_path):
+    config = load(REPO / 'test' / 'launch' / 'two_nodes.yaml', {'scene': 'FloorPlan3'})
+    actions = launch_actions(config, tmp_path)
+    assert [a.kind for a in actions] == ['process', 'process']
+    cmd = actions[0].kwargs['cmd']
+    assert cmd == node_command(config.nodes[0], tmp_path)
+    assert '--ros-args' in cmd and '__node:=echo_a' in cmd
+    inline = yaml.safe_load(Path(cmd[-1]).read_text())
+    assert inline == {'/echo_a': {'ros__parameters': {'scene': 'FloorPlan3', 'steps': 40}}}
+
+
+def test_only_declared_arguments_are_taken_from_the_launch_configurations():
+    config = load_with_launch_configurations(ROBOT, {'config': 'robot', 'pose_topic': '/p', 'unrelated': 'x'})
+    assert config.nodes[0].inline_params['pose_topic'] == '/p'
+    assert 'unrelated' not in config.arguments and 'config' not in config.arguments
+
+
+def test_explore_launch_file_compiles_and_is_installed(tmp_path):
+    source = REPO / 'src' / 'essg_bringup' / 'launch' / 'explore.launch.py'
+    py_compile.compile(str(source), cfile=str(tmp_path / 'explore.pyc'), doraise=True)
+    installed = REPO / 'ros2_ws' / 'install' / 'essg_bringup' / 'share' / 'essg_bringup' / 'launch'
+    assert (installed / 'explore.launch.py').resolve() == source.resolve()
+    assert (installed.parent / 'config' / 'robot.yaml').resolve() == ROBOT.resolve()
