@@ -23,7 +23,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <!-- the scene metadata: pip install --no-deps procthor (no rosdep key); ai2thor is optional -->
+  <!-- the scene metadata: procthor from pip without its dependencies (no rosdep key); ai2thor is optional -->
 
   <test_depend>python3-pytest</test_depend>
 

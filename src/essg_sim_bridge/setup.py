@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'sim_bridge = essg_sim_bridge.sim_bridge_node:main',
+            'robot_stream = essg_sim_bridge.robot_stream_node:main',
         ],
     },
 )

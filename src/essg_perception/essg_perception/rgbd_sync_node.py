@@ -193,6 +193,7 @@ class RgbdSyncNode(Node):
         # which topics the node listens to and how many publishers it sees there (0: check the names)
         s['inputs'] = {stream: {'topic': sub.topic_name, 'publishers': sub.get_publisher_count()}
                        for stream, sub in self.subscriptions_by_stream.items()}
+        s['output'] = {'topic': self.pub.topic_name, 'subscribers': self.pub.get_subscription_count()}
         if self.p['camera_info_mode'] == 'latest':
             s['camera_info_received'] = self.latest_info is not None
         return s
