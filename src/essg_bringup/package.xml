@@ -21,11 +21,17 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/explore.launch.py (ros2 launch on a full ROS install; not on PyPI) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- bags: rosbags, mcap, mcap-ros2-support have no rosdep key; pip, pinned (docker/requirements-pip.txt) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -13,9 +13,12 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-open3d</exec_depend>
-  <exec_depend>python3-torch</exec_depend>
+  <!-- torch (and torchvision): no rosdep key resolves on Ubuntu 24.04 (python3-torch has no noble package);
+       pip, pinned: requirements/base.txt here, docker/requirements-torch.txt in the image -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,8 +15,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-torch</exec_depend>
-  <exec_depend>python3-torchvision</exec_depend>
+  <!-- torch (and torchvision): no rosdep key resolves on Ubuntu 24.04 (python3-torch has no noble package);
+       pip, pinned: requirements/base.txt here, docker/requirements-torch.txt in the image -->
   <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -17,12 +17,15 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-open3d</exec_depend>
+  <!-- the rosdep rule installs open3d with pip; docker/Dockerfile skips it for the pinned open3d-cpu -->
+  <exec_depend>python3-open3d-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- TF of the camera when tf2_ros imports (a full ROS install; not on PyPI) -->
+  <exec_depend>tf2_ros</exec_depend>
   <!-- the scene metadata: procthor from pip without its dependencies (no rosdep key); ai2thor is optional -->
 
   <test_depend>python3-pytest</test_depend>
