@@ -178,3 +178,31 @@ def test_fusion_parameters_are_ros_parameters(nodes, probe):
                       params={'fusion.alignment_threshold': 2.0})
     wait_until(lambda: bad.poll() is not None, 30, 'the misconfigured node to exit')
     assert bad.poll() == 2 and 'alignment_threshold=2.0' in bad.output()
+
+
+def test_publish_period_fuses_every_step_and_publishes_the_graph_less_often(nodes, probe):
+    """Free-running (robots): every local graph is fused and its update sent at once; the full graph
+    and markers go out at most every publish_period, the last state always within it."""
+    nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS)], params={'publish_period': 1.0})
+    probe.wait_for_node('global_graph')
+    graphs = subscribe_matched(probe, '/essg/global_graph', SceneGraphMsg)
+    updates = subscribe_matched(probe, '/essg/graph_update', SceneGraphUpdate)
+    pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
+
+    def first_fused():  # the node's reader may match our writer a little after our writer matched it
+        pub.publish(lssg_msg([SOFA, PILLOW], step=0))   # a repeat of a fused step is not fused again
+        return wait_until(lambda: updates, 0.5, 'step 0') if not updates else updates
+    wait_until(lambda: _quietly(first_fused), 20, 'the first step fused')
+    for step in range(1, 6):
+        pub.publish(lssg_msg([SOFA, PILLOW], step=step))
+    wait_until(lambda: len(updates) == 6, 20, 'every step fused')
+    last = wait_until(lambda: next((g for g in graphs if g.step == 5), None), 10, 'the graph of the last step')
+    assert [u.step for u in updates] == list(range(6))
+    assert len(graphs) < 6 and graphs[-1] is last and len(last.nodes) == 2
+
+
+def _quietly(condition):
+    try:
+        return condition()
+    except AssertionError:
+        return None

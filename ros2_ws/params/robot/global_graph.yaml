@@ -3,3 +3,7 @@
 /**:
   ros__parameters:
     output_dir: ''                   # save_graph: '' = $ESSG_ROOT/out/graphs
+    # the full graph and its markers at most twice a second: building and sending the markers of a
+    # graph of ~50 nodes and ~500 edges takes ~75 ms, more than a 15 Hz camera period. Every local
+    # graph is still fused and its essg/graph_update sent at once.
+    publish_period: 0.5

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -57,6 +58,11 @@ class GlobalGraphNode(Node):
             edges=self._param('markers.edges', True, 'draw an arrow per edge in graph_markers'),
             edge_labels=self._param('markers.edge_labels', True, 'write predicates at the arrows'),
             text_size=self._param('markers.text_size', 0.1, 'metres; height of marker texts'))
+        self.publish_period = float(self._param(
+            'publish_period', 0.0, 's: publish global_graph and graph_markers at most this often (the last '
+            'state always goes out within it); every update is still fused and published on graph_update. '
+            '0: after every fusion step (lock-step). Free-running robots: building and sending the markers '
+            'of a large graph costs more than a camera period'))
         self.params = self._fusion_params()
         self.fusion = GlobalGraphFusion(self.params)
         self._episode: int | None = None
@@ -70,6 +76,12 @@ class GlobalGraphNode(Node):
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
         self.create_service(Trigger, 'essg/reset_graph', self.on_reset_graph)
+        self._pending: SceneGraphMsg | None = None    # the source of a graph not yet published
+        self._published_at = 0.0
+        if self.publish_period > 0:
+            # steady time: under use_sim_time a replay without /clock would never fire a ROS-time timer
+            self.create_timer(min(self.publish_period, 0.1), self._publish_pending,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_graph(None)
         self.get_logger().info(f'global graph ready (frame {self.frame_id}, alignment {self.params.alignment}, '
                                f'threshold {self.params.alignment_threshold})')
@@ -125,7 +137,8 @@ class GlobalGraphNode(Node):
         self._fused_steps.add(msg.step)
         self._last_msg = msg
         self.pub_update.publish(fusion_step_to_msg(result, header=self._header(msg)))
-        self._publish_graph(msg)
+        self._pending = msg
+        self._publish_pending()
         g = fusion.graph
         log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
 
@@ -142,7 +155,15 @@ class GlobalGraphNode(Node):
             out.camera_pose = source.camera_pose
         return out
 
+    def _publish_pending(self) -> None:
+        """Publish the graph of the latest fused step now, or when publish_period has passed."""
+        if self._pending is None or time.monotonic() - self._published_at < self.publish_period:
+            return
+        source, self._pending = self._pending, None
+        self._publish_graph(source)
+
     def _publish_graph(self, source: SceneGraphMsg | None) -> None:
+        self._published_at = time.monotonic()
         self.pub_graph.publish(self._graph_msg(source))
         self.pub_markers.publish(self.markers.build(self.fusion.graph, stamp=self._header(source).stamp))
 
@@ -183,7 +204,7 @@ class GlobalGraphNode(Node):
     def on_reset_graph(self, request, response):
         n = len(self.fusion.graph.nodes)
         self.fusion.reset()
-        self._episode, self._fused_steps, self._last_msg = None, set(), None
+        self._episode, self._fused_steps, self._last_msg, self._pending = None, set(), None, None
         self._publish_graph(None)
         response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
         self.get_logger().info(response.message)
