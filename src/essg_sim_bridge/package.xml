@@ -26,7 +26,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <!-- TF of the camera when tf2_ros imports (a full ROS install; not on PyPI) -->
   <exec_depend>tf2_ros</exec_depend>
-  <!-- the scene metadata: procthor from pip without its dependencies (no rosdep key); ai2thor is optional -->
+  <!-- the scene metadata comes from the procthor wheel, installed without its dependencies (no rosdep key); ai2thor is optional -->
 
   <test_depend>python3-pytest</test_depend>
 

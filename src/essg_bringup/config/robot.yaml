@@ -30,6 +30,7 @@ nodes:
   - package: essg_perception
     executable: perception
     parameters:
+      - ../../../ros2_ws/params/perception.yaml
       - ../../../ros2_ws/params/robot/perception.yaml
   - package: essg_graph
     executable: global_graph
@@ -39,9 +40,9 @@ nodes:
       - {frame_id: $(arg map_frame)}
   - package: essg_policy
     executable: policy
-    parameters:
+    parameters:                     # its goals are in the frames' frame (map_frame)
+      - ../../../ros2_ws/params/policy.yaml
       - ../../../ros2_ws/params/robot/policy.yaml
-      - {frame_id: $(arg map_frame)}
   - package: essg_graph
     executable: captioner
     required: false                 # captions are a by-product: the graph goes on without them

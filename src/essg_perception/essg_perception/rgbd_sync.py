@@ -317,7 +317,6 @@ def optical_pose_msg(pose, mount: CameraMount):
 
 # image conversions ------------------------------------------------------------------------------------
 COLOUR_ENCODINGS = ('rgb8', 'bgr8', 'rgba8', 'bgra8')
-DEPTH_ENCODINGS = ('16UC1', 'mono16', '32FC1')
 
 
 def colour_rgb8(img) -> np.ndarray:
@@ -332,14 +331,15 @@ def colour_rgb8(img) -> np.ndarray:
 
 
 def depth_metres(img) -> np.ndarray:
-    """(H, W) float32 metres, NaN = no return, from 16UC1 millimetres (REP 118; 0 = none) or 32FC1 metres."""
+    """(H, W) float32 metres, NaN = no return, from 16UC1 millimetres (REP 118; 0 = none) or 32FC1 metres.
+
+    The conversion is perception's (essg_perception.frame.depth_to_metres): one implementation.
+    """
+    from essg_perception.frame import depth_to_metres
     try:
-        arr = image_to_array(img, DEPTH_ENCODINGS)
+        return depth_to_metres(img)
     except ConversionError as exc:
         raise SyncError(f'depth image: {exc}') from None
-    depth = arr.astype(np.float32) / np.float32(1000.0) if arr.dtype == np.uint16 else arr.astype(np.float32)
-    depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
-    return depth
 
 
 def check_camera_info(info, width: int, height: int) -> None:
