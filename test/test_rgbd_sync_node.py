@@ -99,7 +99,7 @@ def test_a_pose_in_another_frame_is_refused_with_a_clear_message(nodes, probe):
     rgb.publish(array_to_image(np.zeros((H, W, 3), np.uint8), 'rgb8', cam))
     s = wait_until(lambda: (lambda s: s if s['dropped'] else None)(stats(probe)), 10, 'the frame decided')
     assert s['dropped'] == {'invalid': 1} and s['frames_out'] == 0, s
-    assert "pose is in frame 'map', not 'odom'" in node.output()
+    wait_until(lambda: "pose is in frame 'map', not 'odom'" in node.output(), 10, 'the reason logged')
 
 
 def test_invalid_parameters_exit_with_a_message(nodes):

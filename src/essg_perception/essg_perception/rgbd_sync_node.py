@@ -31,6 +31,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -112,7 +113,9 @@ class RgbdSyncNode(Node):
             # one also gets the sample a latched publisher sent before we started
             self.subscriptions_by_stream['info'] = self.create_subscription(
                 CameraInfo, p['camera_info_topic'], self.on_latest_info, qos)
-            self.create_subscription(CameraInfo, p['camera_info_topic'], self.on_latest_info, LATCHED_QOS)
+            self.create_subscription(CameraInfo, p['camera_info_topic'], self.on_latest_info, LATCHED_QOS,
+                                     event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda _: None))
+            # (it cannot match a best-effort publisher: expected, so not reported as incompatible QoS)
         self.create_service(Trigger, '~/stats', self.on_stats)
         self.create_timer(min(0.1, float(p['max_delay']) / 2), self._flush_if_idle, clock=self._steady)
         if float(p['stats_period']) > 0:
