@@ -1,8 +1,17 @@
 """The robot launch YAML, its parameter files, and its translation for `ros2 launch` (explore.launch.py)."""
+import math
 import py_compile
+import signal
+import sys
 from pathlib import Path
 
 import yaml
+from essg_bringup.bags import summarize
+from essg_bringup.process import ManagedProcess
+from essg_bringup.testing import wait_until
+from essg_interfaces.msg import SceneGraph
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from essg_bringup.launch_config import load
 from essg_bringup.launcher import node_command
 from essg_bringup.ros2_launch import launch_actions, load_with_launch_configurations, node_kwargs
@@ -11,6 +20,7 @@ from essg_perception.rgbd_sync_node import PARAMS as RGBD_SYNC_PARAMS
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = REPO / 'src' / 'essg_bringup' / 'config' / 'robot.yaml'
 PARAMS = REPO / 'ros2_ws' / 'params'
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def ros_parameters(path):
@@ -35,6 +45,13 @@ def test_robot_launch_file_starts_the_robot_node_set():
     sync = config.nodes[0]
     assert sync.inline_params['pose_topic'] == '/odom' and sync.inline_params['frame_id'] == 'odom'
     assert config.nodes[2].inline_params['frame_id'] == 'odom'   # the graph is built in the pose's frame
+
+
+def test_empty_and_list_arguments_keep_their_type():
+    config = load(ROBOT, {'camera_xyz': '[0.0, 0.1, 1.5]'})
+    sync, recorder = config.nodes[0], config.nodes[-1]
+    assert sync.inline_params['instances_topic'] == '' and recorder.inline_params['output_dir'] == ''
+    assert sync.inline_params['camera_translation'] == [0.0, 0.1, 1.5]
 
 
 def test_launch_arguments_reach_the_nodes():
@@ -95,3 +112,32 @@ def test_explore_launch_file_compiles_and_is_installed(tmp_path):
     installed = REPO / 'ros2_ws' / 'install' / 'essg_bringup' / 'share' / 'essg_bringup' / 'launch'
     assert (installed / 'explore.launch.py').resolve() == source.resolve()
     assert (installed.parent / 'config' / 'robot.yaml').resolve() == ROBOT.resolve()
+
+
+def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_path):
+    """The robot launch file in real processes: robot_stream stands in for the robot (its standard
+    topics, ground-truth instances as the test aid); the graph is built, the free-running policy
+    sends goals in the pose's frame, the recorder writes the run."""
+    args = ['color_topic:=/camera/color/image_raw', 'depth_topic:=/camera/depth/image_raw',
+            'camera_info_topic:=/camera/color/camera_info', 'instances_topic:=/camera/instances',
+            'camera_xyz:=[0.0, 0.0, 1.5]', f'camera_rpy:=[0.0, {math.radians(15.0)}, 0.0]',
+            'predictor:=geometric', 'policy:=frontier', f'bag_dir:={tmp_path}', 'bag_name:=run']
+    launch = ManagedProcess('launch', [sys.executable, '-m', 'essg_bringup.cli', 'launch', str(ROBOT), *args],
+                            env=ros_env).start()
+    try:
+        wait_until(lambda: 'all 6 nodes are up' in launch.output() or launch.poll() is not None, 120,
+                   'the robot launch to come up')
+        assert launch.poll() is None, launch.output()[-3000:]
+        goals = probe.subscribe('/essg/goal', PoseStamped, wait_for_publishers=1, timeout=30)
+        nodes.start('essg_sim_bridge', 'robot_stream', params={'frames': 30, 'turn_deg': 270.0, 'wait_for_start': False,
+                                                                'instances_topic': 'camera/instances'})
+        graph = probe.wait_for_message('/essg/global_graph', SceneGraph, qos=LATCHED, timeout=90,
+                                       predicate=lambda m: len(m.nodes) >= 10)
+        wait_until(lambda: goals, 60, 'a goal of the free-running policy')
+        assert graph.header.frame_id == 'odom' and goals[-1].header.frame_id == 'odom'
+    finally:
+        launch.send(signal.SIGINT)
+        wait_until(lambda: launch.poll() is not None, 60, 'the launch to stop')
+    summary = summarize(tmp_path / 'run')
+    assert {'/camera/color/image_raw', '/odom', '/essg/frame', '/essg/global_graph', '/essg/goal'} <= set(summary.topics)
+    assert summary.stats['totals']['received'] == summary.stats['totals']['written']

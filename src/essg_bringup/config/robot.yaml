@@ -13,6 +13,14 @@ arguments:
   pose_topic: /odom
   pose_type: odometry               # 'odometry' (nav_msgs/Odometry) or 'pose' (geometry_msgs/PoseStamped)
   map_frame: odom                   # the frame of pose_topic's poses: the graph is built in it
+  # the camera frame in the pose's child frame (base_link): the base_link -> camera_link joint of
+  # the URDF, camera_convention body (x forward, y left, z up) or optical (z forward, x right, y down)
+  camera_xyz: '[0.20, 0.0, 0.45]'   # m
+  camera_rpy: '[0.0, 0.0, 0.0]'     # rad, roll pitch yaw
+  camera_convention: body
+  instances_topic: ''               # DetectionArray of an external detector (or the simulator's ground truth)
+  predictor: gcn                    # perception's predicate predictor: gcn (trained checkpoint), geometric, none
+  policy: ours                      # ours (trained checkpoint), frontier, random, ... (ros2_ws/params/policy.yaml)
   use_sim_time: 'false'             # true when replaying a bag with `ros2 bag play --clock`
   bag_dir: ''                       # recorder output directory ('' = $ESSG_ROOT/out/bags)
   bag_name: ''                      # '' = essg_<date>_<time>
@@ -26,12 +34,15 @@ nodes:
       - ../../../ros2_ws/params/robot/rgbd_sync.yaml
       - {color_topic: $(arg color_topic), depth_topic: $(arg depth_topic),
          camera_info_topic: $(arg camera_info_topic), pose_topic: $(arg pose_topic),
-         pose_type: $(arg pose_type), frame_id: $(arg map_frame)}
+         pose_type: $(arg pose_type), frame_id: $(arg map_frame), instances_topic: $(arg instances_topic),
+         camera_translation: $(arg camera_xyz), camera_rpy: $(arg camera_rpy),
+         camera_convention: $(arg camera_convention)}
   - package: essg_perception
     executable: perception
     parameters:
       - ../../../ros2_ws/params/perception.yaml
       - ../../../ros2_ws/params/robot/perception.yaml
+      - {predictor: $(arg predictor)}
   - package: essg_graph
     executable: global_graph
     parameters:
@@ -43,6 +54,7 @@ nodes:
     parameters:                     # its goals are in the frames' frame (map_frame)
       - ../../../ros2_ws/params/policy.yaml
       - ../../../ros2_ws/params/robot/policy.yaml
+      - {policy: $(arg policy)}
   - package: essg_graph
     executable: captioner
     required: false                 # captions are a by-product: the graph goes on without them

@@ -103,8 +103,9 @@ def _substitute(value: Any, args: Mapping[str, str]) -> Any:
         return found
 
     new = _SUBST.sub(repl, value)
-    # a whole-string substitution keeps YAML typing: "$(arg steps)" -> 40, "true" -> True
-    if new != value and _SUBST.fullmatch(value.strip()):
+    # a whole-string substitution keeps YAML typing: "$(arg steps)" -> 40, "true" -> True; an empty
+    # value stays the empty string (YAML would make it null, which no ROS parameter accepts)
+    if new != value and _SUBST.fullmatch(value.strip()) and new.strip():
         try:
             return yaml.safe_load(new)
         except yaml.YAMLError:

@@ -30,6 +30,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -193,10 +194,12 @@ class RgbdSyncNode(Node):
         s = self.sync.stats()
         s['frames_out'] = self.frames_out
         s['dropped'] = dict(sorted((Counter(s['dropped']) + self.node_drops).items()))
-        # which topics the node listens to and how many publishers it sees there (0: check the names)
-        s['inputs'] = {stream: {'topic': sub.topic_name, 'publishers': sub.get_publisher_count()}
-                       for stream, sub in self.subscriptions_by_stream.items()}
-        s['output'] = {'topic': self.pub.topic_name, 'subscribers': self.pub.get_subscription_count()}
+        try:   # which topics the node listens to, how many publishers it sees there (0: check the names)
+            s['inputs'] = {stream: {'topic': sub.topic_name, 'publishers': sub.get_publisher_count()}
+                           for stream, sub in self.subscriptions_by_stream.items()}
+            s['output'] = {'topic': self.pub.topic_name, 'subscribers': self.pub.get_subscription_count()}
+        except RCLError:   # shutting down: the context is gone, the counts above are what matters
+            pass
         if self.p['camera_info_mode'] == 'latest':
             s['camera_info_received'] = self.latest_info is not None
         return s

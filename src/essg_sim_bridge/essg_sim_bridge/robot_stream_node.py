@@ -55,7 +55,7 @@ PARAMS = {  # name: (default, description)
     'instances_topic': ('', 'ground-truth DetectionArray (simulation/test aid); empty: not published'),
     'odom_frame': ('odom', 'frame of the odometry'), 'base_frame': ('base_link', 'its child frame'),
     'camera_frame': ('camera_color_optical_frame', 'frame_id of images and camera info'),
-    'wait_for_start': (True, 'begin on the ~/start service (else at once)'),
+    'wait_for_start': (True, 'begin on the ~/start service (else once every topic has a subscriber, at most 5 s)'),
     'loop': (False, 'repeat the path forever'),
     'manifest': ('', 'write the JSON of the run here when it ends; empty: none'),
 }
@@ -98,7 +98,15 @@ class RobotStreamNode(Node):
         self._stop = threading.Event()
         self.create_service(Trigger, '~/start', self.on_start)
         self.create_service(Trigger, '~/status', self.on_status)
-        if not p['wait_for_start']:
+        if not p['wait_for_start']:   # begin once every topic has a subscriber (at most 5 s): nothing is lost to discovery
+            self._waiting_since = time.monotonic()
+            self._wait_timer = self.create_timer(0.1, self._begin_when_subscribed)
+
+    def _begin_when_subscribed(self) -> None:
+        if self._run is not None:
+            return
+        if all(p.get_subscription_count() for p in self.pubs.values()) or time.monotonic() - self._waiting_since > 5:
+            self._wait_timer.cancel()
             self._begin()
 
     def _int_list(self, name: str) -> tuple[int, ...]:
