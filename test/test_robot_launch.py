@@ -12,6 +12,7 @@ from essg_bringup.testing import wait_until
 from essg_interfaces.msg import SceneGraph
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
 from essg_bringup.launch_config import load
 from essg_bringup.launcher import node_command
 from essg_bringup.ros2_launch import launch_actions, load_with_launch_configurations, node_kwargs
@@ -129,8 +130,13 @@ def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_
                    'the robot launch to come up')
         assert launch.poll() is None, launch.output()[-3000:]
         goals = probe.subscribe('/essg/goal', PoseStamped, wait_for_publishers=1, timeout=30)
-        nodes.start('essg_sim_bridge', 'robot_stream', params={'frames': 30, 'turn_deg': 270.0, 'wait_for_start': False,
+        nodes.start('essg_sim_bridge', 'robot_stream', params={'frames': 30, 'turn_deg': 270.0,
                                                                 'instances_topic': 'camera/instances'})
+        for topic in ('/camera/color/image_raw', '/odom'):   # the recorder subscribes to new topics every second
+            wait_until(lambda: {'recorder', 'rgbd_sync'} <= {i.node_name for i in
+                                                             probe.node.get_subscriptions_info_by_topic(topic)},
+                       30, f'rgbd_sync and the recorder on {topic}')
+        probe.call('/robot_stream/start', Trigger, Trigger.Request(), timeout=60)
         graph = probe.wait_for_message('/essg/global_graph', SceneGraph, qos=LATCHED, timeout=90,
                                        predicate=lambda m: len(m.nodes) >= 10)
         wait_until(lambda: goals, 60, 'a goal of the free-running policy')
