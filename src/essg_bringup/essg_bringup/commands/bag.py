@@ -6,7 +6,8 @@ import json
 import sys
 from collections import Counter
 
-HELP = "inspect a recorded bag (info), decode every message (check), or salvage a killed recorder's bag (recover)"
+HELP = ("inspect a recorded bag (info), decode every message (check), salvage a killed recorder's bag (recover), "
+        "or publish it again with its timing (play)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,13 +20,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     recover = sub.add_parser('recover', help='copy the complete part of an unfinished bag into a new one')
     recover.add_argument('bag', help='bag directory (or .mcap file) of a recorder that was killed')
     recover.add_argument('output', help='path of the new bag (must not exist)')
+    play = sub.add_parser('play', help='publish the messages again, with their recorded timing and QoS')
+    play.add_argument('bag')
+    play.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics (default: all)')
+    play.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1.0)')
+    play.add_argument('--clock', action='store_true', help='publish /clock with the bag time (use_sim_time nodes)')
+    play.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO', help='publish a topic under another name')
+    play.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                      help='first wait up to S seconds until every played topic has a subscriber')
 
 
 def run(args: argparse.Namespace) -> int:
     from essg_bringup.bags import BagError
 
     try:
-        return {'info': _info, 'check': _check, 'recover': _recover}[args.bag_command](args)
+        return {'info': _info, 'check': _check, 'recover': _recover, 'play': _play}[args.bag_command](args)
     except BagError as exc:
         print(f'essg bag {args.bag_command}: {exc}', file=sys.stderr)
         return 1
@@ -72,4 +81,30 @@ def _recover(args: argparse.Namespace) -> int:
     counts = recover_bag(args.bag, args.output)
     print(f'recovered {sum(counts.values())} messages into {args.output}: '
           + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())))
+    return 0
+
+
+def _play(args: argparse.Namespace) -> int:
+    import rclpy
+    from essg_bringup.bag_player import PlayError, PlayOptions, parse_remaps, play
+
+    try:
+        options = PlayOptions(topics=args.topics, rate=args.rate, clock=args.clock, remap=parse_remaps(args.remap),
+                              wait_for_subscribers=args.wait_for_subscribers)
+    except PlayError as exc:
+        print(f'essg bag play: {exc}', file=sys.stderr)
+        return 1
+    rclpy.init()
+    node = rclpy.create_node('essg_bag_player')
+    try:
+        counts = play(args.bag, node, options)
+    except PlayError as exc:
+        print(f'essg bag play: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f'played {sum(counts.values())} messages: ' + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())))
     return 0
