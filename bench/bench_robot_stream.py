@@ -1,0 +1,84 @@
+"""A simulated robot's standard topics through rgbd_sync, perception and global_graph, free-running.
+
+    source env.sh && python bench/bench_robot_stream.py [--frames 60] [--rates 15 30] [--sizes 300x300 640x480]
+
+For each camera rate and image size: robot_stream plays the frames (no losses, 8 ms jitter),
+rgbd_sync, perception (RelCls on the ground-truth instances, geometric predicates) and
+global_graph (publish_period 0.5 s, as on a robot) run as processes. Prints the colour images
+sent, frames out of rgbd_sync and its drops by reason, local graphs (frames perception took),
+fusion steps, and the latency from a colour image's capture stamp to its graph update at the
+probe (median / 95th percentile / max). Every run in its own ROS domain, localhost only.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+from essg_bringup.testing import NodeProcesses, RosProbe, isolated_domain, wait_until
+from essg_interfaces.msg import SceneGraph, SceneGraphUpdate
+from std_srvs.srv import Trigger
+
+MOUNT = {'camera_translation': [0.0, 0.0, 1.5], 'camera_rpy': [0.0, 0.2617993877991494, 0.0],
+         'camera_convention': 'body'}
+
+
+def call_json(probe, service):
+    return json.loads(probe.call(service, Trigger, Trigger.Request(), timeout=60).message)
+
+
+def run(frames: int, rate: float, width: int, height: int) -> dict:
+    with isolated_domain() as env, NodeProcesses(env) as nodes, RosProbe(env) as probe:
+        nodes.start('essg_sim_bridge', 'robot_stream', params={
+            'frames': frames, 'rate': rate, 'width': width, 'height': height, 'turn_deg': 360.0,
+            'jitter': min(0.008, 0.25 / rate), 'instances_topic': 'camera/instances'})
+        nodes.start('essg_perception', 'rgbd_sync', params={
+            'pose_type': 'odometry', 'pose_topic': 'odom', 'frame_id': 'odom', 'instances_topic': 'camera/instances',
+            'slop': min(0.025, 0.4 / rate), 'stats_period': 0.0, **MOUNT})
+        nodes.start('essg_perception', 'perception', params={'detector': 'relcls', 'predictor': 'geometric',
+                                                             'frame_reliability': 'best_effort',
+                                                             'publish_cloud': False})
+        nodes.start('essg_graph', 'global_graph', params={'frame_id': 'odom', 'publish_period': 0.5})
+        arrivals: list[float] = []
+        updates = probe.subscribe('/essg/graph_update', SceneGraphUpdate, wait_for_publishers=1, timeout=60,
+                                  callback=lambda m: (arrivals.append(time.time()), m)[1])
+        local = probe.subscribe('/essg/local_graph', SceneGraph, wait_for_publishers=1, timeout=60)
+        wait_until(lambda: all(i['publishers'] for i in call_json(probe, '/rgbd_sync/stats')['inputs'].values()),
+                   60, 'rgbd_sync inputs')
+        wait_until(lambda: any(i.node_name == 'global_graph'
+                               for i in probe.node.get_subscriptions_info_by_topic('/essg/local_graph')), 60,
+                   'global_graph')
+        call_json(probe, '/robot_stream/start')
+        wait_until(lambda: not call_json(probe, '/robot_stream/status')['running'] and
+                   call_json(probe, '/robot_stream/status')['sent']['color'] == frames, 60 + 2 * frames / rate,
+                   'the stream to end')
+        sync = wait_until(lambda: (lambda s: s if s['pending'] == 0 else None)(call_json(probe, '/rgbd_sync/stats')),
+                          30, 'rgbd_sync to finish')
+        last = sync['frames_out'] - 1
+        wait_until(lambda: any(u.step == last for u in updates), 120, 'the last frame fused')
+        latency = [arrival - (u.header.stamp.sec + u.header.stamp.nanosec * 1e-9) for u, arrival in zip(updates, arrivals)]
+        return {'sent': frames, 'frames_out': sync['frames_out'], 'dropped': sync['dropped'],
+                'perceived': len(local), 'fused': len(updates), 'latency': sorted(latency)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--frames', type=int, default=60)
+    parser.add_argument('--rates', type=float, nargs='+', default=[15.0, 30.0])
+    parser.add_argument('--sizes', nargs='+', default=['300x300', '640x480'])
+    args = parser.parse_args()
+    print(f'{"size":>8} {"Hz":>4} {"sent":>5} {"synced":>7} {"perceived":>9} {"fused":>6}  '
+          f'{"latency median / p95 / max (s)":>30}  drops')
+    for size in args.sizes:
+        width, height = (int(v) for v in size.split('x'))
+        for rate in args.rates:
+            r = run(args.frames, rate, width, height)
+            lat = r['latency']
+            p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))]
+            print(f'{size:>8} {rate:>4.0f} {r["sent"]:>5} {r["frames_out"]:>7} {r["perceived"]:>9} {r["fused"]:>6}  '
+                  f'{statistics.median(lat):>12.3f} / {p95:.3f} / {lat[-1]:.3f}      {r["dropped"] or "-"}', flush=True)
+
+
+if __name__ == '__main__':
+    main()
