@@ -34,14 +34,15 @@ def bag_play(env, *args):
 
 def test_play_publishes_every_message_in_order_with_the_recorded_qos(ros_env, probe, tmp_path):
     make_bag(tmp_path / 'bag')
-    talk = probe.subscribe('/talk', String)
+    talk = probe.subscribe('/talk', String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     images = probe.subscribe('/camera', Image, qos_profile_sensor_data)
     latched = probe.subscribe('/latched', String, LATCHED)
     proc = bag_play(ros_env, tmp_path / 'bag', '--remap', '/chatter:=/talk', '--wait-for-subscribers', 20)
     wait_until(lambda: proc.poll() is not None, 60, 'the player to finish')
     assert proc.poll() == 0, proc.output()
     assert 'played 31 messages' in proc.output()
-    wait_until(lambda: len(talk) == 20 and len(images) == 10 and latched, 10, 'every message')
+    wait_until(lambda: len(talk) == 20 and len(images) == 10 and latched, 10,
+               f'every message (so far {[m.data for m in talk]} strings, {len(images)} images, {len(latched)} latched)')
     assert [m.data for m in talk] == [f'm{i}' for i in range(20)]
     assert [bytes(m.data)[0] for m in images] == list(range(0, 20, 2)) and latched[0].data == 'hello'
 

@@ -92,14 +92,28 @@ def play(bag: str | Path, node, options: PlayOptions = PlayOptions(),
         counts[raw.topic] += 1
         if progress is not None:
             progress(raw.topic, counts[raw.topic])
+    _flush(pubs)
     return counts
+
+
+def _flush(pubs: dict, timeout: float = 5.0) -> None:
+    """Let the last messages reach their readers before the caller tears the publishers down:
+    reliable writers until every sample is acknowledged, best-effort ones a moment."""
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+    for pub in pubs.values():
+        if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
+            pub.wait_for_all_acked(Duration(seconds=timeout))
+    time.sleep(0.2)
 
 
 def _wait_for_subscribers(pubs: dict, timeout: float) -> None:
     deadline = time.monotonic() + timeout
     while timeout > 0 and time.monotonic() < deadline:
         if all(p.get_subscription_count() > 0 for p in pubs.values()):
-            time.sleep(0.2)   # the readers match our writers a moment after our writers matched them
+            # the readers match our writers a moment after our writers matched them (up to ~1 s on a busy
+            # machine): what is sent before is lost to them
+            time.sleep(1.0)
             return
         time.sleep(0.05)
 
