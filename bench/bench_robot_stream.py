@@ -39,7 +39,8 @@ def run(frames: int, rate: float, width: int, height: int) -> dict:
         nodes.start('essg_perception', 'perception', params={'detector': 'relcls', 'predictor': 'geometric',
                                                              'frame_reliability': 'best_effort',
                                                              'publish_cloud': False})
-        nodes.start('essg_graph', 'global_graph', params={'frame_id': 'odom', 'publish_period': 0.5})
+        nodes.start('essg_graph', 'global_graph', params={'frame_id': 'odom', 'publish_period': 0.5,
+                                                          'queue_depth': 30})
         arrivals: list[float] = []
         updates = probe.subscribe('/essg/graph_update', SceneGraphUpdate, wait_for_publishers=1, timeout=60,
                                   callback=lambda m: (arrivals.append(time.time()), m)[1])

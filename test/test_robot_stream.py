@@ -46,7 +46,7 @@ def test_robot_stream_is_fused_free_running(nodes, probe, tmp_path):
     nodes.start('essg_perception', 'rgbd_sync', params=SYNC)
     nodes.start('essg_perception', 'perception', params=PERCEPTION)
     # as ros2_ws/params/robot/global_graph.yaml: the full graph and markers twice a second, every step fused
-    nodes.start('essg_graph', 'global_graph', params={'frame_id': 'odom', 'publish_period': 0.5})
+    nodes.start('essg_graph', 'global_graph', params={'frame_id': 'odom', 'publish_period': 0.5, 'queue_depth': 30})
     local = probe.subscribe('/essg/local_graph', SceneGraph, wait_for_publishers=1, timeout=60)
     updates = probe.subscribe('/essg/graph_update', SceneGraphUpdate, wait_for_publishers=1, timeout=60)
     # everything wired before the first frame: rgbd_sync sees every input, perception and global_graph listen

@@ -20,6 +20,8 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <!-- launch/explore.launch.py (ros2 launch on a full ROS install; not on PyPI) -->
   <exec_depend>launch</exec_depend>

@@ -7,3 +7,5 @@
     # graph of ~50 nodes and ~500 edges takes ~75 ms, more than a 15 Hz camera period. Every local
     # graph is still fused and its essg/graph_update sent at once.
     publish_period: 0.5
+    # hold up to 2 s of a 15 Hz camera while a fusion step or the machine is slow: nothing is skipped
+    queue_depth: 30

@@ -41,7 +41,6 @@ from essg_interfaces.msg import SceneGraphUpdate
 from essg_interfaces.srv import GetGraph, SaveGraph
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-RELIABLE_5 = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -63,6 +62,11 @@ class GlobalGraphNode(Node):
             'state always goes out within it); every update is still fused and published on graph_update. '
             '0: after every fusion step (lock-step). Free-running robots: building and sending the markers '
             'of a large graph costs more than a camera period'))
+        self.queue_depth = int(self._param(
+            'queue_depth', 5, 'local graphs held while fusing (reliable, keep-last): a free-running camera '
+            'that outpaces fusion for a moment loses none within this many'))
+        if self.queue_depth < 1:
+            raise FusionError(f'queue_depth must be >= 1, got {self.queue_depth}')
         self.params = self._fusion_params()
         self.fusion = GlobalGraphFusion(self.params)
         self._episode: int | None = None
@@ -72,7 +76,8 @@ class GlobalGraphNode(Node):
         self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
         self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', RELIABLE_10)
         self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
-        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, RELIABLE_5)
+        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph,
+                                 QoSProfile(depth=self.queue_depth, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
         self.create_service(Trigger, 'essg/reset_graph', self.on_reset_graph)
