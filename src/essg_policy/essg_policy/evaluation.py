@@ -9,7 +9,7 @@ from tqdm import tqdm
 from essg_graph.metrics import ResultsTable
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, Rollout, run_episode, start_viewpoints, traverse
-from essg_policy.policies import FrontierPolicy, LearnedPolicy, Policy, PolicyError, RandomPolicy
+from essg_policy.policies import FixedPathPolicy, FrontierPolicy, LearnedPolicy, Policy, PolicyError, RandomPolicy
 
 BASELINES = ('random', 'frontier')
 
@@ -20,11 +20,13 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
 
 
 def make_policy(name: str, models: Path) -> Policy:
-    """A policy by name: random, frontier, ours (= lssg_gssg IL+RL), <variant>[:<stage>], or a .pt path."""
+    """A policy by name: random, frontier, fixed, ours (= lssg_gssg IL+RL), <variant>[:<stage>], or a .pt path."""
     if name == 'random':
         return RandomPolicy()
     if name == 'frontier':
         return FrontierPolicy()
+    if name == 'fixed':
+        return FixedPathPolicy()
     if name.endswith('.pt'):
         return LearnedPolicy.from_checkpoint(name)
     variant, _, stage = name.partition(':')

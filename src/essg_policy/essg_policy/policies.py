@@ -69,6 +69,24 @@ class RandomPolicy(Policy):
         return int(self.rng.integers(NUM_ACTIONS))
 
 
+class FixedPathPolicy(Policy):
+    """The same action sequence in every scene: four steps forward, turn left, repeated (40 actions).
+
+    Not a baseline of the paper: a fixed path for comparing predictors and fusion settings on
+    identical observations (issue 4's table).
+    """
+
+    name = 'fixed'
+    PATTERN = (1 * 3 + 1,) * 4 + (0 * 3 + 2,)   # FORWARD x4, then stay + rotate left
+
+    def reset(self, seed: int = 0) -> None:
+        self.t = 0
+
+    def act(self, obs: PolicyObservation) -> int:
+        self.t += 1
+        return self.PATTERN[(self.t - 1) % len(self.PATTERN)]
+
+
 class FrontierPolicy(Policy):
     name = 'frontier'
 
