@@ -49,6 +49,8 @@ class FrontierExplorer:
         self.grid = np.zeros((n, n), np.uint8)
         self.origin = np.asarray(origin, float) - self.p.size / 2
         self.blocked: set[tuple[int, int]] = set()
+        self.explored: set[tuple[int, int]] = set()   # frontier targets already reached and looked at
+        self._frontier = np.zeros_like(self.grid, bool)
         self.last: tuple[tuple[int, int], int] | None = None  # (cell, move) of the previous action
         self.turns = 0
         self._bearings: np.ndarray | None = None
@@ -89,8 +91,28 @@ class FrontierExplorer:
     def traversable(self, cell: tuple[int, int]) -> bool:
         return cell not in self.blocked and bool((self._window(cell, self.p.agent_radius) == FREE).all())
 
+    def _update_frontier_cells(self) -> None:
+        """Occupancy cells that are unknown and touch a known-free cell: the true frontier.
+
+        Unknown space enclosed by obstacles (inside furniture, behind walls) never touches
+        free space, so it never attracts the agent.
+        """
+        free = self.grid == FREE
+        touch = np.zeros_like(free)
+        touch[1:, :] |= free[:-1, :]
+        touch[:-1, :] |= free[1:, :]
+        touch[:, 1:] |= free[:, :-1]
+        touch[:, :-1] |= free[:, 1:]
+        self._frontier = (self.grid == UNKNOWN) & touch
+
     def is_frontier(self, cell: tuple[int, int]) -> bool:
-        return bool((self._window(cell, self.p.frontier_radius) == UNKNOWN).any())
+        if cell in self.explored:
+            return False
+        centre = np.array(cell, float) * self.p.cell
+        n = self.grid.shape[0]
+        lo = np.clip(self._cells(centre - self.p.frontier_radius), 0, n - 1)
+        hi = np.clip(self._cells(centre + self.p.frontier_radius), 0, n - 1)
+        return bool(self._frontier[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1].any())
 
     def plan(self, start: tuple[int, int], max_cells: int = 4000) -> list[tuple[int, int]] | None:
         """Cells from ``start`` to the closest frontier cell other than ``start``; None: no frontier."""
@@ -120,11 +142,13 @@ class FrontierExplorer:
             self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
         self._mark_footprint(position)
         self.integrate(position, yaw, scan, K, width)
+        self._update_frontier_cells()
         self.turns = self.turns + 1 if self.last is not None and self.last[0] == cell else 0
         rotate = self._turn_to_unknown(cell, heading)
         if rotate and self.turns < 3:      # first look around where we stand
             move = 0
         else:
+            self.explored.add(cell)        # looked around here: never a target again
             path = self.plan(cell)
             if path is None:
                 return action_index(0, 0)  # nothing left to explore: stop
