@@ -48,7 +48,10 @@ class PerceptionNode(Node):
         self.graph_pub = self.create_publisher(SceneGraph, 'essg/local_graph', 5)
         self.det_pub = self.create_publisher(DetectionArray, 'essg/detections', 5)
         self.cloud_pub = self.create_publisher(PointCloud2, 'essg/semantic_cloud', qos_profile_sensor_data)
-        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, QoSProfile(depth=5, reliability=reliability))
+        # lock-step: keep every frame (each one is awaited); camera rate: only the newest, so
+        # the graph lags the camera by one processing time, not by a queue of old frames
+        depth = 1 if reliability == ReliabilityPolicy.BEST_EFFORT else 5
+        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, QoSProfile(depth=depth, reliability=reliability))
         self.last: tuple[tuple[int, int], SceneGraph] | None = None
         self.frames_in = self.frames_out = self.frames_dropped = 0
         self.get_logger().info(f'perception up: detector={self.builder.detector.name} '
