@@ -1,8 +1,14 @@
 # Parameters of the perception node (essg_perception/perception_node.py); docs/perception.md explains them.
 /**:
   ros__parameters:
-    detector: relcls            # relcls: ground-truth instances of the frame (simulation)
-    min_pixels: 50              # RelCls: smallest visible instance that becomes an object (px)
+    detector: relcls            # relcls (ground truth, RelCls), learned (SGGen SegNet), torchvision, onnx (docs/sggen.md)
+    detector_weights: ''        # learned: '' = share/essg_perception/models/sggen_segnet.pt; torchvision/onnx: model file
+    detector_class_map: ''      # torchvision/onnx: YAML/JSON model class index -> our label (config/coco_class_map.yaml)
+    detector_runtime: auto      # learned: auto (onnxruntime, else torch), onnxruntime or torch
+    score_threshold: 0.3        # learned/torchvision/onnx: detections scoring below are dropped
+    device: cpu                 # cpu (torchvision: also cuda[:N])
+    detector_threads: 0         # learned/onnx: network threads (0 = runtime default)
+    min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none
     gcn_checkpoint: ''          # '' = share/essg_perception/models/lssg_gcn.pt
     voxel_size: 0.03            # object clouds (m)

@@ -20,6 +20,7 @@ COMMANDS = {
     'scene': 'essg_bringup.commands.scene',
     'train': 'essg_bringup.commands.train',
     'evaluate': 'essg_bringup.commands.evaluate',
+    'detector': 'essg_bringup.commands.detector',
 }
 
 

@@ -20,8 +20,15 @@ from essg_perception.frame import FrameError, frame_from_msg
 from essg_perception.local_graph import LocalGraphBuilder, LocalGraphResult
 
 PARAMS = {
-    'detector': ('relcls', 'relcls (ground-truth instances of the frame) or a learned detector (see docs/perception.md)'),
-    'min_pixels': (50, 'RelCls: smallest visible instance (pixels) that becomes an object'),
+    'detector': ('relcls', 'relcls (ground-truth instances of the frame), learned (the SGGen SegNet), torchvision '
+                 '(a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md'),
+    'detector_weights': ('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: the model file'),
+    'detector_class_map': ('', 'torchvision / onnx: YAML or JSON file from the model\'s class indices to our labels'),
+    'detector_runtime': ('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch'),
+    'score_threshold': (0.3, 'learned / torchvision / onnx: detections scoring below are dropped'),
+    'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
+    'detector_threads': (0, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default)'),
+    'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
     'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),
     'gcn_checkpoint': ('', 'GCN weights; empty: the checkpoint shipped with essg_perception'),
     'voxel_size': (CloudParams.voxel_size, 'voxel grid of object clouds (m)'),
@@ -40,7 +47,11 @@ class PerceptionNode(Node):
         p = {name: self.get_parameter(name).value for name in PARAMS}
         cloud = CloudParams(voxel_size=float(p['voxel_size']), max_depth=float(p['max_depth']),
                             min_points=int(p['min_points']))
-        self.builder = LocalGraphBuilder(make_detector(p['detector'], min_pixels=int(p['min_pixels'])),
+        detector = make_detector(p['detector'], min_pixels=int(p['min_pixels']), weights=p['detector_weights'],
+                                 class_map=p['detector_class_map'], score_threshold=float(p['score_threshold']),
+                                 runtime=p['detector_runtime'], device=p['device'],
+                                 threads=int(p['detector_threads']))
+        self.builder = LocalGraphBuilder(detector,
                                          make_predictor(p['predictor'], checkpoint=p['gcn_checkpoint']), cloud)
         self.publish_cloud = bool(p['publish_cloud'])
         reliability = ReliabilityPolicy.BEST_EFFORT if p['frame_reliability'] == 'best_effort' \
@@ -51,7 +62,8 @@ class PerceptionNode(Node):
         self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, QoSProfile(depth=5, reliability=reliability))
         self.last: tuple[tuple[int, int], SceneGraph] | None = None
         self.frames_in = self.frames_out = self.frames_dropped = 0
-        self.get_logger().info(f'perception up: detector={self.builder.detector.name} '
+        runtime = getattr(detector, 'runtime_name', '')
+        self.get_logger().info(f'perception up: detector={detector.name}{f" ({runtime})" if runtime else ""} '
                                f'predictor={self.builder.predictor.name}')
 
     def on_frame(self, msg: RGBDFrame) -> None:

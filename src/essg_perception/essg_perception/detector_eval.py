@@ -1,0 +1,173 @@
+"""Mask AP and per-class recall of a detector on rendered frames (COCO-style, numpy, no pycocotools).
+
+For every class and IoU threshold, detections of all frames are ranked by score; each is matched
+greedily to the unmatched ground-truth mask of its class with the highest IoU in its frame
+(a true positive when that IoU reaches the threshold). Ground-truth objects smaller than
+``min_pixels`` are "crowd": a detection whose best match is one of them is neither a true nor a
+false positive (COCO's ignore rule). AP is the area under the interpolated precision-recall
+curve sampled at 101 recall points; mAP averages over the classes with ground truth;
+AP@[.5:.95] averages the thresholds 0.50, 0.55, ..., 0.95.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from essg_graph.labels import OBJECT_CLASSES
+
+THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2).tolist())
+RECALL_POINTS = np.linspace(0, 1, 101)
+
+
+class EvaluationError(ValueError):
+    """Masks whose shapes disagree, or an empty evaluation."""
+
+
+@dataclass
+class FrameResult:
+    """One frame: the detections (label, score, mask) and the ground truth (label, mask)."""
+
+    detections: list[tuple[str, float, np.ndarray]]
+    ground_truth: list[tuple[str, np.ndarray]]
+
+
+@dataclass
+class DetectionMetrics:
+    ap50: float
+    ap: float                                          # AP@[.5:.95]
+    per_class_ap50: dict[str, float]
+    per_class_recall: dict[str, float]                 # at IoU 0.5 and the detector's own threshold
+    gt_counts: dict[str, int]
+    det_counts: dict[str, int]
+    frames: int
+    recall50: float = 0.0                              # over all ground-truth objects
+    precision50: float = 0.0                           # over all detections
+    extra: dict = field(default_factory=dict)
+
+    def table(self, top: int | None = None) -> list[tuple[str, int, int, float, float]]:
+        """(class, GT objects, detections, AP50, recall) sorted by GT objects, most first."""
+        rows = [(c, n, self.det_counts.get(c, 0), self.per_class_ap50.get(c, 0.0), self.per_class_recall.get(c, 0.0))
+                for c, n in sorted(self.gt_counts.items(), key=lambda kv: (-kv[1], kv[0]))]
+        return rows[:top] if top else rows
+
+
+def mask_iou(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """(P, G) IoU of two stacks of boolean masks (P, H, W) and (G, H, W)."""
+    if pred.shape[1:] != gt.shape[1:]:
+        raise EvaluationError(f'mask shapes {pred.shape[1:]} and {gt.shape[1:]} differ')
+    if not len(pred) or not len(gt):
+        return np.zeros((len(pred), len(gt)))
+    p = pred.reshape(len(pred), -1).astype(np.float32)
+    g = gt.reshape(len(gt), -1).astype(np.float32)
+    inter = p @ g.T
+    union = p.sum(1)[:, None] + g.sum(1)[None, :] - inter
+    return inter / np.maximum(union, 1)
+
+
+def average_precision(tp: np.ndarray, scores: np.ndarray, n_gt: int) -> float:
+    """COCO 101-point interpolated AP of ranked detections (``tp`` bool, ignored ones already removed)."""
+    if n_gt == 0:
+        return float('nan')
+    if len(tp) == 0:
+        return 0.0
+    order = np.argsort(-scores, kind='stable')
+    tp = tp[order].astype(np.float64)
+    ctp, cfp = np.cumsum(tp), np.cumsum(1 - tp)
+    recall = ctp / n_gt
+    precision = ctp / np.maximum(ctp + cfp, 1e-9)
+    precision = np.maximum.accumulate(precision[::-1])[::-1]   # monotone envelope
+    idx = np.searchsorted(recall, RECALL_POINTS, side='left')
+    return float(np.where(idx < len(precision), precision[np.minimum(idx, len(precision) - 1)], 0.0).mean())
+
+
+def evaluate_frames(results: list[FrameResult], min_pixels: int = 50) -> DetectionMetrics:
+    """Mask AP@0.5, AP@[.5:.95], per-class AP@0.5 and recall over frames."""
+    if not results:
+        raise EvaluationError('no frames to evaluate')
+    # per class: (score, IoUs with the frame's GT of the class, their crowd flags, frame, rank in frame)
+    dets: dict[str, list[tuple]] = defaultdict(list)
+    gt_counts: dict[str, int] = defaultdict(int)
+    det_counts: dict[str, int] = defaultdict(int)
+    for f, fr in enumerate(results):
+        for label in {lbl for lbl, _ in fr.ground_truth} | {lbl for lbl, _, _ in fr.detections}:
+            gts = [m for lbl, m in fr.ground_truth if lbl == label]
+            crowd = np.array([m.sum() < min_pixels for m in gts], bool)
+            gt_counts[label] += int((~crowd).sum())
+            ds = [(s, m) for lbl, s, m in fr.detections if lbl == label]
+            det_counts[label] += len(ds)
+            if not ds:
+                continue
+            gstack = np.stack(gts) if gts else np.zeros((0,) + ds[0][1].shape, bool)
+            ious = mask_iou(np.stack([m for _, m in ds]), gstack)
+            order = np.argsort([-s for s, _ in ds], kind='stable')
+            for rank, i in enumerate(order.tolist()):
+                dets[label].append((ds[i][0], ious[i], crowd, f, rank))
+    per_thr_ap: dict[float, dict[str, float]] = {}
+    tp_total50 = 0
+    det_total50 = 0
+    recall: dict[str, float] = {}
+    for thr in THRESHOLDS:
+        aps = {}
+        for label in gt_counts:
+            tp, scores = _class_tp(dets.get(label, []), thr)
+            aps[label] = average_precision(tp, scores, gt_counts[label])
+            if thr == 0.5:
+                tp_total50 += int(tp.sum())
+                det_total50 += len(tp)
+                if gt_counts[label]:
+                    recall[label] = float(tp.sum()) / gt_counts[label]
+        per_thr_ap[thr] = {c: v for c, v in aps.items() if not np.isnan(v)}
+    ap50 = per_thr_ap[0.5]
+    mean = [np.mean(list(per_thr_ap[t].values())) for t in THRESHOLDS if per_thr_ap[t]]
+    n_gt = sum(gt_counts.values())
+    return DetectionMetrics(ap50=float(np.mean(list(ap50.values()))) if ap50 else 0.0,
+                            ap=float(np.mean(mean)) if mean else 0.0, per_class_ap50=ap50,
+                            per_class_recall=recall, gt_counts={c: n for c, n in gt_counts.items() if n},
+                            det_counts=dict(det_counts), frames=len(results),
+                            recall50=tp_total50 / max(n_gt, 1), precision50=tp_total50 / max(det_total50, 1))
+
+
+def _class_tp(entries: list, thr: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy matching per frame in score order; returns tp flags and scores of non-ignored detections."""
+    by_frame: dict[int, list] = defaultdict(list)
+    for e in entries:
+        by_frame[e[3]].append(e)
+    tps, scores = [], []
+    for frame_entries in by_frame.values():
+        frame_entries.sort(key=lambda e: e[4])            # score order within the frame
+        taken = np.zeros(len(frame_entries[0][1]), bool)
+        for score, ious, crowd, _, _ in frame_entries:
+            cand = np.where(taken | crowd, -1.0, ious)
+            j = int(cand.argmax()) if len(cand) else -1
+            if j >= 0 and cand[j] >= thr:
+                taken[j] = True
+                tps.append(True)
+            elif crowd.any() and ious[crowd].max() >= thr:
+                continue                                   # it found a tiny (crowd) object: ignored
+            else:
+                tps.append(False)
+            scores.append(score)
+    return np.array(tps, bool), np.array(scores, float)
+
+
+def frames_of_dataset(detector, frames, min_pixels_gt: int = 1) -> list[FrameResult]:
+    """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset)."""
+    from essg_perception.frame import Frame
+    out = []
+    K = _intrinsics(frames.rgb.shape[1:3])
+    for i in range(len(frames)):
+        frame = Frame(rgb=frames.rgb[i], depth=frames.depth[i].astype(np.float32), K=K, rotation=np.eye(3),
+                      position=np.zeros(3), scene=frames.scene, step=i)
+        dets = [(d.label, d.score, d.mask) for d in detector.detect(frame)]
+        gts = [(OBJECT_CLASSES[c - 1], m) for c, m in frames.ground_truth(i, min_pixels_gt)]
+        out.append(FrameResult(dets, gts))
+    return out
+
+
+def _intrinsics(shape: tuple[int, int], fov_deg: float = 90.0) -> np.ndarray:
+    """The simulator's pinhole (vertical FoV; only needed to build a valid Frame)."""
+    h, w = shape
+    f = (h / 2) / np.tan(np.radians(fov_deg) / 2)
+    return np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])

@@ -1,0 +1,144 @@
+"""SGGen local graph nodes for the viewpoint cache: a learned detector's nodes of every cached viewpoint.
+
+``write_detector_nodes`` renders each viewpoint of a cached scene again (the cache keeps no full
+frames), runs a detector through the same LocalGraphBuilder as the perception node and writes
+``nodes_<name>.npz`` beside ``nodes.npz`` (essg_policy.cache), in the same format plus the
+instances' class distributions, which the global graph's voting needs:
+
+- ``ptr`` (V + 1,), ``data`` (M, 11) float32: label index, score, box centre (3), size (3),
+  number of points, the GT node id of the object most of the mask covers (-1: mostly none),
+  stored points; ``point_ptr`` (M + 1,), ``points`` (P, 3) float16 -- as nodes.npz;
+- ``class_ids`` (M, K) int16 (-1 = padding) and ``class_probs`` (M, K) float32: the top-K entries
+  of each node's class_scores.
+
+``read_detector_nodes`` returns what ``SceneCache.local_nodes`` returns, with the class scores;
+``write_detector_edges`` predicts their local edges (``edges_<name>_<predictor>.npz``).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX
+from essg_graph.scene_graph import Box3D, ObjectNode, viewpoint_key
+from essg_policy.cache import CacheError, SceneCache, _csr, subsample
+
+TOP_CLASSES = 5
+
+
+def nodes_path(cache: SceneCache, name: str) -> Path:
+    return cache.root / f'nodes_{name}.npz'
+
+
+def _majority_gt(mask: np.ndarray, instances: np.ndarray, object_ids: dict[int, str], gt_of: dict[str, int]) -> int:
+    ids, counts = np.unique(instances[mask], return_counts=True)
+    if not len(ids):
+        return -1
+    k = int(counts.argmax())
+    if ids[k] == 0 or counts[k] * 2 < mask.sum():
+        return -1
+    return gt_of.get(object_ids.get(int(ids[k]), ''), -1)
+
+
+def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim=None, progress=None,
+                         overwrite: bool = False) -> Path:
+    """Run ``builder`` (a LocalGraphBuilder with a learned detector) on every viewpoint of ``cache``."""
+    from essg_perception.frame import Frame
+    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    path = nodes_path(cache, name)
+    if path.is_file() and not overwrite:
+        return path
+    meta = cache.meta
+    if sim is None:
+        sim = EmbeddedSimulator(SimConfig(width=int(meta['width']), height=int(meta['height'])))
+    sim.load(cache.scene)
+    if not np.allclose(sim.intrinsics(), cache.K, atol=1e-6):
+        raise CacheError(f'{cache.root}: the simulator\'s camera {sim.intrinsics().tolist()} is not the '
+                         f'cache\'s {cache.K.tolist()}')
+    gt_of = {n.object_id: i for i, n in cache.ground_truth().nodes.items()}
+    node_rows, point_rows, class_rows = [], [], []
+    for v in range(cache.num_viewpoints):
+        obs = sim.render(cache.viewpoint(v))
+        frame = Frame.from_observation(obs)
+        result = builder.build(frame)
+        masks = {inst.instance_id: inst.mask for inst in result.instances}
+        rows, pts, classes = [], [], []
+        for nid, node in result.local.graph.nodes.items():
+            cloud = subsample(result.local.points[nid])
+            gt = _majority_gt(masks[nid], obs.instances, obs.instance_object_ids, gt_of)
+            rows.append([CLASS_INDEX[node.label], node.score, *node.box.center, *node.box.size, node.num_points,
+                         gt, len(cloud)])
+            pts.append(cloud)
+            top = sorted(node.class_scores.items(), key=lambda kv: -kv[1])[:TOP_CLASSES]
+            classes.append([(CLASS_INDEX[c], p) for c, p in top] + [(-1, 0.0)] * (TOP_CLASSES - len(top)))
+        node_rows.append(np.array(rows, np.float64).reshape(-1, 11))
+        point_rows.append(np.concatenate(pts) if pts else np.zeros((0, 3)))
+        class_rows.append(np.array(classes, np.float64).reshape(-1, TOP_CLASSES, 2))
+        if progress is not None:
+            progress.update(1)
+    nptr, nodes = _csr(node_rows, np.float64)
+    _, points = _csr(point_rows, np.float16)
+    _, cls = _csr(class_rows, np.float64)
+    cls = cls.reshape(-1, TOP_CLASSES, 2)
+    node_point_ptr = np.concatenate([[0], np.cumsum(nodes[:, 10] if len(nodes) else [])]).astype(np.int64)
+    tmp = path.with_name(path.name + '.tmp.npz')
+    np.savez(tmp, ptr=nptr, data=nodes.astype(np.float32).reshape(-1, 11), point_ptr=node_point_ptr,
+             points=points.reshape(-1, 3), class_ids=cls[:, :, 0].astype(np.int16),
+             class_probs=cls[:, :, 1].astype(np.float32))
+    os.replace(tmp, path)   # complete or absent
+    return path
+
+
+_LOADED: dict[tuple[str, str], dict] = {}
+
+
+def _load(cache: SceneCache, name: str) -> dict:
+    key = (str(cache.root), name)
+    if key not in _LOADED:
+        path = nodes_path(cache, name)
+        if not path.is_file():
+            raise CacheError(f'{path} missing: run essg detector nodes --cache {cache.root.parent} '
+                             f'--scenes {cache.scene}')
+        _LOADED[key] = dict(np.load(path))
+    return _LOADED[key]
+
+
+def read_detector_nodes(cache: SceneCache, v: int, name: str = 'sggen'
+                        ) -> tuple[list[ObjectNode], dict[int, np.ndarray], list[int]]:
+    """Like ``SceneCache.local_nodes``: the detector's nodes (ids 1..n) of viewpoint ``v`` with their
+    class distributions, their points and the GT node id each mostly covers (-1: none)."""
+    z = _load(cache, name)
+    ptr, data, pptr, pts = z['ptr'], z['data'], z['point_ptr'], z['points']
+    first = int(ptr[v])
+    pos, yaw = cache.pose(v)
+    vp = viewpoint_key(pos[0], pos[1], yaw)
+    nodes, points, gt_ids = [], {}, []
+    for k, row in enumerate(data[ptr[v]:ptr[v + 1]]):
+        nid = k + 1
+        label = OBJECT_CLASSES[int(row[0])]
+        scores = {OBJECT_CLASSES[int(c)]: float(p) for c, p in zip(z['class_ids'][first + k], z['class_probs'][first + k])
+                  if c >= 0}
+        nodes.append(ObjectNode(id=nid, label=label, box=Box3D(tuple(row[2:5]), tuple(row[5:8])), score=float(row[1]),
+                                class_scores=scores or {label: float(row[1])}, num_points=int(row[8]),
+                                viewpoints={vp}))
+        points[nid] = pts[pptr[first + k]:pptr[first + k + 1]].astype(np.float64)
+        gt_ids.append(int(row[9]))
+    return nodes, points, gt_ids
+
+
+def write_detector_edges(cache: SceneCache, predictor, predictor_name: str, name: str = 'sggen') -> Path:
+    """Local edges of the detector's nodes with ``predictor``: ``edges_<name>_<predictor_name>.npz``
+    (the format of cache.write_edges, so ``SceneCache.edges(f'{name}_{predictor_name}')`` reads it)."""
+    rows = []
+    for v in range(cache.num_viewpoints):
+        nodes, _, _ = read_detector_nodes(cache, v, name)
+        pos, yaw = cache.pose(v)
+        rels = predictor.predict(nodes, np.asarray(pos), yaw)
+        rows.append(np.array([(r.subject, r.object, PREDICATE_INDEX[r.predicate], r.score) for r in rels],
+                             np.float32).reshape(-1, 4))
+    ptr, data = _csr(rows, np.float32)
+    path = cache.root / f'edges_{name}_{predictor_name}.npz'
+    np.savez(path, ptr=ptr, data=data.reshape(-1, 4))
+    return path
