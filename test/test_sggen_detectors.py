@@ -102,6 +102,21 @@ def test_learned_detector_runs_on_onnxruntime_and_torch_alike(random_checkpoint,
     assert abs(sum(found[0].class_scores.values()) - 1) < 1e-3 and found[0].class_scores['Chair'] > 0.5
 
 
+def test_an_onnx_file_beside_the_checkpoint_is_used_only_when_exported_from_it(random_checkpoint, tmp_path):
+    import shutil
+    from essg_perception.learned_detector import export_onnx, file_digest
+    from essg_perception.segnet import load_segnet
+    ckpt = tmp_path / 'mine.pt'
+    shutil.copyfile(random_checkpoint, ckpt)
+    model, _ = load_segnet(ckpt)
+    export_onnx(model, ckpt.with_suffix('.onnx'), 64, {'checkpoint_sha256': file_digest(ckpt)})
+    det = LearnedDetector.from_checkpoint(ckpt, runtime='onnxruntime', onnx_cache=tmp_path / 'cache')
+    assert det.runtime.path == ckpt.with_suffix('.onnx') and not (tmp_path / 'cache').exists()
+    export_onnx(model, ckpt.with_suffix('.onnx'), 64, {'checkpoint_sha256': 'another'})   # stale
+    det = LearnedDetector.from_checkpoint(ckpt, runtime='onnxruntime', onnx_cache=tmp_path / 'cache')
+    assert det.runtime.path.parent == tmp_path / 'cache'
+
+
 def test_shipped_learned_detector_needs_no_ground_truth():
     assert default_checkpoint('sggen_segnet.pt').is_file(), 'the committed SGGen checkpoint'
     from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig

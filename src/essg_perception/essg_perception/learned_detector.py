@@ -159,6 +159,7 @@ class OnnxRuntime:
         if threads:
             options.intra_op_num_threads = threads
         options.log_severity_level = 3
+        self.path = Path(path)
         try:
             self.session = ort.InferenceSession(str(path), options, providers=['CPUExecutionProvider'])
         except Exception as exc:  # onnxruntime raises its own exception types
@@ -170,22 +171,29 @@ class OnnxRuntime:
         return logits, boundary
 
 
-def export_onnx(model, path: str | Path, input_size: int = 160) -> Path:
+def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[str, str] | None = None) -> Path:
     """SegNet -> ONNX (opset 17, dynamic height and width): input ``input`` (1, 4, H, W) float32,
-    outputs ``classes`` (1, C, H, W) logits and ``boundary`` (1, 1, H, W) logits."""
+    outputs ``classes`` (1, C, H/s, W/s) logits and ``boundary`` (1, 1, H/s, W/s) logits; ``metadata``
+    goes into the file's metadata_props (the source checkpoint's digest, the input size)."""
     import warnings
 
+    import onnx
     import torch
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     x = torch.zeros(1, model.config.in_channels, input_size, input_size)
-    axes = {'input': {2: 'height', 3: 'width'}, 'classes': {2: 'height', 3: 'width'},
-            'boundary': {2: 'height', 3: 'width'}}
+    axes = {'input': {2: 'height', 3: 'width'}, 'classes': {2: 'out_height', 3: 'out_width'},
+            'boundary': {2: 'out_height', 3: 'out_width'}}
     tmp = path.with_name(path.name + '.tmp')
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')   # the TorchScript exporter's deprecation notice
         torch.onnx.export(model.eval(), (x,), str(tmp), dynamo=False, opset_version=17, input_names=['input'],
                           output_names=['classes', 'boundary'], dynamic_axes=axes)
+    proto = onnx.load(str(tmp))
+    for key, value in {'input_size': str(input_size), **(metadata or {})}.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, str(value)
+    onnx.save(proto, str(tmp))
     tmp.replace(path)
     return path
 
@@ -194,16 +202,26 @@ def file_digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
+def onnx_metadata(path: Path) -> dict[str, str]:
+    import onnx
+    try:
+        return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+    except Exception:   # an unreadable file has no usable metadata
+        return {}
+
+
 def onnx_for(checkpoint: Path, model, input_size: int, cache_dir: Path | None = None) -> Path:
-    """The ONNX export of ``checkpoint``: next to it when it exists (``<name>.onnx``), else exported
-    once into ``cache_dir`` (default ``~/.cache/essg``), keyed by the checkpoint's digest."""
+    """The ONNX export of ``checkpoint``: ``<name>.onnx`` beside it when that file was exported from
+    this very checkpoint (its metadata holds the checkpoint's digest), else exported once into
+    ``cache_dir`` (default ``~/.cache/essg``), keyed by the digest."""
+    digest = file_digest(checkpoint)
     beside = checkpoint.with_suffix('.onnx')
-    if beside.is_file() and beside.stat().st_mtime >= checkpoint.stat().st_mtime:
+    if beside.is_file() and onnx_metadata(beside).get('checkpoint_sha256') == digest:
         return beside
     cache_dir = Path(cache_dir) if cache_dir else Path.home() / '.cache' / 'essg'
-    target = cache_dir / f'{checkpoint.stem}-{file_digest(checkpoint)}.onnx'
+    target = cache_dir / f'{checkpoint.stem}-{digest}.onnx'
     if not target.is_file():
-        export_onnx(model, target, input_size)
+        export_onnx(model, target, input_size, {'checkpoint_sha256': digest})
     return target
 
 

@@ -31,18 +31,59 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tr.add_argument('--seed', type=int, default=0)
     tr.add_argument('--install', type=Path, default=None,
                     help='copy the best weights here when done (e.g. src/essg_perception/models/sggen_segnet.pt)')
+    ev = sub.add_parser('evaluate', help='mask AP@0.5, AP@[.5:.95] and per-class recall on a dataset split')
+    ev.add_argument('--data', type=Path, default=Path('data/detector'))
+    ev.add_argument('--split', default='val', choices=['train', 'val', 'test'])
+    _detector_options(ev)
+    ev.add_argument('--json', type=Path, default=None, help='also write the metrics here')
+    ex = sub.add_parser('export', help='export a SegNet checkpoint to ONNX (beside it, or --out)')
+    ex.add_argument('--weights', type=Path, default=None, help='SegNet checkpoint (default: the shipped one)')
+    ex.add_argument('--out', type=Path, default=None)
+    wk = sub.add_parser('walks', help='global graph P/R of fixed seeded walks: learned detector vs RelCls')
+    wk.add_argument('--scenes', nargs='*', default=None, help='default: the validation floorplans')
+    wk.add_argument('--steps', type=int, default=30)
+    wk.add_argument('--seed', type=int, default=0)
+    wk.add_argument('--predictor', default='geometric', choices=['gcn', 'geometric', 'none'])
+    _detector_options(wk)
+    wk.add_argument('--json', type=Path, default=None)
+    nd = sub.add_parser('nodes', help='write nodes_sggen.npz (+ edges) into viewpoint cache scenes (essg train cache)')
+    nd.add_argument('--cache', type=Path, default=Path('data/cache'), help='viewpoint cache root')
+    nd.add_argument('--scenes', nargs='*', default=None, help='default: the test floorplans present in the cache')
+    nd.add_argument('--name', default='sggen')
+    nd.add_argument('--predictors', nargs='*', default=['geometric'], help='also write their local edges')
+    _detector_options(nd)
+
+
+def _detector_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--detector', default='learned', choices=['learned', 'torchvision', 'onnx', 'relcls'])
+    p.add_argument('--weights', type=Path, default=None, help='default: the shipped SegNet checkpoint')
+    p.add_argument('--class-map', type=Path, default=None, help='torchvision / onnx class map')
+    p.add_argument('--runtime', default='auto', choices=['auto', 'onnxruntime', 'torch'])
+    p.add_argument('--score-threshold', type=float, default=0.3)
+    p.add_argument('--min-pixels', type=int, default=50)
+    p.add_argument('--threads', type=int, default=1)
+
+
+def _make(args):
+    from essg_perception.factory import make_detector
+    return make_detector(args.detector, min_pixels=args.min_pixels, weights=args.weights or '',
+                         class_map=args.class_map or '', score_threshold=args.score_threshold, runtime=args.runtime,
+                         threads=args.threads)
 
 
 def run(args: argparse.Namespace) -> int:
-    handlers = {'dataset': _dataset, 'train': _train}
+    handlers = {'dataset': _dataset, 'train': _train, 'evaluate': _evaluate, 'export': _export, 'walks': _walks,
+                'nodes': _nodes}
     if args.detector_command not in handlers:
         print(f'essg detector: choose one of {", ".join(handlers)} (see essg detector --help)', file=sys.stderr)
         return 2
     from essg_perception.detection_dataset import DatasetError
+    from essg_perception.learned_detector import LearnedDetectorError
     from essg_perception.train_detector import TrainingError
+    from essg_policy.cache import CacheError
     try:
         return handlers[args.detector_command](args)
-    except (DatasetError, TrainingError, ValueError) as exc:
+    except (DatasetError, TrainingError, LearnedDetectorError, CacheError, ValueError) as exc:
         print(f'essg detector: {exc}', file=sys.stderr)
         return 1
 
@@ -72,4 +113,96 @@ def _train(args) -> int:
         args.install.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(best, args.install)
         print(f'installed {args.install}')
+    return 0
+
+
+def _evaluate(args) -> int:
+    import json
+
+    from essg_perception.sggen_eval import dataset_metrics
+    det = _make(args)
+    m, ms = dataset_metrics(det, args.data, args.split, min_pixels=args.min_pixels)
+    runtime = getattr(det, 'runtime_name', '')
+    print(f'{args.split}: {m.frames} frames, {sum(m.gt_counts.values())} objects >= {args.min_pixels} px; '
+          f'{det.name} {runtime} {ms:.0f} ms/frame (detector + instances)')
+    print(f'mask AP@0.5 {m.ap50:.3f}   AP@[.5:.95] {m.ap:.3f}   recall@0.5 {m.recall50:.3f}   '
+          f'precision@0.5 {m.precision50:.3f}   ({len(m.per_class_ap50)} classes with ground truth)')
+    print(f'{"class":<18} {"GT":>5} {"det":>5} {"AP50":>6} {"recall":>7}')
+    for c, n, d, ap, r in m.table():
+        print(f'{c:<18} {n:>5} {d:>5} {ap:>6.3f} {r:>7.3f}')
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({'ap50': m.ap50, 'ap': m.ap, 'recall50': m.recall50,
+                                         'precision50': m.precision50, 'ms_per_frame': ms, 'frames': m.frames,
+                                         'per_class': [dict(zip(('class', 'gt', 'det', 'ap50', 'recall'), row))
+                                                       for row in m.table()]}, indent=1))
+    return 0
+
+
+def _export(args) -> int:
+    from essg_perception.factory import DEFAULT_DETECTOR, default_checkpoint
+    from essg_perception.learned_detector import export_onnx, file_digest
+    from essg_perception.segnet import load_segnet
+    weights = args.weights or default_checkpoint(DEFAULT_DETECTOR)
+    model, _ = load_segnet(weights)
+    out = export_onnx(model, args.out or weights.with_suffix('.onnx'), model.config.input_size,
+                      {'checkpoint_sha256': file_digest(weights), 'checkpoint': weights.name})
+    print(f'{out} ({out.stat().st_size / 1e6:.1f} MB)')
+    return 0
+
+
+def _builder(detector, predictor: str):
+    from essg_perception.factory import make_predictor
+    from essg_perception.local_graph import LocalGraphBuilder
+    return LocalGraphBuilder(detector, make_predictor(predictor))
+
+
+def _walks(args) -> int:
+    import json
+    from dataclasses import asdict
+
+    from essg_perception.factory import make_detector
+    from essg_perception.sggen_eval import path_graph_metrics
+    from essg_sim_bridge.scenes import scene_names
+    scenes = args.scenes or scene_names('val')
+    builders = {'relcls': _builder(make_detector('relcls', min_pixels=args.min_pixels), args.predictor),
+                args.detector: _builder(_make(args), args.predictor)}
+    out = path_graph_metrics(builders, scenes, steps=args.steps, seed=args.seed)
+    print(f'{len(scenes)} scenes, walks of {args.steps} actions (seed {args.seed}), predictor {args.predictor}')
+    print(f'{"detector":<12} {"nodes":>6} {"P_node":>7} {"R_node":>7} {"P_edge":>7} {"R_edge":>7} {"REPLACE":>8} {"ms/frame":>9}')
+    for name, summary in out.items():
+        print(f'{name:<12} {summary.mean("nodes"):>6.1f} {summary.mean("p_node"):>7.3f} {summary.mean("r_node"):>7.3f} '
+              f'{summary.mean("p_edge"):>7.3f} {summary.mean("r_edge"):>7.3f} {summary.mean("replaced"):>8.1f} '
+              f'{summary.mean("ms_per_frame"):>9.0f}')
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({k: [asdict(r) for r in v.results] for k, v in out.items()}, indent=1))
+    return 0
+
+
+def _nodes(args) -> int:
+    import time
+
+    from tqdm import tqdm
+
+    from essg_perception.factory import make_predictor
+    from essg_policy.cache import SceneCache, complete_scenes
+    from essg_policy.detector_nodes import write_detector_edges, write_detector_nodes
+    from essg_sim_bridge.scenes import scene_names
+    scenes = complete_scenes(args.cache, args.scenes or scene_names('test'))
+    if not scenes:
+        print(f'essg detector nodes: no complete cache scenes under {args.cache}', file=sys.stderr)
+        return 1
+    builder = _builder(_make(args), 'none')
+    caches = [SceneCache.open(args.cache, s) for s in scenes]
+    bar = tqdm(total=sum(c.num_viewpoints for c in caches), desc=f'nodes_{args.name}', unit='viewpoint')
+    t0 = time.perf_counter()
+    for cache in caches:
+        bar.set_postfix_str(cache.scene)
+        write_detector_nodes(cache, builder, name=args.name, progress=bar)
+        for predictor in args.predictors:
+            write_detector_edges(cache, make_predictor(predictor), predictor, args.name)
+    bar.close()
+    n = sum(c.num_viewpoints for c in caches)
+    print(f'{len(caches)} scenes, {n} viewpoints, {1000 * (time.perf_counter() - t0) / max(n, 1):.0f} ms/viewpoint')
     return 0

@@ -1,0 +1,100 @@
+"""SGGen detector figures: the resolution trade-off and inference time on torch vs onnxruntime.
+
+    python bench/bench_sggen_detector.py --data data/detector resolution   # mask ceiling vs network size
+    python bench/bench_sggen_detector.py --data data/detector speed        # ms per 300x300 frame
+
+resolution: for each output size the network could predict at, the ground-truth instance masks
+of the validation frames (>= 50 px at 300 x 300) are downscaled (nearest) and upsampled back; the
+share of objects whose round trip keeps IoU >= 0.5 is the recall any detector at that size can
+reach at AP@0.5, and the mean IoU its mask quality ceiling. The network's time at the matching
+input size is printed beside (random weights: the time does not depend on them).
+speed: the shipped checkpoint on real frames, network only and the whole detect() (resize,
+network, instances, upsampled masks), torch and onnxruntime, 1 and 2 threads.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from essg_perception.detection_dataset import iter_split
+from essg_perception.detector_eval import _intrinsics
+from essg_perception.frame import Frame
+
+
+def timed(fn, repeat: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return 1000 * (time.perf_counter() - t0) / repeat
+
+
+def resolution(data: Path, frames_per_scene: int, threads: int) -> None:
+    from essg_perception.learned_detector import OnnxRuntime, export_onnx
+    from essg_perception.segnet import SegNet, SegNetConfig
+    masks = []
+    for fr in iter_split(data, 'val'):
+        for i in range(0, len(fr), max(1, len(fr) // frames_per_scene)):
+            masks += [m for _, m in fr.ground_truth(i, 50)]
+    print(f'{len(masks)} validation objects >= 50 px at 300 x 300')
+    print(f'{"input":>6} {"output":>7} {"recall ceiling":>15} {"mean IoU":>9} {"ORT ms":>7}')
+    tmp = Path(tempfile.mkdtemp())
+    for inp in (96, 128, 160, 208, 304):
+        out = inp // 2
+        ious = []
+        for m in masks:
+            small = cv2.resize(m.astype(np.uint8), (out, out), interpolation=cv2.INTER_NEAREST)
+            back = cv2.resize(small, m.shape[::-1], interpolation=cv2.INTER_NEAREST).astype(bool)
+            ious.append((back & m).sum() / max((back | m).sum(), 1))
+        ious = np.array(ious)
+        model = SegNet(SegNetConfig(input_size=inp))
+        rt = OnnxRuntime(export_onnx(model, tmp / f'{inp}.onnx', inp), threads)
+        x = np.zeros((1, 4, inp, inp), np.float32)
+        print(f'{inp:>6} {out:>7} {np.mean(ious >= 0.5):>15.3f} {ious.mean():>9.3f} {timed(lambda: rt(x), 5):>7.0f}',
+              flush=True)
+
+
+def speed(data: Path, weights: Path | None, repeat: int) -> None:
+    from essg_perception.factory import DEFAULT_DETECTOR, default_checkpoint
+    from essg_perception.learned_detector import LearnedDetector, input_tensor, network_size, resize_frame
+    weights = weights or default_checkpoint(DEFAULT_DETECTOR)
+    fr = next(iter_split(data, 'val'))
+    frames = [Frame(rgb=fr.rgb[i], depth=fr.depth[i].astype(np.float32), K=_intrinsics(fr.rgb.shape[1:3]),
+                    rotation=np.eye(3), position=np.zeros(3)) for i in range(min(repeat, len(fr)))]
+    print(f'{weights.name}, {len(frames)} frames of {frames[0].shape}')
+    print(f'{"runtime":<12} {"threads":>7} {"network ms":>11} {"detect() ms":>12}')
+    for runtime in ('onnxruntime', 'torch'):
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            det = LearnedDetector.from_checkpoint(weights, runtime=runtime, threads=threads)
+            size = network_size(frames[0].shape, det.input_size, det.multiple)
+            xs = [input_tensor(*resize_frame(f.rgb, f.depth, size))[None] for f in frames]
+            it = iter(range(10 ** 9))
+            net = timed(lambda: det.runtime(xs[next(it) % len(xs)]), len(xs))
+            full = timed(lambda: det.detect(frames[next(it) % len(frames)]), len(frames))
+            print(f'{runtime:<12} {threads:>7} {net:>11.1f} {full:>12.1f}', flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('part', choices=['resolution', 'speed'])
+    ap.add_argument('--data', type=Path, default=Path('data/detector'))
+    ap.add_argument('--weights', type=Path, default=None)
+    ap.add_argument('--frames-per-scene', type=int, default=10)
+    ap.add_argument('--repeat', type=int, default=10)
+    ap.add_argument('--threads', type=int, default=2)
+    args = ap.parse_args()
+    if args.part == 'resolution':
+        resolution(args.data, args.frames_per_scene, args.threads)
+    else:
+        speed(args.data, args.weights, args.repeat)
+
+
+if __name__ == '__main__':
+    main()

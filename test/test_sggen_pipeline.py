@@ -1,0 +1,129 @@
+"""SGGen end to end: the perception node with the learned detector in a real process, the three-node
+pipeline on a short path with it, a bad detector configuration, and the SGGen nodes of a viewpoint cache."""
+from pathlib import Path
+
+import numpy as np
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import msg_to_graph, msg_to_local_graph
+from essg_graph.labels import CLASS_INDEX
+from essg_graph.metrics import evaluate
+from essg_interfaces.msg import DetectionArray, NavAction, RGBDFrame, SceneGraph
+from essg_interfaces.srv import ResetEpisode
+from essg_perception.factory import make_detector
+from essg_perception.local_graph import LocalGraphBuilder
+from essg_perception.predicates import NoRelations
+from essg_sim_bridge.actions import decode_action
+from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+from sim_messages import frame_msg
+
+PARAMS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params'
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SIZE = {'width': 160, 'height': 160}
+LEARNED = {'detector': 'learned', 'predictor': 'geometric', 'min_pixels': 20}
+
+
+def test_perception_node_with_the_learned_detector_ignores_ground_truth(nodes, probe):
+    obs = EmbeddedSimulator(SimConfig(**SIZE)).reset('FloorPlan1', start=(2, 4, 2))
+    proc = nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')], params=LEARNED)
+    graphs = probe.subscribe('/essg/local_graph', SceneGraph, RELIABLE, wait_for_publishers=1, timeout=60)
+    detections = probe.subscribe('/essg/detections', DetectionArray, RELIABLE, wait_for_publishers=1)
+    frames = probe.publisher('/essg/frame', RGBDFrame, RELIABLE)
+    msg = frame_msg(obs, step=0)
+    msg.instances, msg.instance_ids, msg.instance_labels, msg.instance_object_ids = Image(), [], [], []  # a robot frame
+    frames.publish(msg)
+    graph = wait_until(lambda: next((g for g in list(graphs) if g.step == 0), None), 60, 'the local graph')
+    local = msg_to_local_graph(graph)
+    assert 'detector=learned (onnxruntime)' in proc.output()
+    assert len(local.graph.nodes) >= 2
+    assert {n.label for n in local.graph.nodes.values()} & set(obs.instance_labels.values())
+    for node in local.graph.nodes.values():
+        assert node.label in CLASS_INDEX and 0 < node.score <= 1 and node.label in node.class_scores
+    det = wait_until(lambda: next((d for d in list(detections) if d.step == 0), None), 30, 'the detections')
+    assert det.detector == 'learned' and len(det.detections) >= len(local.graph.nodes)
+    assert (det.mask.width, det.mask.height) == (160, 160)
+    assert proc.alive()
+
+
+def test_a_detector_without_its_weights_stops_the_node_with_a_clear_error(nodes):
+    proc = nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')],
+                       params={'detector': 'torchvision', 'detector_weights': '/nonexistent/model.pth'})
+    code = wait_until(lambda: proc.poll(), 60, 'the node to exit')
+    assert code == 2 and "'/nonexistent/model.pth' not found" in proc.output()
+
+
+ACTIONS = [2, 2, 1 * 3 + 1, 2, 1 * 3 + 0]
+START = (-6, -6, 1)
+
+
+def test_sggen_pipeline_builds_a_global_graph_from_learned_detections(nodes, probe):
+    nodes.start('essg_sim_bridge', 'sim_bridge', param_files=[str(PARAMS / 'sim_bridge.yaml')],
+                params={**SIZE, 'resend_timeout': 0.0})
+    nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')], params=LEARNED)
+    nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS / 'global_graph.yaml')])
+    graphs = probe.subscribe('/essg/global_graph', SceneGraph, LATCHED, wait_for_publishers=1, timeout=60)
+    actions = probe.publisher('/essg/action', NavAction, RELIABLE)
+    probe.wait_for_subscriber('/essg/local_graph')
+    reply = probe.call('/essg/reset_episode', ResetEpisode,
+                       ResetEpisode.Request(scene='FloorPlan1', start_x=START[0] * 0.25, start_y=START[1] * 0.25,
+                                            start_yaw=START[2] * 1.5707963), timeout=60)
+    assert reply.success, reply.message
+    for step, index in enumerate(ACTIONS):
+        wait_until(lambda s=step: any(g.episode == reply.episode and g.step == s for g in list(graphs)), 60,
+                   f'the global graph of step {step}')
+        move, rotate = decode_action(index)
+        actions.publish(NavAction(episode=reply.episode, step=step, move=move, rotate=rotate, policy='test'))
+    last = wait_until(lambda: next((g for g in list(graphs) if g.step == len(ACTIONS)), None), 60, 'the last graph')
+    online = msg_to_graph(last)
+    sim = EmbeddedSimulator(SimConfig(**SIZE))
+    sim.load('FloorPlan1')
+    m = evaluate(online, sim.ground_truth())
+    assert len(online.nodes) >= 5 and m.tp_node >= 3, m   # node precision below 1 is SGGen's normal
+
+
+class FewViewpoints:
+    """A simulator that shows only a handful of viewpoints (every action stays): a tiny cache."""
+
+    def __init__(self, sim, n):
+        self.sim, self.n = sim, n
+
+    def viewpoints(self):
+        return self.sim.viewpoints()[::97][:self.n]
+
+    def transition(self, vp, action):
+        return vp, True
+
+    def __getattr__(self, name):
+        return getattr(self.sim, name)
+
+
+def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
+    from essg_perception.predicates import GeometricPredictor
+    from essg_policy.cache import SceneCache, build_scene
+    from essg_policy.detector_nodes import read_detector_nodes, write_detector_edges, write_detector_nodes
+    sim = FewViewpoints(EmbeddedSimulator(SimConfig(**SIZE)), 4)
+    relcls = LocalGraphBuilder(make_detector('relcls', min_pixels=20), NoRelations())
+    build_scene(sim, 'FloorPlan1', tmp_path, relcls)
+    cache = SceneCache.open(tmp_path, 'FloorPlan1')
+    learned = LocalGraphBuilder(make_detector('learned', min_pixels=20), NoRelations())
+    path = write_detector_nodes(cache, learned, sim=sim)
+    assert path.name == 'nodes_sggen.npz'
+    total = 0
+    for v in range(cache.num_viewpoints):
+        nodes, points, gt_ids = read_detector_nodes(cache, v)
+        from essg_perception.frame import Frame
+        direct = learned.build(Frame.from_observation(sim.render(cache.viewpoint(v)))).local.graph
+        assert [n.label for n in nodes] == [n.label for n in direct.nodes.values()]
+        for node, ref in zip(nodes, direct.nodes.values()):
+            assert abs(node.score - ref.score) < 1e-5 and node.num_points == ref.num_points
+            assert set(node.class_scores) == set(ref.class_scores)
+            assert np.allclose(node.box.center, ref.box.center, atol=1e-4)
+            assert 0 < len(points[node.id]) <= 300
+        assert all(g == -1 or g in cache.ground_truth().nodes for g in gt_ids)
+        total += len(nodes)
+    assert total >= 4
+    edges = write_detector_edges(cache, GeometricPredictor(), 'geometric')
+    assert edges.name == 'edges_sggen_geometric.npz' and cache.edges('sggen_geometric') is not None
