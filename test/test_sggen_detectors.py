@@ -208,3 +208,36 @@ def test_factory_rejects_unknown_names_and_devices(random_checkpoint):
     with pytest.raises(PerceptionConfigError, match='SegNet'):
         make_detector('learned', weights=Path(__file__))
     assert OBJECT_CLASSES[CHAIR - 1] == 'Chair'
+
+
+def test_dataset_resumes_and_training_checkpoints_and_resumes(tmp_path):
+    import json
+    from essg_perception.detection_dataset import (DatasetConfig, DatasetError, build_dataset, iter_split,
+                                                   scene_path)
+    from essg_perception.train_detector import TrainConfig, train
+    config = DatasetConfig(frames_train=3, frames_val=2, width=64, height=64, seed=1)
+    splits = {'train': ['FloorPlan1'], 'val': ['FloorPlan21']}
+    assert build_dataset(tmp_path, splits, config, progress=False) == {'train': 3, 'val': 2}
+    stamp = scene_path(tmp_path, 'train', 'FloorPlan1').stat().st_mtime_ns
+    build_dataset(tmp_path, splits, config, progress=False)                    # complete scenes are skipped
+    assert scene_path(tmp_path, 'train', 'FloorPlan1').stat().st_mtime_ns == stamp
+    with pytest.raises(DatasetError, match='rendered with'):
+        build_dataset(tmp_path, splits, DatasetConfig(frames_train=4, width=64, height=64), progress=False)
+    frames = next(iter_split(tmp_path, 'train'))
+    assert frames.rgb.shape == (3, 64, 64, 3) and frames.instances.dtype == np.uint16
+    labels = {OBJECT_CLASSES[c - 1] for i in range(3) for c, _ in frames.ground_truth(i)}
+    assert labels and labels <= set(OBJECT_CLASSES)
+
+    mc = SegNetConfig(widths=(4, 4, 8, 8), input_size=32)
+    run = tmp_path / 'run'
+    best = train(tmp_path, run, TrainConfig(epochs=1, batch=1, save_every=2, val_frames=2), mc, progress=False)
+    assert best.is_file() and (run / 'loss.png').stat().st_size > 1000 and (run / 'epoch_1.pt').is_file()
+    history = json.loads((run / 'history.json').read_text())
+    assert history['step'] == [1, 2, 3] and len(history['epochs']) == 1
+    train(tmp_path, run, TrainConfig(epochs=2, batch=1, save_every=2, val_frames=2), mc, progress=False)
+    history = json.loads((run / 'history.json').read_text())
+    assert history['step'] == [1, 2, 3, 4, 5, 6] and [e['epoch'] for e in history['epochs']] == [1, 2]
+    from essg_perception.train_detector import TrainingError
+    with pytest.raises(TrainingError, match='other settings'):
+        train(tmp_path, run, TrainConfig(epochs=2, batch=1), SegNetConfig(widths=(4, 4, 8, 16), input_size=32),
+              progress=False)

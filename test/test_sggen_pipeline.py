@@ -103,7 +103,8 @@ class FewViewpoints:
 def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     from essg_perception.predicates import GeometricPredictor
     from essg_policy.cache import SceneCache, build_scene
-    from essg_policy.detector_nodes import read_detector_nodes, write_detector_edges, write_detector_nodes
+    from essg_policy.detector_nodes import (detector_local_graph, read_detector_nodes, write_detector_edges,
+                                            write_detector_nodes)
     sim = FewViewpoints(EmbeddedSimulator(SimConfig(**SIZE)), 4)
     relcls = LocalGraphBuilder(make_detector('relcls', min_pixels=20), NoRelations())
     build_scene(sim, 'FloorPlan1', tmp_path, relcls)
@@ -127,3 +128,6 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     assert total >= 4
     edges = write_detector_edges(cache, GeometricPredictor(), 'geometric')
     assert edges.name == 'edges_sggen_geometric.npz' and cache.edges('sggen_geometric') is not None
+    local = detector_local_graph(cache, 0, 'geometric', step=3)
+    assert [n.label for n in local.graph.nodes.values()] == [n.label for n in read_detector_nodes(cache, 0)[0]]
+    assert all(n.observed_steps == [3] for n in local.graph.nodes.values()) and local.viewpoint == cache.viewpoint(0)

@@ -7,6 +7,7 @@
     detector_runtime: auto      # learned: auto (onnxruntime, else torch), onnxruntime or torch
     score_threshold: 0.3        # learned/torchvision/onnx: detections scoring below are dropped
     device: cpu                 # cpu (torchvision: also cuda[:N])
+    instance_grouping: class    # learned: class or objectness (docs/sggen.md)
     detector_threads: 0         # learned/onnx: network threads (0 = runtime default)
     min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none

@@ -20,12 +20,12 @@ DEFAULT_DETECTOR = 'sggen_segnet.pt'
 
 def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', class_map: str | Path = '',
                   score_threshold: float = 0.3, runtime: str = 'auto', device: str = 'cpu',
-                  threads: int = 0) -> Detector:
+                  threads: int = 0, grouping: str = 'class') -> Detector:
     """A detector by name (docs/sggen.md):
 
     - ``relcls``: the frame's ground-truth instances (RelCls);
     - ``learned``: the SGGen SegNet (``weights``: a SegNet checkpoint, default the shipped one;
-      ``runtime`` auto / onnxruntime / torch);
+      ``runtime`` auto / onnxruntime / torch; ``grouping`` class / objectness, see learned_detector);
     - ``torchvision``: a user's Mask R-CNN state dict (``weights``) with a ``class_map`` file;
     - ``onnx``: a user's ONNX instance segmentation model (``weights``) with a ``class_map`` file.
     """
@@ -37,9 +37,8 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
             raise PerceptionConfigError(f'the learned detector runs on cpu; device {device!r} is not supported')
         path = Path(weights) if str(weights) else default_checkpoint(DEFAULT_DETECTOR)
         try:
-            return LearnedDetector.from_checkpoint(
-                path, runtime=runtime, threads=threads,
-                params=InstanceParams(min_pixels=min_pixels, score_threshold=score_threshold))
+            params = InstanceParams(min_pixels=min_pixels, score_threshold=score_threshold, grouping=grouping)
+            return LearnedDetector.from_checkpoint(path, runtime=runtime, threads=threads, params=params)
         except LearnedDetectorError as exc:
             raise PerceptionConfigError(str(exc)) from exc
     if name in ('torchvision', 'onnx'):

@@ -28,6 +28,7 @@ from essg_perception.segnet import SegNetError, input_tensor, network_size, resi
 
 DEFAULT_CHECKPOINT = 'sggen_segnet.pt'
 RUNTIMES = ('auto', 'onnxruntime', 'torch')
+GROUPINGS = ('class', 'objectness')
 
 
 class LearnedDetectorError(RuntimeError):
@@ -45,6 +46,12 @@ class InstanceParams:
     min_pixels: int = 50              # at the frame's resolution, like RelCls
     score_threshold: float = 0.3      # instances whose label scores below are dropped
     top_classes: int = 5              # entries kept in class_scores
+    grouping: str = 'class'           # 'class': regions of one predicted class; 'objectness': regions of
+                                      # any object class, labelled by their mean distribution
+
+    def __post_init__(self) -> None:
+        if self.grouping not in GROUPINGS:
+            raise LearnedDetectorError(f'grouping {self.grouping!r}; one of {GROUPINGS}')
 
 
 def softmax(logits: np.ndarray, axis: int = 0) -> np.ndarray:
@@ -74,6 +81,8 @@ def segment_instances(probs: np.ndarray, boundary: np.ndarray, depth: np.ndarray
     ``probs`` (C, h, w) class probabilities (class 0 = background), ``boundary`` (h, w) probability.
     """
     classes = probs.argmax(0)
+    if params.grouping == 'objectness':   # one "object" class: the votes of the region decide its label
+        classes = (classes > 0).astype(classes.dtype)
     cut = (boundary > params.boundary_threshold) | depth_edges(depth, params.depth_jump, params.depth_jump_rel)
     regions = np.zeros(classes.shape, np.int32)
     region_class = [0]
@@ -242,7 +251,7 @@ class LearnedDetector(Detector):
         from essg_perception.segnet import load_segnet
         if runtime not in RUNTIMES:
             raise LearnedDetectorError(f'unknown runtime {runtime!r}; one of {RUNTIMES}')
-        path = Path(path)
+        path = Path(path).resolve()   # a symlinked install: the .onnx beside the real file
         try:
             model, _ = load_segnet(path)
         except SegNetError as exc:

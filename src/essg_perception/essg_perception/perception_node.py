@@ -27,6 +27,8 @@ PARAMS = {
     'detector_runtime': ('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch'),
     'score_threshold': (0.3, 'learned / torchvision / onnx: detections scoring below are dropped'),
     'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
+    'instance_grouping': ('class', 'learned: class (regions of one predicted class) or objectness (object regions '
+                          'labelled by their mean class distribution)'),
     'detector_threads': (0, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default)'),
     'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
     'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),
@@ -50,7 +52,7 @@ class PerceptionNode(Node):
         detector = make_detector(p['detector'], min_pixels=int(p['min_pixels']), weights=p['detector_weights'],
                                  class_map=p['detector_class_map'], score_threshold=float(p['score_threshold']),
                                  runtime=p['detector_runtime'], device=p['device'],
-                                 threads=int(p['detector_threads']))
+                                 threads=int(p['detector_threads']), grouping=p['instance_grouping'])
         self.builder = LocalGraphBuilder(detector,
                                          make_predictor(p['predictor'], checkpoint=p['gcn_checkpoint']), cloud)
         self.publish_cloud = bool(p['publish_cloud'])

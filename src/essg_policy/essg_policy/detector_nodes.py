@@ -12,7 +12,8 @@ instances' class distributions, which the global graph's voting needs:
   of each node's class_scores.
 
 ``read_detector_nodes`` returns what ``SceneCache.local_nodes`` returns, with the class scores;
-``write_detector_edges`` predicts their local edges (``edges_<name>_<predictor>.npz``).
+``write_detector_edges`` predicts their local edges (``edges_<name>_<predictor>.npz``);
+``detector_local_graph`` is ``SceneCache.local_graph`` for these nodes (what CachedEpisode fuses).
 """
 from __future__ import annotations
 
@@ -21,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX
-from essg_graph.scene_graph import Box3D, ObjectNode, viewpoint_key
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX, PREDICATES
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
 from essg_policy.cache import CacheError, SceneCache, _csr, subsample
 
 TOP_CLASSES = 5
@@ -142,3 +143,30 @@ def write_detector_edges(cache: SceneCache, predictor, predictor_name: str, name
     path = cache.root / f'edges_{name}_{predictor_name}.npz'
     np.savez(path, ptr=ptr, data=data.reshape(-1, 4))
     return path
+
+
+def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 'sggen', step: int = 0,
+                         episode: int = 0) -> LocalSceneGraph:
+    """The SGGen LSSG of viewpoint ``v``: the detector's nodes with the edges of ``predictor``
+    (``edges_<name>_<predictor>.npz``; CacheError when missing)."""
+    nodes, points, _ = read_detector_nodes(cache, v, name)
+    graph = SceneGraph(scene=cache.scene, episode=episode, step=step)
+    for n in nodes:
+        n.observed_steps = [step]
+        graph.add_node(n)
+    key = f'{name}_{predictor}'
+    edges = _EDGES.get((str(cache.root), key))
+    if edges is None:
+        edges = cache.edges(key)
+        if edges is None:
+            raise CacheError(f'{cache.root}: no {key} edges: run essg detector nodes --predictors {predictor}')
+        _EDGES[(str(cache.root), key)] = edges
+    ptr, data = edges
+    for s, o, p, score in data[ptr[v]:ptr[v + 1]]:
+        graph.add_edge(Relation(int(s), int(o), PREDICATES[int(p)], float(score)))
+    pos, yaw = cache.pose(v)
+    return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(pos[0], pos[1], yaw),
+                           camera_position=pos, camera_yaw=yaw)
+
+
+_EDGES: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}

@@ -62,13 +62,14 @@ def _detector_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--score-threshold', type=float, default=0.3)
     p.add_argument('--min-pixels', type=int, default=50)
     p.add_argument('--threads', type=int, default=1)
+    p.add_argument('--grouping', default='class', choices=['class', 'objectness'], help='learned: instance grouping')
 
 
 def _make(args):
     from essg_perception.factory import make_detector
     return make_detector(args.detector, min_pixels=args.min_pixels, weights=args.weights or '',
                          class_map=args.class_map or '', score_threshold=args.score_threshold, runtime=args.runtime,
-                         threads=args.threads)
+                         threads=args.threads, grouping=args.grouping)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -143,7 +144,7 @@ def _export(args) -> int:
     from essg_perception.factory import DEFAULT_DETECTOR, default_checkpoint
     from essg_perception.learned_detector import export_onnx, file_digest
     from essg_perception.segnet import load_segnet
-    weights = args.weights or default_checkpoint(DEFAULT_DETECTOR)
+    weights = (args.weights or default_checkpoint(DEFAULT_DETECTOR)).resolve()   # the source tree's file
     model, _ = load_segnet(weights)
     out = export_onnx(model, args.out or weights.with_suffix('.onnx'), model.config.input_size,
                       {'checkpoint_sha256': file_digest(weights), 'checkpoint': weights.name})
