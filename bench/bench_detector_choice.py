@@ -1,7 +1,9 @@
 """Which learned detector fits 2 CPU cores: Mask R-CNN (MobileNetV3-Large FPN) vs SegNet (small U-Net).
 
-Times a few training steps and inference on real dataset frames (essg detector dataset), at the
-frame's 300 x 300 and at the network's 160 x 160; prints ms per image. Run under `nice` on a busy box:
+Times a few training steps and inference (torch, CPU) on real dataset frames (essg detector dataset),
+at the frame's 300 x 300 and at the network's 160 x 160; prints ms per image. SegNet's training
+step is the real one (train_detector.losses); Mask R-CNN's is torchvision's with lean settings
+(600/300 RPN proposals, 128 RoIs per image, the frame's own size). Run under `nice` on a busy box:
     python bench/bench_detector_choice.py --data data/detector [--steps 4]
 """
 from __future__ import annotations
@@ -13,7 +15,7 @@ import numpy as np
 import torch
 
 from essg_perception.detection_dataset import iter_split
-from essg_perception.segnet import NUM_CLASSES, SegNet, SegNetConfig, boundary_target, count_parameters, input_tensor, resize_frame
+from essg_perception.segnet import NUM_CLASSES, SegNet, SegNetConfig, count_parameters
 
 
 def maskrcnn(size: int):
@@ -75,26 +77,23 @@ def time_maskrcnn(data, size, steps, batch=2):
 
 
 def time_segnet(data, size, steps, batch=8):
+    from essg_perception.train_detector import TrainConfig, class_weights, load_tensors, losses
     torch.manual_seed(0)
-    model = SegNet(SegNetConfig(input_size=size))
-    fs = frames(data, batch)
-    xs, ys, bs = [], [], []
-    for rgb, depth, inst, cls_of in fs:
-        r, d = resize_frame(rgb, depth, (size, size))
-        import cv2
-        i = cv2.resize(inst, (size, size), interpolation=cv2.INTER_NEAREST)
-        xs.append(input_tensor(r, d)); ys.append(cls_of[i].astype(np.int64)); bs.append(boundary_target(i))
-    x, y, b = torch.from_numpy(np.stack(xs)), torch.from_numpy(np.stack(ys)), torch.from_numpy(np.stack(bs)).float()
-    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    mc = SegNetConfig(input_size=size)
+    model = SegNet(mc)
+    tr = load_tensors(data, 'train', mc, [next(iter_split(data, 'train')).scene], progress=False)
+    weights = torch.from_numpy(class_weights(tr.classes, 10.0))
+    opt = torch.optim.AdamW(model.parameters(), 1e-3)
     model.train()
     t = []
-    for _ in range(steps):
+    for s in range(steps):
         t0 = time.perf_counter()
-        logits, bl = model(x)
-        loss = torch.nn.functional.cross_entropy(logits, y) + torch.nn.functional.binary_cross_entropy_with_logits(bl[:, 0], b)
+        x, y, b = tr.batch(np.arange(s * batch, (s + 1) * batch) % len(tr))
+        loss, _ = losses(model, x, y, b, weights, TrainConfig())
         opt.zero_grad(); loss.backward(); opt.step()
         t.append(time.perf_counter() - t0)
     model.eval()
+    x = tr.batch(np.arange(3))[0]
     with torch.no_grad():
         model(x[:1])
         t0 = time.perf_counter()

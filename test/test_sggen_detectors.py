@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
-from essg_perception.detector_eval import FrameResult, average_precision, evaluate_frames, mask_iou
+from essg_perception.detector_eval import (FrameResult, average_precision, evaluate_frames, evaluate_matches,
+                                           mask_iou, match_frame)
 from essg_perception.factory import PerceptionConfigError, default_checkpoint, make_detector
 from essg_perception.frame import Frame
 from essg_perception.learned_detector import InstanceParams, LearnedDetector, segment_instances
@@ -65,6 +66,9 @@ def test_mask_ap_perfect_wrong_and_crowd():
                               min_pixels=2)
     assert perfect.ap50 == pytest.approx(1.0) and perfect.ap == pytest.approx(1.0)
     assert perfect.per_class_recall == {'Chair': 1.0, 'Sofa': 1.0}
+    matched = match_frame(FrameResult([('Chair', 0.9, a), ('Sofa', 0.8, b)], [('Chair', a), ('Sofa', b)]), 2)
+    above = evaluate_matches([matched], score_threshold=0.85)        # the same matches, the sofa filtered out
+    assert above.per_class_recall == {'Chair': 1.0, 'Sofa': 0.0} and above.ap50 == pytest.approx(0.5)
     # a wrong label scores a false positive for its class and misses the object
     wrong = evaluate_frames([FrameResult([('Sofa', 0.9, a)], [('Chair', a)])], min_pixels=2)
     assert wrong.ap50 == 0.0 and wrong.per_class_recall['Chair'] == 0.0 and wrong.precision50 == 0.0

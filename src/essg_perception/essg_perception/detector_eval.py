@@ -82,28 +82,52 @@ def average_precision(tp: np.ndarray, scores: np.ndarray, n_gt: int) -> float:
     return float(np.where(idx < len(precision), precision[np.minimum(idx, len(precision) - 1)], 0.0).mean())
 
 
+@dataclass
+class FrameMatches:
+    """One frame reduced to what AP needs: per detection its label, score, rank among the frame's
+    detections of its label, IoUs with the frame's ground truth of that label and their crowd flags."""
+
+    entries: list[tuple[str, float, int, np.ndarray, np.ndarray]]
+    gt_counts: dict[str, int]
+
+
+def match_frame(fr: FrameResult, min_pixels: int = 50) -> FrameMatches:
+    """IoUs of one frame's detections with its ground truth, class by class (the masks can then go)."""
+    entries, gt_counts = [], {}
+    for label in sorted({lbl for lbl, _ in fr.ground_truth} | {lbl for lbl, _, _ in fr.detections}):
+        gts = [m for lbl, m in fr.ground_truth if lbl == label]
+        crowd = np.array([m.sum() < min_pixels for m in gts], bool)
+        gt_counts[label] = int((~crowd).sum())
+        ds = [(s, m) for lbl, s, m in fr.detections if lbl == label]
+        if not ds:
+            continue
+        gstack = np.stack(gts) if gts else np.zeros((0,) + ds[0][1].shape, bool)
+        ious = mask_iou(np.stack([m for _, m in ds]), gstack)
+        for rank, i in enumerate(np.argsort([-s for s, _ in ds], kind='stable').tolist()):
+            entries.append((label, float(ds[i][0]), rank, ious[i], crowd))
+    return FrameMatches(entries, gt_counts)
+
+
 def evaluate_frames(results: list[FrameResult], min_pixels: int = 50) -> DetectionMetrics:
     """Mask AP@0.5, AP@[.5:.95], per-class AP@0.5 and recall over frames."""
-    if not results:
+    return evaluate_matches([match_frame(r, min_pixels) for r in results])
+
+
+def evaluate_matches(frames: list[FrameMatches], score_threshold: float = 0.0) -> DetectionMetrics:
+    """The metrics of matched frames, counting only detections scoring at least ``score_threshold``."""
+    if not frames:
         raise EvaluationError('no frames to evaluate')
     # per class: (score, IoUs with the frame's GT of the class, their crowd flags, frame, rank in frame)
     dets: dict[str, list[tuple]] = defaultdict(list)
     gt_counts: dict[str, int] = defaultdict(int)
     det_counts: dict[str, int] = defaultdict(int)
-    for f, fr in enumerate(results):
-        for label in {lbl for lbl, _ in fr.ground_truth} | {lbl for lbl, _, _ in fr.detections}:
-            gts = [m for lbl, m in fr.ground_truth if lbl == label]
-            crowd = np.array([m.sum() < min_pixels for m in gts], bool)
-            gt_counts[label] += int((~crowd).sum())
-            ds = [(s, m) for lbl, s, m in fr.detections if lbl == label]
-            det_counts[label] += len(ds)
-            if not ds:
-                continue
-            gstack = np.stack(gts) if gts else np.zeros((0,) + ds[0][1].shape, bool)
-            ious = mask_iou(np.stack([m for _, m in ds]), gstack)
-            order = np.argsort([-s for s, _ in ds], kind='stable')
-            for rank, i in enumerate(order.tolist()):
-                dets[label].append((ds[i][0], ious[i], crowd, f, rank))
+    for f, fm in enumerate(frames):
+        for label, n in fm.gt_counts.items():
+            gt_counts[label] += n
+        for label, score, rank, ious, crowd in fm.entries:
+            if score >= score_threshold:
+                det_counts[label] += 1
+                dets[label].append((score, ious, crowd, f, rank))
     per_thr_ap: dict[float, dict[str, float]] = {}
     tp_total50 = 0
     det_total50 = 0
@@ -125,7 +149,7 @@ def evaluate_frames(results: list[FrameResult], min_pixels: int = 50) -> Detecti
     return DetectionMetrics(ap50=float(np.mean(list(ap50.values()))) if ap50 else 0.0,
                             ap=float(np.mean(mean)) if mean else 0.0, per_class_ap50=ap50,
                             per_class_recall=recall, gt_counts={c: n for c, n in gt_counts.items() if n},
-                            det_counts=dict(det_counts), frames=len(results),
+                            det_counts=dict(det_counts), frames=len(frames),
                             recall50=tp_total50 / max(n_gt, 1), precision50=tp_total50 / max(det_total50, 1))
 
 
@@ -152,8 +176,9 @@ def _class_tp(entries: list, thr: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(tps, bool), np.array(scores, float)
 
 
-def frames_of_dataset(detector, frames, min_pixels_gt: int = 1) -> list[FrameResult]:
-    """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset)."""
+def frames_of_dataset(detector, frames, min_pixels: int = 50) -> list[FrameMatches]:
+    """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset) and match
+    (ground-truth objects under ``min_pixels`` are crowd)."""
     from essg_perception.frame import Frame
     out = []
     K = _intrinsics(frames.rgb.shape[1:3])
@@ -161,8 +186,8 @@ def frames_of_dataset(detector, frames, min_pixels_gt: int = 1) -> list[FrameRes
         frame = Frame(rgb=frames.rgb[i], depth=frames.depth[i].astype(np.float32), K=K, rotation=np.eye(3),
                       position=np.zeros(3), scene=frames.scene, step=i)
         dets = [(d.label, d.score, d.mask) for d in detector.detect(frame)]
-        gts = [(OBJECT_CLASSES[c - 1], m) for c, m in frames.ground_truth(i, min_pixels_gt)]
-        out.append(FrameResult(dets, gts))
+        gts = [(OBJECT_CLASSES[c - 1], m) for c, m in frames.ground_truth(i, 1)]
+        out.append(match_frame(FrameResult(dets, gts), min_pixels))
     return out
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from essg_perception.detector_eval import DetectionMetrics, evaluate_frames, frames_of_dataset
+from essg_perception.detector_eval import DetectionMetrics, FrameMatches, evaluate_matches, frames_of_dataset
 
 
 @dataclass
@@ -40,9 +40,9 @@ class PathSummary:
         return float(np.mean([getattr(r, attr) for r in self.results])) if self.results else 0.0
 
 
-def dataset_metrics(detector, data, split: str = 'val', scenes=None, min_pixels: int = 50,
-                    progress: bool = True) -> tuple[DetectionMetrics, float]:
-    """Mask AP / recall of ``detector`` on a split, and its mean milliseconds per frame."""
+def dataset_results(detector, data, split: str = 'val', scenes=None, min_pixels: int = 50, progress: bool = True
+                    ) -> tuple[list[FrameMatches], float]:
+    """The detector's matches with the ground truth on every frame of a split, and ms per frame."""
     from tqdm import tqdm
 
     from essg_perception.detection_dataset import iter_split
@@ -50,9 +50,21 @@ def dataset_metrics(detector, data, split: str = 'val', scenes=None, min_pixels:
     for frames in tqdm(list(iter_split(data, split, scenes)), desc=f'evaluate {split}', unit='scene',
                        disable=not progress):
         t0 = time.perf_counter()
-        results += frames_of_dataset(detector, frames)
+        results += frames_of_dataset(detector, frames, min_pixels)
         seconds += time.perf_counter() - t0
-    return evaluate_frames(results, min_pixels), 1000 * seconds / max(len(results), 1)
+    return results, 1000 * seconds / max(len(results), 1)
+
+
+def dataset_metrics(detector, data, split: str = 'val', scenes=None, min_pixels: int = 50,
+                    progress: bool = True) -> tuple[DetectionMetrics, float]:
+    """Mask AP / recall of ``detector`` on a split, and its mean milliseconds per frame."""
+    results, ms = dataset_results(detector, data, split, scenes, min_pixels, progress)
+    return evaluate_matches(results), ms
+
+
+def threshold_sweep(results: list[FrameMatches], thresholds) -> list[tuple[float, DetectionMetrics]]:
+    """Metrics of the same detections kept above each score threshold (run the detector at 0 once)."""
+    return [(float(thr), evaluate_matches(results, thr)) for thr in thresholds]
 
 
 def walk(sim, steps: int, seed: int) -> list:
@@ -103,4 +115,24 @@ def path_graph_metrics(builders: dict, scenes: list[str], *, steps: int = 30, se
             out[name].results.append(PathResult(scene=scene, detector=name, steps=steps, nodes=len(fusion.graph.nodes),
                                                 tp_node=m.tp_node, p_node=m.p_node, r_node=m.r_node, p_edge=m.p_edge,
                                                 r_edge=m.r_edge, replaced=replaced, ms_per_frame=ms))
+    return out
+
+
+def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:
+    """The Traverse oracle on a cached scene (every viewpoint fused in cache order), with the cache's
+    RelCls nodes and with the detector's nodes (essg_policy.detector_nodes): node and edge P / R."""
+    from essg_graph.fusion import GlobalGraphFusion, Op
+    from essg_graph.metrics import evaluate
+    from essg_policy.detector_nodes import detector_local_graph
+    gt = cache.ground_truth()
+    out = {}
+    for label, local_of in (('relcls', lambda v, t: cache.local_graph(v, predictor, step=t)),
+                            (name, lambda v, t: detector_local_graph(cache, v, predictor, name, step=t))):
+        fusion = GlobalGraphFusion()
+        fusion.reset(scene=cache.scene)
+        replaced = 0
+        for v in range(cache.num_viewpoints):
+            replaced += fusion.fuse(local_of(v, v), v).count(Op.REPLACE)
+        m = evaluate(fusion.graph, gt)
+        out[label] = {**m.as_dict(), 'replaced': replaced, 'nodes': len(fusion.graph.nodes)}
     return out

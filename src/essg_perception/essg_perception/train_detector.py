@@ -164,13 +164,15 @@ def plot_history(history: dict, path: Path) -> None:
 
 
 def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNetConfig = SegNetConfig(),
-          *, train_scenes=None, val_scenes=None, progress: bool = True) -> Path:
-    """Train (or resume) a SegNet; returns the path of the best weights (``best.pt``)."""
+          *, train_scenes=None, val_scenes=None, init: Path | None = None, progress: bool = True) -> Path:
+    """Train (or resume) a SegNet; returns the path of the best weights (``best.pt``).
+
+    ``init``: start from these SegNet weights (a second stage with a fresh learning-rate schedule)."""
     from tqdm import tqdm
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(tc.threads)
-    settings = {'train': asdict(tc), 'model': mc.to_dict(), 'data': str(data)}
+    settings = {'train': asdict(tc), 'model': mc.to_dict(), 'data': str(data), 'init': str(init or '')}
     settings_path = run_dir / 'settings.json'
     if settings_path.is_file():
         stored = json.loads(settings_path.read_text())
@@ -182,6 +184,12 @@ def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNet
     weights = torch.from_numpy(class_weights(tr.classes, tc.max_class_weight))
     torch.manual_seed(tc.seed)
     model = SegNet(mc)
+    if init:
+        from essg_perception.segnet import load_segnet
+        start, _ = load_segnet(init)
+        if start.config != mc:
+            raise TrainingError(f'{init} is a {start.config}, not the {mc} of this run')
+        model.load_state_dict(start.state_dict())
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = len(tr) // tc.batch
     total = steps_per_epoch * tc.epochs

@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tr.add_argument('--widths', default='16,32,64,128', help='U-Net widths per level')
     tr.add_argument('--threads', type=int, default=1)
     tr.add_argument('--seed', type=int, default=0)
+    tr.add_argument('--init', type=Path, default=None, help='start from these SegNet weights (a second stage)')
     tr.add_argument('--install', type=Path, default=None,
                     help='copy the best weights here when done (e.g. src/essg_perception/models/sggen_segnet.pt)')
     ev = sub.add_parser('evaluate', help='mask AP@0.5, AP@[.5:.95] and per-class recall on a dataset split')
@@ -36,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ev.add_argument('--split', default='val', choices=['train', 'val', 'test'])
     _detector_options(ev)
     ev.add_argument('--json', type=Path, default=None, help='also write the metrics here')
+    ev.add_argument('--sweep', action='store_true', help='also AP / P / R / F1 at IoU 0.5 per score threshold')
     ex = sub.add_parser('export', help='export a SegNet checkpoint to ONNX (beside it, or --out)')
     ex.add_argument('--weights', type=Path, default=None, help='SegNet checkpoint (default: the shipped one)')
     ex.add_argument('--out', type=Path, default=None)
@@ -51,6 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nd.add_argument('--scenes', nargs='*', default=None, help='default: the test floorplans present in the cache')
     nd.add_argument('--name', default='sggen')
     nd.add_argument('--predictors', nargs='*', default=['geometric'], help='also write their local edges')
+    nd.add_argument('--traverse', action='store_true',
+                    help='then print the Traverse oracle\'s node / edge P and R: RelCls vs the detector')
     _detector_options(nd)
 
 
@@ -108,7 +112,7 @@ def _train(args) -> int:
     from essg_perception.train_detector import TrainConfig, train
     mc = SegNetConfig(widths=tuple(int(w) for w in args.widths.split(',')), input_size=args.input_size)
     tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, threads=args.threads, seed=args.seed)
-    best = train(args.data, args.run, tc, mc)
+    best = train(args.data, args.run, tc, mc, init=args.init)
     print(f'best weights: {best}; loss curves: {args.run / "loss.png"}')
     if args.install:
         args.install.parent.mkdir(parents=True, exist_ok=True)
@@ -120,9 +124,20 @@ def _train(args) -> int:
 def _evaluate(args) -> int:
     import json
 
-    from essg_perception.sggen_eval import dataset_metrics
+    from essg_perception.detector_eval import evaluate_matches
+    from essg_perception.sggen_eval import dataset_results, threshold_sweep
+    threshold = args.score_threshold
+    if args.sweep:
+        args.score_threshold = 0.0
     det = _make(args)
-    m, ms = dataset_metrics(det, args.data, args.split, min_pixels=args.min_pixels)
+    results, ms = dataset_results(det, args.data, args.split, min_pixels=args.min_pixels)
+    if args.sweep:
+        print(f'{"threshold":>9} {"dets":>6} {"AP50":>6} {"AP":>6} {"P50":>6} {"R50":>6} {"F1":>6}')
+        for thr, sm in threshold_sweep(results, [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5]):
+            f1 = 2 * sm.precision50 * sm.recall50 / max(sm.precision50 + sm.recall50, 1e-9)
+            print(f'{thr:>9.2f} {sum(sm.det_counts.values()):>6} {sm.ap50:>6.3f} {sm.ap:>6.3f} '
+                  f'{sm.precision50:>6.3f} {sm.recall50:>6.3f} {f1:>6.3f}')
+    m = evaluate_matches(results, threshold)
     runtime = getattr(det, 'runtime_name', '')
     print(f'{args.split}: {m.frames} frames, {sum(m.gt_counts.values())} objects >= {args.min_pixels} px; '
           f'{det.name} {runtime} {ms:.0f} ms/frame (detector + instances)')
@@ -206,4 +221,15 @@ def _nodes(args) -> int:
     bar.close()
     n = sum(c.num_viewpoints for c in caches)
     print(f'{len(caches)} scenes, {n} viewpoints, {1000 * (time.perf_counter() - t0) / max(n, 1):.0f} ms/viewpoint')
+    if args.traverse:
+        from essg_perception.sggen_eval import traverse_metrics
+        predictor = args.predictors[0]
+        print(f'Traverse (every viewpoint fused), predictor {predictor}:')
+        print(f'{"scene":<14} {"nodes":>12} {"P_node":>13} {"R_node":>13} {"P_edge":>13} {"R_edge":>13} {"REPLACE":>9}')
+        for cache in caches:
+            t = traverse_metrics(cache, predictor, args.name)
+            r, g = t['relcls'], t[args.name]
+            print(f'{cache.scene:<14} {r["nodes"]:>5} / {g["nodes"]:<5} {r["p_node"]:.3f} / {g["p_node"]:.3f} '
+                  f'{r["r_node"]:.3f} / {g["r_node"]:.3f} {r["p_edge"]:.3f} / {g["p_edge"]:.3f} '
+                  f'{r["r_edge"]:.3f} / {g["r_edge"]:.3f} {g["replaced"]:>9}   (relcls / {args.name})')
     return 0
