@@ -5,9 +5,9 @@
     detector_weights: ''        # learned: '' = share/essg_perception/models/sggen_segnet.pt; torchvision/onnx: model file
     detector_class_map: ''      # torchvision/onnx: YAML/JSON model class index -> our label (config/coco_class_map.yaml)
     detector_runtime: auto      # learned: auto (onnxruntime, else torch), onnxruntime or torch
-    score_threshold: 0.3        # learned/torchvision/onnx: detections scoring below are dropped
+    score_threshold: 0.15       # learned/torchvision/onnx: detections scoring below are dropped (Mask R-CNN: ~0.5)
     device: cpu                 # cpu (torchvision: also cuda[:N])
-    instance_grouping: class    # learned: class or objectness (docs/sggen.md)
+    instance_grouping: objectness  # learned: objectness or class (docs/sggen.md)
     detector_threads: 0         # learned/onnx: network threads (0 = runtime default)
     min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none

@@ -19,8 +19,8 @@ DEFAULT_DETECTOR = 'sggen_segnet.pt'
 
 
 def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', class_map: str | Path = '',
-                  score_threshold: float = 0.3, runtime: str = 'auto', device: str = 'cpu',
-                  threads: int = 0, grouping: str = 'class') -> Detector:
+                  score_threshold: float = 0.15, runtime: str = 'auto', device: str = 'cpu',
+                  threads: int = 0, grouping: str = 'objectness') -> Detector:
     """A detector by name (docs/sggen.md):
 
     - ``relcls``: the frame's ground-truth instances (RelCls);

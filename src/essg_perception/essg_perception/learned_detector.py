@@ -44,10 +44,10 @@ class InstanceParams:
     depth_jump_rel: float = 0.04      # ... and than this fraction of their depth are on different objects
     regrow_pixels: int = 2            # cut pixels within this distance rejoin a region of their class
     min_pixels: int = 50              # at the frame's resolution, like RelCls
-    score_threshold: float = 0.3      # instances whose label scores below are dropped
+    score_threshold: float = 0.15     # instances whose label scores below are dropped (best F1 on val)
     top_classes: int = 5              # entries kept in class_scores
-    grouping: str = 'class'           # 'class': regions of one predicted class; 'objectness': regions of
-                                      # any object class, labelled by their mean distribution
+    grouping: str = 'objectness'      # 'objectness': regions of any object class, labelled by their mean
+                                      # distribution (best on val); 'class': regions of one predicted class
 
     def __post_init__(self) -> None:
         if self.grouping not in GROUPINGS:

@@ -25,10 +25,10 @@ PARAMS = {
     'detector_weights': ('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: the model file'),
     'detector_class_map': ('', 'torchvision / onnx: YAML or JSON file from the model\'s class indices to our labels'),
     'detector_runtime': ('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch'),
-    'score_threshold': (0.3, 'learned / torchvision / onnx: detections scoring below are dropped'),
+    'score_threshold': (0.15, 'learned / torchvision / onnx: detections scoring below are dropped'),
     'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
-    'instance_grouping': ('class', 'learned: class (regions of one predicted class) or objectness (object regions '
-                          'labelled by their mean class distribution)'),
+    'instance_grouping': ('objectness', 'learned: objectness (object regions labelled by their mean class '
+                          'distribution) or class (regions of one predicted class)'),
     'detector_threads': (0, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default)'),
     'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
     'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),

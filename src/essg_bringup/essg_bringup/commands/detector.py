@@ -63,10 +63,10 @@ def _detector_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--weights', type=Path, default=None, help='default: the shipped SegNet checkpoint')
     p.add_argument('--class-map', type=Path, default=None, help='torchvision / onnx class map')
     p.add_argument('--runtime', default='auto', choices=['auto', 'onnxruntime', 'torch'])
-    p.add_argument('--score-threshold', type=float, default=0.3)
+    p.add_argument('--score-threshold', type=float, default=0.15)
     p.add_argument('--min-pixels', type=int, default=50)
     p.add_argument('--threads', type=int, default=1)
-    p.add_argument('--grouping', default='class', choices=['class', 'objectness'], help='learned: instance grouping')
+    p.add_argument('--grouping', default='objectness', choices=['class', 'objectness'], help='learned: instance grouping')
 
 
 def _make(args):
