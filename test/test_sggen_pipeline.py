@@ -61,12 +61,13 @@ START = (-6, -6, 1)
 
 def test_sggen_pipeline_builds_a_global_graph_from_learned_detections(nodes, probe):
     nodes.start('essg_sim_bridge', 'sim_bridge', param_files=[str(PARAMS / 'sim_bridge.yaml')],
-                params={**SIZE, 'resend_timeout': 0.0})
+                params={**SIZE, 'resend_timeout': 3.0})   # a frame sent before a match is sent again
     nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')], params=LEARNED)
     nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS / 'global_graph.yaml')])
     graphs = probe.subscribe('/essg/global_graph', SceneGraph, LATCHED, wait_for_publishers=1, timeout=60)
     actions = probe.publisher('/essg/action', NavAction, RELIABLE)
     probe.wait_for_subscriber('/essg/local_graph')
+    probe.wait_for_subscriber('/essg/frame')        # perception is up (it loads its network first)
     reply = probe.call('/essg/reset_episode', ResetEpisode,
                        ResetEpisode.Request(scene='FloorPlan1', start_x=START[0] * 0.25, start_y=START[1] * 0.25,
                                             start_yaw=START[2] * 1.5707963), timeout=60)
