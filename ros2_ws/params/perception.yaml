@@ -8,7 +8,7 @@
     score_threshold: 0.15       # learned/torchvision/onnx: detections scoring below are dropped (Mask R-CNN: ~0.5)
     device: cpu                 # cpu (torchvision: also cuda[:N])
     instance_grouping: objectness  # learned: objectness or class (docs/sggen.md)
-    detector_threads: 0         # learned/onnx: network threads (0 = runtime default)
+    detector_threads: 1         # learned/onnx: network threads (0 = runtime default; 1 is fastest for SegNet)
     min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none
     gcn_checkpoint: ''          # '' = share/essg_perception/models/lssg_gcn.pt

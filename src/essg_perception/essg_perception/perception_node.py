@@ -29,7 +29,7 @@ PARAMS = {
     'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
     'instance_grouping': ('objectness', 'learned: objectness (object regions labelled by their mean class '
                           'distribution) or class (regions of one predicted class)'),
-    'detector_threads': (0, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default)'),
+    'detector_threads': (1, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default; 1 is fastest for the small SegNet)'),
     'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
     'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),
     'gcn_checkpoint': ('', 'GCN weights; empty: the checkpoint shipped with essg_perception'),
