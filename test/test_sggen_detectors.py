@@ -40,13 +40,19 @@ def test_regions_split_at_boundaries_and_depth_jumps_and_keep_their_pixels():
     boundary[:, 14:16] = 0.9
     depth = np.full((20, 30), 2.0)
     depth[10:, :] = 3.0                             # and a depth step across the lower half
-    regions, dists = segment_instances(probs_of(classes), boundary, depth, InstanceParams(regrow_pixels=2))
+    probs = probs_of(classes)
+    regions, dists = segment_instances(probs, boundary, depth, InstanceParams(regrow_pixels=2, grouping='class'))
     labels = {k: int(np.argmax(d)) for k, d in enumerate(dists) if k}
     assert sorted(labels.values()) == [CHAIR] * 4 + [SOFA]
     chair_pixels = sum((regions == k).sum() for k, c in labels.items() if c == CHAIR)
     assert chair_pixels == (classes == CHAIR).sum()  # cut pixels rejoined a chair region
     for k in labels:                                 # each region is one class and one depth
         assert len(np.unique(classes[regions == k])) == 1 and len(np.unique(depth[regions == k])) == 1
+    # objectness: the sofa patch, with no boundary around it, is part of its chair region, which votes "chair"
+    regions, dists = segment_instances(probs, boundary, depth, InstanceParams(regrow_pixels=2))
+    labels = {k: int(np.argmax(d)) for k, d in enumerate(dists) if k}
+    assert sorted(labels.values()) == [CHAIR] * 4
+    assert (regions > 0).sum() == (classes > 0).sum()
 
 
 def test_boundary_target_marks_both_sides():
@@ -58,9 +64,10 @@ def test_boundary_target_marks_both_sides():
 
 
 def test_mask_ap_perfect_wrong_and_crowd():
-    a = np.zeros((10, 10), bool); a[:5, :5] = True
-    b = np.zeros((10, 10), bool); b[5:, 5:] = True
-    tiny = np.zeros((10, 10), bool); tiny[0, 9] = True
+    a, b, tiny = np.zeros((3, 10, 10), bool)
+    a[:5, :5] = True
+    b[5:, 5:] = True
+    tiny[0, 9] = True
     assert mask_iou(a[None], a[None])[0, 0] == 1.0
     perfect = evaluate_frames([FrameResult([('Chair', 0.9, a), ('Sofa', 0.8, b)], [('Chair', a), ('Sofa', b)])],
                               min_pixels=2)

@@ -16,6 +16,13 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-open3d</exec_depend>
   <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-torchvision</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- onnxruntime and onnx (the learned detector's default runtime) have no rosdep key: pip (requirements/base.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

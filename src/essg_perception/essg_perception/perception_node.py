@@ -22,14 +22,16 @@ from essg_perception.local_graph import LocalGraphBuilder, LocalGraphResult
 PARAMS = {
     'detector': ('relcls', 'relcls (ground-truth instances of the frame), learned (the SGGen SegNet), torchvision '
                  '(a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md'),
-    'detector_weights': ('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: the model file'),
+    'detector_weights': ('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: the '
+                         'model file'),
     'detector_class_map': ('', 'torchvision / onnx: YAML or JSON file from the model\'s class indices to our labels'),
     'detector_runtime': ('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch'),
     'score_threshold': (0.15, 'learned / torchvision / onnx: detections scoring below are dropped'),
     'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
     'instance_grouping': ('objectness', 'learned: objectness (object regions labelled by their mean class '
                           'distribution) or class (regions of one predicted class)'),
-    'detector_threads': (1, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default; 1 is fastest for the small SegNet)'),
+    'detector_threads': (1, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default; 1 is '
+                         'fastest for the small SegNet)'),
     'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
     'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),
     'gcn_checkpoint': ('', 'GCN weights; empty: the checkpoint shipped with essg_perception'),

@@ -151,9 +151,12 @@ def plot_history(history: dict, path: Path) -> None:
     if epochs:
         a.plot([e['step'] for e in epochs], [e['val_loss'] for e in epochs], 'o-', label='validation')
         b.plot([e['epoch'] for e in epochs], [e['miou'] for e in epochs], 'o-', label='val mIoU (objects)')
-        b.plot([e['epoch'] for e in epochs], [e['object_pixel_acc'] for e in epochs], 's-', label='val object pixel acc')
-    a.set_xlabel('step'); a.set_ylabel('loss'); a.set_yscale('log'); a.grid(alpha=0.3)
-    b.set_xlabel('epoch'); b.set_ylim(0, 1); b.grid(alpha=0.3)
+        b.plot([e['epoch'] for e in epochs], [e['object_pixel_acc'] for e in epochs], 's-',
+               label='val object pixel acc')
+    a.set(xlabel='step', ylabel='loss', yscale='log')
+    b.set(xlabel='epoch', ylim=(0, 1))
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
     for ax in (a, b):
         if ax.get_legend_handles_labels()[0]:
             ax.legend()

@@ -119,8 +119,8 @@ def read_detector_nodes(cache: SceneCache, v: int, name: str = 'sggen'
     for k, row in enumerate(data[ptr[v]:ptr[v + 1]]):
         nid = k + 1
         label = OBJECT_CLASSES[int(row[0])]
-        scores = {OBJECT_CLASSES[int(c)]: float(p) for c, p in zip(z['class_ids'][first + k], z['class_probs'][first + k])
-                  if c >= 0}
+        ids, probs = z['class_ids'][first + k], z['class_probs'][first + k]
+        scores = {OBJECT_CLASSES[int(c)]: float(p) for c, p in zip(ids, probs) if c >= 0}
         nodes.append(ObjectNode(id=nid, label=label, box=Box3D(tuple(row[2:5]), tuple(row[5:8])), score=float(row[1]),
                                 class_scores=scores or {label: float(row[1])}, num_points=int(row[8]),
                                 viewpoints={vp}))

@@ -66,7 +66,8 @@ def _detector_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--score-threshold', type=float, default=0.15)
     p.add_argument('--min-pixels', type=int, default=50)
     p.add_argument('--threads', type=int, default=1)
-    p.add_argument('--grouping', default='objectness', choices=['class', 'objectness'], help='learned: instance grouping')
+    p.add_argument('--grouping', default='objectness', choices=['class', 'objectness'],
+                   help='learned: instance grouping')
 
 
 def _make(args):
@@ -185,7 +186,8 @@ def _walks(args) -> int:
                 args.detector: _builder(_make(args), args.predictor)}
     out = path_graph_metrics(builders, scenes, steps=args.steps, seed=args.seed)
     print(f'{len(scenes)} scenes, walks of {args.steps} actions (seed {args.seed}), predictor {args.predictor}')
-    print(f'{"detector":<12} {"nodes":>6} {"P_node":>7} {"R_node":>7} {"P_edge":>7} {"R_edge":>7} {"REPLACE":>8} {"ms/frame":>9}')
+    print(f'{"detector":<12} {"nodes":>6} {"P_node":>7} {"R_node":>7} {"P_edge":>7} {"R_edge":>7} '
+          f'{"REPLACE":>8} {"ms/frame":>9}')
     for name, summary in out.items():
         print(f'{name:<12} {summary.mean("nodes"):>6.1f} {summary.mean("p_node"):>7.3f} {summary.mean("r_node"):>7.3f} '
               f'{summary.mean("p_edge"):>7.3f} {summary.mean("r_edge"):>7.3f} {summary.mean("replaced"):>8.1f} '
