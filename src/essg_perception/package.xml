@@ -19,8 +19,13 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- torch (and torchvision): no rosdep key resolves on Ubuntu 24.04 (python3-torch has no noble package);
-       pip, pinned: requirements/base.txt here, docker/requirements-torch.txt in the image -->
+       pip, pinned: requirements/base.txt here, docker/requirements-torch.txt in the image.
+       onnxruntime and onnx (the learned detector's default runtime) have no rosdep key either: pip -->
 
   <test_depend>python3-pytest</test_depend>
 
