@@ -9,6 +9,8 @@
 
   <exec_depend>essg_interfaces</exec_depend>
   <exec_depend>essg_graph</exec_depend>
+  <!-- the detector's training data and walks render the embedded simulator -->
+  <exec_depend>essg_sim_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -23,9 +25,11 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
   <!-- torch (and torchvision): no rosdep key resolves on Ubuntu 24.04 (python3-torch has no noble package);
        pip, pinned: requirements/base.txt here, docker/requirements-torch.txt in the image.
-       onnxruntime and onnx (the learned detector's default runtime) have no rosdep key either: pip -->
+       onnxruntime (the learned detector's default runtime) is declared by its pip rosdep key above; the image
+       skips that key and pins it in docker/requirements-pip.txt instead -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -116,23 +116,3 @@ def path_graph_metrics(builders: dict, scenes: list[str], *, steps: int = 30, se
                                                 tp_node=m.tp_node, p_node=m.p_node, r_node=m.r_node, p_edge=m.p_edge,
                                                 r_edge=m.r_edge, replaced=replaced, ms_per_frame=ms))
     return out
-
-
-def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:
-    """The Traverse oracle on a cached scene (every viewpoint fused in cache order), with the cache's
-    RelCls nodes and with the detector's nodes (essg_policy.detector_nodes): node and edge P / R."""
-    from essg_graph.fusion import GlobalGraphFusion, Op
-    from essg_graph.metrics import evaluate
-    from essg_policy.detector_nodes import detector_local_graph
-    gt = cache.ground_truth()
-    out = {}
-    for label, local_of in (('relcls', lambda v, t: cache.local_graph(v, predictor, step=t)),
-                            (name, lambda v, t: detector_local_graph(cache, v, predictor, name, step=t))):
-        fusion = GlobalGraphFusion()
-        fusion.reset(scene=cache.scene)
-        replaced = 0
-        for v in range(cache.num_viewpoints):
-            replaced += fusion.fuse(local_of(v, v), v).count(Op.REPLACE)
-        m = evaluate(fusion.graph, gt)
-        out[label] = {**m.as_dict(), 'replaced': replaced, 'nodes': len(fusion.graph.nodes)}
-    return out

@@ -170,3 +170,22 @@ def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 
 
 
 _EDGES: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:
+    """The Traverse oracle on a cached scene (every viewpoint fused in cache order), with the cache's
+    RelCls nodes and with the detector's nodes: node and edge P / R."""
+    from essg_graph.fusion import GlobalGraphFusion, Op
+    from essg_graph.metrics import evaluate
+    gt = cache.ground_truth()
+    out = {}
+    for label, local_of in (('relcls', lambda v, t: cache.local_graph(v, predictor, step=t)),
+                            (name, lambda v, t: detector_local_graph(cache, v, predictor, name, step=t))):
+        fusion = GlobalGraphFusion()
+        fusion.reset(scene=cache.scene)
+        replaced = 0
+        for v in range(cache.num_viewpoints):
+            replaced += fusion.fuse(local_of(v, v), v).count(Op.REPLACE)
+        m = evaluate(fusion.graph, gt)
+        out[label] = {**m.as_dict(), 'replaced': replaced, 'nodes': len(fusion.graph.nodes)}
+    return out

@@ -224,7 +224,7 @@ def _nodes(args) -> int:
     n = sum(c.num_viewpoints for c in caches)
     print(f'{len(caches)} scenes, {n} viewpoints, {1000 * (time.perf_counter() - t0) / max(n, 1):.0f} ms/viewpoint')
     if args.traverse:
-        from essg_perception.sggen_eval import traverse_metrics
+        from essg_policy.detector_nodes import traverse_metrics
         predictor = args.predictors[0]
         print(f'Traverse (every viewpoint fused), predictor {predictor}:')
         print(f'{"scene":<14} {"nodes":>12} {"P_node":>13} {"R_node":>13} {"P_edge":>13} {"R_edge":>13} {"REPLACE":>9}')
