@@ -84,8 +84,8 @@ def visible_labels(cache: SceneCache, min_pixels: int = MIN_PIXELS) -> np.ndarra
 
 
 @timed
-def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 4,
-                  stride: int = 2, batch: int = 64, seed: int = 0) -> Path:
+def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 3,
+                  stride: int = 4, batch: int = 64, seed: int = 0) -> Path:
     """Multi-label training of the ResNet-18 on every ``stride``-th viewpoint of the training scenes."""
     from essg_policy.encoder import VisualEncoder, save_encoder
     from essg_policy.training import Curves
@@ -274,10 +274,22 @@ def environments(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn'):
 
 
 def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') -> list:
+    """The network inputs along every demonstration of ``scenes`` (computed once per scene, then read)."""
+    import pickle
     from essg_policy.training import demo_sequence
-    envs = {e.cache.scene: e for e in environments(scenes, paths, predictor)}
-    demos = load_demos(paths, scenes)
-    return [demo_sequence(envs[d.scene], d) for d in tqdm(demos, desc='demonstration inputs', unit='demo')]
+    out = []
+    store = paths.root / 'demo_inputs' / predictor
+    store.mkdir(parents=True, exist_ok=True)
+    for scene in tqdm(scenes, desc='demonstration inputs', unit='scene'):
+        path = store / f'{scene}.pkl'
+        if not path.is_file():
+            env = environments([scene], paths, predictor)[0]
+            seqs = [demo_sequence(env, d) for d in load_demos(paths, [scene])]
+            tmp = path.with_suffix('.tmp')
+            tmp.write_bytes(pickle.dumps(seqs))
+            tmp.replace(path)
+        out += pickle.loads(path.read_bytes())
+    return out
 
 
 def validation_fn(envs, starts_per_scene: int = 2, seed: int = 1):

@@ -17,7 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--paradigm', choices=('il', 'rl', 'il_rl'), default='il_rl', help='training (Table 3)')
     parser.add_argument('--il-epochs', type=int, default=30)
     parser.add_argument('--rl-updates', type=int, default=150)
-    parser.add_argument('--encoder-epochs', type=int, default=4)
+    parser.add_argument('--encoder-epochs', type=int, default=3)
+    parser.add_argument('--encoder-stride', type=int, default=4,
+                        help='train the encoder on every n-th viewpoint of the training scenes')
     parser.add_argument('--gcn-epochs', type=int, default=12)
     parser.add_argument('--demos-per-scene', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
@@ -36,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         if stage == 'cache':
             p.stage_cache(everything, paths, render_threads=args.render_threads)
         elif stage == 'encoder':
-            p.stage_encoder(train, val, paths, epochs=args.encoder_epochs, seed=args.seed)
+            p.stage_encoder(train, val, paths, epochs=args.encoder_epochs, stride=args.encoder_stride, seed=args.seed)
         elif stage == 'features':
             p.stage_features(everything, paths)
         elif stage == 'gcn':
