@@ -76,7 +76,7 @@ def test_model_variants_step_by_step_equals_whole_sequence(variant):
     torch.manual_seed(0)
     model = PolicyNet(PolicyConfig.for_variant(variant)).eval()
     T = 5
-    inputs = {'feature': torch.randn(1, T, 512), 'lssg': torch.randn(1, T, LSSG_DIM),
+    inputs = {'feature': torch.randn(1, T, 128), 'lssg': torch.randn(1, T, LSSG_DIM),
               'gssg': torch.randn(1, T, GSSG_DIM), 'pose': torch.randn(1, T, 4),
               'prev_action': torch.randint(0, NUM_ACTIONS + 1, (1, T))}
     with torch.no_grad():

@@ -27,7 +27,7 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
 
     p.stage_encoder([SCENE], [SCENE], paths, epochs=1, stride=8, batch=16)
     p.stage_features([SCENE], paths)
-    assert cache.features().shape == (cache.num_viewpoints, 512)
+    assert cache.features().shape == (cache.num_viewpoints, 128)
     report = p.stage_gcn([SCENE], [SCENE], paths, epochs=1, stride=4)
     assert 0 <= report['gcn']['f1'] <= 1 and report['geometric']['pairs'] == report['gcn']['pairs']
     p.stage_edges([SCENE], paths)

@@ -10,7 +10,7 @@ Per scene, one directory ``<root>/<scene>/`` holds, for every viewpoint (grid ce
 - ``nodes.npz``: CSR of the local scene graph nodes (essg_perception.local_graph, RelCls, no edges):
   label, score, box, number of points, the GT node id of the instance, and their points (float16,
   at most ``MAX_POINTS`` per node, evenly subsampled);
-- written later by ``essg train``: ``features.npy`` (V, 512) float16 (the frozen ResNet) and
+- written later by ``essg train``: ``features.npy`` (V, 128) float16 (the frozen ResNet) and
   ``edges_<predictor>.npz`` (CSR of the predicted local edges per viewpoint).
 
 Building renders each viewpoint exactly once and is resumable scene by scene (a scene is

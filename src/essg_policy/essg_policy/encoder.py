@@ -1,12 +1,18 @@
-"""The visual encoder of the policy: a torchvision ResNet-18 trained on the simulator's frames.
+"""The visual encoder of the policy: a ResNet-18 of torchvision's blocks, trained on the simulator's frames.
 
-No pretrained weights can be downloaded here, so the ResNet (weights=None) is trained from
-scratch on the training floorplans' frames with a multi-label task: which object classes are
-visible (at least ``min_pixels`` pixels) in the frame. The task was chosen because it is
-exactly the visual knowledge the exploration needs (what is in view, so what is not yet),
-needs no extra labels (the cache's visibility data), and forces features that separate object
-classes rather than room layouts. Once trained it is frozen; its 512-d global-average-pooled
-features are cached for every viewpoint.
+No pretrained weights can be downloaded here, so the ResNet is trained from scratch on the
+training floorplans' frames with a multi-label task: which object classes are visible (at
+least ``min_pixels`` pixels) in the frame. The task was chosen because it is exactly the
+visual knowledge the exploration needs (what is in view, so what is not yet), needs no extra
+labels (the cache's visibility data), and forces features that separate object classes
+rather than room layouts. Once trained it is frozen; its global-average-pooled features are
+cached for every viewpoint.
+
+The network is torchvision's ResNet-18 topology (its ``BasicBlock``, [2, 2, 2, 2] blocks) at a
+quarter of the width (16-32-64-128 channels, 0.7 M parameters, a 128-d feature): the full
+width (11.7 M parameters, 45 MB) measured 90 ms per 96x96 training image on one core here,
+too slow to train on 2 cores and too large to commit; the quarter width trains ~15x faster and
+its weights are 2.8 MB.
 """
 from __future__ import annotations
 
@@ -14,24 +20,41 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torchvision
 from torch import nn
 
 from essg_graph.labels import OBJECT_CLASSES
 
-FEATURE_DIM = 512
+FEATURE_DIM = 128
+WIDTHS = (16, 32, 64, 128)
 MEAN = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
 STD = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
 
 
+def resnet18_trunk(widths: tuple[int, ...] = WIDTHS) -> nn.Sequential:
+    """ResNet-18 (torchvision's BasicBlock, 2 blocks per stage) with the given stage widths, pooled."""
+    from torchvision.models.resnet import BasicBlock, conv1x1
+
+    def stage(inplanes: int, planes: int, stride: int) -> nn.Sequential:
+        down = None if stride == 1 and inplanes == planes else nn.Sequential(
+            conv1x1(inplanes, planes, stride), nn.BatchNorm2d(planes))
+        return nn.Sequential(BasicBlock(inplanes, planes, stride, down), BasicBlock(planes, planes))
+
+    layers = [nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
+              nn.MaxPool2d(3, 2, 1)]
+    inplanes = widths[0]
+    for i, planes in enumerate(widths):
+        layers.append(stage(inplanes, planes, 1 if i == 0 else 2))
+        inplanes = planes
+    layers += [nn.AdaptiveAvgPool2d(1), nn.Flatten()]
+    return nn.Sequential(*layers)
+
+
 class VisualEncoder(nn.Module):
-    """ResNet-18 trunk -> 512-d feature; a linear multi-label head over the object classes."""
+    """ResNet-18 trunk -> 128-d feature; a linear multi-label head over the object classes."""
 
     def __init__(self):
         super().__init__()
-        net = torchvision.models.resnet18(weights=None)
-        net.fc = nn.Identity()
-        self.trunk = net
+        self.trunk = resnet18_trunk()
         self.head = nn.Linear(FEATURE_DIM, len(OBJECT_CLASSES))
 
     @staticmethod
@@ -50,7 +73,7 @@ class VisualEncoder(nn.Module):
 
 @torch.no_grad()
 def encode(model: VisualEncoder, thumbs: np.ndarray, batch: int = 128) -> np.ndarray:
-    """(V, 512) float16 features of (V, S, S, 3) thumbnails."""
+    """(V, 128) float16 features of (V, S, S, 3) thumbnails."""
     model.eval()
     out = [model.features(thumbs[i:i + batch]).numpy().astype(np.float16) for i in range(0, len(thumbs), batch)]
     return np.concatenate(out) if out else np.zeros((0, FEATURE_DIM), np.float16)

@@ -26,7 +26,7 @@ class PolicyConfig:
     use_lssg: bool = True
     use_gssg: bool = True
     use_pose: bool = False
-    feature_dim: int = 512
+    feature_dim: int = 128            # essg_policy.encoder.FEATURE_DIM
     rgb_hidden: int = 128
     graph_hidden: int = 128
     action_embedding: int = 32
@@ -71,7 +71,7 @@ class PolicyNet(nn.Module):
         self.head = nn.Sequential(nn.Linear(c.hidden, 128), nn.ReLU(), nn.Linear(128, NUM_ACTIONS))
 
     def forward(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
-        """``inputs``: feature (B,T,512), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4)."""
+        """``inputs``: feature (B,T,128), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4)."""
         state = state or {}
         parts = [self.rgb(inputs['feature']), self.action(inputs['prev_action'])]
         new_state = {}

@@ -33,7 +33,7 @@ class PolicyObservation:
     step: int
     position: tuple[float, float, float]     # camera position in the map
     yaw: float                               # camera heading
-    feature: np.ndarray | None               # frozen ResNet feature of the RGB frame (512,)
+    feature: np.ndarray | None               # frozen ResNet feature of the RGB frame (128,)
     local_graph: SceneGraph                  # LSSG of this frame
     global_graph: SceneGraph                 # GSSG after fusing it
     scan: np.ndarray | None = None           # obstacle scan (essg_policy.scan), for the frontier baseline
