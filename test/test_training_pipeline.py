@@ -6,7 +6,7 @@ import json
 from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, traverse
-from essg_policy.evaluation import evaluate, make_policy
+from essg_policy.evaluation import caption_table, evaluate, make_policy
 
 SCENE = 'FloorPlan25'   # the smallest iTHOR kitchen (37 reachable cells)
 
@@ -53,10 +53,14 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert [float(line.split(',')[0]) for line in curves[1:]] == [1, 2, 3]
 
-    table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2)
+    table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2,
+                               captions=True)
     rows = table.summary()
     assert set(rows) == {'random', 'frontier', 'ours', 'traverse'} and rows['ours']['episodes'] == 2
     assert all(r.steps <= 40 for r in rollouts)
+    assert all(r.caption for r in rollouts if r.metrics.tp_node)    # the streaming caption of each episode
+    captions = caption_table(rollouts, paths.cache).splitlines()
+    assert [line.split()[0] for line in captions[2:]] == ['random', 'frontier', 'ours']
     assert rows['traverse']['NoS'] == cache.num_viewpoints
     t = traverse(env)
     assert t.metrics.r_node >= max(r.metrics.r_node for r in rollouts) - 1e-9   # nothing sees more than all

@@ -9,11 +9,13 @@ moves the agent (or not, when blocked) and fuses the new frame; the stop action 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.metrics import GraphMetrics, GroundTruthIndex, score
+from essg_graph.scene_graph import SceneGraph
 from essg_policy.cache import SceneCache
 from essg_policy.models import START_ACTION
 from essg_policy.policies import STOP, Policy, PolicyObservation
@@ -29,6 +31,7 @@ class Rollout:
     rewards: list[float] = field(default_factory=list)
     metrics: GraphMetrics | None = None
     stopped: bool = False
+    caption: str = ''
 
     @property
     def steps(self) -> int:
@@ -94,15 +97,23 @@ class CachedEpisode:
         return self.observation(), reward, self.done
 
 
-def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0) -> Rollout:
-    """Roll ``policy`` out from ``start``; the policy object is reset with ``seed``."""
+def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0,
+                on_graph: Callable[[SceneGraph], None] | None = None) -> Rollout:
+    """Roll ``policy`` out from ``start``; the policy object is reset with ``seed``.
+
+    ``on_graph`` sees the global graph after every fused frame (e.g. the streaming captioner).
+    """
     policy.reset(seed)
     obs = env.reset(start)
+    if on_graph is not None:
+        on_graph(env.fusion.graph)
     result = Rollout(scene=env.cache.scene, start=start, policy=policy.name, viewpoints=[start])
     done = False
     while not done:
         action = policy.act(obs)
         obs, reward, done = env.step(action)
+        if on_graph is not None and action != STOP:
+            on_graph(env.fusion.graph)
         result.actions.append(action)
         result.rewards.append(reward)
         result.viewpoints.append(env.v)

@@ -39,8 +39,13 @@ def make_policy(name: str, models: Path) -> Policy:
 
 def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, models: Path, *,
              starts: int = 3, seed: int = 0, predictor: str = 'gcn', with_traverse: bool = True,
-             max_steps: int = 40) -> tuple[ResultsTable, list[Rollout]]:
-    """Every policy from the same seeded starts of every scene; Traverse once per scene."""
+             max_steps: int = 40, captions: bool = False) -> tuple[ResultsTable, list[Rollout]]:
+    """Every policy from the same seeded starts of every scene; Traverse once per scene.
+
+    With ``captions``, each episode's streaming caption (essg_graph.captioning, updated after
+    every fused frame as the captioner node does) is kept in ``Rollout.caption``.
+    """
+    from essg_graph.captioning import Captioner
     made = {name: make_policy(name, models) for name in policies}
     table, rollouts = ResultsTable(), []
     for scene in tqdm(scenes, desc='evaluate', unit='scene'):
@@ -48,11 +53,32 @@ def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, m
         env = CachedEpisode(cache, predictor=predictor, max_steps=max_steps)
         for k, start in enumerate(start_viewpoints(cache, starts, seed)):
             for name, policy in made.items():
-                r = run_episode(env, policy, start, seed=seed * 1000 + k)
+                captioner = Captioner() if captions else None
+                r = run_episode(env, policy, start, seed=seed * 1000 + k,
+                                on_graph=captioner.update if captioner else None)
                 r.policy = name
+                r.caption = captioner.caption if captioner else ''
                 table.add(name, r.steps, r.metrics, scene)
                 rollouts.append(r)
         if with_traverse:
             r = traverse(env)
             table.add('traverse', r.steps, r.metrics, scene)
     return table, rollouts
+
+
+def caption_table(rollouts: Sequence[Rollout], cache_root: Path) -> str:
+    """Caption metrics per policy: each episode's caption against its scene's reference caption."""
+    from essg_graph.caption_metrics import CaptionEvaluator
+    evaluators: dict[str, CaptionEvaluator] = {}
+    gts: dict[str, object] = {}
+    for r in rollouts:
+        if r.scene not in gts:
+            gts[r.scene] = SceneCache.open(cache_root, r.scene).ground_truth()
+        evaluators.setdefault(r.policy, CaptionEvaluator()).add(r.caption, gt_graph=gts[r.scene], key=r.scene)
+    head = f'{"method":<16} {"BLEU":>7} {"corpusBLEU":>10} {"obj.R":>7} {"obj.P":>7} {"rel.R":>7} {"rel.P":>7} {"words":>7}'
+    lines = [head, '-' * len(head)]
+    for name, ev in evaluators.items():
+        s = ev.summary()
+        lines.append(f'{name:<16} {s.bleu:7.2f} {s.corpus_bleu:10.2f} {s.object_recall:7.3f} {s.object_precision:7.3f} '
+                     f'{s.relation_recall:7.3f} {s.relation_precision:7.3f} {s.words:7.1f}')
+    return '\n'.join(lines)

@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--predictor', default='gcn', choices=('gcn', 'geometric'))
     parser.add_argument('--no-traverse', action='store_true')
+    parser.add_argument('--captions', action='store_true',
+                        help='also caption every episode as it grows and score it against the reference (issue 9)')
     parser.add_argument('--csv', type=Path, help='write the table as CSV here')
     parser.add_argument('--title', default='')
 
@@ -65,14 +67,20 @@ def _cache(args: argparse.Namespace) -> int:
     paths = Paths(args.data)
     scenes = args.scenes or scene_names(args.split)
     try:
-        table, _ = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts, seed=args.seed,
-                            predictor=args.predictor, with_traverse=not args.no_traverse)
+        table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
+                                   seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
+                                   captions=args.captions)
     except (PolicyError, CacheError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     title = args.title or f'RelCls, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
                           f'predicates: {args.predictor}'
     print(table.to_text(title))
+    if args.captions:
+        from essg_policy.evaluation import caption_table
+        print()
+        print('streaming captions vs the reference caption of the ground-truth graph:')
+        print(caption_table(rollouts, paths.cache))
     if args.csv:
         table.to_csv(args.csv)
         print(f'CSV: {args.csv}')
