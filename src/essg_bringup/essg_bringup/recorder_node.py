@@ -34,8 +34,16 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from essg_bringup.bags import BagError, message_class
-from essg_bringup.recording import (DEFAULT_EXCLUDE, BagRecorder, EndpointQos, RecordingError,
-                                    TopicSelection, absolute_topic, choose_qos, parse_qos_override)
+from essg_bringup.recording import (
+    DEFAULT_EXCLUDE,
+    BagRecorder,
+    EndpointQos,
+    RecordingError,
+    TopicSelection,
+    absolute_topic,
+    choose_qos,
+    parse_qos_override,
+)
 
 
 class RecorderNodeError(Exception):

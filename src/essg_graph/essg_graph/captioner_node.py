@@ -15,18 +15,17 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-from essg_interfaces.msg import SceneGraphUpdate
-from rclpy.executors import ExternalShutdownException
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import ParameterDescriptor
 from std_msgs.msg import String
 
-from essg_graph.captioning import CaptionError, Captioner, validate_graph
+from essg_graph.captioning import Captioner, CaptionError, validate_graph
 from essg_graph.conversions import ConversionError, msg_to_graph, msg_to_node
+from essg_graph.node_runner import run_node
 from essg_graph.scene_graph import GraphError, Relation, SceneGraph
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_interfaces.msg import SceneGraphUpdate
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -144,17 +143,9 @@ class CaptionerNode(Node):
             self.get_logger().info(f'episode {self.episode} step {graph.step}: {" ".join(sentences)}')
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = CaptionerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(CaptionerNode, 'captioner', args=args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -21,20 +21,24 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from essg_graph.conversions import ConversionError, fusion_step_to_msg, graph_to_msg, msg_to_local_graph
+from essg_graph.conversions import (
+    ConversionError,
+    fusion_step_to_msg,
+    graph_to_msg,
+    msg_to_local_graph,
+)
 from essg_graph.drawing import DrawingError, draw_graph
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
+from essg_graph.node_runner import run_node
 from essg_graph.scene_graph import GraphError
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.msg import SceneGraphUpdate
@@ -217,21 +221,7 @@ class GlobalGraphNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=sys.argv if args is None else args)
-    try:
-        node = GlobalGraphNode()
-    except FusionError as exc:
-        print(f'global_graph: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(GlobalGraphNode, 'global_graph', config_errors=(FusionError,), args=args)
 
 
 if __name__ == '__main__':

@@ -5,13 +5,18 @@ import sys
 import time
 
 import numpy as np
-import rclpy
+from essg_graph.conversions import (
+    ConversionError,
+    array_to_image,
+    fields_to_cloud,
+    graph_to_msg,
+)
+from essg_graph.labels import CLASS_INDEX
+from essg_graph.node_runner import run_node
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, RegionOfInterest
 
-from essg_graph.conversions import ConversionError, array_to_image, fields_to_cloud, graph_to_msg
-from essg_graph.labels import CLASS_INDEX
 from essg_interfaces.msg import Detection, DetectionArray, RGBDFrame, SceneGraph
 from essg_perception.backprojection import CloudParams
 from essg_perception.detectors import DetectorError
@@ -119,24 +124,12 @@ def _descriptor(text: str):
     return ParameterDescriptor(description=text)
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args if args is not None else sys.argv)
-    try:
-        node = PerceptionNode()
-    except PerceptionConfigError as exc:
-        print(f'perception: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.get_logger().info(f'frames in {node.frames_in}, local graphs out {node.frames_out}, '
-                               f'dropped {node.frames_dropped}')
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(PerceptionNode, 'perception', config_errors=(PerceptionConfigError,),
+                    on_exit=lambda node: node.get_logger().info(
+                        f'frames in {node.frames_in}, local graphs out {node.frames_out}, '
+                        f'dropped {node.frames_dropped}'), args=args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -26,23 +26,31 @@ import time
 from collections import Counter
 from functools import partial
 
-import rclpy
+from essg_graph.conversions import ConversionError
+from essg_graph.node_runner import run_node
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 
-from essg_graph.conversions import ConversionError
 from essg_interfaces.msg import DetectionArray, RGBDFrame
-from essg_perception.rgbd_sync import (ApproximateSync, CameraMount, Drop, FrameSettings, Match, SyncError,
-                                       SyncParams, assemble_frame, stamp_ns)
+from essg_perception.rgbd_sync import (
+    ApproximateSync,
+    CameraMount,
+    Drop,
+    FrameSettings,
+    Match,
+    SyncError,
+    SyncParams,
+    assemble_frame,
+    stamp_ns,
+)
 
 FRAME_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 POSE_TYPES = {'pose': PoseStamped, 'odometry': Odometry, 'pose_cov': PoseWithCovarianceStamped}
@@ -217,22 +225,7 @@ class RgbdSyncNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=sys.argv if args is None else args)
-    try:
-        node = RgbdSyncNode()
-    except SyncError as exc:
-        print(f'rgbd_sync: invalid parameters: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.get_logger().info(f'final counts: {json.dumps(node.stats())}')
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(RgbdSyncNode, 'rgbd_sync: invalid parameters', config_errors=(SyncError,), on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'), args=args)
 
 
 if __name__ == '__main__':

@@ -13,19 +13,25 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import rclpy
+from essg_graph.conversions import ConversionError, msg_to_graph
+from essg_graph.node_runner import run_node
+from essg_perception.frame import FrameError, frame_from_msg
+from essg_sim_bridge.actions import decode_action, world_offset
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
-from essg_graph.conversions import ConversionError, msg_to_graph
 from essg_interfaces.msg import NavAction, RGBDFrame, SceneGraph
-from essg_perception.frame import FrameError, frame_from_msg
 from essg_policy.models import START_ACTION
-from essg_policy.policies import STOP, LearnedPolicy, Policy, PolicyError, PolicyObservation
+from essg_policy.policies import (
+    STOP,
+    LearnedPolicy,
+    Policy,
+    PolicyError,
+    PolicyObservation,
+)
 from essg_policy.scan import depth_to_scan
-from essg_sim_bridge.actions import decode_action, world_offset
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PARAMS = {
@@ -41,7 +47,10 @@ PARAMS = {
 
 
 def default_models_dir() -> Path:
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    from ament_index_python.packages import (
+        PackageNotFoundError,
+        get_package_share_directory,
+    )
     try:
         return Path(get_package_share_directory('essg_policy')) / 'models'
     except PackageNotFoundError:
@@ -164,22 +173,9 @@ class PolicyNode(Node):
         return goal
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args if args is not None else sys.argv)
-    try:
-        node = PolicyNode()
-    except (PolicyError, OSError) as exc:
-        print(f'policy: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(PolicyNode, 'policy', config_errors=(PolicyError, OSError), args=args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

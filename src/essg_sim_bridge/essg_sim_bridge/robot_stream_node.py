@@ -21,12 +21,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
+from essg_graph.conversions import array_to_image
+from essg_graph.node_runner import run_node
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -34,9 +34,14 @@ from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
-from essg_graph.conversions import array_to_image
 from essg_interfaces.msg import Detection, DetectionArray
-from essg_sim_bridge.robot_stream import STREAMS, RobotFrame, RobotStream, StreamConfig, StreamError
+from essg_sim_bridge.robot_stream import (
+    STREAMS,
+    RobotFrame,
+    RobotStream,
+    StreamConfig,
+    StreamError,
+)
 from essg_sim_bridge.scenes import SceneError
 from essg_sim_bridge.sim_bridge_node import camera_info
 
@@ -212,22 +217,7 @@ def _time(ns: int) -> Time:
 
 
 def main(args=None) -> int:
-    rclpy.init(args=sys.argv if args is None else args)
-    try:
-        node = RobotStreamNode()
-    except (StreamError, SceneError) as exc:
-        print(f'robot_stream: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(RobotStreamNode, 'robot_stream', config_errors=(StreamError, SceneError), on_exit=lambda node: node.stop(), args=args)
 
 
 if __name__ == '__main__':

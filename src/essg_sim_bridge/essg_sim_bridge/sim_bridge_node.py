@@ -17,28 +17,42 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from builtin_interfaces.msg import Time
+from essg_graph.conversions import (
+    ConversionError,
+    array_to_image,
+    graph_to_msg,
+    optical_rotation,
+    quaternion_from_matrix,
+)
+from essg_graph.node_runner import run_node
 from geometry_msgs.msg import Pose, PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
-from essg_graph.conversions import (ConversionError, array_to_image, graph_to_msg, optical_rotation,
-                                    quaternion_from_matrix)
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_interfaces.srv import ResetEpisode
-from essg_sim_bridge.actions import ActionError, STOP, action_index
+from essg_sim_bridge.actions import STOP, ActionError, action_index
 from essg_sim_bridge.navigation import NavigationError
 from essg_sim_bridge.render import RenderError
 from essg_sim_bridge.scenes import SceneError
-from essg_sim_bridge.simulator import Observation, SimConfig, SimulatorError, make_backend
+from essg_sim_bridge.simulator import (
+    Observation,
+    SimConfig,
+    SimulatorError,
+    make_backend,
+)
 
 FRAME_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -348,22 +362,7 @@ def transforms(obs: Observation, stamp: Time, p: dict, floor_z: float) -> list:
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    try:
-        node = SimBridge()
-    except BridgeError as exc:
-        rclpy.logging.get_logger('sim_bridge').fatal(f'invalid parameters: {exc}')
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.sim.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimBridge, 'sim_bridge: invalid parameters', config_errors=(BridgeError,), on_exit=lambda node: node.sim.close(), args=args)
 
 
 if __name__ == '__main__':
