@@ -132,3 +132,12 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     local = detector_local_graph(cache, 0, 'geometric', step=3)
     assert [n.label for n in local.graph.nodes.values()] == [n.label for n in read_detector_nodes(cache, 0)[0]]
     assert all(n.observed_steps == [3] for n in local.graph.nodes.values()) and local.viewpoint == cache.viewpoint(0)
+    from essg_policy.cache import write_edges
+    from essg_policy.episode import CachedEpisode
+    write_edges(cache, GeometricPredictor(), 'geometric')
+    relcls_env = CachedEpisode(cache, predictor='geometric', max_steps=3)
+    sggen_env = CachedEpisode(cache, predictor='geometric', max_steps=3, detector='sggen')
+    relcls_env.reset(0)
+    sggen_env.reset(0)
+    assert [n.label for n in sggen_env.local.graph.nodes.values()] == [n.label for n in local.graph.nodes.values()]
+    assert sggen_env.fusion.graph.nodes and sggen_env.metrics.p_node <= relcls_env.metrics.p_node

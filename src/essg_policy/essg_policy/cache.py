@@ -253,7 +253,9 @@ def write_edges(cache: SceneCache, predictor, name: str) -> Path:
                              np.float32).reshape(-1, 4))
     ptr, data = _csr(rows, np.float32)
     path = cache.root / f'edges_{name}.npz'
-    np.savez(path, ptr=ptr, data=data.reshape(-1, 4))
+    tmp = cache.root / f'edges_{name}.tmp.npz'   # an interrupted run leaves no half file that counts as done
+    np.savez(tmp, ptr=ptr, data=data.reshape(-1, 4))
+    tmp.replace(path)
     return path
 
 

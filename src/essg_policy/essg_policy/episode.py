@@ -17,6 +17,7 @@ from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.metrics import GraphMetrics, GroundTruthIndex, score
 from essg_graph.scene_graph import SceneGraph
 from essg_policy.cache import SceneCache
+from essg_policy.detector_nodes import detector_local_graph
 from essg_policy.models import START_ACTION
 from essg_policy.policies import STOP, Policy, PolicyObservation
 
@@ -42,9 +43,12 @@ class CachedEpisode:
     """One scene's episodes; ``reset`` then ``step`` until ``done``."""
 
     def __init__(self, cache: SceneCache, *, predictor: str = 'gcn', max_steps: int = 40,
-                 fusion: FusionParams | None = None, gt: GroundTruthIndex | None = None):
+                 fusion: FusionParams | None = None, gt: GroundTruthIndex | None = None, detector: str = 'relcls'):
+        """``detector``: 'relcls' fuses the cache's ground-truth instances (nodes.npz); another name fuses
+        that detector's cached nodes (nodes_<detector>.npz, written by ``essg detector nodes``: SGGen)."""
         self.cache = cache
         self.predictor = predictor
+        self.detector = detector
         self.max_steps = max_steps
         self.fusion = GlobalGraphFusion(fusion)
         self.gt = gt or GroundTruthIndex(cache.ground_truth())
@@ -63,7 +67,10 @@ class CachedEpisode:
         return self.observation()
 
     def _fuse(self) -> None:
-        self.local = self.cache.local_graph(self.v, self.predictor, step=self.t)
+        if self.detector == 'relcls':
+            self.local = self.cache.local_graph(self.v, self.predictor, step=self.t)
+        else:
+            self.local = detector_local_graph(self.cache, self.v, self.predictor, self.detector, step=self.t)
         self.fusion.fuse(self.local, self.t)
 
     def _score(self) -> float:

@@ -39,18 +39,20 @@ def make_policy(name: str, models: Path) -> Policy:
 
 def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, models: Path, *,
              starts: int = 3, seed: int = 0, predictor: str = 'gcn', with_traverse: bool = True,
-             max_steps: int = 40, captions: bool = False) -> tuple[ResultsTable, list[Rollout]]:
+             max_steps: int = 40, captions: bool = False, detector: str = 'relcls'
+             ) -> tuple[ResultsTable, list[Rollout]]:
     """Every policy from the same seeded starts of every scene; Traverse once per scene.
 
     With ``captions``, each episode's streaming caption (essg_graph.captioning, updated after
-    every fused frame as the captioner node does) is kept in ``Rollout.caption``.
+    every fused frame as the captioner node does) is kept in ``Rollout.caption``. ``detector``
+    'relcls' (the paper's RelCls setting) or a detector's cached nodes (SGGen, see CachedEpisode).
     """
     from essg_graph.captioning import Captioner
     made = {name: make_policy(name, models) for name in policies}
     table, rollouts = ResultsTable(), []
     for scene in tqdm(scenes, desc='evaluate', unit='scene'):
         cache = SceneCache.open(cache_root, scene)
-        env = CachedEpisode(cache, predictor=predictor, max_steps=max_steps)
+        env = CachedEpisode(cache, predictor=predictor, max_steps=max_steps, detector=detector)
         for k, start in enumerate(start_viewpoints(cache, starts, seed)):
             for name, policy in made.items():
                 captioner = Captioner() if captions else None

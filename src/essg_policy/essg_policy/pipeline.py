@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import json
+import os
 import random
 import time
 from dataclasses import dataclass
@@ -285,7 +286,7 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
         if not path.is_file():
             env = environments([scene], paths, predictor)[0]
             seqs = [demo_sequence(env, d) for d in load_demos(paths, [scene])]
-            tmp = path.with_suffix('.tmp')
+            tmp = path.with_suffix(f'.{os.getpid()}.tmp')   # lanes may share the store
             tmp.write_bytes(pickle.dumps(seqs))
             tmp.replace(path)
         out += pickle.loads(path.read_bytes())

@@ -23,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--starts', type=int, default=3, help='seeded starts per scene')
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--predictor', default='gcn', choices=('gcn', 'geometric'))
+    parser.add_argument('--detector', default='relcls',
+                        help="relcls (ground-truth instances) or the name of cached detector nodes (SGGen: "
+                             "'sggen', written by essg detector nodes)")
     parser.add_argument('--no-traverse', action='store_true')
     parser.add_argument('--captions', action='store_true',
                         help='also caption every episode as it grows and score it against the reference (issue 9)')
@@ -69,11 +72,12 @@ def _cache(args: argparse.Namespace) -> int:
     try:
         table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
                                    seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
-                                   captions=args.captions)
+                                   captions=args.captions, detector=args.detector)
     except (PolicyError, CacheError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
-    title = args.title or f'RelCls, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
+    setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({args.detector} nodes)'
+    title = args.title or f'{setting}, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
                           f'predicates: {args.predictor}'
     print(table.to_text(title))
     if args.captions:

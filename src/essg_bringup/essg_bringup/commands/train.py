@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--encoder-stride', type=int, default=4,
                         help='train the encoder on every n-th viewpoint of the training scenes')
     parser.add_argument('--gcn-epochs', type=int, default=12)
+    parser.add_argument('--predictors', nargs='+', default=['gcn', 'geometric'], choices=('gcn', 'geometric'),
+                        help='predicate predictors of the edges stage (training needs gcn; geometric is for evaluation)')
     parser.add_argument('--demos-per-scene', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--render-threads', type=int, default=0,
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
         elif stage == 'gcn':
             p.stage_gcn(train, val, paths, epochs=args.gcn_epochs)
         elif stage == 'edges':
-            p.stage_edges(everything, paths)
+            p.stage_edges(everything, paths, predictors=args.predictors)
         elif stage == 'demos':
             p.stage_demos(train + val, paths, per_scene=args.demos_per_scene, seed=args.seed)
         elif stage == 'policy':
