@@ -220,26 +220,35 @@ class SceneCache:
         z = np.load(path)
         return z['ptr'], z['data']
 
-    def local_graph(self, v: int, predictor: str, step: int = 0, episode: int = 0,
-                    _edges: dict = {}) -> LocalSceneGraph:
-        """The LSSG of viewpoint ``v`` with the edges of ``predictor`` (cached)."""
+    def local_graph(self, v: int, predictor: str, step: int = 0, episode: int = 0) -> LocalSceneGraph:
+        """The LSSG of viewpoint ``v`` (RelCls nodes) with the edges of ``predictor``."""
         nodes, points, _ = self.local_nodes(v)
+        return self.assemble_local_graph(v, nodes, points, predictor, step, episode)
+
+    def assemble_local_graph(self, v: int, nodes: list, points: dict, edges: str, step: int = 0,
+                             episode: int = 0) -> LocalSceneGraph:
+        """The LSSG of viewpoint ``v`` from its nodes and the stored ``edges_<edges>.npz`` (read once)."""
         graph = SceneGraph(scene=self.scene, episode=episode, step=step)
         for n in nodes:
             n.observed_steps = [step]
             graph.add_node(n)
-        key = (str(self.root), predictor)
-        if key not in _edges:
-            _edges[key] = self.edges(predictor)
-        cached = _edges[key]
-        if cached is None:
-            raise CacheError(f'{self.root}: no edges for predictor {predictor!r}: run essg train edges')
-        ptr, data = cached
+        key = (str(self.root), edges)
+        if key not in _EDGE_CACHE:
+            _EDGE_CACHE[key] = self.edges(edges)
+        if _EDGE_CACHE[key] is None:
+            del _EDGE_CACHE[key]
+            raise CacheError(f'{self.root}: no edges_{edges}.npz: run essg train edges (RelCls nodes) '
+                             'or essg detector nodes --predictors (a detector\'s nodes)')
+        ptr, data = _EDGE_CACHE[key]
         for s, o, p, score in data[ptr[v]:ptr[v + 1]]:
             graph.add_edge(Relation(int(s), int(o), PREDICATES[int(p)], float(score)))
         pos, yaw = self.pose(v)
         return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(pos[0], pos[1], yaw),
                                camera_position=pos, camera_yaw=yaw)
+
+
+# (cache root, edges name) -> (ptr, data): episodes read each scene's edges once per process
+_EDGE_CACHE: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def write_edges(cache: SceneCache, predictor, name: str) -> Path:

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX, PREDICATES
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, viewpoint_key
 from essg_policy.cache import CacheError, SceneCache, _csr, subsample
 
 TOP_CLASSES = 5
@@ -150,26 +150,7 @@ def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 
     """The SGGen LSSG of viewpoint ``v``: the detector's nodes with the edges of ``predictor``
     (``edges_<name>_<predictor>.npz``; CacheError when missing)."""
     nodes, points, _ = read_detector_nodes(cache, v, name)
-    graph = SceneGraph(scene=cache.scene, episode=episode, step=step)
-    for n in nodes:
-        n.observed_steps = [step]
-        graph.add_node(n)
-    key = f'{name}_{predictor}'
-    edges = _EDGES.get((str(cache.root), key))
-    if edges is None:
-        edges = cache.edges(key)
-        if edges is None:
-            raise CacheError(f'{cache.root}: no {key} edges: run essg detector nodes --predictors {predictor}')
-        _EDGES[(str(cache.root), key)] = edges
-    ptr, data = edges
-    for s, o, p, score in data[ptr[v]:ptr[v + 1]]:
-        graph.add_edge(Relation(int(s), int(o), PREDICATES[int(p)], float(score)))
-    pos, yaw = cache.pose(v)
-    return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(pos[0], pos[1], yaw),
-                           camera_position=pos, camera_yaw=yaw)
-
-
-_EDGES: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
+    return cache.assemble_local_graph(v, nodes, points, f'{name}_{predictor}', step, episode)
 
 
 def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:
