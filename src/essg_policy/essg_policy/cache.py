@@ -251,13 +251,14 @@ class SceneCache:
 _EDGE_CACHE: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
 
 
-def write_edges(cache: SceneCache, predictor, name: str) -> Path:
-    """Predict the local edges of every viewpoint with ``predictor`` and store them."""
+def write_edges(cache: SceneCache, predictor, name: str, nodes_of=None) -> Path:
+    """Predict the local edges of every viewpoint with ``predictor`` and store them as
+    ``edges_<name>.npz``; ``nodes_of(v)`` gives a viewpoint's nodes (default: the RelCls ones)."""
+    nodes_of = nodes_of or (lambda v: cache.local_nodes(v)[0])
     rows = []
     for v in range(cache.num_viewpoints):
-        nodes, _, _ = cache.local_nodes(v)
         pos, yaw = cache.pose(v)
-        rels = predictor.predict(nodes, np.asarray(pos), yaw)
+        rels = predictor.predict(nodes_of(v), np.asarray(pos), yaw)
         rows.append(np.array([(r.subject, r.object, PREDICATE_INDEX[r.predicate], r.score) for r in rels],
                              np.float32).reshape(-1, 4))
     ptr, data = _csr(rows, np.float32)

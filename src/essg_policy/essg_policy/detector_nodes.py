@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX
+from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, viewpoint_key
-from essg_policy.cache import CacheError, SceneCache, _csr, subsample
+from essg_policy.cache import CacheError, SceneCache, _csr, subsample, write_edges
 
 TOP_CLASSES = 5
 
@@ -131,18 +131,9 @@ def read_detector_nodes(cache: SceneCache, v: int, name: str = 'sggen'
 
 def write_detector_edges(cache: SceneCache, predictor, predictor_name: str, name: str = 'sggen') -> Path:
     """Local edges of the detector's nodes with ``predictor``: ``edges_<name>_<predictor_name>.npz``
-    (the format of cache.write_edges, so ``SceneCache.edges(f'{name}_{predictor_name}')`` reads it)."""
-    rows = []
-    for v in range(cache.num_viewpoints):
-        nodes, _, _ = read_detector_nodes(cache, v, name)
-        pos, yaw = cache.pose(v)
-        rels = predictor.predict(nodes, np.asarray(pos), yaw)
-        rows.append(np.array([(r.subject, r.object, PREDICATE_INDEX[r.predicate], r.score) for r in rels],
-                             np.float32).reshape(-1, 4))
-    ptr, data = _csr(rows, np.float32)
-    path = cache.root / f'edges_{name}_{predictor_name}.npz'
-    np.savez(path, ptr=ptr, data=data.reshape(-1, 4))
-    return path
+    (cache.write_edges, so ``SceneCache.edges(f'{name}_{predictor_name}')`` reads it)."""
+    return write_edges(cache, predictor, f'{name}_{predictor_name}',
+                       nodes_of=lambda v: read_detector_nodes(cache, v, name)[0])
 
 
 def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 'sggen', step: int = 0,
