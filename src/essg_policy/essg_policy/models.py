@@ -87,15 +87,17 @@ class PolicyNet(nn.Module):
         return self.head(out), new_state
 
 
-def save_policy(model: PolicyNet, path: str | Path, **meta) -> Path:
+def save_policy(model: PolicyNet, path: str | Path, *, half: bool = False, **meta) -> Path:
+    """``half``: float16 weights (half the size; the committed checkpoint), loaded back as float32."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({'config': asdict(model.config), 'state_dict': model.state_dict(), 'meta': meta}, path)
+    state = {k: v.half() if half and v.is_floating_point() else v for k, v in model.state_dict().items()}
+    torch.save({'config': asdict(model.config), 'state_dict': state, 'meta': meta}, path)
     return path
 
 
 def load_policy(path: str | Path) -> tuple[PolicyNet, dict]:
     ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
     model = PolicyNet(PolicyConfig(**ckpt['config']))
-    model.load_state_dict(ckpt['state_dict'])
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt['state_dict'].items()})
     return model.eval(), ckpt.get('meta', {})
