@@ -5,17 +5,15 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from essg_bringup.testing import wait_until
+from essg_bringup.testing import drive_fixed_path
 from essg_graph.conversions import msg_to_graph
 from essg_graph.fusion import GlobalGraphFusion
 from essg_graph.metrics import evaluate
 from essg_interfaces.msg import EpisodeStatus, NavAction, SceneGraph
-from essg_interfaces.srv import ResetEpisode
 from essg_perception.detectors import RelClsDetector
 from essg_perception.frame import Frame
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor
-from essg_sim_bridge.actions import decode_action
 from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
 
 PARAMS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params'
@@ -48,16 +46,7 @@ def test_three_nodes_build_the_graph_of_a_fixed_path(nodes, probe):
     status = probe.subscribe('/essg/episode', EpisodeStatus, LATCHED, wait_for_publishers=1, timeout=60)
     actions = probe.publisher('/essg/action', NavAction, RELIABLE)
     probe.wait_for_subscriber('/essg/local_graph')
-    x, y = START[0] * 0.25, START[1] * 0.25
-    reply = probe.call('/essg/reset_episode', ResetEpisode,
-                       ResetEpisode.Request(scene='FloorPlan1', start_x=x, start_y=y, start_yaw=START[2] * 1.5707963), timeout=60)
-    assert reply.success, reply.message
-    for step, index in enumerate(ACTIONS):
-        wait_until(lambda s=step: any(g.episode == reply.episode and g.step == s for g in list(graphs)), 60,
-                   f'the global graph of step {step}')
-        move, rotate = decode_action(index)
-        actions.publish(NavAction(episode=reply.episode, step=step, move=move, rotate=rotate, policy='test'))
-    last = wait_until(lambda: next((g for g in list(graphs) if g.step == len(ACTIONS)), None), 60, 'the last graph')
+    last = drive_fixed_path(probe, actions, graphs, 'FloorPlan1', START, ACTIONS)
     online = msg_to_graph(last)
     offline, gt = offline_graph()
     assert Counter(online.labels()) == Counter(offline.labels())

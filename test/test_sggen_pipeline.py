@@ -6,16 +6,14 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from essg_bringup.testing import wait_until
+from essg_bringup.testing import drive_fixed_path, wait_until
 from essg_graph.conversions import msg_to_graph, msg_to_local_graph
 from essg_graph.labels import CLASS_INDEX
 from essg_graph.metrics import evaluate
 from essg_interfaces.msg import DetectionArray, NavAction, RGBDFrame, SceneGraph
-from essg_interfaces.srv import ResetEpisode
 from essg_perception.factory import make_detector
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import NoRelations
-from essg_sim_bridge.actions import decode_action
 from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
 from sim_messages import frame_msg
 
@@ -68,16 +66,7 @@ def test_sggen_pipeline_builds_a_global_graph_from_learned_detections(nodes, pro
     actions = probe.publisher('/essg/action', NavAction, RELIABLE)
     probe.wait_for_subscriber('/essg/local_graph')
     probe.wait_for_subscriber('/essg/frame')        # perception is up (it loads its network first)
-    reply = probe.call('/essg/reset_episode', ResetEpisode,
-                       ResetEpisode.Request(scene='FloorPlan1', start_x=START[0] * 0.25, start_y=START[1] * 0.25,
-                                            start_yaw=START[2] * 1.5707963), timeout=60)
-    assert reply.success, reply.message
-    for step, index in enumerate(ACTIONS):
-        wait_until(lambda s=step: any(g.episode == reply.episode and g.step == s for g in list(graphs)), 60,
-                   f'the global graph of step {step}')
-        move, rotate = decode_action(index)
-        actions.publish(NavAction(episode=reply.episode, step=step, move=move, rotate=rotate, policy='test'))
-    last = wait_until(lambda: next((g for g in list(graphs) if g.step == len(ACTIONS)), None), 60, 'the last graph')
+    last = drive_fixed_path(probe, actions, graphs, 'FloorPlan1', START, ACTIONS)
     online = msg_to_graph(last)
     sim = EmbeddedSimulator(SimConfig(**SIZE))
     sim.load('FloorPlan1')

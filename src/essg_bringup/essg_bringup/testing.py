@@ -220,3 +220,26 @@ class RosProbe:
         future = client.call_async(request)
         wait_until(future.done, timeout, f'the response of {service}')
         return future.result()
+
+
+def drive_fixed_path(probe: 'RosProbe', actions_pub, graphs: list, scene: str, start: tuple[int, int, int],
+                     actions: list[int], timeout: float = 60.0):
+    """Reset ``scene`` at grid cell ``start`` (x, y, heading) and take ``actions`` in lock-step: each
+    one after the global graph of its step arrived in ``graphs`` (a probe subscription). Returns
+    the global graph message of the last step."""
+    from essg_interfaces.msg import NavAction
+    from essg_interfaces.srv import ResetEpisode
+    from essg_sim_bridge.actions import decode_action
+    reply = probe.call('/essg/reset_episode', ResetEpisode,
+                       ResetEpisode.Request(scene=scene, start_x=start[0] * 0.25, start_y=start[1] * 0.25,
+                                            start_yaw=start[2] * 1.5707963), timeout=timeout)
+    assert reply.success, reply.message
+    for step, index in enumerate(actions):
+        wait_until(lambda s=step: any(g.episode == reply.episode and g.step == s for g in list(graphs)), timeout,
+                   f'the global graph of step {step}')
+        move, rotate = decode_action(index)
+        actions_pub.publish(NavAction(episode=reply.episode, step=step, move=move, rotate=rotate, policy='test'))
+    last = wait_until(lambda: next((g for g in list(graphs) if g.step == len(actions)), None), timeout,
+                      'the last graph')
+    return last
+
