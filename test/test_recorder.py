@@ -8,7 +8,9 @@ compared with what was published, and received == written.
 import json
 import os
 import signal
+import subprocess
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -18,6 +20,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from essg_bringup.bags import deserialize_rclpy, read_messages, read_raw_messages, read_stats, summarize
+from essg_bringup.launch_config import NodeSpec
+from essg_bringup.launcher import node_command
 from essg_bringup.process import ManagedProcess
 from essg_bringup.testing import wait_until
 
@@ -166,6 +170,30 @@ def test_killing_the_launcher_still_finishes_the_bag(ros_env, probe, tmp_path):
         assert not any(c.is_running() and c.status() != psutil.STATUS_ZOMBIE for c in children)
     finally:
         launcher.stop()
+    stats = assert_bag_matches_what_was_published(tmp_path / 'bag')
+    assert stats['stop_reason'] == 'SIGTERM' and stats['topics'][FRAMES]['written'] >= 10
+
+
+def test_repeated_sigterm_with_a_dead_stdout_still_finishes_the_bag(nodes, probe, test_node_cmd, tmp_path, ros_env):
+    """What a SIGKILLed launcher does to its recorder: the log pipe's reader is gone and SIGTERM
+    comes more than once (PR_SET_PDEATHSIG fires per re-parenting). The bag must still close."""
+    start_publisher(nodes, test_node_cmd, count=100000, rate=30.0, wait='any')
+    probe.wait_for_publisher(FRAMES)
+    spec = NodeSpec(package='essg_bringup', executable='recorder', name='recorder',
+                    inline_params={'output_dir': str(tmp_path), 'bag_name': 'bag', 'discovery_period': 0.2,
+                                   'status_period': 0.0})
+    recorder = subprocess.Popen(node_command(spec, tmp_path), env=ros_env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        wait_written(probe, FRAMES, 10)
+        recorder.stdout.close()                  # nobody reads its log any more
+        for _ in range(40):                      # some of these land while the bag is closing
+            recorder.send_signal(signal.SIGTERM)
+            time.sleep(0.01)
+        recorder.wait(30)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
     stats = assert_bag_matches_what_was_published(tmp_path / 'bag')
     assert stats['stop_reason'] == 'SIGTERM' and stats['topics'][FRAMES]['written'] >= 10
 

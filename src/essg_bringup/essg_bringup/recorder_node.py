@@ -253,7 +253,13 @@ class Recorder(Node):
 
 
 class _StopFlag:
-    """Set by SIGINT / SIGTERM / SIGHUP; later signals while closing are only logged."""
+    """Set by SIGINT / SIGTERM / SIGHUP; later signals while closing are only reported.
+
+    One death of a launcher can deliver SIGTERM several times (PR_SET_PDEATHSIG fires each
+    time the child is re-parented to another of the dying launcher's threads), and by then
+    stderr may be a pipe nobody reads. So the handler never raises: an exception here would
+    surface inside whatever the main thread is doing, e.g. writing metadata.yaml.
+    """
 
     def __init__(self):
         self.reason = ''
@@ -261,9 +267,13 @@ class _StopFlag:
     def __call__(self, signum, _frame) -> None:
         if not self.reason:
             self.reason = signal.Signals(signum).name
-        else:
-            print(f'[recorder] {signal.Signals(signum).name}: already stopping, finishing the bag '
-                  f'(SIGKILL aborts it)', file=sys.stderr, flush=True)
+            return
+        note = (f'[recorder] {signal.Signals(signum).name}: already stopping, finishing the bag '
+                f'(SIGKILL aborts it)\n')
+        try:   # os.write, not print: print is not reentrant and raises on a broken pipe
+            os.write(2, note.encode())
+        except OSError:
+            pass
 
 
 def main(args: list[str] | None = None) -> int:
