@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
-from essg_policy.expert import STOP_ACTION, bfs, expert_demonstration, interpolate, next_waypoint
+from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
 from essg_policy.frontier import FREE, OCCUPIED, FrontierExplorer
 from essg_policy.models import NUM_ACTIONS, PolicyConfig, PolicyNet
 from essg_policy.training import discounted_returns
@@ -43,6 +43,19 @@ def test_expert_visits_everything_then_stops_within_budget():
     assert demo.actions == [3, 3, 3, 3, 3, STOP_ACTION] and demo.seen == 3 and demo.waypoints == [2, 4, 5]
     short = expert_demonstration('test', corridor(), visible, 0, max_steps=3)
     assert len(short.actions) == 3
+
+
+def test_expert_action_from_any_state_is_dagger_s_label():
+    """From the demonstration's own states the per-state expert repeats the demonstration; from a
+    state the demonstration never visits it still heads for the nearest unseen object."""
+    visible = [frozenset(), frozenset(), frozenset({'a'}), frozenset(), frozenset({'b'}), frozenset({'c'})]
+    demo = expert_demonstration('test', corridor(), visible, 0, max_steps=40)
+    seen: set = set()
+    for v, action in zip(demo.viewpoints, demo.actions):
+        seen |= visible[v]
+        assert expert_action(corridor(), visible, v, seen) == action
+    assert expert_action(corridor(), visible, 5, {'c'}) == 4               # back left, towards b and a
+    assert expert_action(corridor(), visible, 3, {'a', 'b', 'c'}) == STOP_ACTION
 
 
 def graph_with(nodes, edges=()):

@@ -53,6 +53,14 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert [float(line.split(',')[0]) for line in curves[1:]] == [1, 2, 3]
 
+    # DAgger: the model's own episodes, labelled by the expert, continue the imitation
+    dagger = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il=True, rl=False, dagger_rounds=1)
+    assert dagger.name == 'policy_lssg_gssg_dagger.pt'
+    rounds = p.dagger_sequences(None, [SCENE], paths, paths.runs / 'policy_lssg_gssg' / 'dagger' / 'round1' /
+                                'sequences.pkl', starts_per_scene=5, beta=0.5, seed=0)   # written: read back
+    assert len(rounds) == 5 and all(1 <= len(s.actions) <= 40 and s.actions.max() < 27 for s in rounds)
+    assert make_policy('lssg_gssg:dagger', paths.models).name == 'lssg_gssg:dagger'
+
     table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2,
                                captions=True)
     rows = table.summary()

@@ -105,6 +105,20 @@ def interpolate(transitions: np.ndarray, visible: Sequence[frozenset], current: 
     return list(beam[0][1])
 
 
+def expert_action(transitions: np.ndarray, visible: Sequence[frozenset], current: int, seen: set,
+                  beam_width: int = 8) -> int:
+    """The expert's next action from any state (viewpoint, objects seen so far): DAgger's label.
+
+    The same rule as :func:`expert_demonstration`: the first action of the interpolated path to
+    the next way-point, STOP when nothing unseen is reachable.
+    """
+    found = next_waypoint(transitions, visible, current, seen)
+    if found is None:
+        return STOP_ACTION
+    target, k = found
+    return interpolate(transitions, visible, current, target, k, seen, beam_width)[0]
+
+
 def expert_demonstration(scene: str, transitions: np.ndarray, visible: Sequence[frozenset], start: int,
                          max_steps: int = 40, beam_width: int = 8) -> Demonstration:
     """The expert's episode from ``start`` within ``max_steps`` actions (STOP included)."""

@@ -311,14 +311,62 @@ def validation_fn(envs, starts_per_scene: int = 2, seed: int = 1):
     return validate
 
 
+def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, starts_per_scene: int,
+                     beta: float, seed: int) -> list:
+    """One DAgger round's data: the model's own episodes on ``scenes``, every step labelled by the
+    expert (written once to ``out``, then read: a round is resumable)."""
+    import pickle
+    from essg_policy.episode import start_viewpoints
+    from essg_policy.training import ExpertLabeler, rollout
+    if out.is_file():
+        return pickle.loads(out.read_bytes())
+    seqs, generator = [], torch.Generator().manual_seed(seed)
+    for scene in tqdm(scenes, desc=f'DAgger episodes (beta {beta:.2f})', unit='scene'):
+        env = environments([scene], paths)[0]
+        visible = [frozenset(env.cache.visible(v, MIN_PIXELS)) for v in range(env.cache.num_viewpoints)]
+        label = ExpertLabeler(env.cache.transitions, visible)
+        for start in start_viewpoints(env.cache, starts_per_scene, seed + hash_scene(scene)):
+            seqs.append(rollout(model, env, start, generator, expert=label, beta=beta)[0])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(f'.{os.getpid()}.tmp')
+    tmp.write_bytes(pickle.dumps(seqs))
+    tmp.replace(out)
+    return seqs
+
+
+def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, model, *, rounds: int,
+           starts_per_scene: int = 5, epochs: int = 5, seed: int = 0):
+    """Imitation with DAgger (Ross et al. 2011) after behaviour cloning: each round rolls the
+    current model out on the training floorplans, labels every visited state with the expert's
+    action (the expert is defined for any state, §5.2.1), adds those episodes to the
+    demonstrations and continues eq. 1's training. Returns the last round's best model."""
+    from essg_policy.models import load_policy
+    from essg_policy.training import TrainConfig, imitation
+    demos, val_seqs, extra = demo_sequences(train, paths), demo_sequences(val, paths), []
+    for r in range(rounds):
+        out = paths.runs / f'policy_{variant}' / 'dagger' / f'round{r + 1}'
+        extra += dagger_sequences(model, train, paths, out / 'sequences.pkl', starts_per_scene=starts_per_scene,
+                                  beta=0.5 ** (r + 1), seed=seed * 1000 + r)
+        best = imitation(demos + extra, val_seqs, model.config, out, TrainConfig(epochs=epochs, seed=seed + r),
+                         name=f'{variant}:dagger{r + 1}', init=model)
+        model, _ = load_policy(best)
+    return model
+
+
 @timed
 def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
-                 rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, seed: int = 0) -> Path:
-    """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt."""
+                 rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
+                 seed: int = 0) -> Path:
+    """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
+
+    ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
+    rounds, stage names 'dagger' and 'dagger_rl' (the plain 'il' checkpoint is kept as it is).
+    """
     from essg_policy.evaluation import policy_checkpoint
     from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
     from essg_policy.training import RLConfig, TrainConfig, imitation, reinforce
-    stage = 'il_rl' if il and rl else ('il' if il else 'rl')
+    imitated = 'dagger' if dagger_rounds else 'il'
+    stage = f'{imitated}_rl' if il and rl else (imitated if il else 'rl')
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
         return target
@@ -333,6 +381,12 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             model, meta = load_policy(best)
             save_policy(model, il_out, **{**meta, 'name': f'{variant}:il'})
         model, _ = load_policy(il_out)
+        if dagger_rounds:
+            il_out = policy_checkpoint(paths.models, variant, 'dagger')
+            if not il_out.is_file():
+                model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed)
+                save_policy(model, il_out, name=f'{variant}:dagger', stage='dagger', rounds=dagger_rounds)
+            model, _ = load_policy(il_out)
         if not rl:
             return il_out
     train_envs, val_envs = environments(train, paths), environments(val, paths)

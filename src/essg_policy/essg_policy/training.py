@@ -21,7 +21,7 @@ from torch import nn
 from tqdm import tqdm
 
 from essg_policy.episode import CachedEpisode
-from essg_policy.expert import Demonstration
+from essg_policy.expert import Demonstration, expert_action
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
 from essg_policy.policies import observation_vectors
 
@@ -148,12 +148,17 @@ def _save_state(out: Path, model: nn.Module, optimizer, progress: int) -> None:
 
 
 def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig, out: Path,
-              tc: TrainConfig = TrainConfig(), name: str = '') -> Path:
-    """Behaviour cloning with the loss of eq. 1; keeps the checkpoint with the best validation loss."""
+              tc: TrainConfig = TrainConfig(), name: str = '', init: PolicyNet | None = None) -> Path:
+    """Behaviour cloning with the loss of eq. 1; keeps the checkpoint with the best validation loss.
+
+    ``init``: start from these weights (a DAgger round continues the previous round's model).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _seed(tc.seed)
     model = PolicyNet(config)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     start = _resume(out, model, optimizer)
     curves = Curves(out / 'il_curves.csv')
@@ -220,8 +225,14 @@ def discounted_returns(rewards: Sequence[float], gamma: float) -> np.ndarray:
 
 
 def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.Generator,
-            greedy: bool = False) -> tuple[Sequence_, list[float]]:
-    """Sample an episode with the current model; return its inputs/actions and rewards."""
+            greedy: bool = False, expert: Callable[[CachedEpisode], int] | None = None,
+            beta: float = 0.0) -> tuple[Sequence_, list[float]]:
+    """Sample an episode with the current model; return its inputs/actions and rewards.
+
+    With ``expert`` (DAgger), the recorded action of every step is the expert's label for the
+    state the episode is in, and the expert's action is also the one executed with
+    probability ``beta`` (the model's otherwise).
+    """
     model.eval()
     obs = env.reset(start)
     origin = (obs.position, obs.yaw)
@@ -232,12 +243,33 @@ def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.G
             logits, state = model({k: torch.as_tensor(v)[None, None] for k, v in vec.items()}, state)
             probs = torch.softmax(logits[0, -1], 0)
             action = int(probs.argmax()) if greedy else int(torch.multinomial(probs, 1, generator=generator))
+            label = action if expert is None else expert(env)
+            if expert is not None and float(torch.rand(1, generator=generator)) < beta:
+                action = label
             steps.append(vec)
-            actions.append(action)
+            actions.append(label)
             obs, reward, done = env.step(action)
             rewards.append(reward)
     inputs = {k: np.stack([s[k] for s in steps]) for k in KEYS}
     return Sequence_(inputs, np.asarray(actions, np.int64)), rewards
+
+
+class ExpertLabeler:
+    """The expert's action for the state of a cached episode (its viewpoint and what it has seen).
+
+    Called once per step, before the step's action: it accumulates the objects seen along the
+    episode itself (the episode's first call, at t = 0, starts a new one).
+    """
+
+    def __init__(self, transitions: np.ndarray, visible: Sequence[frozenset]):
+        self.transitions, self.visible = transitions, visible
+        self.seen: set = set()
+
+    def __call__(self, env: CachedEpisode) -> int:
+        if env.t == 0:
+            self.seen = set()
+        self.seen |= self.visible[env.v]
+        return expert_action(self.transitions, self.visible, env.v, self.seen)
 
 
 def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int, random.Random], tuple[int, int]],

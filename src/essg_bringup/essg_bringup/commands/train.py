@@ -17,6 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--paradigm', choices=('il', 'rl', 'il_rl'), default='il_rl', help='training (Table 3)')
     parser.add_argument('--il-epochs', type=int, default=30)
     parser.add_argument('--rl-updates', type=int, default=150)
+    parser.add_argument('--dagger-rounds', type=int, default=0,
+                        help='policy: after behaviour cloning, this many DAgger rounds (stages dagger / dagger_rl)')
     parser.add_argument('--encoder-epochs', type=int, default=3)
     parser.add_argument('--encoder-stride', type=int, default=4,
                         help='train the encoder on every n-th viewpoint of the training scenes')
@@ -51,5 +53,6 @@ def run(args: argparse.Namespace) -> int:
             p.stage_demos(train + val, paths, per_scene=args.demos_per_scene, seed=args.seed)
         elif stage == 'policy':
             p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
-                           il_epochs=args.il_epochs, rl_updates=args.rl_updates, seed=args.seed)
+                           il_epochs=args.il_epochs, rl_updates=args.rl_updates,
+                           dagger_rounds=args.dagger_rounds, seed=args.seed)
     return 0
