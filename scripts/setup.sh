@@ -68,6 +68,12 @@ step "fixing the ROS wheels' CMake export paths" "$VENV/bin/python" "$ROOT/scrip
 # shellcheck source=../env.sh
 set +u; ESSG_NO_OVERLAY=1 source "$ROOT/env.sh"; set -u
 build() {
+  # --symlink-install leaves links to files that a pull deleted (a replaced checkpoint, say);
+  # setuptools then refuses to copy them: drop the dangling ones, colcon recreates the rest
+  local tree
+  for tree in "$ROOT/ros2_ws/build" "$ROOT/ros2_ws/install"; do
+    if [ -d "$tree" ]; then find "$tree" -xtype l -delete; fi
+  done
   cd "$ROOT/ros2_ws" && colcon --log-base log build --base-paths ../src \
     --build-base build --install-base install --symlink-install \
     --event-handlers console_cohesion- summary+ status- \

@@ -105,7 +105,7 @@ def test_auto_policy_is_the_trained_model_once_its_checkpoints_exist(tmp_path):
     models = tmp_path / 'models'
     models.mkdir()
     assert choose_policy('auto', models).value == 'frontier'
-    (models / 'policy_lssg_gssg_il_rl.pt').write_bytes(b'')
+    (models / 'policy_lssg_gssg_dagger_rl.pt').write_bytes(b'')
     chosen = choose_policy('auto', models)
     assert chosen.value == 'frontier' and 'encoder.pt' in chosen.why
     (models / 'encoder.pt').write_bytes(b'')

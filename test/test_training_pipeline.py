@@ -41,8 +41,13 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     rand = run_episode(env, make_policy('random', paths.models), demos[0].start, seed=3)
     assert expert.metrics.r_node >= rand.metrics.r_node
 
-    target = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl_updates=2)
-    assert target.is_file()
+    # behaviour cloning, one DAgger round (the model's own episodes labelled by the expert), REINFORCE
+    target = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl_updates=2, dagger_rounds=1)
+    assert target.name == 'policy_lssg_gssg_dagger_rl.pt' and target.is_file()
+    assert all((paths.models / f'policy_lssg_gssg_{stage}.pt').is_file() for stage in ('il', 'dagger'))
+    rounds = p.dagger_sequences(None, [SCENE], paths, paths.runs / 'policy_lssg_gssg' / 'dagger' / 'round1' /
+                                'sequences.pkl', starts_per_scene=5, beta=0.5, seed=0)   # written: read back
+    assert len(rounds) == 5 and all(1 <= len(s.actions) <= 40 and s.actions.max() < 27 for s in rounds)
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert len(curves) == 3                                                  # header + 2 epochs
     # resume: asking for more epochs continues from the saved state instead of starting over
@@ -53,12 +58,6 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert [float(line.split(',')[0]) for line in curves[1:]] == [1, 2, 3]
 
-    # DAgger: the model's own episodes, labelled by the expert, continue the imitation
-    dagger = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il=True, rl=False, dagger_rounds=1)
-    assert dagger.name == 'policy_lssg_gssg_dagger.pt'
-    rounds = p.dagger_sequences(None, [SCENE], paths, paths.runs / 'policy_lssg_gssg' / 'dagger' / 'round1' /
-                                'sequences.pkl', starts_per_scene=5, beta=0.5, seed=0)   # written: read back
-    assert len(rounds) == 5 and all(1 <= len(s.actions) <= 40 and s.actions.max() < 27 for s in rounds)
     assert make_policy('lssg_gssg:dagger', paths.models).name == 'lssg_gssg:dagger'
 
     table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2,

@@ -25,7 +25,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Callable, Mapping, TextIO
 
-POLICY_FILES = ('policy_lssg_gssg_il_rl.pt', 'encoder.pt')
+POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_policy.evaluation.OURS)
 # (topic, node) subscriptions that must exist before the episode starts: the lock-step loop ...
 LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_graph', 'global_graph'),
         ('/essg/local_graph', 'policy'), ('/essg/global_graph', 'policy'), ('/essg/action', 'sim_bridge'),
@@ -96,7 +96,7 @@ def choose_policy(requested: str = 'auto', models: Path | None = None) -> Choice
     models = models or models_dir('essg_policy')
     missing = [name for name in POLICY_FILES if not (models / name).is_file()]
     if not missing:
-        return Choice('ours', f'the trained LSSG+GSSG policy (IL+RL) of {models}')
+        return Choice('ours', f'the trained LSSG+GSSG policy (IL + DAgger + RL) of {models}')
     return Choice('frontier', f'the frontier baseline: no trained policy installed yet '
                               f'({", ".join(missing)} not in {models})')
 

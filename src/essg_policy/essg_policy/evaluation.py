@@ -12,6 +12,8 @@ from essg_policy.episode import CachedEpisode, Rollout, run_episode, start_viewp
 from essg_policy.policies import FixedPathPolicy, FrontierPolicy, LearnedPolicy, Policy, PolicyError, RandomPolicy
 
 BASELINES = ('random', 'frontier')
+# 'ours': the shipped policy, LSSG+GSSG inputs, behaviour cloning + DAgger, then REINFORCE
+OURS = ('lssg_gssg', 'dagger_rl')
 
 
 def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
@@ -20,7 +22,7 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
 
 
 def make_policy(name: str, models: Path) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= lssg_gssg IL+RL), <variant>[:<stage>], or a .pt path."""
+    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path."""
     if name == 'random':
         return RandomPolicy()
     if name == 'frontier':
@@ -30,7 +32,8 @@ def make_policy(name: str, models: Path) -> Policy:
     if name.endswith('.pt'):
         return LearnedPolicy.from_checkpoint(name)
     variant, _, stage = name.partition(':')
-    variant = {'ours': 'lssg_gssg'}.get(variant, variant)
+    if variant == 'ours':
+        variant, stage = OURS[0], stage or OURS[1]
     path = policy_checkpoint(models, variant, stage or 'il_rl')
     if not path.is_file():
         raise PolicyError(f'no checkpoint for policy {name!r} at {path}; train it with essg train')
@@ -77,10 +80,11 @@ def caption_table(rollouts: Sequence[Rollout], cache_root: Path) -> str:
         if r.scene not in gts:
             gts[r.scene] = SceneCache.open(cache_root, r.scene).ground_truth()
         evaluators.setdefault(r.policy, CaptionEvaluator()).add(r.caption, gt_graph=gts[r.scene], key=r.scene)
-    head = f'{"method":<16} {"BLEU":>7} {"corpusBLEU":>10} {"obj.R":>7} {"obj.P":>7} {"rel.R":>7} {"rel.P":>7} {"words":>7}'
+    w = max([16] + [len(name) for name in evaluators])
+    head = f'{"method":<{w}} {"BLEU":>7} {"corpusBLEU":>10} {"obj.R":>7} {"obj.P":>7} {"rel.R":>7} {"rel.P":>7} {"words":>7}'
     lines = [head, '-' * len(head)]
     for name, ev in evaluators.items():
         s = ev.summary()
-        lines.append(f'{name:<16} {s.bleu:7.2f} {s.corpus_bleu:10.2f} {s.object_recall:7.3f} {s.object_precision:7.3f} '
+        lines.append(f'{name:<{w}} {s.bleu:7.2f} {s.corpus_bleu:10.2f} {s.object_recall:7.3f} {s.object_precision:7.3f} '
                      f'{s.relation_recall:7.3f} {s.relation_precision:7.3f} {s.words:7.1f}')
     return '\n'.join(lines)
