@@ -3,6 +3,7 @@ import sys
 import time
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 
@@ -22,8 +23,8 @@ def main():
         while rclpy.ok() and not done:
             rclpy.spin_once(node, timeout_sec=0.1)
             done = time.monotonic() > deadline
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass   # which of the two depends on where in spin_once the SIGINT lands
     if not done:  # SIGINT reached us: rclpy either raised KeyboardInterrupt or shut the context down
         print('INTERRUPTED cleanly', flush=True)
     node.destroy_node()

@@ -8,7 +8,7 @@
 arguments:
   scene: FloorPlan26          # held-out test floorplan (split test: FloorPlan26-30, 226-230, ...)
   seed: '0'                   # seed of the random start (auto_reset) and of the random policy
-  policy: frontier            # ours | frontier | random | <variant>[:il|rl|il_rl] | a .pt path
+  policy: frontier            # ours | frontier | random | <variant>[:il|rl|il_rl|dagger|dagger_rl] | a .pt path
   predictor: geometric        # gcn (needs share/essg_perception/models/lssg_gcn.pt) | geometric | none
   max_steps: '40'             # the episode's step budget (sim_bridge and policy)
   width: '300'                # image size (px)

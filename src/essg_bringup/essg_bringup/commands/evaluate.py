@@ -16,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--complete-only', action='store_true',
                         help='--bags: leave out episodes the recording cut short')
     parser.add_argument('--policies', nargs='+', default=['random', 'frontier', 'lstm_act_pose', 'ours'],
-                        help='random, frontier, ours, <variant>[:il|rl|il_rl], or checkpoint paths')
+                        help='random, frontier, ours, <variant>[:il|rl|il_rl|dagger|dagger_rl], or checkpoint paths')
     parser.add_argument('--data', type=Path, default=Path('data'))
     parser.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     parser.add_argument('--scenes', nargs='*', help='instead of --split')
