@@ -2,7 +2,8 @@
 
 The module records one bag with the demo's six node processes (96x96, the frontier baseline):
 episode 1 runs to its step budget; episode 2 is cut short by SIGKILLing every node but the
-recorder after two steps, and the recorder is then stopped (SIGINT) as a launcher would.
+recorder after two steps (the policy first, so that the lock-step loop cannot reach the budget
+on a loaded machine), and the recorder is then stopped (SIGINT) as a launcher would.
 """
 import signal
 import time
@@ -21,7 +22,7 @@ from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import EpisodeStatus, NavAction
 
-STEPS = 4
+STEPS = 8
 
 
 @pytest.fixture(scope='module')
@@ -36,7 +37,8 @@ def recorded(tmp_path_factory) -> Path:
         assert not graph.settle(graph.follow())
         graph.reset(seed=7)
         wait_until(lambda: graph.latest_step() >= 2, 60, 'step 2 of episode 2')
-        graph_nodes = [p for p in graph.launch.processes if p.name != 'recorder']
+        graph_nodes = sorted((p for p in graph.launch.processes if p.name != 'recorder'),
+                             key=lambda p: p.name != 'policy')      # no more actions, then the rest
         for proc in graph_nodes:
             proc.send(signal.SIGKILL)
         for proc in graph_nodes:
