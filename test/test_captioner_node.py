@@ -98,3 +98,7 @@ def test_parameters_empty_deltas_and_relation_cap(nodes, probe):
         graphs.publish(graph_msg(two, 0, step))
         wait_until(lambda n=step + 1: len(deltas) >= n, 30, f'the delta of step {step}')
         assert deltas[step] == expected
+    # steps 3 and 4 skipped (their messages late or lost): still one delta per step, in order
+    graphs.publish(graph_msg(two, 0, 5))
+    wait_until(lambda: len(deltas) >= 6, 30, 'the deltas of steps 3-5')
+    assert deltas[3:] == ['', '', '']

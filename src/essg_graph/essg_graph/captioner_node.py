@@ -72,7 +72,7 @@ class CaptionerNode(Node):
         cap = self._param('max_relation_sentences', 0, 'at most this many relation sentences per step '
                           '(the rest is said in later steps); 0: no limit')
         self.publish_empty = self._param('publish_empty_deltas', False, 'publish an empty caption_delta for a '
-                                         'step that adds nothing (one message per captioned step)')
+                                         'step that adds nothing, or was skipped (one message per step)')
         self.captioner = Captioner(comparisons=bool(comparisons), max_relation_sentences=int(cap) or None)
         self.episode: int | None = None
         self.step = -1                  # the last captioned step of the episode
@@ -134,6 +134,11 @@ class CaptionerNode(Node):
             self.get_logger().error(f'cannot caption step {graph.step}: {exc}')
             return
         first = self.step < 0
+        if new_step and self.publish_empty and not first:
+            # steps whose own messages came after a later step's (a loaded machine): their content
+            # is in this delta; an empty one each keeps one delta per step, in order
+            for _ in range(self.step + 1, graph.step):
+                self.delta_pub.publish(String(data=''))
         self.graph, self.step = graph, max(self.step, graph.step)
         if sentences or (new_step and self.publish_empty):
             self.delta_pub.publish(String(data=' '.join(sentences)))
