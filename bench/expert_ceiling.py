@@ -17,22 +17,8 @@ from tqdm import tqdm
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, start_viewpoints
 from essg_policy.pipeline import scene_demos
-from essg_policy.policies import Policy
+from essg_policy.policies import ReplayPolicy
 from essg_sim_bridge.scenes import scene_names
-
-
-class Replay(Policy):
-    name = 'expert'
-
-    def __init__(self, actions: list[int]):
-        self.actions = actions
-
-    def reset(self, seed: int = 0) -> None:
-        self.i = 0
-
-    def act(self, obs) -> int:
-        self.i += 1
-        return self.actions[self.i - 1]
 
 
 def main() -> None:
@@ -47,7 +33,7 @@ def main() -> None:
         cache = SceneCache.open(args.data / 'cache', scene)
         env = CachedEpisode(cache, predictor='gcn')
         for demo in scene_demos(cache, start_viewpoints(cache, args.starts, args.seed)):
-            m = run_episode(env, Replay(demo.actions), demo.start).metrics
+            m = run_episode(env, ReplayPolicy(demo.actions, 'expert'), demo.start).metrics
             rows.append((len(demo.actions), m.p_node, m.r_node, m.f1_node, m.p_edge, m.r_edge, m.f1_edge))
     names = ('NoS', 'P_node', 'R_node', 'F1_node', 'P_edge', 'R_edge', 'F1_edge')
     print(f'expert on the {args.split} floorplans ({len(rows)} episodes, RelCls, gcn predicates)')

@@ -7,6 +7,7 @@ from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, traverse
 from essg_policy.evaluation import caption_table, evaluate, make_policy
+from essg_policy.policies import ReplayPolicy
 
 SCENE = 'FloorPlan25'   # the smallest iTHOR kitchen (37 reachable cells)
 
@@ -37,7 +38,7 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
 
     # the expert sees more than a random walk from the same start
     env = CachedEpisode(SceneCache.open(paths.cache, SCENE), predictor='gcn')
-    expert = run_episode(env, _Replay(demos[0].actions), demos[0].start)
+    expert = run_episode(env, ReplayPolicy(demos[0].actions), demos[0].start)
     rand = run_episode(env, make_policy('random', paths.models), demos[0].start, seed=3)
     assert expert.metrics.r_node >= rand.metrics.r_node
 
@@ -72,18 +73,3 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     t = traverse(env)
     assert t.metrics.r_node >= max(r.metrics.r_node for r in rollouts) - 1e-9   # nothing sees more than all
 
-
-class _Replay:
-    """A policy that replays fixed actions (the expert's)."""
-
-    name = 'replay'
-
-    def __init__(self, actions):
-        self.actions = list(actions)
-
-    def reset(self, seed=0):
-        self.i = 0
-
-    def act(self, obs):
-        self.i += 1
-        return self.actions[self.i - 1]

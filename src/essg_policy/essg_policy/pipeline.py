@@ -234,8 +234,13 @@ def stage_edges(scenes: Sequence[str], paths: Paths, predictors: Sequence[str] =
 
 
 # demonstrations ---------------------------------------------------------------------------------------
+def visible_sets(cache: SceneCache) -> list[frozenset]:
+    """What the expert counts as seen at each viewpoint (the RelCls detector's threshold)."""
+    return [frozenset(cache.visible(v, MIN_PIXELS)) for v in range(cache.num_viewpoints)]
+
+
 def scene_demos(cache: SceneCache, starts: Sequence[int], max_steps: int = 40) -> list[Demonstration]:
-    visible = [frozenset(cache.visible(v, MIN_PIXELS)) for v in range(cache.num_viewpoints)]
+    visible = visible_sets(cache)
     return [expert_demonstration(cache.scene, cache.transitions, visible, s, max_steps) for s in starts]
 
 
@@ -323,8 +328,7 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
     seqs, generator = [], torch.Generator().manual_seed(seed)
     for scene in tqdm(scenes, desc=f'DAgger episodes (beta {beta:.2f})', unit='scene'):
         env = environments([scene], paths)[0]
-        visible = [frozenset(env.cache.visible(v, MIN_PIXELS)) for v in range(env.cache.num_viewpoints)]
-        label = ExpertLabeler(env.cache.transitions, visible)
+        label = ExpertLabeler(env.cache.transitions, visible_sets(env.cache))
         for start in start_viewpoints(env.cache, starts_per_scene, seed + hash_scene(scene)):
             seqs.append(rollout(model, env, start, generator, expert=label, beta=beta)[0])
     out.parent.mkdir(parents=True, exist_ok=True)

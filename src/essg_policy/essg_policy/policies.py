@@ -87,6 +87,22 @@ class FixedPathPolicy(Policy):
         return self.PATTERN[(self.t - 1) % len(self.PATTERN)]
 
 
+class ReplayPolicy(Policy):
+    """Replays a recorded action sequence (an expert demonstration) through the same episodes."""
+
+    name = 'replay'
+
+    def __init__(self, actions: list[int], name: str = 'replay'):
+        self.actions, self.name = list(actions), name
+
+    def reset(self, seed: int = 0) -> None:
+        self.t = 0
+
+    def act(self, obs: PolicyObservation) -> int:
+        self.t += 1
+        return self.actions[self.t - 1]
+
+
 class FrontierPolicy(Policy):
     name = 'frontier'
 
