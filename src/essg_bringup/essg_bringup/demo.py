@@ -258,6 +258,8 @@ class DemoGraph:
         self.cpu_at_reset = self.cpu_seconds()
         seed = self.config.seed if seed is None else seed
         request = ResetEpisode.Request(scene=self.config.scene, random_start=True, seed=int(seed))
+        # counted before the call: the new episode's step-0 caption can arrive before its reply does
+        self.deltas_at_reset = len(self.deltas)
         try:
             reply = self.probe.call('/essg/reset_episode', ResetEpisode, request, timeout=self.config.up_timeout)
         except HarnessError as exc:
@@ -265,7 +267,6 @@ class DemoGraph:
         if not reply.success:
             raise DemoError(f'reset_episode refused: {reply.message}')
         self.episode = int(reply.episode)
-        self.deltas_at_reset = len(self.deltas)
         return reply
 
     def latest_step(self) -> int:
