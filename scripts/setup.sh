@@ -50,8 +50,18 @@ want_sha="$(cat "$ROOT/requirements/base.txt" "$LOCK" | sha256sum | cut -d' ' -f
 if [ ! -x "$VENV/bin/python" ]; then
   step "creating virtual environment $VENV" "$PYTHON" -m venv "$VENV"
 fi
+# A fresh .venv takes 6.9 GB (torch's x86_64 wheel depends on 4 GB of CUDA libraries even
+# though we run on the CPU): say so up front rather than fail half-way with ENOSPC.
+NEED_GB=8
+check_disk() {
+  [ -d "$VENV/lib/python3.11/site-packages/torch" ] && return 0
+  local free_kb; free_kb="$(df -Pk "$ROOT" | awk 'NR==2 {print $4}')"
+  [ "$free_kb" -ge $((NEED_GB * 1024 * 1024)) ] || die "a fresh install needs about $NEED_GB GB free \
+on $(df -P "$ROOT" | awk 'NR==2 {print $6}'), only $((free_kb / 1024 / 1024)) GB are; free some space and run scripts/setup.sh again."
+}
 if [ "$(cat "$STAMP" 2>/dev/null)" != "$want_sha" ]; then
-  export PIP_DISABLE_PIP_VERSION_CHECK=1
+  export PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1  # no second copy of the wheels in ~/.cache
+  check_disk
   step "installing pinned requirements (a few minutes on a fresh machine)" \
     quiet_pip install -q -r "$ROOT/requirements/base.txt" -c "$LOCK"
   step "installing procthor without its dependencies (for its iTHOR metadata)" \
@@ -73,6 +83,12 @@ build() {
   local tree
   for tree in "$ROOT/ros2_ws/build" "$ROOT/ros2_ws/install"; do
     if [ -d "$tree" ]; then find "$tree" -xtype l -delete; fi
+  done
+  # a CMake cache made with another venv (a moved or copied checkout) names a cmake that is gone
+  local cache
+  for cache in "$ROOT"/ros2_ws/build/*/CMakeCache.txt; do
+    [ -f "$cache" ] || continue
+    grep -q "^CMAKE_COMMAND:INTERNAL=$VENV/" "$cache" || rm -rf "$(dirname "$cache")"
   done
   cd "$ROOT/ros2_ws" && colcon --log-base log build --base-paths ../src \
     --build-base build --install-base install --symlink-install \
