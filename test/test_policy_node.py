@@ -58,3 +58,23 @@ def test_policy_acts_once_per_step_and_stops_at_the_budget(nodes, probe):
     globals_.publish(graph(2, 0))
     wait_until(lambda: 'cannot act on step 0 of episode 2' in proc.output(), 30, 'the error about the bad frame')
     assert proc.alive() and not any(a.episode == 2 for a in actions)
+
+
+def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes, probe):
+    """The acting rules in the node: a camera that stays put after a move means the move was blocked."""
+    obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
+    nodes.start('essg_policy', 'policy', param_files=[PARAMS],
+                params={'policy': 'ours', 'max_steps': 7, 'min_steps': 8, 'avoid_blocked': True})
+    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=90)
+    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
+    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
+    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    for step in range(8):   # the same pose every step: whatever the policy moves, it stays (blocked)
+        frames.publish(frame_msg(obs, episode=1, step=step))
+        locals_.publish(graph(1, step))
+        globals_.publish(graph(1, step))
+        wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
+    got = [(a.move, a.rotate, a.stop) for a in sorted(actions, key=lambda a: a.step)]
+    assert not any(stop for _, _, stop in got[:-1]) and got[-1][2]
+    for before, after in zip(got[:-2], got[1:-1]):
+        assert before[0] == 0 or after != before, f'repeated the blocked action {before}: {got}'

@@ -8,9 +8,11 @@ import torch
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
 from essg_policy.frontier import FREE, OCCUPIED, FrontierExplorer
-from essg_policy.models import NUM_ACTIONS, PolicyConfig, PolicyNet
+from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyConfig, PolicyNet
+from essg_policy.policies import PLAIN, STOP, ActingRules, PolicyObservation, move_was_blocked
 from essg_policy.training import discounted_returns
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, gssg_vector, lssg_vector, pose_vector
+from essg_sim_bridge.actions import FORWARD, NO_ROTATION, ROTATE_LEFT, STAY, action_index
 
 
 def corridor(n=6):
@@ -117,3 +119,31 @@ def test_frontier_marks_free_and_occupied_and_stops_when_known():
     assert explorer.grid[cell[0], cell[1]] == FREE and explorer.grid[wall[0], wall[1]] == OCCUPIED
     action = explorer.act((0.0, 0.0, 1.5), 0.0, scan, K, 300)
     assert action != 1                       # unknown all around: it looks or moves, it does not stop
+
+
+def _obs(step: int, last_action: int, blocked: bool) -> PolicyObservation:
+    return PolicyObservation(step=step, position=(0.0, 0.0, 1.5), yaw=0.0, feature=None, local_graph=SceneGraph(),
+                             global_graph=SceneGraph(), last_action=last_action, blocked=blocked)
+
+
+def test_acting_rules_hold_back_an_early_stop_and_a_blocked_repeat():
+    forward = action_index(FORWARD, NO_ROTATION)
+    logits = torch.zeros(NUM_ACTIONS)
+    logits[STOP], logits[forward] = 5.0, 4.0
+    rules = ActingRules(min_steps=5, avoid_blocked=True)
+    assert int(torch.argmax(rules.mask(logits, _obs(3, forward, False)))) == forward   # step 4 of 5: no stop
+    assert int(torch.argmax(rules.mask(logits, _obs(4, forward, False)))) == STOP      # step 5: stop allowed
+    logits[STOP] = 0.0
+    assert int(torch.argmax(rules.mask(logits, _obs(9, forward, True)))) != forward     # forward was blocked
+    assert int(torch.argmax(rules.mask(logits, _obs(9, forward, False)))) == forward
+    assert torch.equal(PLAIN.mask(logits, _obs(0, forward, True)), logits)
+    assert PLAIN.describe() == 'plain argmax'
+
+
+def test_a_move_that_left_the_camera_in_place_was_blocked():
+    forward, turn = action_index(FORWARD, NO_ROTATION), action_index(STAY, ROTATE_LEFT)
+    here = (1.0, 2.0, 1.5)
+    assert move_was_blocked(forward, here, (1.01, 2.0, 1.5))
+    assert not move_was_blocked(forward, here, (1.25, 2.0, 1.5))
+    assert not move_was_blocked(turn, here, here)                 # a turn on the spot is not a move
+    assert not move_was_blocked(START_ACTION, None, here)         # nothing before the first step

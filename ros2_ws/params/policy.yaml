@@ -9,3 +9,5 @@
     seed: 0                   # random policy: seed + episode number
     grid: 0.25                # move step (m) for the goal pose
     sample: false             # sample the learned policy instead of its most likely action
+    min_steps: 35             # learned policies: a stop before this step is not taken (0 = the paper's plain argmax)
+    avoid_blocked: true       # learned policies: after a move that left the camera in place, not the same action again

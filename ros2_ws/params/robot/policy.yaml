@@ -6,3 +6,6 @@
 /**:
   ros__parameters:
     mode: free
+    # between two graphs the robot may still be on its way to the last goal: a camera that has not
+    # moved yet says nothing about a blocked move here
+    avoid_blocked: false

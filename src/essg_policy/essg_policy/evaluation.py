@@ -9,7 +9,16 @@ from tqdm import tqdm
 from essg_graph.metrics import ResultsTable
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, Rollout, run_episode, start_viewpoints, traverse
-from essg_policy.policies import FixedPathPolicy, FrontierPolicy, LearnedPolicy, Policy, PolicyError, RandomPolicy
+from essg_policy.policies import (
+    DEFAULT_RULES,
+    ActingRules,
+    FixedPathPolicy,
+    FrontierPolicy,
+    LearnedPolicy,
+    Policy,
+    PolicyError,
+    RandomPolicy,
+)
 
 BASELINES = ('random', 'frontier')
 # 'ours': the shipped policy, LSSG+GSSG inputs, behaviour cloning + DAgger, then REINFORCE
@@ -21,8 +30,11 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
     return Path(models) / f'policy_{variant}_{stage}.pt'
 
 
-def make_policy(name: str, models: Path) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path."""
+def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
+    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path.
+
+    ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
+    """
     if name == 'random':
         return RandomPolicy()
     if name == 'frontier':
@@ -30,20 +42,20 @@ def make_policy(name: str, models: Path) -> Policy:
     if name == 'fixed':
         return FixedPathPolicy()
     if name.endswith('.pt'):
-        return LearnedPolicy.from_checkpoint(name)
+        return LearnedPolicy.from_checkpoint(name, rules=rules)
     variant, _, stage = name.partition(':')
     if variant == 'ours':
         variant, stage = OURS[0], stage or OURS[1]
     path = policy_checkpoint(models, variant, stage or 'il_rl')
     if not path.is_file():
         raise PolicyError(f'no checkpoint for policy {name!r} at {path}; train it with essg train')
-    return LearnedPolicy.from_checkpoint(path, name=name)
+    return LearnedPolicy.from_checkpoint(path, name=name, rules=rules)
 
 
 def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, models: Path, *,
              starts: int = 3, seed: int = 0, predictor: str = 'gcn', with_traverse: bool = True,
-             max_steps: int = 40, captions: bool = False, detector: str = 'relcls'
-             ) -> tuple[ResultsTable, list[Rollout]]:
+             max_steps: int = 40, captions: bool = False, detector: str = 'relcls',
+             rules: ActingRules = DEFAULT_RULES) -> tuple[ResultsTable, list[Rollout]]:
     """Every policy from the same seeded starts of every scene; Traverse once per scene.
 
     With ``captions``, each episode's streaming caption (essg_graph.captioning, updated after
@@ -51,7 +63,7 @@ def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, m
     'relcls' (the paper's RelCls setting) or a detector's cached nodes (SGGen, see CachedEpisode).
     """
     from essg_graph.captioning import Captioner
-    made = {name: make_policy(name, models) for name in policies}
+    made = {name: make_policy(name, models, rules) for name in policies}
     table, rollouts = ResultsTable(), []
     for scene in tqdm(scenes, desc='evaluate', unit='scene'):
         cache = SceneCache.open(cache_root, scene)

@@ -18,6 +18,7 @@ from essg_graph.scene_graph import SceneGraph
 from essg_policy.frontier import FrontierExplorer
 from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyNet, load_policy
 from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
+from essg_sim_bridge.actions import STAY, decode_action
 
 STOP = 1
 
@@ -121,17 +122,61 @@ class FrontierPolicy(Policy):
         return self.explorer.act(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
 
 
+@dataclass(frozen=True)
+class ActingRules:
+    """What a learned policy may not choose, applied when acting (never in training).
+
+    The network is free to stop at any step and does not see that its last move was blocked,
+    so it stops early (29 of 40 steps on the val floorplans) and sometimes walks into the same
+    wall twice. The rules take the next most likely action instead. PLAIN is the paper's argmax.
+    """
+
+    min_steps: int = 0            # a stop at a step before this one is not taken
+    avoid_blocked: bool = False   # after a blocked move, not the same action again
+
+    def describe(self) -> str:
+        parts = ([f'no stop before step {self.min_steps}'] if self.min_steps > 0 else []) \
+            + (['no blocked move repeated'] if self.avoid_blocked else [])
+        return ', '.join(parts) or 'plain argmax'
+
+    def mask(self, logits: torch.Tensor, obs: PolicyObservation) -> torch.Tensor:
+        if obs.step + 1 < self.min_steps:
+            logits = logits.clone()
+            logits[STOP] = -math.inf
+        if self.avoid_blocked and obs.blocked and obs.last_action != STOP:
+            logits = logits.clone()
+            logits[obs.last_action] = -math.inf
+        return logits
+
+
+def move_was_blocked(last_action: int, last_position, position, grid: float = 0.25) -> bool:
+    """Whether ``last_action`` had a move that left the camera where it was (the simulator's "blocked")."""
+    if last_position is None or not 0 <= last_action < NUM_ACTIONS:
+        return False
+    move, _ = decode_action(int(last_action))
+    moved = float(np.linalg.norm(np.asarray(position, float)[:2] - np.asarray(last_position, float)[:2]))
+    return move != STAY and moved < grid / 2
+
+
+PLAIN = ActingRules()
+# Chosen on the val floorplans (docs/policy.md, "Acting rules"): F1_edge .607 plain, .615 with
+# avoid_blocked alone, .622 / .624 / .627 / .629 / .627 with min_steps 20 / 25 / 30 / 35 / 40 as well.
+DEFAULT_RULES = ActingRules(min_steps=35, avoid_blocked=True)
+
+
 class LearnedPolicy(Policy):
     """The Fig. 4 network (or an ablation / LSTM+Act+Pose), acting greedily or by sampling."""
 
-    def __init__(self, model: PolicyNet, *, sample: bool = False, seed: int = 0, name: str | None = None):
+    def __init__(self, model: PolicyNet, *, sample: bool = False, seed: int = 0, name: str | None = None,
+                 rules: ActingRules = PLAIN):
         self.model = model.eval()
         self.sample = sample
+        self.rules = rules
         self.name = name or model.config.variant
         self.reset(seed)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, **kw) -> 'LearnedPolicy':
+    def from_checkpoint(cls, path: str | Path, **kw) -> LearnedPolicy:
         try:
             model, meta = load_policy(path)
         except (OSError, KeyError, RuntimeError) as exc:
@@ -151,7 +196,7 @@ class LearnedPolicy(Policy):
     @torch.no_grad()
     def act(self, obs: PolicyObservation) -> int:
         logits, self.state = self.model(self.inputs(obs), self.state)
-        logits = logits[0, -1]
+        logits = self.rules.mask(logits[0, -1], obs)
         if self.sample:
             return int(torch.multinomial(torch.softmax(logits, 0), 1, generator=self.generator))
         return int(torch.argmax(logits))

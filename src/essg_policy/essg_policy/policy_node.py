@@ -25,11 +25,14 @@ from std_msgs.msg import Bool
 from essg_interfaces.msg import NavAction, RGBDFrame, SceneGraph
 from essg_policy.models import START_ACTION
 from essg_policy.policies import (
+    DEFAULT_RULES,
     STOP,
+    ActingRules,
     LearnedPolicy,
     Policy,
     PolicyError,
     PolicyObservation,
+    move_was_blocked,
 )
 from essg_policy.scan import depth_to_scan
 
@@ -43,6 +46,9 @@ PARAMS = {
     'seed': (0, 'seed of the random policy (plus the episode number)'),
     'grid': (0.25, 'the move step (m), for the goal pose'),
     'sample': (False, 'sample the learned policy instead of taking its most likely action'),
+    'min_steps': (DEFAULT_RULES.min_steps, 'learned policies: a stop before this step is not taken (0: plain argmax)'),
+    'avoid_blocked': (DEFAULT_RULES.avoid_blocked,
+                      'learned policies: after a move that did not move the camera, not the same action again'),
 }
 
 
@@ -57,9 +63,9 @@ def default_models_dir() -> Path:
         return Path(__file__).resolve().parents[1] / 'models'
 
 
-def load_named_policy(name: str, models: Path, sample: bool = False) -> Policy:
+def load_named_policy(name: str, models: Path, sample: bool = False, rules: ActingRules = DEFAULT_RULES) -> Policy:
     from essg_policy.evaluation import make_policy
-    policy = make_policy(name, models)
+    policy = make_policy(name, models, rules)
     if isinstance(policy, LearnedPolicy):
         policy.sample = sample
     return policy
@@ -73,7 +79,8 @@ class PolicyNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         p = {name: self.get_parameter(name).value for name in PARAMS}
         models = Path(p['models_dir']) if p['models_dir'] else default_models_dir()
-        self.policy = load_named_policy(p['policy'], models, p['sample'])
+        rules = ActingRules(int(p['min_steps']), bool(p['avoid_blocked']))
+        self.policy = load_named_policy(p['policy'], models, p['sample'], rules)
         self.encoder = None
         if isinstance(self.policy, LearnedPolicy):
             from essg_policy.encoder import load_encoder
@@ -93,6 +100,7 @@ class PolicyNode(Node):
         self.episode: int | None = None
         self.acted: set[tuple[int, int]] = set()
         self.last_action = START_ACTION
+        self.last_position: np.ndarray | None = None   # camera position when last_action was chosen
         self.get_logger().info(f'policy up: {self.policy.name} ({self.mode})')
 
     # inputs -------------------------------------------------------------------------------------
@@ -125,7 +133,7 @@ class PolicyNode(Node):
     def _act(self, frame_key, local_key, global_key) -> None:
         episode, step = global_key
         if episode != self.episode:
-            self.episode, self.last_action = episode, START_ACTION
+            self.episode, self.last_action, self.last_position = episode, START_ACTION, None
             self.policy.reset(self.seed + episode)
             self.acted = {k for k in self.acted if k[0] == episode}
             self.stop_pub.publish(Bool(data=False))
@@ -146,7 +154,7 @@ class PolicyNode(Node):
         self.goal_pub.publish(self.goal(out, obs))
         if action == STOP:
             self.stop_pub.publish(Bool(data=True))
-        self.last_action = action
+        self.last_action, self.last_position = action, np.asarray(obs.position, float)
 
     def observation(self, frame_msg, local_msg, global_msg, step: int) -> PolicyObservation:
         frame = frame_from_msg(frame_msg)
@@ -158,7 +166,10 @@ class PolicyNode(Node):
         return PolicyObservation(step=step, position=tuple(frame.position), yaw=frame.yaw, feature=feature,
                                  local_graph=msg_to_graph(local_msg), global_graph=msg_to_graph(global_msg),
                                  scan=scan, K=frame.K, width=frame.depth.shape[1],
-                                 last_action=self.last_action)
+                                 last_action=self.last_action,
+                                 blocked=move_was_blocked(self.last_action, self.last_position, frame.position,
+                                                          self.grid))
+
 
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""

@@ -26,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--detector', default='relcls',
                         help="relcls (ground-truth instances) or the name of cached detector nodes (SGGen: "
                              "'sggen', written by essg detector nodes)")
+    parser.add_argument('--min-steps', type=int,
+                        help='learned policies: a stop before this step is not taken (default 35; 0: the paper\'s '
+                             'plain argmax); see docs/policy.md, "Acting rules"')
+    parser.add_argument('--repeat-blocked', action='store_true',
+                        help='learned policies: may repeat a move that was just blocked (the paper\'s plain argmax)')
     parser.add_argument('--no-traverse', action='store_true')
     parser.add_argument('--captions', action='store_true',
                         help='also caption every episode as it grows and score it against the reference (issue 9)')
@@ -65,20 +70,23 @@ def _cache(args: argparse.Namespace) -> int:
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths
-    from essg_policy.policies import PolicyError
+    from essg_policy.policies import DEFAULT_RULES, ActingRules, PolicyError
     from essg_sim_bridge.scenes import scene_names
     paths = Paths(args.data)
     scenes = args.scenes or scene_names(args.split)
+    min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
+    rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked)
     try:
         table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
                                    seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
-                                   captions=args.captions, detector=args.detector)
+                                   captions=args.captions, detector=args.detector,
+                                   rules=rules)
     except (PolicyError, CacheError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({args.detector} nodes)'
     title = args.title or f'{setting}, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
-                          f'predicates: {args.predictor}'
+                          f'predicates: {args.predictor}, learned policies: {rules.describe()}'
     print(table.to_text(title))
     if args.captions:
         from essg_policy.evaluation import caption_table
