@@ -18,9 +18,7 @@ from essg_graph.scene_graph import SceneGraph
 from essg_policy.frontier import FrontierExplorer
 from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyNet, load_policy
 from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
-from essg_sim_bridge.actions import STAY, decode_action
-
-STOP = 1
+from essg_sim_bridge.actions import STAY, STOP, decode_action
 
 
 class PolicyError(ValueError):
@@ -143,7 +141,7 @@ class ActingRules:
         if obs.step + 1 < self.min_steps:
             logits = logits.clone()
             logits[STOP] = -math.inf
-        if self.avoid_blocked and obs.blocked and obs.last_action != STOP:
+        if self.avoid_blocked and obs.blocked:   # only a move can be blocked, never a stop
             logits = logits.clone()
             logits[obs.last_action] = -math.inf
         return logits

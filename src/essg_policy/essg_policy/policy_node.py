@@ -170,7 +170,6 @@ class PolicyNode(Node):
                                  blocked=move_was_blocked(self.last_action, self.last_position, frame.position,
                                                           self.grid))
 
-
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""
         heading = int(round(obs.yaw / (math.pi / 2))) % 4
