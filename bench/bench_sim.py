@@ -50,7 +50,8 @@ def bench_setup() -> None:
 
 
 def bench_renderer(frames: int) -> None:
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    from essg_sim_bridge.backend import SimConfig
+    from essg_sim_bridge.simulator import EmbeddedSimulator
     print(f'\nrenderer, {frames} random reachable viewpoints per scene x {len(SCENES)} scenes, '
           f'{os.cpu_count()} cores here')
     print(f'{"image":>9} {"threads":>8} {"render fps":>11} {"observation fps":>16} {"ms/frame":>9}')

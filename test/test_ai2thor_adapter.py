@@ -9,13 +9,21 @@ import numpy as np
 import pytest
 
 from essg_sim_bridge.actions import FORWARD, LEFT, STOP, action_index
-from essg_sim_bridge.ai2thor_backend import (Ai2ThorBackend, BackendUnavailableError, EventMappingError,
-                                             instance_image, observation_from_event, reachable_cells,
-                                             scene_from_event_metadata, unity_pose, viewpoint_of_agent)
+from essg_sim_bridge.ai2thor_backend import (
+    Ai2ThorBackend,
+    BackendUnavailableError,
+    EventMappingError,
+    instance_image,
+    observation_from_event,
+    reachable_cells,
+    scene_from_event_metadata,
+    unity_pose,
+    viewpoint_of_agent,
+)
+from essg_sim_bridge.factory import make_backend
 from essg_sim_bridge.navigation import Viewpoint
 from essg_sim_bridge.render import CameraConfig
 from essg_sim_bridge.scenes import load_scene
-from essg_sim_bridge.simulator import make_backend
 
 SAMPLE = Path(__file__).parent / 'data' / 'ai2thor_event_FloorPlan1.json'
 

@@ -2,14 +2,15 @@
 import sys
 
 import numpy as np
-from essg_bringup.bags import BagWriter, make_qos
-from essg_bringup.process import ManagedProcess
-from essg_bringup.testing import wait_until
-from essg_graph.conversions import array_to_image
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
+
+from essg_bringup.bags import BagWriter, make_qos
+from essg_bringup.process import ManagedProcess
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import array_to_image
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -5,16 +5,33 @@ from pathlib import Path
 
 import pytest
 from ament_index_python.packages import get_package_share_directory
+from bagcheck import make_frame, make_graph, make_image, mcap_messages
 from rclpy.serialization import serialize_message
 from rosbags.typesys import Stores, get_typestore
 
-from essg_bringup.bags import (STATS_FILE, BagError, BagWriter, make_qos, make_typestore, message_definition,
-                               read_messages, read_raw_messages, read_stats, recover_bag, resolve_type,
-                               summarize, deserialize_rclpy)
-from essg_bringup.recording import (BagRecorder, EndpointQos, RecordingError, TopicSelection, choose_qos,
-                                    parse_qos_override)
-
-from bagcheck import make_frame, make_graph, make_image, mcap_messages
+from essg_bringup.bags import (
+    STATS_FILE,
+    BagError,
+    BagWriter,
+    deserialize_rclpy,
+    make_qos,
+    make_typestore,
+    message_definition,
+    read_messages,
+    read_raw_messages,
+    read_stats,
+    recover_bag,
+    resolve_type,
+    summarize,
+)
+from essg_bringup.recording import (
+    BagRecorder,
+    EndpointQos,
+    RecordingError,
+    TopicSelection,
+    choose_qos,
+    parse_qos_override,
+)
 
 FRAME, GRAPH, IMAGE = 'essg_interfaces/msg/RGBDFrame', 'essg_interfaces/msg/SceneGraph', 'sensor_msgs/msg/Image'
 

@@ -2,11 +2,19 @@
 from collections import Counter
 
 import pytest
-
-from essg_graph.caption_metrics import (CaptionEvaluator, CaptionMetricError, caption_scores, corpus_bleu,
-                                        parse_caption, parse_mention, reference_caption, summarize)
-from essg_graph.captioning import Captioner, describe, select_statements
 from test_captioning import graph, node, study
+
+from essg_graph.caption_metrics import (
+    CaptionEvaluator,
+    CaptionMetricError,
+    caption_scores,
+    corpus_bleu,
+    parse_caption,
+    parse_mention,
+    reference_caption,
+    summarize,
+)
+from essg_graph.captioning import Captioner, describe, select_statements
 
 REF = ('The room has a desk. Two books and a laptop are on the desk. Two chairs are next to the desk. '
        'A floor lamp is next to the bed. The room also has a bed.')

@@ -1,15 +1,14 @@
 """The captioner node in a real process: graphs and updates from the probe, deltas and caption checked."""
-from essg_bringup.testing import wait_until
-from essg_graph.conversions import graph_to_msg, node_to_msg
-from essg_interfaces.msg import EdgeOperation, NodeOperation
-from essg_interfaces.msg import Relation as RelationMsg
-from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-from essg_interfaces.msg import SceneGraphUpdate
+from conftest import REPO
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-
-from conftest import REPO
 from test_captioning import graph, node
+
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg, node_to_msg
+from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
+from essg_interfaces.msg import Relation as RelationMsg
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

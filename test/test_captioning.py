@@ -1,8 +1,19 @@
 """Captions of hand-made scene graphs: words, grouping and counting, relation phrasing, streaming, room type."""
 import pytest
 
-from essg_graph.captioning import (CaptionError, Captioner, article, caption_episode, count_words, counted,
-                                   describe, humanize, infer_room_type, plural, select_statements)
+from essg_graph.captioning import (
+    Captioner,
+    CaptionError,
+    article,
+    caption_episode,
+    count_words,
+    counted,
+    describe,
+    humanize,
+    infer_room_type,
+    plural,
+    select_statements,
+)
 from essg_graph.labels import OBJECT_CLASSES
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 

@@ -6,18 +6,16 @@ decoded, the recorder received what it wrote), the report's metrics are the bag'
 exist. The choices of policy and predictor are unit-tested on temporary model directories.
 """
 from collections import Counter
-from pathlib import Path
 
 import pytest
 import yaml
+from bagcheck import mcap_messages
 from matplotlib.image import imread
 
 from essg_bringup.bags import read_messages, read_stats, summarize
 from essg_bringup.demo import DemoConfig, DemoError, choose_policy, prepare_out, run_demo
 from essg_bringup.episodes import read_episodes
 from essg_bringup.testing import isolated_domain
-
-from bagcheck import mcap_messages
 
 STEPS = 5
 

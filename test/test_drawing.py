@@ -4,6 +4,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from essg_graph.drawing import DrawingError, draw_graph, draw_graph_on_map, graph_layout, label_color
 from essg_graph.markers import MarkerBuilder
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph

@@ -1,6 +1,7 @@
 """Global scene graph fusion (paper section 4) on constructed local scene graphs."""
 import numpy as np
 import pytest
+
 from essg_graph.box_index import BoxIndex, BoxIndexError
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion, Op
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph

@@ -6,14 +6,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import REPO
-from essg_bringup.testing import wait_until
-from essg_graph.conversions import graph_to_msg
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import graph_to_msg
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.srv import GetGraph, SaveGraph

@@ -1,9 +1,10 @@
 """The multi-process harness itself: two real processes exchange a custom message and a service call."""
 import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
 from essg_bringup.testing import HarnessError, RosProbe, isolated_domain, wait_until
 from essg_interfaces.msg import SceneGraph
 from essg_interfaces.srv import GetGraph
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

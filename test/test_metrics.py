@@ -1,5 +1,6 @@
 """Metrics against hand-computed cases: node/edge matching, P/R/F1, Sim (eq. 2), Div (eq. 3), p_t (eq. 4)."""
 import pytest
+
 from essg_graph.metrics import (
     LAMBDA_D,
     LAMBDA_NODE,

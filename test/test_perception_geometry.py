@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from essg_graph.conversions import array_to_image, optical_rotation, pose_from_xyz_yaw
-from essg_perception.backprojection import (CloudParams, backproject, erode, object_cloud, remove_outliers,
-                                            robust_box, voxel_downsample)
+from essg_perception.backprojection import (
+    CloudParams,
+    backproject,
+    erode,
+    object_cloud,
+    remove_outliers,
+    robust_box,
+    voxel_downsample,
+)
 from essg_perception.detectors import DetectorError, RelClsDetector
 from essg_perception.frame import Frame, FrameError, frame_from_msg
 

@@ -3,12 +3,13 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sim_messages import frame_msg
 
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import array_to_image, msg_to_local_graph
 from essg_interfaces.msg import DetectionArray, RGBDFrame, SceneGraph
-from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
-from sim_messages import frame_msg
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 PARAMS = str(Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params' / 'perception.yaml')
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

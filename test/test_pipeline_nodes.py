@@ -14,7 +14,8 @@ from essg_perception.detectors import RelClsDetector
 from essg_perception.frame import Frame
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor
-from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 PARAMS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -46,6 +47,7 @@ def test_three_nodes_build_the_graph_of_a_fixed_path(nodes, probe):
     status = probe.subscribe('/essg/episode', EpisodeStatus, LATCHED, wait_for_publishers=1, timeout=60)
     actions = probe.publisher('/essg/action', NavAction, RELIABLE)
     probe.wait_for_subscriber('/essg/local_graph')
+    probe.wait_for_subscriber('/essg/frame')   # perception: frame 0 must not go out before it listens
     last = drive_fixed_path(probe, actions, graphs, 'FloorPlan1', START, ACTIONS)
     online = msg_to_graph(last)
     offline, gt = offline_graph()

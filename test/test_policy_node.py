@@ -4,15 +4,16 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sim_messages import frame_msg
 from std_msgs.msg import Bool
 
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, SceneGraph
-from essg_interfaces.msg import NavAction, RGBDFrame
+from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
-from sim_messages import frame_msg
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 PARAMS = str(Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params' / 'policy.yaml')
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -61,7 +62,7 @@ def test_policy_acts_once_per_step_and_stops_at_the_budget(nodes, probe):
 
 
 def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes, probe):
-    """The acting rules in the node: a camera that stays put after a move means the move was blocked."""
+    """The acting rules in the node: the simulator's status says a move was blocked (essg/episode)."""
     obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
     nodes.start('essg_policy', 'policy', param_files=[PARAMS],
                 params={'policy': 'ours', 'max_steps': 7, 'min_steps': 8, 'avoid_blocked': True})
@@ -69,7 +70,9 @@ def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes
     frames = probe.publisher('/essg/frame', RGBDFrame, 5)
     locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
     globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    status = probe.publisher('/essg/episode', EpisodeStatus, LATCHED)
     for step in range(8):   # the same pose every step: whatever the policy moves, it stays (blocked)
+        status.publish(EpisodeStatus(episode=1, step=step, state=EpisodeStatus.RUNNING, last_move_blocked=step > 0))
         frames.publish(frame_msg(obs, episode=1, step=step))
         locals_.publish(graph(1, step))
         globals_.publish(graph(1, step))

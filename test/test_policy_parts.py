@@ -8,11 +8,22 @@ import torch
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
 from essg_policy.frontier import FREE, OCCUPIED, FrontierExplorer
-from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyConfig, PolicyNet
-from essg_policy.policies import PLAIN, STOP, ActingRules, PolicyObservation, move_was_blocked
+from essg_policy.models import PolicyConfig, PolicyNet
+from essg_policy.observation import PolicyObservation
+from essg_policy.policies import PLAIN, STOP, ActingRules
 from essg_policy.training import discounted_returns
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, gssg_vector, lssg_vector, pose_vector
-from essg_sim_bridge.actions import FORWARD, NO_ROTATION, ROTATE_LEFT, STAY, action_index
+from essg_sim_bridge.actions import (
+    FORWARD,
+    MAX_STEPS,
+    NO_ROTATION,
+    NUM_ACTIONS,
+    RUNNING,
+    STOPPED,
+    ActionError,
+    EpisodeRules,
+    action_index,
+)
 
 
 def corridor(n=6):
@@ -140,10 +151,12 @@ def test_acting_rules_hold_back_an_early_stop_and_a_blocked_repeat():
     assert PLAIN.describe() == 'plain argmax'
 
 
-def test_a_move_that_left_the_camera_in_place_was_blocked():
-    forward, turn = action_index(FORWARD, NO_ROTATION), action_index(STAY, ROTATE_LEFT)
-    here = (1.0, 2.0, 1.5)
-    assert move_was_blocked(forward, here, (1.01, 2.0, 1.5))
-    assert not move_was_blocked(forward, here, (1.25, 2.0, 1.5))
-    assert not move_was_blocked(turn, here, here)                 # a turn on the spot is not a move
-    assert not move_was_blocked(START_ACTION, None, here)         # nothing before the first step
+def test_episode_rules_end_on_stop_or_when_the_budget_is_spent():
+    rules = EpisodeRules(max_steps=3)
+    forward = action_index(FORWARD, NO_ROTATION)
+    assert rules.outcome(forward, 1) == RUNNING and rules.outcome(forward, 2) == RUNNING
+    assert rules.outcome(forward, 3) == MAX_STEPS                 # the third move spends the budget
+    assert rules.outcome(STOP, 0) == STOPPED
+    assert not rules.budget_spent(2) and rules.budget_spent(3)    # at step 3 only the stop is left
+    with pytest.raises(ActionError):
+        EpisodeRules(max_steps=0)

@@ -15,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 import psutil
+from bagcheck import make_frame, make_graph, make_image, mcap_messages
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -24,8 +25,6 @@ from essg_bringup.launch_config import NodeSpec
 from essg_bringup.launcher import node_command
 from essg_bringup.process import ManagedProcess
 from essg_bringup.testing import wait_until
-
-from bagcheck import make_frame, make_graph, make_image, mcap_messages
 
 FRAMES, IMAGES, GRAPH = '/essg/frame', '/camera/color/image_raw', '/essg/global_graph'
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -2,8 +2,15 @@
 import pytest
 
 from essg_graph.labels import PREDICATES
-from essg_graph.relationships import (CLOSE_BY_GAP, INVERSE, MAX_DISTANCE, NEXT_TO_GAP, RelObject,
-                                      ground_truth_relations, relate)
+from essg_graph.relationships import (
+    CLOSE_BY_GAP,
+    INVERSE,
+    MAX_DISTANCE,
+    NEXT_TO_GAP,
+    RelObject,
+    ground_truth_relations,
+    relate,
+)
 from essg_graph.scene_graph import Box3D
 from essg_sim_bridge.ground_truth import ground_truth_graph
 from essg_sim_bridge.scenes import load_scene

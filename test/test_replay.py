@@ -16,7 +16,7 @@ from essg_bringup.bags import BagWriter, make_typestore, read_messages, read_sta
 from essg_bringup.cli import main as essg
 from essg_bringup.demo import DemoConfig, DemoGraph, prepare_out
 from essg_bringup.episodes import evaluate_bags, find_bags, read_episodes
-from essg_bringup.replay import graph_digest, replay_offline, replay_online
+from essg_bringup.replay import replay_offline, replay_online
 from essg_bringup.testing import isolated_domain, wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph

@@ -3,10 +3,23 @@ import math
 
 import numpy as np
 import pytest
+
 from essg_graph.conversions import array_to_image, matrix_from_quaternion, optical_rotation, pose_from_xyz_yaw
-from essg_perception.rgbd_sync import (BODY_FROM_OPTICAL, ApproximateSync, CameraMount, Drop, FrameSettings, Match,
-                                       SyncError, SyncParams, assemble_frame, colour_rgb8, depth_metres,
-                                       optical_pose_msg, rotation_from_rpy)
+from essg_perception.rgbd_sync import (
+    BODY_FROM_OPTICAL,
+    ApproximateSync,
+    CameraMount,
+    Drop,
+    FrameSettings,
+    Match,
+    SyncError,
+    SyncParams,
+    assemble_frame,
+    colour_rgb8,
+    depth_metres,
+    optical_pose_msg,
+    rotation_from_rpy,
+)
 
 MS = 1_000_000
 PERIOD = 66 * MS  # ~15 Hz
@@ -151,6 +164,7 @@ def test_bad_parameters_and_streams_are_refused():
 # frame conventions -------------------------------------------------------------------------------
 def _pose(position, rotation):
     from geometry_msgs.msg import Pose
+
     from essg_graph.conversions import quaternion_from_matrix
     p = Pose()
     p.position.x, p.position.y, p.position.z = position

@@ -4,15 +4,16 @@ import math
 
 import numpy as np
 import pytest
-from essg_bringup.testing import wait_until
-from essg_graph.conversions import array_to_image, matrix_from_quaternion, optical_rotation
-from essg_interfaces.msg import RGBDFrame
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+
+from essg_bringup.testing import wait_until
+from essg_graph.conversions import array_to_image, matrix_from_quaternion, optical_rotation
+from essg_interfaces.msg import RGBDFrame
 
 W, H = 64, 48
 PARAMS = {'pose_type': 'odometry', 'pose_topic': 'odom', 'frame_id': 'odom', 'slop': 0.02, 'max_delay': 0.3,
@@ -105,4 +106,4 @@ def test_a_pose_in_another_frame_is_refused_with_a_clear_message(nodes, probe):
 def test_invalid_parameters_exit_with_a_message(nodes):
     node = nodes.start('essg_perception', 'rgbd_sync', params={'pose_type': 'tf'})
     wait_until(lambda: node.poll() is not None, 30, 'rgbd_sync to exit')
-    assert node.poll() == 2 and "pose_type must be one of" in node.output() and "'tf'" in node.output()
+    assert node.poll() == 2 and "pose_type='tf' must be one of" in node.output()

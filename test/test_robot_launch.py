@@ -6,17 +6,18 @@ import sys
 from pathlib import Path
 
 import yaml
-from essg_bringup.bags import summarize
-from essg_bringup.process import ManagedProcess
-from essg_bringup.testing import wait_until
-from essg_interfaces.msg import SceneGraph
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+
+from essg_bringup.bags import summarize
 from essg_bringup.launch_config import load
 from essg_bringup.launcher import node_command
+from essg_bringup.process import ManagedProcess
 from essg_bringup.ros2_launch import launch_actions, load_with_launch_configurations, node_kwargs
-from essg_perception.rgbd_sync_node import PARAMS as RGBD_SYNC_PARAMS
+from essg_bringup.testing import wait_until
+from essg_interfaces.msg import SceneGraph
+from essg_perception.rgbd_sync_node import RgbdSyncParams
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT = REPO / 'src' / 'essg_bringup' / 'config' / 'robot.yaml'
@@ -67,10 +68,10 @@ def test_launch_arguments_reach_the_nodes():
 
 def test_robot_parameter_files_only_set_declared_rgbd_sync_parameters():
     for path in (PARAMS / 'rgbd_sync.yaml', PARAMS / 'robot' / 'rgbd_sync.yaml'):
-        unknown = set(ros_parameters(path)) - set(RGBD_SYNC_PARAMS)
+        unknown = set(ros_parameters(path)) - set(RgbdSyncParams.describe())
         assert not unknown, f'{path.name}: {sorted(unknown)} are not rgbd_sync parameters'
     defaults = ros_parameters(PARAMS / 'rgbd_sync.yaml')
-    assert defaults == {name: value for name, (value, _) in RGBD_SYNC_PARAMS.items()}   # the file says the defaults
+    assert defaults == RgbdSyncParams().as_dict()   # the file says the defaults
     for path in sorted((PARAMS / 'robot').glob('*.yaml')):
         ros_parameters(path)   # every robot file is a valid one-section parameter file
 

@@ -12,6 +12,8 @@ objects the robot saw (node precision and recall against the scene's ground trut
 import json
 import math
 
+from std_srvs.srv import Trigger
+
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import msg_to_graph
 from essg_graph.metrics import evaluate
@@ -19,7 +21,6 @@ from essg_interfaces.msg import SceneGraph, SceneGraphUpdate
 from essg_interfaces.srv import GetGraph
 from essg_sim_bridge.ground_truth import ground_truth_graph
 from essg_sim_bridge.scenes import load_scene
-from std_srvs.srv import Trigger
 
 FRAMES, DROPS = 45, {'depth': [5, 17, 29], 'pose': [11, 23], 'instances': [35]}
 STREAM = {'scene': 'FloorPlan26', 'frames': FRAMES, 'rate': 15.0, 'jitter': 0.008, 'seed': 3, 'pitch_deg': 15.0,

@@ -4,13 +4,23 @@ import math
 import numpy as np
 import pytest
 
-from essg_graph.conversions import (ConversionError, array_to_image, cloud_to_fields, fields_to_cloud,
-                                    graph_to_msg, image_to_array, matrix_from_quaternion, msg_to_graph,
-                                    msg_to_local_graph, optical_rotation, pose_from_xyz_yaw,
-                                    quaternion_from_matrix, xyz_yaw_from_pose)
+from essg_graph.conversions import (
+    ConversionError,
+    array_to_image,
+    cloud_to_fields,
+    fields_to_cloud,
+    graph_to_msg,
+    image_to_array,
+    matrix_from_quaternion,
+    msg_to_graph,
+    msg_to_local_graph,
+    optical_rotation,
+    pose_from_xyz_yaw,
+    quaternion_from_matrix,
+    xyz_yaw_from_pose,
+)
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES, class_index, predicate_index
-from essg_graph.scene_graph import (Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph,
-                                    viewpoint_key)
+from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
 
 
 def small_graph() -> SceneGraph:

@@ -7,8 +7,14 @@ import pytest
 import torch
 
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
-from essg_perception.detector_eval import (FrameResult, average_precision, evaluate_frames, evaluate_matches,
-                                           mask_iou, match_frame)
+from essg_perception.detector_eval import (
+    FrameResult,
+    average_precision,
+    evaluate_frames,
+    evaluate_matches,
+    mask_iou,
+    match_frame,
+)
 from essg_perception.factory import PerceptionConfigError, default_checkpoint, make_detector
 from essg_perception.frame import Frame
 from essg_perception.learned_detector import InstanceParams, LearnedDetector, segment_instances
@@ -115,6 +121,7 @@ def test_learned_detector_runs_on_onnxruntime_and_torch_alike(random_checkpoint,
 
 def test_an_onnx_file_beside_the_checkpoint_is_used_only_when_exported_from_it(random_checkpoint, tmp_path):
     import shutil
+
     from essg_perception.learned_detector import export_onnx, file_digest
     from essg_perception.segnet import load_segnet
     ckpt = tmp_path / 'mine.pt'
@@ -130,7 +137,8 @@ def test_an_onnx_file_beside_the_checkpoint_is_used_only_when_exported_from_it(r
 
 def test_shipped_learned_detector_needs_no_ground_truth():
     assert default_checkpoint('sggen_segnet.pt').is_file(), 'the committed SGGen checkpoint'
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    from essg_sim_bridge.backend import SimConfig
+    from essg_sim_bridge.simulator import EmbeddedSimulator
     obs = EmbeddedSimulator(SimConfig(width=160, height=160)).reset('FloorPlan1', start=(2, 4, 2))
     f = Frame.from_observation(obs)
     f.instances, f.instance_labels = None, {}      # a robot frame: no ground truth at all
@@ -223,8 +231,8 @@ def test_factory_rejects_unknown_names_and_devices(random_checkpoint):
 
 def test_dataset_resumes_and_training_checkpoints_and_resumes(tmp_path):
     import json
-    from essg_perception.detection_dataset import (DatasetConfig, DatasetError, build_dataset, iter_split,
-                                                   scene_path)
+
+    from essg_perception.detection_dataset import DatasetConfig, DatasetError, build_dataset, iter_split, scene_path
     from essg_perception.train_detector import TrainConfig, train
     config = DatasetConfig(frames_train=3, frames_val=2, width=64, height=64, seed=1)
     splits = {'train': ['FloorPlan1'], 'val': ['FloorPlan21']}

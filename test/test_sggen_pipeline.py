@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
+from sim_messages import frame_msg
 
 from essg_bringup.testing import drive_fixed_path, wait_until
 from essg_graph.conversions import msg_to_graph, msg_to_local_graph
@@ -14,8 +15,8 @@ from essg_interfaces.msg import DetectionArray, NavAction, RGBDFrame, SceneGraph
 from essg_perception.factory import make_detector
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import NoRelations
-from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
-from sim_messages import frame_msg
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 PARAMS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -93,8 +94,12 @@ class FewViewpoints:
 def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     from essg_perception.predicates import GeometricPredictor
     from essg_policy.cache import SceneCache, build_scene
-    from essg_policy.detector_nodes import (detector_local_graph, read_detector_nodes, write_detector_edges,
-                                            write_detector_nodes)
+    from essg_policy.detector_nodes import (
+        detector_local_graph,
+        read_detector_nodes,
+        write_detector_edges,
+        write_detector_nodes,
+    )
     sim = FewViewpoints(EmbeddedSimulator(SimConfig(**SIZE)), 4)
     relcls = LocalGraphBuilder(make_detector('relcls', min_pixels=20), NoRelations())
     build_scene(sim, 'FloorPlan1', tmp_path, relcls)

@@ -4,9 +4,23 @@ import math
 import numpy as np
 import pytest
 
-from essg_sim_bridge.actions import (BACK, BACK_LEFT, BACK_RIGHT, FORWARD, FORWARD_LEFT, FORWARD_RIGHT, LEFT,
-                                     NUM_ACTIONS, RIGHT, STAY, STOP, ActionError, action_index, decode_action,
-                                     world_offset)
+from essg_sim_bridge.actions import (
+    BACK,
+    BACK_LEFT,
+    BACK_RIGHT,
+    FORWARD,
+    FORWARD_LEFT,
+    FORWARD_RIGHT,
+    LEFT,
+    NUM_ACTIONS,
+    RIGHT,
+    STAY,
+    STOP,
+    ActionError,
+    action_index,
+    decode_action,
+    world_offset,
+)
 from essg_sim_bridge.navigation import NavGrid, NavigationError, Viewpoint, viewpoint_pose
 from essg_sim_bridge.scenes import load_scene, scene_from_metadata, scene_names
 

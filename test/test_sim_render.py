@@ -2,14 +2,14 @@
 
 import numpy as np
 import pytest
+from test_sim_navigation import room, unity_meta
 
 from essg_sim_bridge.actions import FORWARD, STOP, action_index
+from essg_sim_bridge.backend import SimConfig, SimulatorError
 from essg_sim_bridge.ground_truth import visible_objects
 from essg_sim_bridge.navigation import NavigationError, Viewpoint
-from essg_sim_bridge.render import CameraConfig, RenderError, Renderer, build_scene_mesh
-from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig, SimulatorError
-
-from test_sim_navigation import room, unity_meta
+from essg_sim_bridge.render import CameraConfig, Renderer, RenderError, build_scene_mesh
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 EXTENT = (-2.0, -1.5, 3.0, 2.5)
 

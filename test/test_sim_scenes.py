@@ -6,10 +6,19 @@ import numpy as np
 import pytest
 
 from essg_graph.labels import OBJECT_CLASSES
-from essg_sim_bridge.layout import counter_pieces
-from essg_sim_bridge.scenes import (SceneError, SceneNotFoundError, load_scene, oriented_box, scene_from_metadata,
-                                    scene_names, scene_split, unity_to_map, unity_yaw_to_map)
 from essg_graph.scene_graph import Box3D
+from essg_sim_bridge.layout import counter_pieces
+from essg_sim_bridge.scenes import (
+    SceneError,
+    SceneNotFoundError,
+    load_scene,
+    oriented_box,
+    scene_from_metadata,
+    scene_names,
+    scene_split,
+    unity_to_map,
+    unity_yaw_to_map,
+)
 
 
 def test_names_follow_ai2thor_and_the_splits_of_the_design():

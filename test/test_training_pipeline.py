@@ -2,7 +2,6 @@
 the trained policy and the baselines evaluate through the same cached episodes."""
 import json
 
-
 from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, traverse
@@ -52,8 +51,8 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert len(curves) == 3                                                  # header + 2 epochs
     # resume: asking for more epochs continues from the saved state instead of starting over
-    from essg_policy.training import TrainConfig, imitation
     from essg_policy.models import PolicyConfig
+    from essg_policy.training import TrainConfig, imitation
     seqs = p.demo_sequences([SCENE], paths)
     imitation(seqs, seqs, PolicyConfig(), paths.runs / 'policy_lssg_gssg' / 'il', TrainConfig(epochs=3))
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>essg_interfaces</exec_depend>
+  <exec_depend>essg_common</exec_depend>
   <exec_depend>essg_graph</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -15,10 +15,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
 from essg_bringup.bags import BagError, message_class, read_raw_messages, summarize
+from essg_bringup.errors import EssgBringupError
+from essg_bringup.launch_config import LaunchConfigError, parse_assignments
 
 
-class PlayError(Exception):
+class PlayError(EssgBringupError):
     """The bag cannot be played as asked (unknown topic, bad rate or remapping)."""
 
 
@@ -39,7 +46,6 @@ class PlayOptions:
 
 def playback_qos(offered: list[dict]):
     """The QoS to publish a recorded topic with, from its publishers' offered profiles."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     best_effort = any(q.get('reliability') == 'best_effort' for q in offered)
     latched = bool(offered) and all(q.get('durability') == 'transient_local' for q in offered)
     return QoSProfile(depth=1 if latched else 100,
@@ -49,13 +55,10 @@ def playback_qos(offered: list[dict]):
 
 def parse_remaps(items: list[str]) -> dict[str, str]:
     """``['/a:=/b']`` -> ``{'/a': '/b'}``."""
-    out = {}
-    for item in items:
-        if ':=' not in item:
-            raise PlayError(f'remapping {item!r} is not of the form FROM:=TO')
-        src, dst = item.split(':=', 1)
-        out[src.strip()] = dst.strip()
-    return out
+    try:
+        return parse_assignments(items, what='remapping', form='FROM:=TO')
+    except LaunchConfigError as exc:
+        raise PlayError(str(exc)) from None
 
 
 def play(bag: str | Path, node, options: PlayOptions = PlayOptions(),
@@ -76,7 +79,6 @@ def play(bag: str | Path, node, options: PlayOptions = PlayOptions(),
         raise PlayError(str(exc)) from exc
     clock_pub = None
     if options.clock:
-        from rosgraph_msgs.msg import Clock
         clock_pub = node.create_publisher(Clock, '/clock', 10)
     _wait_for_subscribers(pubs, options.wait_for_subscribers)
     counts = {t: 0 for t in topics}
@@ -99,8 +101,6 @@ def play(bag: str | Path, node, options: PlayOptions = PlayOptions(),
 def _flush(pubs: dict, timeout: float = 5.0) -> None:
     """Let the last messages reach their readers before the caller tears the publishers down:
     reliable writers until every sample is acknowledged, best-effort ones a moment."""
-    from rclpy.duration import Duration
-    from rclpy.qos import ReliabilityPolicy
     for pub in pubs.values():
         if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
             pub.wait_for_all_acked(Duration(seconds=timeout))
@@ -119,6 +119,4 @@ def _wait_for_subscribers(pubs: dict, timeout: float) -> None:
 
 
 def _clock(ns: int):
-    from builtin_interfaces.msg import Time
-    from rosgraph_msgs.msg import Clock
     return Clock(clock=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))

@@ -25,10 +25,19 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, NamedTuple, Sequence
 
 import yaml
-from rosbags.interfaces import (Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                QosTime)
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from rclpy.serialization import deserialize_message
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
+
+from essg_bringup.errors import EssgBringupError
+from essg_common.files import atomic_write
 
 CUSTOM_PACKAGES = ('essg_interfaces',)
 STATS_FILE = 'recording_stats.yaml'
@@ -36,7 +45,7 @@ BAG_VERSION = 9  # rosbag2 metadata version of Jazzy (QoS profiles as a YAML lis
 _MSGTYPE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/msg/([A-Za-z][A-Za-z0-9_]*)$')
 
 
-class BagError(Exception):
+class BagError(EssgBringupError):
     """A bag is missing, corrupt or cannot be written, or a message type cannot be resolved."""
 
 
@@ -52,7 +61,7 @@ def split_msgtype(msgtype: str) -> tuple[str, str]:
 def find_msg_dir(package: str) -> Path | None:
     """``<prefix>/share/<package>/msg`` from the ament index (AMENT_PREFIX_PATH), or None."""
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory  # noqa: PLC0415  optional: may be missing
     except ImportError:  # no ament index at all: only the built-in types are known
         return None
     try:
@@ -143,7 +152,6 @@ def message_class(msgtype: str) -> type:
 
 def deserialize_rclpy(raw: bytes | memoryview, msgtype: str) -> Any:
     """The rclpy message of ``msgtype`` from its CDR bytes, exactly as it was published."""
-    from rclpy.serialization import deserialize_message
 
     try:
         return deserialize_message(bytes(raw), message_class(msgtype))
@@ -183,7 +191,6 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, *, typestore: Typestore | None = None):
-        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
         self.path = Path(path)
         if self.path.exists():
@@ -288,7 +295,6 @@ def _check_bag(path: Path) -> None:
 
 
 def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> Iterator:
-    from rosbags.highlevel import AnyReader
 
     path = Path(bag_path)
     _check_bag(path)
@@ -361,8 +367,6 @@ class BagSummary:
 
 def summarize(bag_path: str | Path) -> BagSummary:
     """Topics, types, counts, time span and size of a bag (from its metadata and index)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.rosbag2.metadata import dump_qos_v9
 
     path = Path(bag_path)
     _check_bag(path)
@@ -388,9 +392,6 @@ def recover_bag(source: str | Path, target: str | Path) -> dict[str, int]:
     loses what it had not flushed yet (its last chunk, about 1 MB); everything before is
     recovered. Returns the message count per topic of the new bag at ``target``.
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
 
     source = Path(source)
     files = sorted(source.glob('*.mcap')) if source.is_dir() else [source]
@@ -445,10 +446,7 @@ def _types_of_msgdef(text: str, msgtype: str) -> dict:
 def write_stats(bag_path: str | Path, stats: dict) -> Path:
     """Write the recorder's counts next to the bag's files (``<bag>/recording_stats.yaml``)."""
     target = Path(bag_path) / STATS_FILE
-    tmp = target.with_suffix('.yaml.tmp')
-    tmp.write_text(yaml.safe_dump(stats, sort_keys=False))
-    tmp.replace(target)
-    return target
+    return atomic_write(target, yaml.safe_dump(stats, sort_keys=False))
 
 
 def read_stats(bag_path: str | Path) -> dict | None:

@@ -16,14 +16,36 @@ else the geometric rules. The report says which, and why.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Callable, Mapping, TextIO
+
+import psutil
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from tqdm import tqdm
+
+from essg_bringup import replay
+from essg_bringup.bags import read_stats
+from essg_bringup.episodes import read_episodes
+from essg_bringup.errors import EssgBringupError
+from essg_bringup.launch_config import load, resolve_launch_file
+from essg_bringup.launcher import Launcher, LaunchError
+from essg_bringup.process import ros_env, stop_all
+from essg_bringup.report import ReportInputs, write_report
+from essg_bringup.testing import HarnessError, RosProbe, wait_until
+from essg_common.qos import LATCHED, keep_last
+from essg_common.share import package_root, share_dir
+from essg_interfaces.msg import EpisodeStatus, SceneGraph
+from essg_interfaces.srv import ResetEpisode
+from essg_sim_bridge.scenes import SceneError, load_scene
 
 POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_policy.evaluation.OURS)
 # (topic, node) subscriptions that must exist before the episode starts: the lock-step loop ...
@@ -34,10 +56,9 @@ LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_
 RECORDED = ['/essg/frame', '/essg/local_graph', '/essg/global_graph', '/essg/graph_update', '/essg/action',
             '/essg/episode', '/essg/ground_truth', '/odom', '/essg/caption', '/essg/caption_delta']
 OPTIONAL = ('captioner',)        # the episode goes on without these (the recorder is checked apart)
-RUNNING, STOPPED, MAX_STEPS, FAILED = 0, 1, 2, 3   # essg_interfaces/EpisodeStatus
 
 
-class DemoError(Exception):
+class DemoError(EssgBringupError):
     """The demo could not run: a node failed, the graph did not come up, the episode stalled."""
 
 
@@ -82,11 +103,7 @@ class DemoResult:
 # choices -------------------------------------------------------------------------------------------
 def models_dir(package: str) -> Path:
     """``share/<package>/models`` of the install (where trained checkpoints are installed)."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    try:
-        return Path(get_package_share_directory(package)) / 'models'
-    except (PackageNotFoundError, ValueError):
-        return Path(__file__).resolve().parents[2] / package / 'models'
+    return share_dir(package, package_root(__file__).parent / package) / 'models'
 
 
 def choose_policy(requested: str = 'auto', models: Path | None = None) -> Choice:
@@ -102,8 +119,7 @@ def choose_policy(requested: str = 'auto', models: Path | None = None) -> Choice
 
 
 def choose_predictor(requested: str = 'auto') -> Choice:
-    from essg_bringup.replay import choose_predictor as choose
-    return Choice(*choose(requested))
+    return Choice(*replay.choose_predictor(requested))
 
 
 # output ----------------------------------------------------------------------------------------------
@@ -123,23 +139,14 @@ def prepare_out(config: DemoConfig) -> Path:
 
 
 def demo_launch_file() -> Path:
-    from essg_bringup.commands.launch import resolve_launch_file
-    path = resolve_launch_file('demo')
-    return path if path.is_file() else Path(__file__).resolve().parents[1] / 'config' / 'demo.yaml'
+    """config/demo.yaml of essg_bringup."""
+    return resolve_launch_file('demo')
 
 
 def launch_arguments(config: DemoConfig, policy: str, predictor: str, out: Path) -> dict[str, str]:
     return {'scene': config.scene, 'seed': str(config.seed), 'policy': policy, 'predictor': predictor,
             'max_steps': str(config.max_steps), 'width': str(config.width), 'height': str(config.height),
             'use_sim_time': 'true' if config.use_sim_time else 'false', 'bag_dir': str(out), 'bag_name': 'bag'}
-
-
-def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The caller's ROS domain (0 when unset), localhost-only discovery unless configured otherwise."""
-    env = dict(os.environ if base is None else base)
-    env.setdefault('ROS_DOMAIN_ID', '0')
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return env
 
 
 # the running graph ---------------------------------------------------------------------------------
@@ -155,7 +162,6 @@ class DemoGraph:
 
     def __init__(self, config: DemoConfig, *, policy: str, predictor: str, out: Path,
                  env: Mapping[str, str] | None = None, sink: TextIO | None = None):
-        from essg_bringup.launch_config import load
         self.config = config
         self.out = out
         self.bag = out / 'bag'
@@ -174,7 +180,6 @@ class DemoGraph:
 
     # lifecycle -------------------------------------------------------------------------------
     def __enter__(self) -> 'DemoGraph':
-        from essg_bringup.launcher import Launcher
         self.launch = Launcher(self.launch_config, sink=self.sink, env=self.env, up_timeout=self.config.up_timeout)
         self.launch.start()
         return self
@@ -189,7 +194,6 @@ class DemoGraph:
             self.probe = None
         codes: dict[str, int] = {}
         if self.launch is not None:
-            from essg_bringup.process import stop_all
             graph = [p for p in self.launch.processes if p.name != 'recorder']
             codes.update(stop_all(graph, timeout=20.0))
             codes.update(self.launch.shutdown(timeout=30.0))
@@ -210,10 +214,6 @@ class DemoGraph:
     # readiness -------------------------------------------------------------------------------
     def wait_ready(self) -> None:
         """Every node up, the loop's and the recorder's subscriptions in place, our own matched."""
-        from essg_bringup.launcher import LaunchError
-        from essg_bringup.testing import HarnessError, RosProbe
-        from essg_interfaces.msg import EpisodeStatus, SceneGraph
-        from std_msgs.msg import String
         try:
             self.launch.wait_until_up()
         except LaunchError as exc:
@@ -228,10 +228,7 @@ class DemoGraph:
                                 f'subscriptions: {", ".join(f"{n} on {t}" for t, n in missing)}')
             time.sleep(0.1)
             missing = self._missing_subscriptions()
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        latched, reliable = LATCHED, keep_last(50)
         left = max(1.0, deadline - time.monotonic())
         try:
             self.status = self.probe.subscribe('/essg/episode', EpisodeStatus, latched, wait_for_publishers=1,
@@ -253,8 +250,6 @@ class DemoGraph:
     # the episode -------------------------------------------------------------------------------
     def reset(self, seed: int | None = None):
         """Start an episode (random start of ``seed``, default the config's); DemoError when refused."""
-        from essg_bringup.testing import HarnessError
-        from essg_interfaces.srv import ResetEpisode
         self.cpu_at_reset = self.cpu_seconds()
         seed = self.config.seed if seed is None else seed
         request = ResetEpisode.Request(scene=self.config.scene, random_start=True, seed=int(seed))
@@ -284,9 +279,9 @@ class DemoGraph:
                 if on_step is not None:
                     on_step(step)
             status = next((s for s in reversed(list(self.status)) if s.episode == self.episode), None)
-            if status is not None and status.state in (STOPPED, MAX_STEPS):
+            if status is not None and status.state in (EpisodeStatus.STOPPED, EpisodeStatus.MAX_STEPS):
                 return status
-            if status is not None and status.state == FAILED:
+            if status is not None and status.state == EpisodeStatus.FAILED:
                 raise DemoError(f'the episode failed: {status.message}')
             if time.monotonic() - changed > self.config.step_timeout:
                 raise DemoError(f'the episode stalled: no global graph after step {last} for '
@@ -298,7 +293,6 @@ class DemoGraph:
 
         Returns warnings (empty when everything arrived); nothing here is fatal.
         """
-        from essg_bringup.testing import HarnessError, wait_until
         warnings = []
         final = int(status.step)
         try:
@@ -319,10 +313,7 @@ class DemoGraph:
         return warnings
 
     def _recorder_caught_up(self) -> bool:
-        import json
 
-        from std_srvs.srv import Trigger
-        from essg_bringup.testing import HarnessError
         try:
             reply = self.probe.call('/recorder/stats', Trigger, Trigger.Request(), timeout=5.0)
         except HarnessError:
@@ -336,7 +327,6 @@ class DemoGraph:
 
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system) of each node process so far."""
-        import psutil
         out = {}
         for proc in self.launch.processes:
             try:
@@ -358,10 +348,7 @@ class DemoGraph:
 def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: TextIO | None = None,
              say: Callable[[str], None] = print) -> DemoResult:
     """Run one episode and write the report; ``sink`` gets the nodes' log lines (default: nodes.log)."""
-    from tqdm import tqdm
 
-    from essg_bringup.episodes import read_episodes
-    from essg_bringup.report import ReportInputs, write_report
 
     t0 = time.monotonic()
     _check_scene(config.scene)
@@ -408,7 +395,6 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
     if not episodes:
         raise DemoError(f'the bag {out / "bag"} holds no ground truth of episode {reply.episode}')
     ep = episodes[0]
-    from essg_bringup.bags import read_stats
     stats = read_stats(out / 'bag') or {}
     totals = stats.get('totals', {})
     facts = [('scene', f'{ep.scene}, seed {config.seed}, start x {reply.start_x:.2f} m, y {reply.start_y:.2f} m, '
@@ -434,7 +420,6 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
 
 def _check_scene(name: str) -> None:
     """An unknown scene is refused before any node starts (the error suggests close names)."""
-    from essg_sim_bridge.scenes import SceneError, load_scene
     try:
         load_scene(name)
     except (SceneError, LookupError) as exc:
@@ -458,7 +443,6 @@ class _interrupts_as_errors:
     """SIGTERM during the demo stops it like Ctrl-C does: the nodes are stopped and the bag finished."""
 
     def __enter__(self):
-        import threading
         self._old = None
         if threading.current_thread() is threading.main_thread():   # handlers only in the main thread
             self._old = signal.signal(signal.SIGTERM, self._raise)

@@ -22,8 +22,11 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from essg_bringup.bags import BagError, deserialize_rclpy, read_raw_messages, summarize
+from essg_bringup.errors import EssgBringupError
+from essg_graph.conversions import msg_to_graph
 from essg_graph.metrics import GraphMetrics, MatchRule, ResultsTable, evaluate
 from essg_graph.scene_graph import SceneGraph, viewpoint_key
 
@@ -35,7 +38,7 @@ STATES = {0: 'RUNNING', 1: 'STOPPED', 2: 'MAX_STEPS', 3: 'FAILED'}   # essg_inte
 STAGES = ('sim_bridge', 'perception', 'global_graph', 'policy')
 
 
-class EpisodeBagError(Exception):
+class EpisodeBagError(EssgBringupError):
     """A bag holds no usable episode (no ground truth, no global graph) or cannot be read."""
 
 
@@ -116,7 +119,6 @@ def read_episodes(bag: str | Path, *, timings: bool = False) -> list[RecordedEpi
             _take(col, path, raw.topic, raw.timestamp, deserialize_rclpy(raw.data, raw.msgtype))
     except BagError as exc:
         raise EpisodeBagError(str(exc)) from exc
-    from essg_graph.conversions import msg_to_graph
     out = []
     for number in sorted(col.episodes):
         ep = col.episodes[number]
@@ -136,7 +138,6 @@ def read_episodes(bag: str | Path, *, timings: bool = False) -> list[RecordedEpi
 
 def _take(col: _Collect, bag: Path, topic: str, stamp: int, msg) -> None:
     """Fold one decoded message into the collection."""
-    from essg_graph.conversions import msg_to_graph
     if topic in (ODOM, CAPTION):
         col.loose.append((stamp, topic, msg))
         return
@@ -248,7 +249,6 @@ def evaluate_bags(bags: Sequence[str | Path], rule: MatchRule | None = None, *,
     Episodes cut short (no STOPPED / MAX_STEPS status) count with the steps they got unless
     ``include_incomplete`` is False; episodes without a global graph are skipped (and listed).
     """
-    from tqdm import tqdm
 
     table, rows, skipped = ResultsTable(), [], []
     for bag in tqdm(list(bags), desc='bags', unit='bag', disable=not progress):

@@ -34,8 +34,11 @@ from typing import Any, Mapping
 
 import yaml
 
+from essg_bringup.errors import EssgBringupError
+from essg_common.share import package_root, share_dir
 
-class LaunchConfigError(Exception):
+
+class LaunchConfigError(EssgBringupError):
     """The launch file is malformed or names something that does not exist."""
 
 
@@ -72,15 +75,32 @@ class LaunchConfig:
     nodes: list[NodeSpec]
 
 
-def parse_overrides(items: list[str]) -> dict[str, str]:
-    """``['scene:=FloorPlan27']`` -> ``{'scene': 'FloorPlan27'}``."""
+def parse_assignments(items: list[str], *, what: str = 'launch argument', form: str = 'name:=value') -> dict[str, str]:
+    """``['scene:=FloorPlan27']`` -> ``{'scene': 'FloorPlan27'}`` (launch arguments, remappings)."""
     out = {}
     for item in items:
         if ':=' not in item:
-            raise LaunchConfigError(f'launch argument {item!r} is not of the form name:=value')
+            raise LaunchConfigError(f'{what} {item!r} is not of the form {form}')
         key, value = item.split(':=', 1)
-        out[key.strip()] = value
+        out[key.strip()] = value.strip()
     return out
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    """Launch arguments ``name:=value`` of the command line."""
+    return parse_assignments(items)
+
+
+def resolve_launch_file(name: str | Path) -> Path:
+    """A path as given, else a file of essg_bringup's config/ directory (installed share or source tree)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    config = share_dir('essg_bringup', package_root(__file__)) / 'config'
+    for candidate in (str(name), f'{name}.yaml'):
+        if (config / candidate).is_file():
+            return config / candidate
+    return path
 
 
 def _substitute(value: Any, args: Mapping[str, str]) -> Any:

@@ -17,13 +17,16 @@ import time
 from pathlib import Path
 from typing import Mapping, TextIO
 
+import rclpy
 import yaml
+from rclpy.node import Node
 
+from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import LaunchConfig, NodeSpec
 from essg_bringup.process import ManagedProcess, stop_all
 
 
-class LaunchError(Exception):
+class LaunchError(EssgBringupError):
     """A node could not be found, started, or did not come up in time."""
 
 
@@ -106,8 +109,6 @@ class Launcher:
 
     def wait_until_up(self) -> None:
         """Block until every node appears in the ROS graph; raise if one dies or times out."""
-        import rclpy
-        from rclpy.node import Node
 
         wanted = {spec.fqn for spec in self.config.nodes}
         context = rclpy.Context()

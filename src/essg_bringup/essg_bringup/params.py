@@ -14,8 +14,10 @@ from typing import Any, Mapping
 
 import yaml
 
+from essg_bringup.errors import EssgBringupError
 
-class ParamsError(Exception):
+
+class ParamsError(EssgBringupError):
     """A parameter file is missing or malformed."""
 
 

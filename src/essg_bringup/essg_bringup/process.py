@@ -15,11 +15,22 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence, TextIO
 
+from essg_bringup.errors import EssgBringupError
+
 _PR_SET_PDEATHSIG = 1
 
 
-class ProcessError(Exception):
+class ProcessError(EssgBringupError):
     """A managed process could not be started or did not stop."""
+
+
+def ros_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment of node processes: the caller's ROS domain (0 when unset) and localhost-only
+    discovery unless configured otherwise (``base``: default this process's environment)."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault('ROS_DOMAIN_ID', '0')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return env
 
 
 def _die_with_parent() -> None:

@@ -19,21 +19,21 @@ import json
 import os
 import signal
 import sys
+from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
 from pathlib import Path
 
 import rclpy
 import yaml
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from essg_bringup.bags import BagError, message_class
+from essg_bringup.errors import EssgBringupError
 from essg_bringup.recording import (
     DEFAULT_EXCLUDE,
     BagRecorder,
@@ -44,10 +44,35 @@ from essg_bringup.recording import (
     choose_qos,
     parse_qos_override,
 )
+from essg_common.config import Config, param
+from essg_common.errors import ConfigError, EssgError
+from essg_common.parameters import declare_params
 
 
-class RecorderNodeError(Exception):
+class RecorderNodeError(EssgBringupError):
     """The recorder cannot start: bag exists, bad parameter, unreadable QoS override file."""
+
+
+@dataclass(frozen=True)
+class RecorderParams(Config):
+    """The recorder node's parameters (ros2_ws/params/recorder.yaml)."""
+
+    output_dir: str = param('', 'directory of the bag; empty: $ESSG_ROOT/out/bags')
+    bag_name: str = param('', 'bag directory name; empty: essg_<date>_<time>; an existing bag is never overwritten')
+    topics: list = param([], 'topics to record; empty: every topic, re-scanned (like ros2 bag record -a)',
+                         item_type=str)
+    exclude_topics: list = param(list(DEFAULT_EXCLUDE), 'names or regular expressions not recorded in all-topics '
+                                 'mode')
+    qos_overrides_path: str = param('', 'YAML file {topic: {reliability, durability, depth, history}}')
+    qos_depth: int = param(100, 'history depth of the subscriptions (keep-last)', low=1)
+    discovery_period: float = param(1.0, 'seconds between scans of the graph for new topics', low=0.0,
+                                    low_exclusive=True)
+    max_backlog_mb: float = param(2048.0, 'memory bound of the write queue; beyond it messages are dropped '
+                                  '(counted)', low=0.0, low_exclusive=True)
+    flush_period: float = param(1.0, 's between writes of the pending chunk to disk (what a SIGKILL can lose)',
+                                low=0.0, low_exclusive=True)
+    status_period: float = param(10.0, 'seconds between status log lines; 0: none', low=0.0)
+    storage: str = param('mcap', 'storage plugin; only mcap', choices=('mcap',))
 
 
 _RELIABILITY = {ReliabilityPolicy.RELIABLE: 'reliable', ReliabilityPolicy.BEST_EFFORT: 'best_effort'}
@@ -101,21 +126,18 @@ class Recorder(Node):
 
     def __init__(self):
         super().__init__('recorder')
-        self._declare_parameters()
-        p = self._params()
-        if p['storage'] != 'mcap':
-            raise RecorderNodeError(f'storage {p["storage"]!r} is not supported; only "mcap"')
-        output_dir = Path(p['output_dir']).expanduser() if p['output_dir'] else default_output_dir()
-        name = p['bag_name'] or datetime.now().strftime('essg_%Y%m%d_%H%M%S')
+        p = declare_params(self, RecorderParams)
+        output_dir = Path(p.output_dir).expanduser() if p.output_dir else default_output_dir()
+        name = p.bag_name or datetime.now().strftime('essg_%Y%m%d_%H%M%S')
         self.bag_path = output_dir / name
         try:
-            self.selection = TopicSelection(tuple(p['topics']), tuple(p['exclude_topics']))
+            self.selection = TopicSelection(tuple(p.topics), tuple(p.exclude_topics))
         except RecordingError as exc:
             raise RecorderNodeError(str(exc)) from exc
-        self.qos_overrides = load_qos_overrides(p['qos_overrides_path'])
-        self.depth = p['qos_depth']
-        self.recorder = BagRecorder(self.bag_path, max_backlog_bytes=int(p['max_backlog_mb'] * 2**20),
-                                    flush_period=p['flush_period'], log=self._log)
+        self.qos_overrides = load_qos_overrides(p.qos_overrides_path)
+        self.depth = p.qos_depth
+        self.recorder = BagRecorder(self.bag_path, max_backlog_bytes=int(p.max_backlog_mb * 2**20),
+                                    flush_period=p.flush_period, log=self._log)
         output_dir.mkdir(parents=True, exist_ok=True)
         try:
             self.recorder.start()
@@ -123,44 +145,12 @@ class Recorder(Node):
             raise RecorderNodeError(str(exc)) from exc
         self.subscriptions_by_topic: dict[str, tuple] = {}   # topic -> (subscription, EndpointQos)
         self.create_service(Trigger, '~/stats', self._on_stats)
-        self.create_timer(p['discovery_period'], self.scan)
-        if p['status_period'] > 0:
-            self.create_timer(p['status_period'], self._log_status)
+        self.create_timer(p.discovery_period, self.scan)
+        if p.status_period > 0:
+            self.create_timer(p.status_period, self._log_status)
         what = ', '.join(self.selection.topics) if self.selection.topics else 'all topics'
         self.get_logger().info(f'recording {what} to {self.bag_path}')
         self.scan()
-
-    # parameters ---------------------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        def declare(name, value, description):
-            self.declare_parameter(name, value, ParameterDescriptor(description=description))
-
-        declare('output_dir', '', 'directory of the bag; empty: $ESSG_ROOT/out/bags')
-        declare('bag_name', '', 'bag directory name; empty: essg_<date>_<time>; an existing bag is never overwritten')
-        # string arrays are declared by type: an empty default would be typed as a byte array
-        self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            description='topics to record; empty: every topic, re-scanned (like ros2 bag record -a)'))
-        declare('exclude_topics', list(DEFAULT_EXCLUDE),
-                'names or regular expressions not recorded in all-topics mode')
-        declare('qos_overrides_path', '', 'YAML file {topic: {reliability, durability, depth, history}}')
-        declare('qos_depth', 100, 'history depth of the subscriptions (keep-last)')
-        declare('discovery_period', 1.0, 'seconds between scans of the graph for new topics')
-        declare('max_backlog_mb', 2048.0, 'memory bound of the write queue; beyond it messages are dropped (counted)')
-        declare('flush_period', 1.0, 's between writes of the pending chunk to disk (what a SIGKILL can lose)')
-        declare('status_period', 10.0, 'seconds between status log lines; 0: none')
-        declare('storage', 'mcap', 'storage plugin; only mcap')
-
-    def _params(self) -> dict:
-        names = ['output_dir', 'bag_name', 'exclude_topics', 'qos_overrides_path', 'qos_depth',
-                 'discovery_period', 'max_backlog_mb', 'flush_period', 'status_period', 'storage']
-        values = {n: self.get_parameter(n).value for n in names}
-        values['topics'] = self.get_parameter_or(
-            'topics', Parameter('topics', Parameter.Type.STRING_ARRAY, [])).value or []
-        for name, ok in (('qos_depth', values['qos_depth'] >= 1), ('discovery_period', values['discovery_period'] > 0),
-                         ('flush_period', values['flush_period'] > 0), ('max_backlog_mb', values['max_backlog_mb'] > 0)):
-            if not ok:
-                raise RecorderNodeError(f'parameter {name} must be positive, got {values[name]!r}')
-        return values
 
     # discovery ---------------------------------------------------------------------------------
     def scan(self) -> None:
@@ -284,10 +274,10 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(sig, stop)
     try:
         node = Recorder()
-    except (RecorderNodeError, RecordingError) as exc:
+    except EssgError as exc:
         print(f'[recorder] cannot start: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
-        return 1
+        return 2 if isinstance(exc, ConfigError) else 1
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 0

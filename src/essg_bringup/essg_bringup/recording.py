@@ -18,11 +18,12 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
 from essg_bringup.bags import BagError, BagWriter, make_qos, message_definition, write_stats
+from essg_bringup.errors import EssgBringupError
 
 DEFAULT_EXCLUDE = ('/rosout', '/parameter_events')
 
 
-class RecordingError(Exception):
+class RecordingError(EssgBringupError):
     """The recorder was configured wrongly (bad topic name, QoS override) or used out of order."""
 
 

@@ -21,23 +21,41 @@ from __future__ import annotations
 
 import hashlib
 import json
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping, TextIO
 
+from rclpy.serialization import deserialize_message, serialize_message
+from tqdm import tqdm
+
 from essg_bringup.bags import BagError, RawBagMessage, deserialize_rclpy, read_raw_messages, summarize
 from essg_bringup.episodes import FRAME, GLOBAL, TRUTH
+from essg_bringup.errors import EssgBringupError
+from essg_bringup.launch_config import load, resolve_launch_file
+from essg_bringup.launcher import Launcher
 from essg_bringup.params import load_node_params, params_dir
-from essg_graph.metrics import GraphMetrics, MatchRule, evaluate
+from essg_bringup.process import ros_env
+from essg_bringup.testing import HarnessError, RosProbe, wait_until
+from essg_common.qos import FRAMES, LATCHED
+from essg_graph.conversions import graph_to_msg, msg_to_graph, msg_to_local_graph
+from essg_graph.drawing import draw_graph
+from essg_graph.fusion import FusionParams, GlobalGraphFusion
+from essg_graph.metrics import GraphMetrics, MatchRule, ResultsTable, evaluate
 from essg_graph.scene_graph import SceneGraph
+from essg_interfaces.msg import RGBDFrame
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+from essg_perception.factory import PerceptionParams, default_checkpoint, perception_from_params
+from essg_perception.frame import frame_from_msg
+from essg_perception.local_graph import LocalGraphBuilder
 
 RATES = ('lockstep', 'recorded')
 PREDICTORS = ('auto', 'gcn', 'geometric', 'none')
 
 
-class ReplayError(Exception):
+class ReplayError(EssgBringupError):
     """A bag has no frames to replay, or the replayed graph did not come back in time."""
 
 
@@ -81,13 +99,11 @@ def graph_digest(graph: SceneGraph) -> str:
 
 def over_the_wire(msg):
     """``msg`` serialized and deserialized (float32 fields rounded), as a subscriber receives it."""
-    from rclpy.serialization import deserialize_message, serialize_message
     return deserialize_message(serialize_message(msg), type(msg))
 
 
 def as_published(graph: SceneGraph) -> SceneGraph:
     """The graph as a subscriber of the global_graph node receives it (SceneGraph message, CDR, back)."""
-    from essg_graph.conversions import graph_to_msg, msg_to_graph
     return msg_to_graph(over_the_wire(graph_to_msg(graph)))
 
 
@@ -95,7 +111,6 @@ def choose_predictor(requested: str = 'auto') -> tuple[str, str]:
     """(predictor, why): ``auto`` is the GCN when its checkpoint is installed, else the geometric rules."""
     if requested != 'auto':
         return requested, 'as requested'
-    from essg_perception.factory import default_checkpoint
     path = default_checkpoint()
     if path.is_file():
         return 'gcn', f'the trained GCN ({path})'
@@ -115,7 +130,6 @@ class BagFrames:
 
 def load_frames(bag: str | Path) -> BagFrames:
     """Read once: every frame (raw), each episode's ground truth and its recorded final global graph."""
-    from essg_graph.conversions import msg_to_graph
     path = Path(bag)
     try:
         present = set(summarize(path).topics)
@@ -149,7 +163,6 @@ def _frame_key(raw: RawBagMessage) -> tuple[int, int]:
     (int32 sec, uint32 nanosec, frame_id as uint32 length + bytes + NUL), then uint32 episode and
     uint32 step, aligned to 4 from the end of the encapsulation. Anything else is decoded properly.
     """
-    import struct
     data = raw.data
     if len(data) >= 16 and data[:2] == b'\x00\x01':
         (length,) = struct.unpack_from('<I', data, 12)
@@ -174,34 +187,25 @@ def _results(bag: Path, mode: str, predictor: str, content: BagFrames, graphs: M
 
 
 # offline -------------------------------------------------------------------------------------------
-def offline_pipeline(predictor: str, param_files: Path | None = None):
-    """(LocalGraphBuilder, FusionParams) made from the perception and global_graph parameter files."""
-    from essg_graph.fusion import FusionParams
-    from essg_perception.backprojection import CloudParams
-    from essg_perception.factory import make_detector, make_predictor
-    from essg_perception.local_graph import LocalGraphBuilder
+def offline_pipeline(predictor: str, param_files: Path | None = None,
+                     overrides: Mapping[str, object] | None = None) -> tuple[LocalGraphBuilder, FusionParams]:
+    """(LocalGraphBuilder, FusionParams) made from the perception and global_graph parameter files.
 
+    The perception node's own set-up (``perception_from_params``): detector, weights, class map,
+    thresholds, runtime, threads and grouping as the node would read them; ``overrides`` win
+    (flat names, e.g. ``{'detector': 'learned'}``, as the bag's run used them).
+    """
     where = param_files or params_dir()
-    p = load_node_params(where / 'perception.yaml', 'perception', {'predictor': predictor})
-    defaults = CloudParams()
-    cloud = CloudParams(voxel_size=float(p.get('voxel_size', defaults.voxel_size)),
-                        max_depth=float(p.get('max_depth', defaults.max_depth)),
-                        min_points=int(p.get('min_points', defaults.min_points)))
-    builder = LocalGraphBuilder(make_detector(p.get('detector', 'relcls'), min_pixels=int(p.get('min_pixels', 50))),
-                                make_predictor(p['predictor'], checkpoint=p.get('gcn_checkpoint', '')), cloud)
+    p = load_node_params(where / 'perception.yaml', 'perception', {**(overrides or {}), 'predictor': predictor})
+    builder = perception_from_params(PerceptionParams.from_mapping(p))
     g = load_node_params(where / 'global_graph.yaml', 'global_graph')
-    fusion = FusionParams(**{k.removeprefix('fusion.'): v for k, v in g.items() if k.startswith('fusion.')})
-    return builder, fusion
+    return builder, FusionParams.from_mapping(g, prefix='fusion.')
 
 
 def replay_offline(bag: str | Path, *, predictor: str = 'auto', rule: MatchRule | None = None,
                    param_files: Path | None = None, progress: bool = False) -> ReplayResult:
     """The bag's frames through the pure perception and fusion modules, in this process (no ROS graph)."""
-    from tqdm import tqdm
 
-    from essg_graph.conversions import graph_to_msg, msg_to_local_graph
-    from essg_graph.fusion import GlobalGraphFusion
-    from essg_perception.frame import frame_from_msg
 
     t0 = time.perf_counter()
     predictor, _why = choose_predictor(predictor)
@@ -229,14 +233,7 @@ def replay_offline(bag: str | Path, *, predictor: str = 'auto', rule: MatchRule 
 # online --------------------------------------------------------------------------------------------
 def replay_launch_file() -> Path:
     """config/replay.yaml of essg_bringup (installed share, else the source tree)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        path = Path(get_package_share_directory('essg_bringup')) / 'config' / 'replay.yaml'
-        if path.is_file():
-            return path
-    except (ImportError, LookupError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[1] / 'config' / 'replay.yaml'
+    return resolve_launch_file('replay')
 
 
 def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lockstep',
@@ -250,36 +247,24 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
     ``rate='recorded'``: publish with the recorded inter-arrival times and wait for the last
     graph of each episode only (a node slower than the recording may then drop frames).
     """
-    import os
 
-    from tqdm import tqdm
 
-    from essg_bringup.launch_config import load
-    from essg_bringup.launcher import Launcher
-    from essg_bringup.testing import HarnessError, RosProbe, wait_until
-    from essg_graph.conversions import msg_to_graph
-    from essg_interfaces.msg import RGBDFrame
-    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     if rate not in RATES:
         raise ReplayError(f'rate {rate!r} is not one of {RATES}')
     t0 = time.perf_counter()
     predictor, _why = choose_predictor(predictor)
     content = load_frames(bag)
-    env = _ros_env(env if env is not None else os.environ)
+    env = ros_env(env)
     config = load(replay_launch_file(), {'predictor': predictor})
-    frame_qos = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
     timings: dict[str, float] = {}
     with Launcher(config, sink=sink, env=env, up_timeout=up_timeout) as launch:
         launch.wait_until_up()
         with RosProbe(env, name='essg_replay') as probe:
             try:
-                graphs = probe.subscribe('/essg/global_graph', SceneGraphMsg, latched, wait_for_publishers=1,
+                graphs = probe.subscribe('/essg/global_graph', SceneGraphMsg, LATCHED, wait_for_publishers=1,
                                          timeout=up_timeout)
-                frames = probe.publisher('/essg/frame', RGBDFrame, frame_qos, timeout=up_timeout)
+                frames = probe.publisher('/essg/frame', RGBDFrame, FRAMES, timeout=up_timeout)
                 probe.wait_for_subscriber('/essg/local_graph', timeout=up_timeout)
             except HarnessError as exc:
                 raise ReplayError(f'the replay graph did not come up: {exc}') from None
@@ -342,18 +327,9 @@ def _publish_until(publisher, data: bytes, done: Callable[[], bool], alive: Call
         time.sleep(0.005)
 
 
-def _ros_env(base: Mapping[str, str]) -> dict[str, str]:
-    """The environment of the replay's processes: the caller's domain; localhost discovery unless set."""
-    env = dict(base)
-    env.setdefault('ROS_DOMAIN_ID', '0')
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return env
-
-
 # reporting -----------------------------------------------------------------------------------------
 def summary_text(result: ReplayResult) -> str:
     """The table of a replay (one row per episode) and how each episode compares with the recording."""
-    from essg_graph.metrics import ResultsTable
     lines = [f'replay of {result.bag} ({result.mode}, predicates: {result.predictor}) in {result.wall_s:.1f} s']
     table = ResultsTable()
     for ep in result.episodes:
@@ -371,7 +347,6 @@ def summary_text(result: ReplayResult) -> str:
 
 def save_outputs(result: ReplayResult, out: str | Path) -> list[Path]:
     """Each episode's graph as node-link JSON and PNG, and the summary, into ``out``."""
-    from essg_graph.drawing import draw_graph
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -14,10 +14,14 @@ from typing import Sequence
 import numpy as np
 
 from essg_bringup.episodes import STAGES, RecordedEpisode, loop_rate, stage_times
+from essg_bringup.errors import EssgBringupError
+from essg_graph.drawing import DrawingError, draw_graph, draw_graph_on_map
 from essg_graph.metrics import GraphMetrics, ResultsTable, diversity, score, similarity
+from essg_sim_bridge.pictures import draw_topdown
+from essg_sim_bridge.scenes import load_scene
 
 
-class ReportError(Exception):
+class ReportError(EssgBringupError):
     """The report cannot be made: the episode lacks its ground truth or graph, or a file cannot be written."""
 
 
@@ -72,12 +76,9 @@ def timing_lines(ep: RecordedEpisode) -> list[str]:
 
 def draw_topdown_with_graph(ep: RecordedEpisode, path: str | Path) -> Path:
     """The floorplan from above, the trajectory (odometry) and the final graph's boxes and edges."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415  heavy: matplotlib
+    from matplotlib.figure import Figure  # noqa: PLC0415  heavy: matplotlib
 
-    from essg_graph.drawing import draw_graph_on_map
-    from essg_sim_bridge.pictures import draw_topdown
-    from essg_sim_bridge.scenes import load_scene
 
     scene = load_scene(ep.scene)
     xmin, ymin, xmax, ymax = scene.extent
@@ -117,7 +118,6 @@ def _dedupe(trajectory: Sequence[tuple[int, int, int]]) -> list[tuple[int, int, 
 def write_report(ep: RecordedEpisode, out: str | Path, inputs: ReportInputs, *,
                  max_steps: int | None = None) -> tuple[str, dict[str, Path]]:
     """Write report.md, graph.png, topdown.png and graph.json into ``out``; return (report text, files)."""
-    from essg_graph.drawing import DrawingError, draw_graph
 
     out = Path(out)
     if ep.final_graph is None or ep.ground_truth is None:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from essg_bringup.launch_config import LaunchConfig, LaunchConfigError, NodeSpec, load
+from essg_bringup.launcher import node_command
 
 
 @dataclass
@@ -52,7 +53,6 @@ def node_kwargs(spec: NodeSpec) -> dict[str, Any]:
 
 def process_kwargs(spec: NodeSpec, param_dir: Path) -> dict[str, Any]:
     """launch.actions.ExecuteProcess(**kwargs) for a ``cmd`` entry (same command line as `essg launch`)."""
-    from essg_bringup.launcher import node_command
     kwargs: dict[str, Any] = {'cmd': node_command(spec, param_dir), 'name': spec.name, 'output': 'screen',
                               'emulate_tty': True}
     if spec.env:

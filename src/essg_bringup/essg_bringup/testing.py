@@ -22,16 +22,24 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import NodeSpec
 from essg_bringup.launcher import node_command
 from essg_bringup.process import ManagedProcess, stop_all
+from essg_interfaces.msg import NavAction
+from essg_interfaces.srv import ResetEpisode
+from essg_sim_bridge.actions import decode_action
 
 # Fast DDS ports are 7400 + 250 * domain (+ offsets); ids up to 101 are valid on Linux.
 DOMAIN_RANGE = range(20, 100)
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'essg-ros-domains'
 
 
-class HarnessError(AssertionError):
+class HarnessError(EssgBringupError, AssertionError):
     """A wait timed out or a node process misbehaved (an AssertionError, so pytest shows it well)."""
 
 
@@ -128,9 +136,6 @@ class RosProbe:
     """An rclpy node in the test process, on the test's domain, spinning in a thread."""
 
     def __init__(self, env: Mapping[str, str], name: str = 'essg_test_probe'):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
 
         self._rclpy = rclpy
         # discovery range is read from the environment at init: set it for this process too
@@ -227,9 +232,6 @@ def drive_fixed_path(probe: 'RosProbe', actions_pub, graphs: list, scene: str, s
     """Reset ``scene`` at grid cell ``start`` (x, y, heading) and take ``actions`` in lock-step: each
     one after the global graph of its step arrived in ``graphs`` (a probe subscription). Returns
     the global graph message of the last step."""
-    from essg_interfaces.msg import NavAction
-    from essg_interfaces.srv import ResetEpisode
-    from essg_sim_bridge.actions import decode_action
     reply = probe.call('/essg/reset_episode', ResetEpisode,
                        ResetEpisode.Request(scene=scene, start_x=start[0] * 0.25, start_y=start[1] * 0.25,
                                             start_yaw=start[2] * 1.5707963), timeout=timeout)

@@ -15,8 +15,7 @@ from launch.actions import DeclareLaunchArgument, ExecuteProcess, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from essg_bringup.commands.launch import resolve_launch_file
-from essg_bringup.launch_config import load
+from essg_bringup.launch_config import load, resolve_launch_file
 from essg_bringup.ros2_launch import launch_actions, load_with_launch_configurations
 
 DEFAULT_CONFIG = 'robot'

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 
+from essg_graph.errors import EssgGraphError
 
-class BoxIndexError(ValueError):
+
+class BoxIndexError(EssgGraphError, ValueError):
     """A box given to the index is malformed (not finite, min above max)."""
 
 

@@ -25,11 +25,12 @@ from typing import Iterable
 import sacrebleu
 
 from essg_graph.captioning import NUMBER_WORDS, VERB_PHRASES, caption_text, describe, humanize, plural
+from essg_graph.errors import EssgGraphError
 from essg_graph.labels import OBJECT_CLASSES
 from essg_graph.scene_graph import SceneGraph
 
 
-class CaptionMetricError(ValueError):
+class CaptionMetricError(EssgGraphError, ValueError):
     """Scores were asked without a hypothesis or without a reference."""
 
 

@@ -14,23 +14,36 @@ caption. Malformed messages are logged and dropped.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from essg_common.config import Config, param
+from essg_common.errors import EssgError
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import LATCHED, UPDATES
 from essg_graph.captioning import Captioner, CaptionError, validate_graph
 from essg_graph.conversions import ConversionError, msg_to_graph, msg_to_node
-from essg_graph.node_runner import run_node
 from essg_graph.scene_graph import GraphError, Relation, SceneGraph
+from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-from essg_interfaces.msg import SceneGraphUpdate
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-# NodeOperation / EdgeOperation op codes (essg_interfaces/msg)
-ADD, UPDATE, REPLACE, REMOVE = 0, 1, 2, 3
+_SETS_NODE = (NodeOperation.ADD, NodeOperation.UPDATE, NodeOperation.REPLACE)
+_SETS_EDGE = (EdgeOperation.ADD, EdgeOperation.UPDATE, EdgeOperation.REPLACE)
+
+
+@dataclass(frozen=True)
+class CaptionerParams(Config):
+    """The captioner node's parameters (ros2_ws/params/captioner.yaml)."""
+
+    comparisons: bool = param(False, 'also say size and height comparisons (bigger than, higher than); off: '
+                              'captions stay readable')
+    max_relation_sentences: int = param(0, 'at most this many relation sentences per step (the rest is said in '
+                                        'later steps); 0: no limit', low=0)
+    publish_empty_deltas: bool = param(False, 'publish an empty caption_delta for a step that adds nothing, or '
+                                       'was skipped (one message per step)')
 
 
 def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
@@ -41,18 +54,18 @@ def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
     out = SceneGraph(nodes=dict(graph.nodes), edges=dict(graph.edges), scene=graph.scene,
                      episode=int(msg.episode), step=int(msg.step))
     for op in msg.node_operations:
-        if op.op == REMOVE:
+        if op.op == NodeOperation.REMOVE:
             out.remove_node(int(op.node.id))
-        elif op.op in (ADD, UPDATE, REPLACE):
+        elif op.op in _SETS_NODE:
             out.add_node(msg_to_node(op.node))
         else:
             raise ConversionError(f'node operation {op.op} on node {op.node.id} is not ADD/UPDATE/REPLACE/REMOVE')
     for op in msg.edge_operations:
         r = op.relation
         key = (int(r.subject_id), int(r.object_id))
-        if op.op == REMOVE:
+        if op.op == EdgeOperation.REMOVE:
             out.edges.pop(key, None)
-        elif op.op in (ADD, UPDATE, REPLACE):
+        elif op.op in _SETS_EDGE:
             try:
                 out.add_edge(Relation(key[0], key[1], r.predicate, float(r.score)))
             except GraphError as exc:
@@ -67,31 +80,24 @@ class CaptionerNode(Node):
 
     def __init__(self) -> None:
         super().__init__('captioner')
-        comparisons = self._param('comparisons', False, 'also say size and height comparisons (bigger than, '
-                                  'higher than); off: captions stay readable')
-        cap = self._param('max_relation_sentences', 0, 'at most this many relation sentences per step '
-                          '(the rest is said in later steps); 0: no limit')
-        self.publish_empty = self._param('publish_empty_deltas', False, 'publish an empty caption_delta for a '
-                                         'step that adds nothing, or was skipped (one message per step)')
-        self.captioner = Captioner(comparisons=bool(comparisons), max_relation_sentences=int(cap) or None)
+        p = declare_params(self, CaptionerParams)
+        self.publish_empty = p.publish_empty_deltas
+        self.captioner = Captioner(comparisons=p.comparisons, max_relation_sentences=p.max_relation_sentences or None)
         self.episode: int | None = None
         self.step = -1                  # the last captioned step of the episode
         self.graph = SceneGraph()      # the graph of that step (the base the next update applies to)
-        self.delta_pub = self.create_publisher(String, 'essg/caption_delta', RELIABLE_10)
+        self.delta_pub = self.create_publisher(String, 'essg/caption_delta', UPDATES)
         self.caption_pub = self.create_publisher(String, 'essg/caption', LATCHED)
         self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED)
-        self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, RELIABLE_10)
+        self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, UPDATES)
         self.get_logger().info('captioning essg/global_graph and essg/graph_update')
-
-    def _param(self, name: str, default, description: str):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
 
     # inputs --------------------------------------------------------------------------------------
     def on_graph(self, msg) -> None:
         try:
             graph = msg_to_graph(msg)
             validate_graph(graph)
-        except (ConversionError, CaptionError) as exc:
+        except EssgError as exc:
             self.get_logger().error(f'dropped global graph (episode {msg.episode}, step {msg.step}): {exc}')
             return
         if not self._accept(graph.episode, graph.step, 'global graph'):
@@ -106,7 +112,7 @@ class CaptionerNode(Node):
         try:
             graph = apply_update_msg(base, msg)
             validate_graph(graph)
-        except (ConversionError, CaptionError) as exc:
+        except EssgError as exc:
             self.get_logger().error(f'dropped graph update (episode {episode}, step {step}): {exc}')
             return
         if self._accept(episode, step, 'graph update'):
@@ -149,7 +155,7 @@ class CaptionerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(CaptionerNode, 'captioner', args=args)
+    return run_node(CaptionerNode, 'captioner', config_errors=(EssgError,), args=args)
 
 
 if __name__ == '__main__':

@@ -26,11 +26,12 @@ from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Iterable
 
+from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CATEGORY_OF, CLASS_INDEX, PREDICATE_INDEX
 from essg_graph.scene_graph import SceneGraph
 
 
-class CaptionError(ValueError):
+class CaptionError(EssgGraphError, ValueError):
     """A graph cannot be captioned (a label or predicate outside the project's sets)."""
 
 

@@ -10,10 +10,15 @@ import numpy as np
 from geometry_msgs.msg import Point, Pose, Vector3
 from sensor_msgs.msg import Image, PointCloud2, PointField
 
-from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+from essg_graph.errors import EssgGraphError
+from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
+from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
+from essg_interfaces.msg import ObjectNode as ObjectNodeMsg
+from essg_interfaces.msg import Relation as RelationMsg
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
 
-class ConversionError(ValueError):
+class ConversionError(EssgGraphError, ValueError):
     """A message cannot be converted (wrong encoding, size mismatch, malformed content)."""
 
 
@@ -113,7 +118,6 @@ def cloud_to_fields(msg: PointCloud2) -> dict[str, np.ndarray]:
 
 # scene graphs ------------------------------------------------------------------------------------
 def node_to_msg(node: ObjectNode):
-    from essg_interfaces.msg import ObjectNode as ObjectNodeMsg
     labels = sorted(node.class_scores)
     return ObjectNodeMsg(
         id=int(node.id), label=node.label, score=float(node.score), class_labels=labels,
@@ -142,8 +146,6 @@ def msg_to_node(msg) -> ObjectNode:
 
 def graph_to_msg(graph: SceneGraph, header=None, local: LocalSceneGraph | None = None):
     """A SceneGraph message; with ``local``, its camera pose and node points are included."""
-    from essg_interfaces.msg import Relation as RelationMsg
-    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
     msg = SceneGraphMsg(episode=int(graph.episode), step=int(graph.step), scene=graph.scene)
     if header is not None:
         msg.header = header
@@ -175,7 +177,6 @@ def msg_to_graph(msg) -> SceneGraph:
 
 def msg_to_local_graph(msg) -> LocalSceneGraph:
     """A LocalSceneGraph from an LSSG message (with its points and camera pose)."""
-    from essg_graph.scene_graph import viewpoint_key
     graph = msg_to_graph(msg)
     points: dict[int, np.ndarray] = {i: np.zeros((0, 3)) for i in graph.nodes}
     if msg.points.width * msg.points.height:
@@ -260,8 +261,6 @@ def matrix_from_quaternion(q) -> np.ndarray:
 # fusion updates ----------------------------------------------------------------------------------
 def fusion_step_to_msg(step, header=None):
     """A SceneGraphUpdate from an ``essg_graph.fusion.FusionStep`` (its node and edge operations)."""
-    from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
-    from essg_interfaces.msg import Relation as RelationMsg
     msg = SceneGraphUpdate(episode=int(step.episode), step=int(step.step))
     if header is not None:
         msg.header = header

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_graph.errors import EssgGraphError
 from essg_graph.scene_graph import SceneGraph
 
 
-class DrawingError(Exception):
+class DrawingError(EssgGraphError):
     """A picture cannot be made or written (bad path, unknown layout)."""
 
 
@@ -59,8 +60,8 @@ def _node_text(node) -> str:
 def draw_graph(graph: SceneGraph, path: str | Path, *, title: str = '', layout: str = 'spring',
                edge_labels: bool = True, dpi: int = 110) -> Path:
     """Write the graph as a PNG: nodes coloured and labelled by class, edges by predicate."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415  heavy: matplotlib
+    from matplotlib.figure import Figure  # noqa: PLC0415  heavy: matplotlib
 
     n = len(graph.nodes)
     side = float(np.clip(4 + 0.12 * n, 6, 16))
@@ -99,7 +100,7 @@ def draw_graph(graph: SceneGraph, path: str | Path, *, title: str = '', layout: 
 def draw_graph_on_map(ax, graph: SceneGraph, *, labels: bool = True, edges: bool = True,
                       edge_labels: bool = False, alpha: float = 0.3, fontsize: float = 6.0) -> None:
     """Draw the nodes' boxes (x-y footprints), labels and edges on ``ax`` in map metres."""
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Rectangle  # noqa: PLC0415  heavy: matplotlib
 
     for node_id in sorted(graph.nodes):
         node = graph.nodes[node_id]
@@ -123,8 +124,8 @@ def draw_graph_on_map(ax, graph: SceneGraph, *, labels: bool = True, edges: bool
 
 def draw_map_png(graph: SceneGraph, path: str | Path, *, title: str = '', dpi: int = 110) -> Path:
     """The graph alone over map coordinates, as a PNG (draw_graph_on_map on an empty map)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415  heavy: matplotlib
+    from matplotlib.figure import Figure  # noqa: PLC0415  heavy: matplotlib
 
     fig = Figure(figsize=(8, 8), dpi=dpi)
     FigureCanvasAgg(fig)

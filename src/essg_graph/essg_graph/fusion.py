@@ -23,17 +23,20 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
 
+from essg_common.config import Config, param
+from essg_common.errors import ConfigError
 from essg_graph.box_index import BoxIndex
+from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 
-class FusionError(ValueError):
+class FusionError(EssgGraphError, ValueError):
     """A local scene graph cannot be fused (unknown label, bad points, bad scores); nothing changed."""
 
 
@@ -46,77 +49,59 @@ class Op(IntEnum):
     REMOVE = 3
 
 
-def _param(default, help: str, **kw):
-    return field(default=default, metadata={'help': help, **kw})
+class FusionConfigError(FusionError, ConfigError):
+    """A fusion parameter out of its range or choice set."""
 
 
 @dataclass
-class FusionParams:
+class FusionParams(Config):
     """Parameters of the fusion; every field is also a ROS parameter ``fusion.<name>`` of global_graph."""
 
-    alignment_threshold: float = _param(
+    error_type = FusionConfigError
+
+    alignment_threshold: float = param(
         0.3, 'an object aligns with a node when at least this fraction of its points lies inside '
         "the node's box grown by box_margin (symmetric mode: or this fraction of the node's points "
-        "inside the object's box)")
-    alignment: str = _param(
+        "inside the object's box)", low=0.0, low_exclusive=True, high=1.0)
+    alignment: str = param(
         'symmetric', "'paper': rank and threshold by the object-in-node fraction only; 'symmetric': "
         'also measure the node-in-object fraction, rank by the product of both and require both '
         'to reach min_reverse_fraction (keeps a small object from aligning with a large node '
         'that merely contains it)', choices=('paper', 'symmetric'))
-    min_reverse_fraction: float = _param(
-        0.05, 'symmetric mode: the smaller of the two fractions must reach this')
-    box_margin: float = _param(0.05, 'metres added on every side of boxes when counting points inside')
-    voxel_size: float = _param(0.03, 'metres; edge of the voxels of the per-node point set (one point per voxel)')
-    max_points_per_node: int = _param(
-        2000, 'bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits')
-    max_points_per_object: int = _param(
+    min_reverse_fraction: float = param(
+        0.05, 'symmetric mode: the smaller of the two fractions must reach this', low=0.0, high=1.0)
+    box_margin: float = param(0.05, 'metres added on every side of boxes when counting points inside', low=0.0)
+    voxel_size: float = param(0.03, 'metres; edge of the voxels of the per-node point set (one point per voxel)',
+                              low=0.0, low_exclusive=True)
+    max_points_per_node: int = param(
+        2000, 'bound on the point set of a node; beyond it the node voxel grows by 1.5x until it fits', low=1)
+    max_points_per_object: int = param(
         300, "a local object with more points is subsampled (every k-th point) before it joins a node's "
-        'point set; 0 = use all points. The vote always counts all points')
-    alignment_points: int = _param(
+        'point set; 0 = use all points. The vote always counts all points', low=0)
+    alignment_points: int = param(
         256, 'point fractions are measured on at most this many points of an object or node (every '
-        'k-th point; 256 points: +-3 % on a fraction); 0 = all points')
-    min_points_new_node: int = _param(
-        10, 'an unaligned local object with fewer points is dropped instead of becoming a new node')
-    box_percentile: float = _param(
-        1.0, "percent of a node's points cut at each end of each axis for its robust box (0 = min/max)")
-    edge_vote: str = _param(
+        'k-th point; 256 points: +-3 % on a fraction); 0 = all points', low=0)
+    min_points_new_node: int = param(
+        10, 'an unaligned local object with fewer points is dropped instead of becoming a new node', low=1)
+    box_percentile: float = param(
+        1.0, "percent of a node's points cut at each end of each axis for its robust box (0 = min/max); < 50",
+        low=0.0, high=50.0)
+    edge_vote: str = param(
         'score', "what a local edge adds to its predicate distribution: 'score' (the predictor's "
         "score) or 'unit' (1 per observation)", choices=('score', 'unit'))
-    merge_containment: float = _param(
+    merge_containment: float = param(
         0.8, 'a node absorbs another node of the same label when this fraction of either one\'s '
-        'points lies inside the other\'s box and they were never observed in the same frame; 0 = never')
-    index_cell: float = _param(1.0, 'metres; cell edge of the spatial index over node boxes')
-    validate_labels: bool = _param(
+        'points lies inside the other\'s box and they were never observed in the same frame; 0 = never',
+        low=0.0, high=1.0)
+    index_cell: float = param(1.0, 'metres; cell edge of the spatial index over node boxes', low=0.0,
+                              low_exclusive=True)
+    validate_labels: bool = param(
         True, 'reject local graphs with labels or predicates outside essg_graph.labels')
 
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> None:
-        """Raise FusionError naming the first out-of-range parameter."""
-        checks = [
-            ('alignment_threshold', 0.0 < self.alignment_threshold <= 1.0, 'in (0, 1]'),
-            ('alignment', self.alignment in ('paper', 'symmetric'), "'paper' or 'symmetric'"),
-            ('min_reverse_fraction', 0.0 <= self.min_reverse_fraction <= 1.0, 'in [0, 1]'),
-            ('box_margin', 0.0 <= self.box_margin < math.inf, '>= 0'),
-            ('voxel_size', 0.0 < self.voxel_size < math.inf, '> 0'),
-            ('max_points_per_node', self.max_points_per_node >= 1, '>= 1'),
-            ('max_points_per_object', self.max_points_per_object >= 0, '>= 0'),
-            ('alignment_points', self.alignment_points >= 0, '>= 0'),
-            ('min_points_new_node', self.min_points_new_node >= 1, '>= 1'),
-            ('box_percentile', 0.0 <= self.box_percentile < 50.0, 'in [0, 50)'),
-            ('edge_vote', self.edge_vote in ('score', 'unit'), "'score' or 'unit'"),
-            ('merge_containment', 0.0 <= self.merge_containment <= 1.0, 'in [0, 1]'),
-            ('index_cell', 0.0 < self.index_cell < math.inf, '> 0'),
-        ]
-        for name, ok, want in checks:
-            if not ok:
-                raise FusionError(f'fusion parameter {name}={getattr(self, name)!r} must be {want}')
-
-    @classmethod
-    def describe(cls) -> dict[str, str]:
-        """Name -> help text of every parameter (the ROS parameter descriptions)."""
-        return {f.name: f.metadata['help'] for f in fields(cls)}
+    def check(self) -> None:
+        """box_percentile must stay below 50 (both ends cut)."""
+        if self.box_percentile >= 50.0:
+            raise FusionConfigError(f'parameter box_percentile={self.box_percentile!r} must be < 50')
 
 
 @dataclass(frozen=True)

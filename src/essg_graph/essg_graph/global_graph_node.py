@@ -18,70 +18,79 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import fields
+from dataclasses import dataclass
 from pathlib import Path
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from essg_graph.conversions import (
-    ConversionError,
-    fusion_step_to_msg,
-    graph_to_msg,
-    msg_to_local_graph,
-)
-from essg_graph.drawing import DrawingError, draw_graph
-from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
+from essg_common.config import Config, param
+from essg_common.errors import EssgError
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import LATCHED, UPDATES, keep_last
+from essg_graph.conversions import fusion_step_to_msg, graph_to_msg, msg_to_local_graph
+from essg_graph.drawing import draw_graph
+from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
-from essg_graph.node_runner import run_node
-from essg_graph.scene_graph import GraphError
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.msg import SceneGraphUpdate
 from essg_interfaces.srv import GetGraph, SaveGraph
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-RELIABLE_10 = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+@dataclass(frozen=True)
+class GlobalGraphParams(Config):
+    """The global_graph node's own parameters (the fusion's are FusionParams, under ``fusion.``)."""
+
+    frame_id: str = param('map', 'frame of every box and point (LSSGs in another frame are dropped)')
+    output_dir: str = param('', 'where save_graph writes relative or empty paths; empty: $ESSG_ROOT/out/graphs '
+                            '(or ./out/graphs)')
+    publish_period: float = param(
+        0.0, 's: publish global_graph and graph_markers at most this often (the last state always goes out '
+        'within it); every update is still fused and published on graph_update. 0: after every fusion step '
+        '(lock-step). Free-running robots: building and sending the markers of a large graph costs more than a '
+        'camera period', low=0.0)
+    queue_depth: int = param(5, 'local graphs held while fusing (reliable, keep-last): a free-running camera that '
+                             'outpaces fusion for a moment loses none within this many', low=1)
+
+
+@dataclass(frozen=True)
+class MarkerParams(Config):
+    """How the graph is drawn on essg/graph_markers (under ``markers.``)."""
+
+    edges: bool = param(True, 'draw an arrow per edge in graph_markers')
+    edge_labels: bool = param(True, 'write predicates at the arrows')
+    text_size: float = param(0.1, 'metres; height of marker texts', low=0.0, low_exclusive=True)
 
 
 class GlobalGraphNode(Node):
+    """Fuses local graphs into the global one; publishes it, its updates and markers; serves it."""
+
     def __init__(self):
         super().__init__('global_graph')
-        self.frame_id = self._param('frame_id', 'map',
-                                    'frame of every box and point (LSSGs in another frame are dropped)')
-        self.output_dir = Path(os.path.expanduser(self._param(
-            'output_dir', '', 'where save_graph writes relative or empty paths; empty: $ESSG_ROOT/out/graphs '
-            '(or ./out/graphs)') or Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs'))
-        self.markers = MarkerBuilder(
-            frame_id=self.frame_id,
-            edges=self._param('markers.edges', True, 'draw an arrow per edge in graph_markers'),
-            edge_labels=self._param('markers.edge_labels', True, 'write predicates at the arrows'),
-            text_size=self._param('markers.text_size', 0.1, 'metres; height of marker texts'))
-        self.publish_period = float(self._param(
-            'publish_period', 0.0, 's: publish global_graph and graph_markers at most this often (the last '
-            'state always goes out within it); every update is still fused and published on graph_update. '
-            '0: after every fusion step (lock-step). Free-running robots: building and sending the markers '
-            'of a large graph costs more than a camera period'))
-        self.queue_depth = int(self._param(
-            'queue_depth', 5, 'local graphs held while fusing (reliable, keep-last): a free-running camera '
-            'that outpaces fusion for a moment loses none within this many'))
-        if self.queue_depth < 1:
-            raise FusionError(f'queue_depth must be >= 1, got {self.queue_depth}')
-        self.params = self._fusion_params()
+        p = declare_params(self, GlobalGraphParams)
+        markers = declare_params(self, MarkerParams, prefix='markers.')
+        self.params = declare_params(self, FusionParams, prefix='fusion.')
+        self.frame_id = p.frame_id
+        self.output_dir = Path(os.path.expanduser(p.output_dir) if p.output_dir else
+                               Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs')
+        self.markers = MarkerBuilder(frame_id=self.frame_id, edges=markers.edges, edge_labels=markers.edge_labels,
+                                     text_size=markers.text_size)
+        self.publish_period = p.publish_period
+        self.queue_depth = p.queue_depth
         self.fusion = GlobalGraphFusion(self.params)
         self._episode: int | None = None
         self._fused_steps: set[int] = set()
         self._last_msg: SceneGraphMsg | None = None
 
         self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
-        self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', RELIABLE_10)
+        self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', UPDATES)
         self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
-        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph,
-                                 QoSProfile(depth=self.queue_depth, reliability=ReliabilityPolicy.RELIABLE))
+        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth))
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
         self.create_service(Trigger, 'essg/reset_graph', self.on_reset_graph)
@@ -94,17 +103,6 @@ class GlobalGraphNode(Node):
         self._publish_graph(None)
         self.get_logger().info(f'global graph ready (frame {self.frame_id}, alignment {self.params.alignment}, '
                                f'threshold {self.params.alignment_threshold})')
-
-    # parameters ---------------------------------------------------------------------------------
-    def _param(self, name: str, default, description: str):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
-
-    def _fusion_params(self) -> FusionParams:
-        helps = FusionParams.describe()
-        defaults = FusionParams()
-        values = {f.name: self._param(f'fusion.{f.name}', getattr(defaults, f.name), helps[f.name])
-                  for f in fields(FusionParams)}
-        return FusionParams(**values)  # FusionError on a value out of range
 
     # fusion ---------------------------------------------------------------------------------------
     def on_local_graph(self, msg: SceneGraphMsg) -> None:
@@ -124,7 +122,7 @@ class GlobalGraphNode(Node):
             return
         try:
             local = msg_to_local_graph(msg)
-        except (ConversionError, GraphError) as exc:
+        except EssgError as exc:
             log.error(f'{where} dropped: {exc}')
             return
         # a new episode fuses into a fresh graph, swapped in only when the message was good
@@ -134,7 +132,7 @@ class GlobalGraphNode(Node):
         start = time.perf_counter()
         try:
             result = fusion.fuse(local, msg.step)
-        except FusionError as exc:
+        except EssgError as exc:
             log.error(f'{where} dropped: {exc}')
             return
         elapsed = (time.perf_counter() - start) * 1e3
@@ -151,8 +149,7 @@ class GlobalGraphNode(Node):
         g = fusion.graph
         log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
 
-    def _header(self, msg: SceneGraphMsg | None):
-        from std_msgs.msg import Header
+    def _header(self, msg: SceneGraphMsg | None) -> Header:
         header = Header(frame_id=self.frame_id)
         if msg is not None:
             header.stamp = msg.header.stamp
@@ -201,7 +198,7 @@ class GlobalGraphNode(Node):
             path = self.output_dir / path
         try:
             written = g.save_json(path) if fmt == 'json' else draw_graph(g, path)
-        except (OSError, GraphError, DrawingError) as exc:
+        except (OSError, EssgError) as exc:
             response.success, response.message = False, f'cannot save the graph to {path}: {exc}'
             self.get_logger().error(response.message)
             return response
@@ -221,7 +218,7 @@ class GlobalGraphNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(GlobalGraphNode, 'global_graph', config_errors=(FusionError,), args=args)
+    return run_node(GlobalGraphNode, 'global_graph', config_errors=(EssgError,), args=args)
 
 
 if __name__ == '__main__':

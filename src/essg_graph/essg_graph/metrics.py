@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_graph.errors import EssgGraphError
 from essg_graph.scene_graph import SceneGraph
 
 LAMBDA_NODE = 0.1   # eq. 2: weight of the node terms
@@ -38,7 +39,7 @@ LAMBDA_D = 0.001    # eq. 4: weight of the diversity
 RHO = 0.001         # eq. 4: cost of one step
 
 
-class MetricsError(ValueError):
+class MetricsError(EssgGraphError, ValueError):
     """A ground-truth graph or matching rule is unusable."""
 
 

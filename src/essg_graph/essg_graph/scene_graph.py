@@ -16,8 +16,10 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
+from essg_graph.errors import EssgGraphError
 
-class GraphError(Exception):
+
+class GraphError(EssgGraphError):
     """A graph operation got an inconsistent input (unknown node, bad box, bad file)."""
 
 

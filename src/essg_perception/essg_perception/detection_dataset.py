@@ -17,17 +17,21 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
 import numpy as np
+from tqdm import tqdm
 
+from essg_common.files import atomic_path, is_temporary
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
+from essg_perception.errors import EssgPerceptionError
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 
-class DatasetError(RuntimeError):
+class DatasetError(EssgPerceptionError, RuntimeError):
     """A dataset directory is missing, incomplete or was rendered with another configuration."""
 
 
@@ -110,10 +114,9 @@ def scene_path(root: Path, split: str, scene: str) -> Path:
 
 def save_scene(frames: SceneFrames, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + '.tmp.npz')
-    np.savez_compressed(tmp, rgb=frames.rgb, depth=frames.depth, instances=frames.instances,
-                        instance_class=frames.instance_class, viewpoints=frames.viewpoints)
-    os.replace(tmp, path)   # a scene file exists only once it is complete
+    with atomic_path(path) as tmp:   # a scene file exists only once it is complete
+        np.savez_compressed(tmp, rgb=frames.rgb, depth=frames.depth, instances=frames.instances,
+                            instance_class=frames.instance_class, viewpoints=frames.viewpoints)
 
 
 def load_scene_frames(path: Path) -> SceneFrames:
@@ -149,9 +152,7 @@ def read_config(root: Path) -> DatasetConfig:
 def build_dataset(root: Path, splits: dict[str, list[str]], config: DatasetConfig = DatasetConfig(),
                   *, render_threads: int = 0, progress: bool = True) -> dict[str, int]:
     """Render every missing scene of ``splits`` (split -> scene names); returns frames per split."""
-    from tqdm import tqdm
 
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
     check_config(root, config)
     sim = EmbeddedSimulator(SimConfig(width=config.width, height=config.height,
                                       render_threads=render_threads, scene_cache=1))
@@ -171,7 +172,7 @@ def iter_split(root: Path, split: str, scenes: Iterable[str] | None = None) -> I
     """The stored scenes of a split (all of them, or those named), in name order."""
     folder = Path(root) / split
     paths = sorted(folder.glob('*.npz')) if scenes is None else [scene_path(root, split, s) for s in scenes]
-    paths = [p for p in paths if not p.name.endswith('.tmp.npz')]
+    paths = [p for p in paths if not is_temporary(p)]
     if not paths:
         raise DatasetError(f'{folder}: no rendered scenes (run: essg detector dataset --out {root})')
     for p in paths:

@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from essg_graph.labels import OBJECT_CLASSES
+from essg_perception.errors import EssgPerceptionError
+from essg_perception.frame import Frame
 
 THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2).tolist())
 RECALL_POINTS = np.linspace(0, 1, 101)
 
 
-class EvaluationError(ValueError):
+class EvaluationError(EssgPerceptionError, ValueError):
     """Masks whose shapes disagree, or an empty evaluation."""
 
 
@@ -179,7 +181,6 @@ def _class_tp(entries: list, thr: float) -> tuple[np.ndarray, np.ndarray]:
 def frames_of_dataset(detector, frames, min_pixels: int = 50) -> list[FrameMatches]:
     """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset) and match
     (ground-truth objects under ``min_pixels`` are crowd)."""
-    from essg_perception.frame import Frame
     out = []
     K = _intrinsics(frames.rgb.shape[1:3])
     for i in range(len(frames)):

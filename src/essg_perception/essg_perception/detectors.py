@@ -11,10 +11,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from essg_perception.errors import EssgPerceptionError
 from essg_perception.frame import Frame
 
 
-class DetectorError(RuntimeError):
+class DetectorError(EssgPerceptionError, RuntimeError):
     """A detector cannot run on this frame (e.g. RelCls without ground-truth instances)."""
 
 

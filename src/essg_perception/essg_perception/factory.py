@@ -1,9 +1,21 @@
-"""Detectors and predicate predictors by name, as the node's parameters and the commands choose them."""
+"""Perception by name and parameters: detectors, predicate predictors, and the whole local-graph set-up.
+
+``PerceptionParams`` are the perception node's parameters; ``perception_from_params`` builds
+the LocalGraphBuilder they describe. The node, offline replay and the commands all call it, so
+a replayed bag runs exactly what the node ran (detector weights, class map, thresholds,
+runtime, threads and grouping included).
+"""
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
+from essg_common.config import Config, param
+from essg_common.share import package_root, share_dir
+from essg_perception.backprojection import CloudParams
 from essg_perception.detectors import Detector, RelClsDetector
+from essg_perception.errors import EssgPerceptionError
+from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor, NoRelations, PredicatePredictor
 
 DETECTORS = ('relcls', 'learned', 'torchvision', 'onnx')
@@ -11,7 +23,7 @@ PREDICTORS = ('gcn', 'geometric', 'none')
 DEFAULT_GCN = 'lssg_gcn.pt'
 
 
-class PerceptionConfigError(ValueError):
+class PerceptionConfigError(EssgPerceptionError, ValueError):
     """An unknown detector or predictor name, or a checkpoint that cannot be loaded."""
 
 
@@ -32,7 +44,11 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
     if name == 'relcls':
         return RelClsDetector(min_pixels=min_pixels)
     if name == 'learned':
-        from essg_perception.learned_detector import InstanceParams, LearnedDetector, LearnedDetectorError
+        from essg_perception.learned_detector import (  # noqa: PLC0415  heavy: torch / onnxruntime
+            InstanceParams,
+            LearnedDetector,
+            LearnedDetectorError,
+        )
         if device != 'cpu':
             raise PerceptionConfigError(f'the learned detector runs on cpu; device {device!r} is not supported')
         path = Path(weights) if str(weights) else default_checkpoint(DEFAULT_DETECTOR)
@@ -42,7 +58,12 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
         except LearnedDetectorError as exc:
             raise PerceptionConfigError(str(exc)) from exc
     if name in ('torchvision', 'onnx'):
-        from essg_perception.user_detectors import OnnxDetector, TorchvisionDetector, UserModelError, load_class_map
+        from essg_perception.user_detectors import (  # noqa: PLC0415  heavy: torch / onnxruntime
+            OnnxDetector,
+            TorchvisionDetector,
+            UserModelError,
+            load_class_map,
+        )
         if not str(weights) or not Path(weights).is_file():
             raise PerceptionConfigError(f'detector {name!r} needs detector_weights: file {str(weights)!r} not found')
         try:
@@ -59,12 +80,8 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
 
 
 def default_checkpoint(filename: str = DEFAULT_GCN) -> Path:
-    """The checkpoint shipped in essg_perception's share/models/ directory."""
-    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    try:
-        return Path(get_package_share_directory('essg_perception')) / 'models' / filename
-    except PackageNotFoundError:  # running from a source tree
-        return Path(__file__).resolve().parents[1] / 'models' / filename
+    """The checkpoint shipped in essg_perception's share/models/ directory (or the source tree's models/)."""
+    return share_dir('essg_perception', package_root(__file__)) / 'models' / filename
 
 
 def make_predictor(name: str, *, checkpoint: str | Path = '') -> PredicatePredictor:
@@ -73,10 +90,61 @@ def make_predictor(name: str, *, checkpoint: str | Path = '') -> PredicatePredic
     if name == 'none':
         return NoRelations()
     if name == 'gcn':
-        from essg_perception.gcn_predictor import GCNPredictor, load_gcn
+        from essg_perception.gcn_predictor import GCNPredictor, load_gcn  # noqa: PLC0415  heavy: torch
         path = Path(checkpoint) if checkpoint else default_checkpoint()
         try:
             return GCNPredictor(load_gcn(path))
         except (OSError, KeyError, RuntimeError) as exc:
             raise PerceptionConfigError(f'cannot load the GCN checkpoint {path}: {exc}') from exc
     raise PerceptionConfigError(f'unknown predicate predictor {name!r}; one of {PREDICTORS}')
+
+
+_CLOUD = CloudParams()
+
+
+@dataclass(frozen=True)
+class PerceptionParams(Config):
+    """The perception node's parameters (ros2_ws/params/perception.yaml; docs/perception.md, docs/sggen.md)."""
+
+    detector: str = param('relcls', 'relcls (ground-truth instances of the frame), learned (the SGGen SegNet), '
+                          'torchvision (a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md',
+                          choices=DETECTORS)
+    detector_weights: str = param('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: '
+                                  'the model file')
+    detector_class_map: str = param('', "torchvision / onnx: YAML or JSON file from the model's class indices to "
+                                    'our labels')
+    detector_runtime: str = param('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch',
+                                  choices=('auto', 'onnxruntime', 'torch'))
+    score_threshold: float = param(0.15, 'learned / torchvision / onnx: detections scoring below are dropped',
+                                   low=0.0, high=1.0)
+    device: str = param('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)')
+    instance_grouping: str = param('objectness', 'learned: objectness (object regions labelled by their mean '
+                                   'class distribution) or class (regions of one predicted class)',
+                                   choices=('objectness', 'class'))
+    detector_threads: int = param(1, "learned / onnx: CPU threads of the network (0 = the runtime's default; 1 is "
+                                  'fastest for the small SegNet)', low=0)
+    min_pixels: int = param(50, 'smallest instance (pixels) that becomes an object (every detector)', low=1)
+    predictor: str = param('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none',
+                           choices=PREDICTORS)
+    gcn_checkpoint: str = param('', 'GCN weights; empty: the checkpoint shipped with essg_perception')
+    voxel_size: float = param(_CLOUD.voxel_size, 'voxel grid of object clouds (m)', low=0.0, low_exclusive=True)
+    max_depth: float = param(_CLOUD.max_depth, 'depth returns beyond this are ignored (m)', low=0.0,
+                             low_exclusive=True)
+    min_points: int = param(_CLOUD.min_points, 'objects with fewer cloud points are dropped', low=1)
+    publish_cloud: bool = param(True, 'publish the semantic PointCloud2 for viewers')
+    frame_reliability: str = param('reliable', 'QoS reliability of the frame subscription: reliable (lock-step) '
+                                   'or best_effort', choices=('reliable', 'best_effort'))
+
+    def cloud(self) -> CloudParams:
+        """How instance masks become object clouds."""
+        return CloudParams(voxel_size=self.voxel_size, max_depth=self.max_depth, min_points=self.min_points)
+
+
+def perception_from_params(params: PerceptionParams) -> LocalGraphBuilder:
+    """The detector, predicate predictor and back-projection ``params`` describe (PerceptionConfigError)."""
+    detector = make_detector(params.detector, min_pixels=params.min_pixels, weights=params.detector_weights,
+                             class_map=params.detector_class_map, score_threshold=params.score_threshold,
+                             runtime=params.detector_runtime, device=params.device, threads=params.detector_threads,
+                             grouping=params.instance_grouping)
+    return LocalGraphBuilder(detector, make_predictor(params.predictor, checkpoint=params.gcn_checkpoint),
+                             params.cloud())

@@ -6,9 +6,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from essg_graph.conversions import ConversionError, image_to_array, matrix_from_quaternion, optical_rotation
+from essg_perception.errors import EssgPerceptionError
 
 
-class FrameError(ValueError):
+class FrameError(EssgPerceptionError, ValueError):
     """A frame is unusable: wrong encoding, sizes that disagree, invalid intrinsics or pose."""
 
 

@@ -14,6 +14,7 @@ The network runs on onnxruntime (default; several times faster on CPU) or torch.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,17 +22,19 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from essg_common.files import atomic_path
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.detectors import Detector, Instance
+from essg_perception.errors import EssgPerceptionError
 from essg_perception.frame import Frame
-from essg_perception.segnet import SegNetError, input_tensor, network_size, resize_frame
+from essg_perception.segnet import SegNetError, input_tensor, load_segnet, network_size, resize_frame
 
 DEFAULT_CHECKPOINT = 'sggen_segnet.pt'
 RUNTIMES = ('auto', 'onnxruntime', 'torch')
 GROUPINGS = ('class', 'objectness')
 
 
-class LearnedDetectorError(RuntimeError):
+class LearnedDetectorError(EssgPerceptionError, RuntimeError):
     """The learned detector cannot be built (missing checkpoint, failed export, bad runtime name)."""
 
 
@@ -145,13 +148,13 @@ class TorchRuntime:
     name = 'torch'
 
     def __init__(self, model, threads: int = 0):
-        import torch
+        import torch  # noqa: PLC0415  heavy: torch
         if threads:
             torch.set_num_threads(threads)
         self.model = model.eval()
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        import torch
+        import torch  # noqa: PLC0415  heavy: torch
         with torch.inference_mode():
             logits, boundary = self.model(torch.from_numpy(x))
         return logits.numpy(), boundary.numpy()
@@ -163,7 +166,7 @@ class OnnxRuntime:
     name = 'onnxruntime'
 
     def __init__(self, path: str | Path, threads: int = 0):
-        import onnxruntime as ort
+        import onnxruntime as ort  # noqa: PLC0415  heavy: onnxruntime
         options = ort.SessionOptions()
         if threads:
             options.intra_op_num_threads = threads
@@ -184,26 +187,23 @@ def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[s
     """SegNet -> ONNX (opset 17, dynamic height and width): input ``input`` (1, 4, H, W) float32,
     outputs ``classes`` (1, C, H/s, W/s) logits and ``boundary`` (1, 1, H/s, W/s) logits; ``metadata``
     goes into the file's metadata_props (the source checkpoint's digest, the input size)."""
-    import warnings
 
-    import onnx
-    import torch
+    import onnx  # noqa: PLC0415  heavy: onnx
+    import torch  # noqa: PLC0415  heavy: torch
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     x = torch.zeros(1, model.config.in_channels, input_size, input_size)
     axes = {'input': {2: 'height', 3: 'width'}, 'classes': {2: 'out_height', 3: 'out_width'},
             'boundary': {2: 'out_height', 3: 'out_width'}}
-    tmp = path.with_name(path.name + '.tmp')
-    with warnings.catch_warnings():
+    with atomic_path(path) as tmp, warnings.catch_warnings():
         warnings.simplefilter('ignore')   # the TorchScript exporter's deprecation notice
         torch.onnx.export(model.eval(), (x,), str(tmp), dynamo=False, opset_version=17, input_names=['input'],
                           output_names=['classes', 'boundary'], dynamic_axes=axes)
-    proto = onnx.load(str(tmp))
-    for key, value in {'input_size': str(input_size), **(metadata or {})}.items():
-        entry = proto.metadata_props.add()
-        entry.key, entry.value = key, str(value)
-    onnx.save(proto, str(tmp))
-    tmp.replace(path)
+        proto = onnx.load(str(tmp))
+        for key, value in {'input_size': str(input_size), **(metadata or {})}.items():
+            entry = proto.metadata_props.add()
+            entry.key, entry.value = key, str(value)
+        onnx.save(proto, str(tmp))
     return path
 
 
@@ -212,7 +212,7 @@ def file_digest(path: Path) -> str:
 
 
 def onnx_metadata(path: Path) -> dict[str, str]:
-    import onnx
+    import onnx  # noqa: PLC0415  heavy: onnx
     try:
         return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
     except Exception:   # an unreadable file has no usable metadata
@@ -248,7 +248,6 @@ class LearnedDetector(Detector):
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, runtime: str = 'auto', params: InstanceParams = InstanceParams(),
                         threads: int = 0, onnx_cache: Path | None = None) -> 'LearnedDetector':
-        from essg_perception.segnet import load_segnet
         if runtime not in RUNTIMES:
             raise LearnedDetectorError(f'unknown runtime {runtime!r}; one of {RUNTIMES}')
         path = Path(path).resolve()   # a symlinked install: the .onnx beside the real file

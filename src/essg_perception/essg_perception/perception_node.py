@@ -5,73 +5,37 @@ import sys
 import time
 
 import numpy as np
-from essg_graph.conversions import (
-    ConversionError,
-    array_to_image,
-    fields_to_cloud,
-    graph_to_msg,
-)
-from essg_graph.labels import CLASS_INDEX
-from essg_graph.node_runner import run_node
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, RegionOfInterest
 
+from essg_common.errors import EssgError
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import SENSOR, keep_last
+from essg_graph.conversions import array_to_image, fields_to_cloud, graph_to_msg
+from essg_graph.labels import CLASS_INDEX
 from essg_interfaces.msg import Detection, DetectionArray, RGBDFrame, SceneGraph
-from essg_perception.backprojection import CloudParams
-from essg_perception.detectors import DetectorError
-from essg_perception.factory import PerceptionConfigError, make_detector, make_predictor
-from essg_perception.frame import FrameError, frame_from_msg
-from essg_perception.local_graph import LocalGraphBuilder, LocalGraphResult
-
-PARAMS = {
-    'detector': ('relcls', 'relcls (ground-truth instances of the frame), learned (the SGGen SegNet), torchvision '
-                 '(a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md'),
-    'detector_weights': ('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: the '
-                         'model file'),
-    'detector_class_map': ('', 'torchvision / onnx: YAML or JSON file from the model\'s class indices to our labels'),
-    'detector_runtime': ('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch'),
-    'score_threshold': (0.15, 'learned / torchvision / onnx: detections scoring below are dropped'),
-    'device': ('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)'),
-    'instance_grouping': ('objectness', 'learned: objectness (object regions labelled by their mean class '
-                          'distribution) or class (regions of one predicted class)'),
-    'detector_threads': (1, 'learned / onnx: CPU threads of the network (0 = the runtime\'s default; 1 is '
-                         'fastest for the small SegNet)'),
-    'min_pixels': (50, 'smallest instance (pixels) that becomes an object (every detector)'),
-    'predictor': ('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none'),
-    'gcn_checkpoint': ('', 'GCN weights; empty: the checkpoint shipped with essg_perception'),
-    'voxel_size': (CloudParams.voxel_size, 'voxel grid of object clouds (m)'),
-    'max_depth': (CloudParams.max_depth, 'depth returns beyond this are ignored (m)'),
-    'min_points': (CloudParams.min_points, 'objects with fewer cloud points are dropped'),
-    'publish_cloud': (True, 'publish the semantic PointCloud2 for viewers'),
-    'frame_reliability': ('reliable', 'QoS reliability of the frame subscription: reliable (lock-step) or best_effort'),
-}
+from essg_perception.factory import PerceptionParams, perception_from_params
+from essg_perception.frame import frame_from_msg
+from essg_perception.local_graph import LocalGraphResult
 
 
 class PerceptionNode(Node):
+    """RGBDFrame -> detector -> object clouds -> local scene graph (+ detections, semantic cloud)."""
+
     def __init__(self):
         super().__init__('perception')
-        for name, (default, description) in PARAMS.items():
-            self.declare_parameter(name, default, _descriptor(description))
-        p = {name: self.get_parameter(name).value for name in PARAMS}
-        cloud = CloudParams(voxel_size=float(p['voxel_size']), max_depth=float(p['max_depth']),
-                            min_points=int(p['min_points']))
-        detector = make_detector(p['detector'], min_pixels=int(p['min_pixels']), weights=p['detector_weights'],
-                                 class_map=p['detector_class_map'], score_threshold=float(p['score_threshold']),
-                                 runtime=p['detector_runtime'], device=p['device'],
-                                 threads=int(p['detector_threads']), grouping=p['instance_grouping'])
-        self.builder = LocalGraphBuilder(detector,
-                                         make_predictor(p['predictor'], checkpoint=p['gcn_checkpoint']), cloud)
-        self.publish_cloud = bool(p['publish_cloud'])
-        reliability = ReliabilityPolicy.BEST_EFFORT if p['frame_reliability'] == 'best_effort' \
-            else ReliabilityPolicy.RELIABLE
+        p = self.params = declare_params(self, PerceptionParams)
+        self.builder = perception_from_params(p)
+        detector = self.builder.detector
+        self.publish_cloud = p.publish_cloud
         self.graph_pub = self.create_publisher(SceneGraph, 'essg/local_graph', 5)
         self.det_pub = self.create_publisher(DetectionArray, 'essg/detections', 5)
-        self.cloud_pub = self.create_publisher(PointCloud2, 'essg/semantic_cloud', qos_profile_sensor_data)
+        self.cloud_pub = self.create_publisher(PointCloud2, 'essg/semantic_cloud', SENSOR)
         # lock-step: keep every frame (each one is awaited); camera rate: only the newest, so
         # the graph lags the camera by one processing time, not by a queue of old frames
-        depth = 1 if reliability == ReliabilityPolicy.BEST_EFFORT else 5
-        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, QoSProfile(depth=depth, reliability=reliability))
+        depth = 1 if p.frame_reliability == 'best_effort' else 5
+        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, keep_last(depth, p.frame_reliability))
         self.last: tuple[tuple[int, int], SceneGraph] | None = None
         self.frames_in = self.frames_out = self.frames_dropped = 0
         runtime = getattr(detector, 'runtime_name', '')
@@ -88,7 +52,7 @@ class PerceptionNode(Node):
         try:
             frame = frame_from_msg(msg)
             result = self.builder.build(frame)
-        except (FrameError, DetectorError, ConversionError) as exc:
+        except EssgError as exc:
             self.frames_dropped += 1
             self.get_logger().error(f'dropped frame (episode {msg.episode}, step {msg.step}): {exc}')
             return
@@ -135,13 +99,8 @@ def _label_colours() -> np.ndarray:
     return rng.integers(40, 255, size=(len(CLASS_INDEX), 3)).astype(np.uint8)
 
 
-def _descriptor(text: str):
-    from rcl_interfaces.msg import ParameterDescriptor
-    return ParameterDescriptor(description=text)
-
-
 def main(args=None) -> int:
-    return run_node(PerceptionNode, 'perception', config_errors=(PerceptionConfigError,),
+    return run_node(PerceptionNode, 'perception', config_errors=(EssgError,),
                     on_exit=lambda node: node.get_logger().info(
                         f'frames in {node.frames_in}, local graphs out {node.frames_out}, '
                         f'dropped {node.frames_dropped}'), args=args)

@@ -28,12 +28,22 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
+from geometry_msgs.msg import Pose
+from std_msgs.msg import Header
 
-from essg_graph.conversions import ConversionError, array_to_image, image_to_array, matrix_from_quaternion, \
-    quaternion_from_matrix
+from essg_graph.conversions import (
+    ConversionError,
+    array_to_image,
+    image_to_array,
+    matrix_from_quaternion,
+    quaternion_from_matrix,
+)
+from essg_interfaces.msg import RGBDFrame
+from essg_perception.errors import EssgPerceptionError
+from essg_perception.frame import depth_to_metres
 
 
-class SyncError(ValueError):
+class SyncError(EssgPerceptionError, ValueError):
     """Invalid synchroniser parameters, an unknown stream, or a matched set that cannot become a frame."""
 
 
@@ -299,7 +309,6 @@ def pose_of(msg) -> tuple[str, Any]:
 
 def optical_pose_msg(pose, mount: CameraMount):
     """geometry_msgs/Pose of the optical frame in map, from the pose message's pose and the mount."""
-    from geometry_msgs.msg import Pose
     q = (pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w)
     position = (pose.position.x, pose.position.y, pose.position.z)
     if not all(math.isfinite(v) for v in (*q, *position)):
@@ -335,7 +344,6 @@ def depth_metres(img) -> np.ndarray:
 
     The conversion is perception's (essg_perception.frame.depth_to_metres): one implementation.
     """
-    from essg_perception.frame import depth_to_metres
     try:
         return depth_to_metres(img)
     except ConversionError as exc:
@@ -369,8 +377,6 @@ def assemble_frame(match: Match, settings: FrameSettings, step: int):
     frame's instance image and labels (the RelCls test aid; a robot has no ground truth).
     Raises SyncError naming what is wrong (encoding, sizes, intrinsics, pose frame, instances).
     """
-    from essg_interfaces.msg import RGBDFrame
-    from std_msgs.msg import Header
 
     m = match.messages
     rgb = colour_rgb8(m['rgb'])

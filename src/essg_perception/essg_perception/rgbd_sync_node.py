@@ -24,21 +24,23 @@ import json
 import sys
 import time
 from collections import Counter
+from dataclasses import dataclass
 from functools import partial
 
-from essg_graph.conversions import ConversionError
-from essg_graph.node_runner import run_node
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 
+from essg_common.config import Config, param
+from essg_common.errors import EssgError
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import FRAMES, LATCHED, keep_last
 from essg_interfaces.msg import DetectionArray, RGBDFrame
 from essg_perception.rgbd_sync import (
     ApproximateSync,
@@ -46,56 +48,59 @@ from essg_perception.rgbd_sync import (
     Drop,
     FrameSettings,
     Match,
-    SyncError,
     SyncParams,
     assemble_frame,
     stamp_ns,
 )
 
-FRAME_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE)
 POSE_TYPES = {'pose': PoseStamped, 'odometry': Odometry, 'pose_cov': PoseWithCovarianceStamped}
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-PARAMS = {  # name: (default, description)
-    'color_topic': ('camera/color/image_raw', 'colour image (rgb8, bgr8, rgba8, bgra8)'),
-    'depth_topic': ('camera/depth/image_raw', 'depth image registered to colour: 16UC1 mm or 32FC1 m'),
-    'camera_info_topic': ('camera/color/camera_info', 'CameraInfo of the colour image'),
-    'pose_topic': ('camera/pose', 'camera or robot pose at about camera rate (type: pose_type)'),
-    'pose_type': ('pose', "'pose' (geometry_msgs/PoseStamped), 'odometry' (nav_msgs/Odometry) or 'pose_cov' "
-                          "(geometry_msgs/PoseWithCovarianceStamped)"),
-    'instances_topic': ('', 'essg_interfaces/DetectionArray with instance masks + labels (RelCls in '
-                            'simulation/tests, or an external detector); empty: off'),
-    'output_topic': ('essg/frame', 'the assembled RGBDFrames'),
-    'camera_info_mode': ('sync', "'sync': camera info matched by stamp like the images; 'latest': the last "
-                                 "one received is used (drivers that publish it once, latched)"),
-    'slop': (0.025, 's: largest stamp difference between the colour image and each partner message'),
-    'queue_size': (10, 'messages kept per stream while waiting for partners'),
-    'max_delay': (0.5, 's: a colour image waits at most this long (stamp time) for partners; also the wall '
-                       'time without input after which waiting images are decided'),
-    'frame_id': ('map', 'the map frame: pose messages must be in it; the frame header carries it'),
-    'camera_translation': ([0.0, 0.0, 0.0], 'm: camera frame origin in the pose\'s child frame (x, y, z)'),
-    'camera_rpy': ([0.0, 0.0, 0.0], 'rad: camera frame rotation in the pose\'s child frame (roll, pitch, yaw; '
-                                    'URDF convention)'),
-    'camera_convention': ('optical', "the camera frame placed by translation/rpy: 'optical' (z forward, x right, "
-                                     "y down) or 'body' (ROS camera_link: x forward, y left, z up)"),
-    'episode': (0, 'RGBDFrame.episode of every frame'),
-    'scene': ('', 'RGBDFrame.scene of every frame (empty on a robot)'),
-    'input_reliability': ('best_effort', "QoS of the inputs: 'best_effort' (sensor data) or 'reliable'"),
-    'input_depth': (5, 'QoS history depth of the input subscriptions'),
-    'stats_period': (10.0, 's between status log lines; 0: none'),
-}
+
+@dataclass(frozen=True)
+class RgbdSyncParams(Config):
+    """The rgbd_sync node's parameters (ros2_ws/params/rgbd_sync.yaml, robot/rgbd_sync.yaml)."""
+
+    color_topic: str = param('camera/color/image_raw', 'colour image (rgb8, bgr8, rgba8, bgra8)')
+    depth_topic: str = param('camera/depth/image_raw', 'depth image registered to colour: 16UC1 mm or 32FC1 m')
+    camera_info_topic: str = param('camera/color/camera_info', 'CameraInfo of the colour image')
+    pose_topic: str = param('camera/pose', 'camera or robot pose at about camera rate (type: pose_type)')
+    pose_type: str = param('pose', "'pose' (geometry_msgs/PoseStamped), 'odometry' (nav_msgs/Odometry) or "
+                           "'pose_cov' (geometry_msgs/PoseWithCovarianceStamped)", choices=tuple(POSE_TYPES))
+    instances_topic: str = param('', 'essg_interfaces/DetectionArray with instance masks + labels (RelCls in '
+                                 'simulation/tests, or an external detector); empty: off')
+    output_topic: str = param('essg/frame', 'the assembled RGBDFrames')
+    camera_info_mode: str = param('sync', "'sync': camera info matched by stamp like the images; 'latest': the "
+                                  'last one received is used (drivers that publish it once, latched)',
+                                  choices=('sync', 'latest'))
+    slop: float = param(0.025, 's: largest stamp difference between the colour image and each partner message',
+                        low=0.0)
+    queue_size: int = param(10, 'messages kept per stream while waiting for partners', low=1)
+    max_delay: float = param(0.5, 's: a colour image waits at most this long (stamp time) for partners; also the '
+                             'wall time without input after which waiting images are decided', low=0.0,
+                             low_exclusive=True)
+    frame_id: str = param('map', 'the map frame: pose messages must be in it; the frame header carries it')
+    camera_translation: list = param([0.0, 0.0, 0.0], "m: camera frame origin in the pose's child frame (x, y, z)",
+                                     length=3)
+    camera_rpy: list = param([0.0, 0.0, 0.0], "rad: camera frame rotation in the pose's child frame (roll, pitch, "
+                             'yaw; URDF convention)', length=3)
+    camera_convention: str = param('optical', "the camera frame placed by translation/rpy: 'optical' (z forward, "
+                                   "x right, y down) or 'body' (ROS camera_link: x forward, y left, z up)",
+                                   choices=('optical', 'body'))
+    episode: int = param(0, 'RGBDFrame.episode of every frame', low=0)
+    scene: str = param('', 'RGBDFrame.scene of every frame (empty on a robot)')
+    input_reliability: str = param('best_effort', "QoS of the inputs: 'best_effort' (sensor data) or 'reliable'",
+                                   choices=('best_effort', 'reliable'))
+    input_depth: int = param(5, 'QoS history depth of the input subscriptions', low=1)
+    stats_period: float = param(10.0, 's between status log lines; 0: none', low=0.0)
 
 
 class RgbdSyncNode(Node):
     def __init__(self, **kwargs):
         super().__init__('rgbd_sync', **kwargs)
-        for name, (default, text) in PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMS}
-        self.p = p
-        self.settings, streams, reusable, reliability = self._configure(p)
-        self.sync = ApproximateSync(streams, 'rgb', SyncParams(slop=float(p['slop']), queue_size=int(p['queue_size']),
-                                                              max_delay=float(p['max_delay'])), reusable=reusable)
+        p = self.p = declare_params(self, RgbdSyncParams)
+        self.settings, streams, reusable = self._configure(p)
+        self.sync = ApproximateSync(streams, 'rgb', SyncParams(slop=p.slop, queue_size=p.queue_size,
+                                                              max_delay=p.max_delay), reusable=reusable)
         self.latest_info: CameraInfo | None = None
         self.frames_out = 0
         self.node_drops: Counter[str] = Counter()   # matched sets that became no frame
@@ -103,58 +108,48 @@ class RgbdSyncNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_input = time.monotonic()
 
-        self.pub = self.create_publisher(RGBDFrame, p['output_topic'], FRAME_QOS)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(p['input_depth']), reliability=reliability)
-        pose_type = POSE_TYPES[p['pose_type']]
-        inputs = [('rgb', Image, p['color_topic']), ('depth', Image, p['depth_topic']),
-                  ('pose', pose_type, p['pose_topic'])]
-        if p['instances_topic']:
-            inputs.append(('instances', DetectionArray, p['instances_topic']))
+        self.pub = self.create_publisher(RGBDFrame, p.output_topic, FRAMES)
+        qos = keep_last(p.input_depth, p.input_reliability)
+        pose_type = POSE_TYPES[p.pose_type]
+        inputs = [('rgb', Image, p.color_topic), ('depth', Image, p.depth_topic),
+                  ('pose', pose_type, p.pose_topic)]
+        if p.instances_topic:
+            inputs.append(('instances', DetectionArray, p.instances_topic))
         self.subscriptions_by_stream = {}
         for stream, msg_type, topic in inputs:
             self.subscriptions_by_stream[stream] = self.create_subscription(
                 msg_type, topic, partial(self.on_message, stream), qos)
         if 'info' in streams:
             self.subscriptions_by_stream['info'] = self.create_subscription(
-                CameraInfo, p['camera_info_topic'], partial(self.on_message, 'info'), qos)
+                CameraInfo, p.camera_info_topic, partial(self.on_message, 'info'), qos)
         else:
             # latest mode: a best-effort subscription matches every publisher; a reliable transient-local
             # one also gets the sample a latched publisher sent before we started
             self.subscriptions_by_stream['info'] = self.create_subscription(
-                CameraInfo, p['camera_info_topic'], self.on_latest_info, qos)
-            self.create_subscription(CameraInfo, p['camera_info_topic'], self.on_latest_info, LATCHED_QOS,
+                CameraInfo, p.camera_info_topic, self.on_latest_info, qos)
+            self.create_subscription(CameraInfo, p.camera_info_topic, self.on_latest_info, LATCHED,
                                      event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda _: None))
             # (it cannot match a best-effort publisher: expected, so not reported as incompatible QoS)
         self.create_service(Trigger, '~/stats', self.on_stats)
-        self.create_timer(min(0.1, float(p['max_delay']) / 2), self._flush_if_idle, clock=self._steady)
-        if float(p['stats_period']) > 0:
-            self.create_timer(float(p['stats_period']), self._log_stats, clock=self._steady)
+        self.create_timer(min(0.1, p.max_delay / 2), self._flush_if_idle, clock=self._steady)
+        if p.stats_period > 0:
+            self.create_timer(p.stats_period, self._log_stats, clock=self._steady)
         names = ', '.join(self.resolve_topic_name(t) for _, _, t in inputs)
-        self.get_logger().info(f'rgbd_sync: {names}, camera info {self.resolve_topic_name(p["camera_info_topic"])} '
-                               f'({p["camera_info_mode"]}) -> {self.resolve_topic_name(p["output_topic"])}; slop '
-                               f'{p["slop"]} s, camera {p["camera_convention"]} at {list(p["camera_translation"])} '
-                               f'rpy {list(p["camera_rpy"])} in the pose frame')
+        self.get_logger().info(f'rgbd_sync: {names}, camera info {self.resolve_topic_name(p.camera_info_topic)} '
+                               f'({p.camera_info_mode}) -> {self.resolve_topic_name(p.output_topic)}; slop '
+                               f'{p.slop} s, camera {p.camera_convention} at {list(p.camera_translation)} '
+                               f'rpy {list(p.camera_rpy)} in the pose frame')
 
     @staticmethod
-    def _configure(p: dict):
-        """Validated settings; SyncError names the offending parameter value."""
-        if p['pose_type'] not in POSE_TYPES:
-            raise SyncError(f"pose_type must be one of {sorted(POSE_TYPES)}, got {p['pose_type']!r}")
-        if p['camera_info_mode'] not in ('sync', 'latest'):
-            raise SyncError(f"camera_info_mode must be 'sync' or 'latest', got {p['camera_info_mode']!r}")
-        if p['input_reliability'] not in ('best_effort', 'reliable'):
-            raise SyncError(f"input_reliability must be 'best_effort' or 'reliable', got {p['input_reliability']!r}")
-        if not isinstance(p['input_depth'], int) or p['input_depth'] < 1:
-            raise SyncError(f'input_depth must be an integer >= 1, got {p["input_depth"]!r}')
-        mount = CameraMount(translation=tuple(float(v) for v in p['camera_translation']),
-                            rpy=tuple(float(v) for v in p['camera_rpy']), convention=p['camera_convention'])
-        settings = FrameSettings(frame_id=p['frame_id'], mount=mount, episode=int(p['episode']), scene=p['scene'])
-        streams = ['rgb', 'depth'] + (['info'] if p['camera_info_mode'] == 'sync' else []) + ['pose']
-        if p['instances_topic']:
+    def _configure(p: RgbdSyncParams) -> tuple[FrameSettings, list[str], list[str]]:
+        """Frame settings, the synchronised streams and those a frame may reuse; SyncError on a bad mount."""
+        mount = CameraMount(translation=tuple(p.camera_translation), rpy=tuple(p.camera_rpy),
+                            convention=p.camera_convention)
+        settings = FrameSettings(frame_id=p.frame_id, mount=mount, episode=p.episode, scene=p.scene)
+        streams = ['rgb', 'depth'] + (['info'] if p.camera_info_mode == 'sync' else []) + ['pose']
+        if p.instances_topic:
             streams.append('instances')
-        reliability = ReliabilityPolicy.BEST_EFFORT if p['input_reliability'] == 'best_effort' \
-            else ReliabilityPolicy.RELIABLE
-        return settings, streams, [s for s in ('info', 'pose') if s in streams], reliability
+        return settings, streams, [s for s in ('info', 'pose') if s in streams]
 
     # input -------------------------------------------------------------------------------------------
     def on_message(self, stream: str, msg) -> None:
@@ -165,7 +160,7 @@ class RgbdSyncNode(Node):
         self.latest_info = msg
 
     def _flush_if_idle(self) -> None:
-        if self.sync.pending and time.monotonic() - self._last_input > float(self.p['max_delay']):
+        if self.sync.pending and time.monotonic() - self._last_input > self.p.max_delay:
             self._handle(self.sync.flush())
 
     def _handle(self, outcomes: list[Match | Drop]) -> None:
@@ -177,12 +172,12 @@ class RgbdSyncNode(Node):
                 if self.latest_info is None:
                     self.node_drops['no_camera_info'] += 1
                     self._warn('no_camera_info', 'frame dropped: no camera info received yet on '
-                               f'{self.resolve_topic_name(self.p["camera_info_topic"])}')
+                               f'{self.resolve_topic_name(self.p.camera_info_topic)}')
                     continue
                 outcome.messages['info'] = self.latest_info
             try:
                 frame = assemble_frame(outcome, self.settings, step=self.frames_out)
-            except (SyncError, ConversionError) as exc:
+            except EssgError as exc:
                 self.node_drops['invalid'] += 1
                 self._warn('invalid', f'frame dropped (colour {outcome.stamp_ns * 1e-9:.3f} s): {exc}')
                 continue
@@ -208,7 +203,7 @@ class RgbdSyncNode(Node):
             s['output'] = {'topic': self.pub.topic_name, 'subscribers': self.pub.get_subscription_count()}
         except RCLError:   # shutting down: the context is gone, the counts above are what matters
             pass
-        if self.p['camera_info_mode'] == 'latest':
+        if self.p.camera_info_mode == 'latest':
             s['camera_info_received'] = self.latest_info is not None
         return s
 
@@ -225,7 +220,9 @@ class RgbdSyncNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(RgbdSyncNode, 'rgbd_sync: invalid parameters', config_errors=(SyncError,), on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'), args=args)
+    return run_node(RgbdSyncNode, 'rgbd_sync: invalid parameters', config_errors=(EssgError,),
+                    on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'),
+                    args=args)
 
 
 if __name__ == '__main__':

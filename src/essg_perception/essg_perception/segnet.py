@@ -17,13 +17,14 @@ from torch import nn
 from torch.nn import functional as F
 
 from essg_graph.labels import OBJECT_CLASSES
+from essg_perception.errors import EssgPerceptionError
 
 NUM_CLASSES = len(OBJECT_CLASSES) + 1   # background + the 117 object classes
 DEPTH_SCALE = 4.0                       # m: depth channel = clip(depth, 0, 2 * scale) / scale - 1
 DOWNSAMPLINGS = 3                       # max-pool levels of the U-Net
 
 
-class SegNetError(ValueError):
+class SegNetError(EssgPerceptionError, ValueError):
     """A checkpoint or an input that does not fit the network."""
 
 

@@ -12,8 +12,16 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
+from essg_graph.fusion import GlobalGraphFusion, Op
+from essg_graph.metrics import evaluate
+from essg_perception.detection_dataset import iter_split
 from essg_perception.detector_eval import DetectionMetrics, FrameMatches, evaluate_matches, frames_of_dataset
+from essg_perception.frame import Frame
+from essg_sim_bridge.actions import NUM_ACTIONS, STOP
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 
 @dataclass
@@ -43,9 +51,7 @@ class PathSummary:
 def dataset_results(detector, data, split: str = 'val', scenes=None, min_pixels: int = 50, progress: bool = True
                     ) -> tuple[list[FrameMatches], float]:
     """The detector's matches with the ground truth on every frame of a split, and ms per frame."""
-    from tqdm import tqdm
 
-    from essg_perception.detection_dataset import iter_split
     results, seconds = [], 0.0
     for frames in tqdm(list(iter_split(data, split, scenes)), desc=f'evaluate {split}', unit='scene',
                        disable=not progress):
@@ -69,7 +75,6 @@ def threshold_sweep(results: list[FrameMatches], thresholds) -> list[tuple[float
 
 def walk(sim, steps: int, seed: int) -> list:
     """A seeded walk of ``steps`` actions that never repeats a blocked move: a fixed path per scene."""
-    from essg_sim_bridge.actions import NUM_ACTIONS, STOP
     rng = np.random.default_rng(seed)
     vp = sim.random_viewpoint(seed)
     path = [vp]
@@ -89,12 +94,7 @@ def walk(sim, steps: int, seed: int) -> list:
 def path_graph_metrics(builders: dict, scenes: list[str], *, steps: int = 30, seed: int = 0, width: int = 300,
                        height: int = 300, progress: bool = True) -> dict[str, PathSummary]:
     """Per detector name (``builders``: name -> LocalGraphBuilder): global graph metrics of fixed walks."""
-    from tqdm import tqdm
 
-    from essg_graph.fusion import GlobalGraphFusion, Op
-    from essg_graph.metrics import evaluate
-    from essg_perception.frame import Frame
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
     sim = EmbeddedSimulator(SimConfig(width=width, height=height))
     out = {name: PathSummary(name) for name in builders}
     for scene in tqdm(scenes, desc='walks', unit='scene', disable=not progress):

@@ -21,13 +21,26 @@ import cv2
 import numpy as np
 import torch
 from torch.nn import functional as F
+from tqdm import tqdm
 
+from essg_common.files import atomic_path
 from essg_perception.detection_dataset import iter_split
-from essg_perception.segnet import (NUM_CLASSES, SegNet, SegNetConfig, boundary_target, count_parameters,
-                                    input_tensor, network_size, resize_frame, save_checkpoint)
+from essg_perception.errors import EssgPerceptionError
+from essg_perception.segnet import (
+    NUM_CLASSES,
+    SegNet,
+    SegNetConfig,
+    boundary_target,
+    count_parameters,
+    input_tensor,
+    load_segnet,
+    network_size,
+    resize_frame,
+    save_checkpoint,
+)
 
 
-class TrainingError(RuntimeError):
+class TrainingError(EssgPerceptionError, RuntimeError):
     """A run directory that cannot be resumed with these settings."""
 
 
@@ -74,7 +87,6 @@ class Tensors:
 
 def load_tensors(root: Path, split: str, mc: SegNetConfig, scenes=None, progress: bool = True) -> Tensors:
     """Inputs at the network's input size, targets at its output size (input / stem stride)."""
-    from tqdm import tqdm
     rgb, depth, classes, boundary = [], [], [], []
     for frames in tqdm(list(iter_split(root, split, scenes)), desc=f'load {split}', unit='scene', disable=not progress):
         size = network_size(frames.rgb.shape[1:3], mc.input_size, mc.multiple)
@@ -136,9 +148,9 @@ def validate(model: SegNet, val: Tensors, weights: torch.Tensor, tc: TrainConfig
 
 
 def plot_history(history: dict, path: Path) -> None:
-    import matplotlib
+    import matplotlib  # noqa: PLC0415  heavy: matplotlib
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415  heavy: matplotlib
     steps = np.array(history['step'])
     loss = np.array(history['loss'])
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
@@ -171,7 +183,6 @@ def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNet
     """Train (or resume) a SegNet; returns the path of the best weights (``best.pt``).
 
     ``init``: start from these SegNet weights (a second stage with a fresh learning-rate schedule)."""
-    from tqdm import tqdm
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(tc.threads)
@@ -188,7 +199,6 @@ def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNet
     torch.manual_seed(tc.seed)
     model = SegNet(mc)
     if init:
-        from essg_perception.segnet import load_segnet
         start, _ = load_segnet(init)
         if start.config != mc:
             raise TrainingError(f'{init} is a {start.config}, not the {mc} of this run')
@@ -208,10 +218,9 @@ def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNet
     model.train()
 
     def save() -> None:
-        tmp = run_dir / 'last.pt.tmp'
-        torch.save({'model': model.state_dict(), 'optimizer': opt.state_dict(), 'step': step, 'history': history,
-                    'config': mc.to_dict()}, tmp)
-        tmp.replace(last)
+        with atomic_path(last) as tmp:
+            torch.save({'model': model.state_dict(), 'optimizer': opt.state_dict(), 'step': step,
+                        'history': history, 'config': mc.to_dict()}, tmp)
         (run_dir / 'history.json').write_text(json.dumps(history))
         plot_history(history, run_dir / 'loss.png')
 

@@ -30,13 +30,14 @@ import numpy as np
 
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_perception.detectors import Detector, Instance
+from essg_perception.errors import EssgPerceptionError
 from essg_perception.frame import Frame
 
 ARCHITECTURES = ('maskrcnn_resnet50_fpn', 'maskrcnn_resnet50_fpn_v2', 'maskrcnn_mobilenet_v3_large_fpn')
 ONNX_OUTPUTS = ('boxes', 'labels', 'scores', 'masks')
 
 
-class UserModelError(ValueError):
+class UserModelError(EssgPerceptionError, ValueError):
     """A class map, weights file or ONNX model that cannot be used; the message names the value."""
 
 
@@ -69,7 +70,7 @@ def load_class_map(path: str | Path) -> ClassMap:
         if path.suffix == '.json':
             data = json.loads(text)
         else:
-            import yaml
+            import yaml  # noqa: PLC0415  optional: may be missing
             data = yaml.safe_load(text)
     except Exception as exc:   # yaml and json raise their own types
         raise UserModelError(f'{path}: not valid YAML/JSON: {exc}') from None
@@ -128,7 +129,7 @@ def instances_from_detections(boxes_labels_scores_masks, class_map: ClassMap, sh
 
 def build_torchvision(class_map: ClassMap):
     """The architecture named in the class map, randomly initialised (weights=None, weights_backbone=None)."""
-    from torchvision.models import detection
+    from torchvision.models import detection  # noqa: PLC0415  heavy: torch
     if class_map.architecture not in ARCHITECTURES:
         raise UserModelError(f'{class_map.source}: architecture {class_map.architecture!r}; one of {ARCHITECTURES}')
     if class_map.num_classes < 2:
@@ -139,8 +140,8 @@ def build_torchvision(class_map: ClassMap):
         return detection.maskrcnn_resnet50_fpn(weights=None, weights_backbone=None, **kw)
     if class_map.architecture == 'maskrcnn_resnet50_fpn_v2':
         return detection.maskrcnn_resnet50_fpn_v2(weights=None, weights_backbone=None, **kw)
-    from torchvision.models.detection.anchor_utils import AnchorGenerator
-    from torchvision.models.detection.backbone_utils import mobilenet_backbone
+    from torchvision.models.detection.anchor_utils import AnchorGenerator  # noqa: PLC0415  heavy: torch
+    from torchvision.models.detection.backbone_utils import mobilenet_backbone  # noqa: PLC0415  heavy: torch
     backbone = mobilenet_backbone(backbone_name='mobilenet_v3_large', weights=None, fpn=True, trainable_layers=6)
     anchors = AnchorGenerator(sizes=((32, 64, 128, 256, 512),) * 3, aspect_ratios=((0.5, 1.0, 2.0),) * 3)
     return detection.MaskRCNN(backbone, rpn_anchor_generator=anchors, **kw)
@@ -153,7 +154,7 @@ class TorchvisionDetector(Detector):
 
     def __init__(self, weights: str | Path, class_map: ClassMap, *, score_threshold: float = 0.5,
                  min_pixels: int = 50, device: str = 'cpu'):
-        import torch
+        import torch  # noqa: PLC0415  heavy: torch
         self.class_map, self.score_threshold, self.min_pixels = class_map, float(score_threshold), int(min_pixels)
         self.device = torch.device(check_device(device))
         self.model = build_torchvision(class_map)
@@ -171,7 +172,7 @@ class TorchvisionDetector(Detector):
         self.model.eval().to(self.device)
 
     def detect(self, frame: Frame) -> list[Instance]:
-        import torch
+        import torch  # noqa: PLC0415  heavy: torch
         x = torch.from_numpy(np.ascontiguousarray(frame.rgb)).permute(2, 0, 1).float().div(255).to(self.device)
         with torch.inference_mode():
             out = self.model([x])[0]
@@ -186,7 +187,7 @@ class OnnxDetector(Detector):
 
     def __init__(self, path: str | Path, class_map: ClassMap, *, score_threshold: float = 0.5,
                  min_pixels: int = 50, threads: int = 0):
-        import onnxruntime as ort
+        import onnxruntime as ort  # noqa: PLC0415  heavy: onnxruntime
         self.class_map, self.score_threshold, self.min_pixels = class_map, float(score_threshold), int(min_pixels)
         options = ort.SessionOptions()
         options.log_severity_level = 3
@@ -224,7 +225,7 @@ def check_device(device: str) -> str:
     if device == 'cpu':
         return device
     if device.startswith('cuda'):
-        import torch
+        import torch  # noqa: PLC0415  heavy: torch
         if not torch.cuda.is_available():
             raise UserModelError(f'device {device!r}: torch sees no CUDA device here; use cpu')
         return device

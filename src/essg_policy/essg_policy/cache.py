@@ -21,43 +21,55 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
+from essg_common.files import atomic_path, atomic_write
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES, PREDICATE_INDEX, PREDICATES
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
-from essg_policy.scan import ScanParams, depth_to_scan
+from essg_perception.frame import Frame
+from essg_policy.errors import EssgPolicyError
+from essg_policy.observation import THUMB, frame_inputs
+from essg_policy.scan import ScanParams
 
 VERSION = 1
-THUMB = 96
 MAX_POINTS = 300
 
 
-class CacheError(RuntimeError):
+class CacheError(EssgPolicyError, RuntimeError):
     """A cache directory is missing, incomplete or from another version."""
 
 
-def _csr(rows: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]:
+def csr(rows: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of varying length as (ptr, flat): row i is flat[ptr[i]:ptr[i + 1]] (compressed sparse rows)."""
     ptr = np.zeros(len(rows) + 1, np.int64)
     ptr[1:] = np.cumsum([len(r) for r in rows])
     flat = np.concatenate(rows).astype(dtype) if rows else np.zeros((0,), dtype)
     return ptr, flat
 
 
-def thumbnail(rgb: np.ndarray, size: int = THUMB) -> np.ndarray:
-    """Area-averaged downscale to (size, size, 3) uint8 (deterministic, no external resizer)."""
-    import cv2
-    return cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-
-
 def subsample(points: np.ndarray, limit: int = MAX_POINTS) -> np.ndarray:
     if len(points) <= limit:
         return points
     return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
+
+
+def pack_local_nodes(local: LocalSceneGraph, gt_ids: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A local graph's nodes as cache rows (N, 11) and their subsampled points (P, 3), in node order.
+
+    A row: label index, score, box centre (3), size (3), number of points, the node's ground-truth
+    id (``gt_ids``, -1: none), number of stored points.
+    """
+    rows, pts = [], []
+    for nid, node in local.graph.nodes.items():
+        cloud = subsample(local.points[nid])
+        rows.append([CLASS_INDEX[node.label], node.score, *node.box.center, *node.box.size, node.num_points,
+                     gt_ids.get(nid, -1), len(cloud)])
+        pts.append(cloud)
+    return np.array(rows, np.float64).reshape(-1, 11), (np.concatenate(pts) if pts else np.zeros((0, 3)))
 
 
 def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = ScanParams(),
@@ -77,7 +89,6 @@ def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = 
     thumbs = np.zeros((len(vps), THUMB, THUMB, 3), np.uint8)
     scans = np.zeros((len(vps), scan_params.n_bins), np.float16)
     vis_rows, node_rows, point_rows = [], [], []
-    from essg_perception.frame import Frame
     K = None
     for i, vp in enumerate(vps):
         for a in range(27):
@@ -85,31 +96,26 @@ def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = 
             transitions[i, a], blocked[i, a] = index[tuple(nxt)], was_blocked
         obs = sim.render(vp)
         K = obs.K
-        thumbs[i] = thumbnail(obs.rgb)
         frame = Frame.from_observation(obs)
-        scans[i] = depth_to_scan(obs.depth, obs.K, frame.rotation, float(obs.camera_position[2]), scan_params)
+        thumbs[i], scans[i] = frame_inputs(frame, scan_params)
         ids, counts = np.unique(obs.instances, return_counts=True)
         vis_rows.append(np.array([(gt_of[obs.instance_object_ids[k]], c) for k, c in zip(ids.tolist(), counts.tolist())
                                   if k and obs.instance_object_ids.get(k) in gt_of], np.int64).reshape(-1, 2))
         result = builder.build(frame)
-        rows, pts = [], []
-        for nid, node in result.local.graph.nodes.items():
-            cloud = subsample(result.local.points[nid])
-            rows.append([CLASS_INDEX[node.label], node.score, *node.box.center, *node.box.size, node.num_points,
-                         gt_of.get(frame.instance_object_ids.get(nid, ''), -1), len(cloud)])
-            pts.append(cloud)
-        node_rows.append(np.array(rows, np.float64).reshape(-1, 11))
-        point_rows.append(np.concatenate(pts) if pts else np.zeros((0, 3)))
+        gt_ids = {nid: gt_of.get(frame.instance_object_ids.get(nid, ''), -1) for nid in result.local.graph.nodes}
+        rows, points = pack_local_nodes(result.local, gt_ids)
+        node_rows.append(rows)
+        point_rows.append(points)
         if progress is not None:
             progress.update(1)
     np.save(out / 'transitions.npy', transitions)
     np.save(out / 'blocked.npy', blocked)
     np.save(out / 'thumbs.npy', thumbs)
     np.save(out / 'scan.npy', scans)
-    vptr, vis = _csr(vis_rows, np.int64)
+    vptr, vis = csr(vis_rows, np.int64)
     np.savez(out / 'visible.npz', ptr=vptr, data=vis)
-    nptr, nodes = _csr(node_rows, np.float64)
-    _, points = _csr(point_rows, np.float16)
+    nptr, nodes = csr(node_rows, np.float64)
+    _, points = csr(point_rows, np.float16)
     # points of node k (in viewpoint order) are points[node_point_ptr[k]:node_point_ptr[k + 1]]
     node_point_ptr = np.concatenate([[0], np.cumsum(nodes[:, 10] if len(nodes) else [])]).astype(np.int64)
     np.savez(out / 'nodes.npz', ptr=nptr, data=nodes.astype(np.float32), point_ptr=node_point_ptr, points=points)
@@ -118,9 +124,7 @@ def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = 
             'K': np.asarray(K).tolist(), 'width': int(obs.rgb.shape[1]), 'height': int(obs.rgb.shape[0]),
             'grid': float(sim.grid_size), 'camera_height': float(obs.camera_position[2]),
             'scan_bins': scan_params.n_bins, 'thumb': THUMB, 'max_points': MAX_POINTS}
-    tmp = out / 'meta.json.tmp'
-    tmp.write_text(json.dumps(meta))
-    os.replace(tmp, out / 'meta.json')  # written last: a scene with meta.json is complete
+    atomic_write(out / 'meta.json', json.dumps(meta))   # written last: a scene with meta.json is complete
     return out
 
 
@@ -261,11 +265,10 @@ def write_edges(cache: SceneCache, predictor, name: str, nodes_of=None) -> Path:
         rels = predictor.predict(nodes_of(v), np.asarray(pos), yaw)
         rows.append(np.array([(r.subject, r.object, PREDICATE_INDEX[r.predicate], r.score) for r in rels],
                              np.float32).reshape(-1, 4))
-    ptr, data = _csr(rows, np.float32)
+    ptr, data = csr(rows, np.float32)
     path = cache.root / f'edges_{name}.npz'
-    tmp = cache.root / f'edges_{name}.tmp.npz'   # an interrupted run leaves no half file that counts as done
-    np.savez(tmp, ptr=ptr, data=data.reshape(-1, 4))
-    tmp.replace(path)
+    with atomic_path(path) as tmp:   # an interrupted run leaves no half file that counts as done
+        np.savez(tmp, ptr=ptr, data=data.reshape(-1, 4))
     return path
 
 

@@ -17,14 +17,19 @@ instances' class distributions, which the global graph's voting needs:
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from essg_common.files import atomic_path
+from essg_graph.fusion import GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
+from essg_graph.metrics import evaluate
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, viewpoint_key
-from essg_policy.cache import CacheError, SceneCache, _csr, subsample, write_edges
+from essg_perception.frame import Frame
+from essg_policy.cache import CacheError, SceneCache, csr, pack_local_nodes, write_edges
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 TOP_CLASSES = 5
 
@@ -46,8 +51,6 @@ def _majority_gt(mask: np.ndarray, instances: np.ndarray, object_ids: dict[int, 
 def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim=None, progress=None,
                          overwrite: bool = False) -> Path:
     """Run ``builder`` (a LocalGraphBuilder with a learned detector) on every viewpoint of ``cache``."""
-    from essg_perception.frame import Frame
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
     path = nodes_path(cache, name)
     if path.is_file() and not overwrite:
         return path
@@ -65,30 +68,27 @@ def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim
         frame = Frame.from_observation(obs)
         result = builder.build(frame)
         masks = {inst.instance_id: inst.mask for inst in result.instances}
-        rows, pts, classes = [], [], []
-        for nid, node in result.local.graph.nodes.items():
-            cloud = subsample(result.local.points[nid])
-            gt = _majority_gt(masks[nid], obs.instances, obs.instance_object_ids, gt_of)
-            rows.append([CLASS_INDEX[node.label], node.score, *node.box.center, *node.box.size, node.num_points,
-                         gt, len(cloud)])
-            pts.append(cloud)
+        gt_ids = {nid: _majority_gt(masks[nid], obs.instances, obs.instance_object_ids, gt_of)
+                  for nid in result.local.graph.nodes}
+        rows, points = pack_local_nodes(result.local, gt_ids)
+        classes = []
+        for node in result.local.graph.nodes.values():
             top = sorted(node.class_scores.items(), key=lambda kv: -kv[1])[:TOP_CLASSES]
             classes.append([(CLASS_INDEX[c], p) for c, p in top] + [(-1, 0.0)] * (TOP_CLASSES - len(top)))
-        node_rows.append(np.array(rows, np.float64).reshape(-1, 11))
-        point_rows.append(np.concatenate(pts) if pts else np.zeros((0, 3)))
+        node_rows.append(rows)
+        point_rows.append(points)
         class_rows.append(np.array(classes, np.float64).reshape(-1, TOP_CLASSES, 2))
         if progress is not None:
             progress.update(1)
-    nptr, nodes = _csr(node_rows, np.float64)
-    _, points = _csr(point_rows, np.float16)
-    _, cls = _csr(class_rows, np.float64)
+    nptr, nodes = csr(node_rows, np.float64)
+    _, points = csr(point_rows, np.float16)
+    _, cls = csr(class_rows, np.float64)
     cls = cls.reshape(-1, TOP_CLASSES, 2)
     node_point_ptr = np.concatenate([[0], np.cumsum(nodes[:, 10] if len(nodes) else [])]).astype(np.int64)
-    tmp = path.with_name(path.name + '.tmp.npz')
-    np.savez(tmp, ptr=nptr, data=nodes.astype(np.float32).reshape(-1, 11), point_ptr=node_point_ptr,
-             points=points.reshape(-1, 3), class_ids=cls[:, :, 0].astype(np.int16),
-             class_probs=cls[:, :, 1].astype(np.float32))
-    os.replace(tmp, path)   # complete or absent
+    with atomic_path(path) as tmp:   # complete or absent
+        np.savez(tmp, ptr=nptr, data=nodes.astype(np.float32).reshape(-1, 11), point_ptr=node_point_ptr,
+                 points=points.reshape(-1, 3), class_ids=cls[:, :, 0].astype(np.int16),
+                 class_probs=cls[:, :, 1].astype(np.float32))
     return path
 
 
@@ -147,8 +147,6 @@ def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 
 def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:
     """The Traverse oracle on a cached scene (every viewpoint fused in cache order), with the cache's
     RelCls nodes and with the detector's nodes: node and edge P / R."""
-    from essg_graph.fusion import GlobalGraphFusion, Op
-    from essg_graph.metrics import evaluate
     gt = cache.ground_truth()
     out = {}
     for label, local_of in (('relcls', lambda v, t: cache.local_graph(v, predictor, step=t)),

@@ -32,7 +32,7 @@ STD = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
 
 def resnet18_trunk(widths: tuple[int, ...] = WIDTHS) -> nn.Sequential:
     """ResNet-18 (torchvision's BasicBlock, 2 blocks per stage) with the given stage widths, pooled."""
-    from torchvision.models.resnet import BasicBlock, conv1x1
+    from torchvision.models.resnet import BasicBlock, conv1x1  # noqa: PLC0415  heavy: torch
 
     def stage(inplanes: int, planes: int, stride: int) -> nn.Sequential:
         down = None if stride == 1 and inplanes == planes else nn.Sequential(
@@ -92,8 +92,3 @@ def load_encoder(path: str | Path) -> VisualEncoder:
     model.load_state_dict(ckpt['state_dict'])
     return model.eval()
 
-
-def thumbnail_frame(rgb: np.ndarray) -> np.ndarray:
-    """The encoder's input of one live frame (the same downscale as the cache)."""
-    from essg_policy.cache import thumbnail
-    return thumbnail(rgb)[None]

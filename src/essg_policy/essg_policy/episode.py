@@ -18,8 +18,9 @@ from essg_graph.metrics import GraphMetrics, GroundTruthIndex, score
 from essg_graph.scene_graph import SceneGraph
 from essg_policy.cache import SceneCache
 from essg_policy.detector_nodes import detector_local_graph
-from essg_policy.models import START_ACTION
-from essg_policy.policies import STOP, Policy, PolicyObservation
+from essg_policy.observation import START_ACTION, PolicyObservation
+from essg_policy.policies import Policy
+from essg_sim_bridge.actions import RUNNING, STOP, STOPPED, EpisodeRules
 
 
 @dataclass
@@ -49,7 +50,7 @@ class CachedEpisode:
         self.cache = cache
         self.predictor = predictor
         self.detector = detector
-        self.max_steps = max_steps
+        self.rules = EpisodeRules(max_steps)
         self.fusion = GlobalGraphFusion(fusion)
         self.gt = gt or GroundTruthIndex(cache.ground_truth())
         try:
@@ -91,7 +92,7 @@ class CachedEpisode:
             raise RuntimeError('step() on a finished episode')
         action = int(action)
         self.last_action = action
-        if action == STOP:
+        if self.rules.outcome(action, self.t) == STOPPED:
             self.done = True
             return self.observation(), 0.0, True
         self.blocked = bool(self.cache.blocked[self.v, action])
@@ -100,8 +101,22 @@ class CachedEpisode:
         self._fuse()
         p = self._score()
         reward, self.p = p - self.p, p
-        self.done = self.t >= self.max_steps
+        self.done = self.rules.outcome(action, self.t) != RUNNING
         return self.observation(), reward, self.done
+
+    @property
+    def max_steps(self) -> int:
+        """The step budget of the episodes (EpisodeRules)."""
+        return self.rules.max_steps
+
+    def fuse_viewpoints(self, viewpoints) -> GraphMetrics:
+        """A fresh global graph of ``viewpoints`` fused in order (step = position in the list); its metrics."""
+        self.fusion.reset(scene=self.cache.scene)
+        for t, v in enumerate(viewpoints):
+            self.v, self.t = int(v), t
+            self._fuse()
+        self.metrics = self.gt.evaluate(self.fusion.graph)
+        return self.metrics
 
 
 def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0,
@@ -131,14 +146,10 @@ def run_episode(env: CachedEpisode, policy: Policy, start: int, seed: int = 0,
 
 def traverse(env: CachedEpisode) -> Rollout:
     """The Traverse oracle: every viewpoint of the scene fused, in cache order (NoS = viewpoints)."""
-    env.fusion.reset(scene=env.cache.scene)
-    for v in range(env.cache.num_viewpoints):
-        env.v, env.t = v, v
-        env._fuse()
-    env.metrics = env.gt.evaluate(env.fusion.graph)
     n = env.cache.num_viewpoints
+    metrics = env.fuse_viewpoints(range(n))
     return Rollout(scene=env.cache.scene, start=0, policy='traverse', actions=[0] * n,
-                         viewpoints=list(range(n)), metrics=env.metrics)
+                   viewpoints=list(range(n)), metrics=metrics)
 
 
 def start_viewpoints(cache: SceneCache, n: int, seed: int) -> list[int]:

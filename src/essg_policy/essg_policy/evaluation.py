@@ -6,6 +6,8 @@ from typing import Sequence
 
 from tqdm import tqdm
 
+from essg_graph.caption_metrics import CaptionEvaluator
+from essg_graph.captioning import Captioner
 from essg_graph.metrics import ResultsTable
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, Rollout, run_episode, start_viewpoints, traverse
@@ -62,7 +64,6 @@ def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, m
     every fused frame as the captioner node does) is kept in ``Rollout.caption``. ``detector``
     'relcls' (the paper's RelCls setting) or a detector's cached nodes (SGGen, see CachedEpisode).
     """
-    from essg_graph.captioning import Captioner
     made = {name: make_policy(name, models, rules) for name in policies}
     table, rollouts = ResultsTable(), []
     for scene in tqdm(scenes, desc='evaluate', unit='scene'):
@@ -85,7 +86,6 @@ def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, m
 
 def caption_table(rollouts: Sequence[Rollout], cache_root: Path) -> str:
     """Caption metrics per policy: each episode's caption against its scene's reference caption."""
-    from essg_graph.caption_metrics import CaptionEvaluator
     evaluators: dict[str, CaptionEvaluator] = {}
     gts: dict[str, object] = {}
     for r in rollouts:

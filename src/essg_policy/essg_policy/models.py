@@ -14,9 +14,7 @@ import torch
 from torch import nn
 
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, POSE_DIM
-
-NUM_ACTIONS = 27
-START_ACTION = NUM_ACTIONS  # the "previous action" token of step 0
+from essg_sim_bridge.actions import NUM_ACTIONS
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,7 @@
 from __future__ import annotations
 
 import json
-import os
-import random
+import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +23,33 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from essg_common.files import atomic_write
 from essg_graph.labels import CLASS_INDEX, NO_RELATION, PREDICATE_INDEX
+from essg_perception.detectors import RelClsDetector
+from essg_perception.factory import make_predictor
+from essg_perception.gcn import make_sample
+from essg_perception.gcn_predictor import load_gcn
+from essg_perception.local_graph import LocalGraphBuilder
+from essg_perception.predicates import GeometricPredictor, NoRelations, candidate_pairs
+from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_predictions, train_gcn
 from essg_policy.cache import SceneCache, build_scene, write_edges
+from essg_policy.encoder import encode, load_encoder, save_encoder
+from essg_policy.episode import CachedEpisode, start_viewpoints
+from essg_policy.evaluation import policy_checkpoint
 from essg_policy.expert import Demonstration, expert_demonstration
+from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
+from essg_policy.train_encoder import train_encoder
+from essg_policy.training import (
+    ExpertLabeler,
+    RLConfig,
+    TrainConfig,
+    demo_sequence,
+    imitation,
+    reinforce,
+    rollout,
+)
+from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.simulator import EmbeddedSimulator
 
 MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's notion of "seen"
 
@@ -61,10 +84,6 @@ def timed(fn):
 @timed
 def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0, width: int = 300,
                 height: int = 300) -> None:
-    from essg_perception.detectors import RelClsDetector
-    from essg_perception.local_graph import LocalGraphBuilder
-    from essg_perception.predicates import NoRelations
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
     sim = EmbeddedSimulator(SimConfig(render_threads=render_threads, width=width, height=height))
     builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
     todo = [s for s in scenes if not (paths.cache / s / 'meta.json').is_file()]
@@ -88,8 +107,6 @@ def visible_labels(cache: SceneCache, min_pixels: int = MIN_PIXELS) -> np.ndarra
 def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 3,
                   stride: int = 4, batch: int = 64, seed: int = 0) -> Path:
     """Multi-label training of the ResNet-18 on every ``stride``-th viewpoint of the training scenes."""
-    from essg_policy.encoder import VisualEncoder, save_encoder
-    from essg_policy.training import Curves
     out = paths.models / 'encoder.pt'
     if out.is_file():
         return out
@@ -107,48 +124,13 @@ def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs
 
     x_train, y_train = load(train)
     x_val, y_val = load(val)
-    model = VisualEncoder()
-    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=1e-4)
-    steps = epochs * int(np.ceil(len(x_train) / batch))
-    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=2e-3, total_steps=steps)
-    loss_fn = torch.nn.BCEWithLogitsLoss()
-    run = paths.runs / 'encoder'
-    run.mkdir(parents=True, exist_ok=True)
-    curves = Curves(run / 'curves.csv')
-    for epoch in range(epochs):
-        model.train()
-        order = rng.permutation(len(x_train))
-        losses = []
-        for i in tqdm(range(0, len(order), batch), desc=f'encoder epoch {epoch + 1}/{epochs}', unit='batch'):
-            j = order[i:i + batch]
-            thumbs = x_train[j]
-            if rng.random() < 0.5:  # horizontal flips: the task is symmetric
-                thumbs = thumbs[:, :, ::-1]
-            _, logits = model(np.ascontiguousarray(thumbs))
-            loss = loss_fn(logits, torch.from_numpy(y_train[j]))
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-            schedule.step()
-            losses.append(loss.item())
-        f1 = encoder_f1(model, x_val, y_val)
-        curves.add(epoch=epoch + 1, loss=float(np.mean(losses)), val_micro_f1=f1)
-        print(f'encoder epoch {epoch + 1}: loss {np.mean(losses):.4f}, validation micro-F1 {f1:.3f}')
-    curves.plot('epoch', ['loss', 'val_micro_f1'], 'visual encoder (multi-label visible classes)')
+    model, f1 = train_encoder(x_train, y_train, x_val, y_val, paths.runs / 'encoder', epochs=epochs, batch=batch,
+                              rng=rng)
     return save_encoder(model, out, epochs=epochs, train_frames=len(x_train), val_micro_f1=f1)
-
-
-@torch.no_grad()
-def encoder_f1(model, x, y, batch: int = 256) -> float:
-    model.eval()
-    pred = np.concatenate([(model(x[i:i + batch])[1] > 0).numpy() for i in range(0, len(x), batch)])
-    tp = (pred & (y > 0)).sum()
-    return float(2 * tp / max(pred.sum() + (y > 0).sum(), 1))
 
 
 @timed
 def stage_features(scenes: Sequence[str], paths: Paths) -> None:
-    from essg_policy.encoder import encode, load_encoder
     model = load_encoder(paths.models / 'encoder.pt')
     for s in tqdm(scenes, desc='features', unit='scene'):
         c = SceneCache.open(paths.cache, s)
@@ -160,8 +142,6 @@ def stage_features(scenes: Sequence[str], paths: Paths) -> None:
 # gcn --------------------------------------------------------------------------------------------------
 def gcn_samples(cache: SceneCache, stride: int = 1) -> list:
     """GraphSamples of the cached local graphs with the ground-truth predicate of each candidate pair."""
-    from essg_perception.gcn import make_sample
-    from essg_perception.predicates import candidate_pairs
     gt = cache.ground_truth()
     out = []
     for v in range(0, cache.num_viewpoints, stride):
@@ -181,8 +161,6 @@ def gcn_samples(cache: SceneCache, stride: int = 1) -> list:
 @timed
 def stage_gcn(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 12, stride: int = 3) -> dict:
     """Train the GCN; report it and the geometric predictor on the validation scenes."""
-    from essg_perception.gcn_predictor import load_gcn
-    from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_predictions, train_gcn
     out = paths.models / 'lssg_gcn.pt'
     train_s = [s for sc in tqdm(train, desc='GCN samples (train)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
     val_s = [s for sc in tqdm(val, desc='GCN samples (val)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
@@ -204,7 +182,6 @@ def stage_gcn(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: in
 
 def geometric_classes(scenes: Sequence[str], paths: Paths, stride: int) -> np.ndarray:
     """The geometric predictor's class for the same candidate pairs as gcn_samples (same order)."""
-    from essg_perception.predicates import GeometricPredictor, candidate_pairs
     predictor = GeometricPredictor()
     out = []
     for sc in scenes:
@@ -223,7 +200,6 @@ def geometric_classes(scenes: Sequence[str], paths: Paths, stride: int) -> np.nd
 
 @timed
 def stage_edges(scenes: Sequence[str], paths: Paths, predictors: Sequence[str] = ('gcn', 'geometric')) -> None:
-    from essg_perception.factory import make_predictor
     made = {name: make_predictor(name, checkpoint=paths.models / 'lssg_gcn.pt' if name == 'gcn' else '')
             for name in predictors}
     for s in tqdm(scenes, desc='local edges', unit='scene'):
@@ -246,7 +222,6 @@ def scene_demos(cache: SceneCache, starts: Sequence[int], max_steps: int = 40) -
 
 @timed
 def stage_demos(scenes: Sequence[str], paths: Paths, per_scene: int = 10, seed: int = 0) -> Path:
-    from essg_policy.episode import start_viewpoints
     out = paths.root / 'demos.json'
     done = json.loads(out.read_text()) if out.is_file() else {}
     for s in tqdm(scenes, desc='expert demonstrations', unit='scene'):
@@ -269,20 +244,13 @@ def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
     return [Demonstration(**d) for s in scenes for d in data.get(s, [])]
 
 
-def seeded(seed: int) -> random.Random:
-    return random.Random(seed)
-
-
 # policies ---------------------------------------------------------------------------------------------
 def environments(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn'):
-    from essg_policy.episode import CachedEpisode
     return [CachedEpisode(SceneCache.open(paths.cache, s), predictor=predictor) for s in scenes]
 
 
 def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') -> list:
     """The network inputs along every demonstration of ``scenes`` (computed once per scene, then read)."""
-    import pickle
-    from essg_policy.training import demo_sequence
     out = []
     store = paths.root / 'demo_inputs' / predictor
     store.mkdir(parents=True, exist_ok=True)
@@ -291,17 +259,13 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
         if not path.is_file():
             env = environments([scene], paths, predictor)[0]
             seqs = [demo_sequence(env, d) for d in load_demos(paths, [scene])]
-            tmp = path.with_suffix(f'.{os.getpid()}.tmp')   # lanes may share the store
-            tmp.write_bytes(pickle.dumps(seqs))
-            tmp.replace(path)
+            atomic_write(path, pickle.dumps(seqs))   # lanes may share the store
         out += pickle.loads(path.read_bytes())
     return out
 
 
 def validation_fn(envs, starts_per_scene: int = 2, seed: int = 1):
     """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end."""
-    from essg_policy.episode import start_viewpoints
-    from essg_policy.training import rollout
     plan = [(i, s) for i, e in enumerate(envs) for s in start_viewpoints(e.cache, starts_per_scene, seed)]
 
     def validate(model) -> dict:
@@ -320,9 +284,6 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
                      beta: float, seed: int) -> list:
     """One DAgger round's data: the model's own episodes on ``scenes``, every step labelled by the
     expert (written once to ``out``, then read: a round is resumable)."""
-    import pickle
-    from essg_policy.episode import start_viewpoints
-    from essg_policy.training import ExpertLabeler, rollout
     if out.is_file():
         return pickle.loads(out.read_bytes())
     seqs, generator = [], torch.Generator().manual_seed(seed)
@@ -332,9 +293,7 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
         for start in start_viewpoints(env.cache, starts_per_scene, seed + hash_scene(scene)):
             seqs.append(rollout(model, env, start, generator, expert=label, beta=beta)[0])
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(f'.{os.getpid()}.tmp')
-    tmp.write_bytes(pickle.dumps(seqs))
-    tmp.replace(out)
+    atomic_write(out, pickle.dumps(seqs))
     return seqs
 
 
@@ -344,8 +303,6 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
     current model out on the training floorplans, labels every visited state with the expert's
     action (the expert is defined for any state, §5.2.1), adds those episodes to the
     demonstrations and continues eq. 1's training. Returns the last round's best model."""
-    from essg_policy.models import load_policy
-    from essg_policy.training import TrainConfig, imitation
     demos, val_seqs, extra = demo_sequences(train, paths), demo_sequences(val, paths), []
     for r in range(rounds):
         out = paths.runs / f'policy_{variant}' / 'dagger' / f'round{r + 1}'
@@ -366,9 +323,6 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
     rounds, stage names 'dagger' and 'dagger_rl' (the plain 'il' checkpoint is kept as it is).
     """
-    from essg_policy.evaluation import policy_checkpoint
-    from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
-    from essg_policy.training import RLConfig, TrainConfig, imitation, reinforce
     imitated = 'dagger' if dagger_rounds else 'il'
     stage = f'{imitated}_rl' if il and rl else (imitated if il else 'rl')
     target = policy_checkpoint(paths.models, variant, stage)

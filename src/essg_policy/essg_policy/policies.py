@@ -14,32 +14,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from essg_graph.scene_graph import SceneGraph
+from essg_policy.errors import EssgPolicyError
 from essg_policy.frontier import FrontierExplorer
-from essg_policy.models import NUM_ACTIONS, START_ACTION, PolicyNet, load_policy
+from essg_policy.models import PolicyNet, load_policy
+from essg_policy.observation import PolicyObservation
 from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
-from essg_sim_bridge.actions import STAY, STOP, decode_action
+from essg_sim_bridge.actions import NUM_ACTIONS, STOP
 
 
-class PolicyError(ValueError):
+class PolicyError(EssgPolicyError, ValueError):
     """An unknown policy name or an unusable checkpoint."""
-
-
-@dataclass
-class PolicyObservation:
-    """What a policy may look at in step ``step`` (after the frame of that step was fused)."""
-
-    step: int
-    position: tuple[float, float, float]     # camera position in the map
-    yaw: float                               # camera heading
-    feature: np.ndarray | None               # frozen ResNet feature of the RGB frame (128,)
-    local_graph: SceneGraph                  # LSSG of this frame
-    global_graph: SceneGraph                 # GSSG after fusing it
-    scan: np.ndarray | None = None           # obstacle scan (essg_policy.scan), for the frontier baseline
-    K: np.ndarray | None = None              # intrinsics, for the frontier baseline
-    width: int = 300
-    last_action: int = START_ACTION
-    blocked: bool = False
 
 
 class Policy(ABC):
@@ -145,15 +129,6 @@ class ActingRules:
             logits = logits.clone()
             logits[obs.last_action] = -math.inf
         return logits
-
-
-def move_was_blocked(last_action: int, last_position, position, grid: float = 0.25) -> bool:
-    """Whether ``last_action`` had a move that left the camera where it was (the simulator's "blocked")."""
-    if last_position is None or not 0 <= last_action < NUM_ACTIONS:
-        return False
-    move, _ = decode_action(int(last_action))
-    moved = float(np.linalg.norm(np.asarray(position, float)[:2] - np.asarray(last_position, float)[:2]))
-    return move != STAY and moved < grid / 2
 
 
 PLAIN = ActingRules()

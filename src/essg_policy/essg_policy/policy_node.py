@@ -10,61 +10,57 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from essg_graph.conversions import ConversionError, msg_to_graph
-from essg_graph.node_runner import run_node
-from essg_perception.frame import FrameError, frame_from_msg
-from essg_sim_bridge.actions import decode_action, world_offset
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
-from essg_interfaces.msg import NavAction, RGBDFrame, SceneGraph
-from essg_policy.models import START_ACTION
-from essg_policy.policies import (
-    DEFAULT_RULES,
-    STOP,
-    ActingRules,
-    LearnedPolicy,
-    Policy,
-    PolicyError,
-    PolicyObservation,
-    move_was_blocked,
-)
-from essg_policy.scan import depth_to_scan
+from essg_common.config import Config, param
+from essg_common.errors import EssgError
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
+from essg_common.share import package_root, share_dir
+from essg_graph.conversions import msg_to_graph
+from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
+from essg_perception.frame import frame_from_msg
+from essg_policy.encoder import encode, load_encoder
+from essg_policy.evaluation import make_policy
+from essg_policy.observation import START_ACTION, PolicyObservation, frame_observation, thumbnail
+from essg_policy.policies import DEFAULT_RULES, STOP, ActingRules, LearnedPolicy, Policy
+from essg_sim_bridge.actions import EpisodeRules, decode_action, world_offset
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PARAMS = {
-    'policy': ('ours', 'ours (the trained LSSG+GSSG model), random, frontier, a variant name, or a checkpoint path'),
-    'models_dir': ('', 'directory of the trained checkpoints; empty: share/essg_policy/models'),
-    'encoder': ('', 'visual encoder weights; empty: <models_dir>/encoder.pt'),
-    'mode': ('lockstep', 'lockstep (simulation: one action per step) or free (robot: act on each new graph)'),
-    'max_steps': (40, 'the episode budget: the action of this step is a stop'),
-    'seed': (0, 'seed of the random policy (plus the episode number)'),
-    'grid': (0.25, 'the move step (m), for the goal pose'),
-    'sample': (False, 'sample the learned policy instead of taking its most likely action'),
-    'min_steps': (DEFAULT_RULES.min_steps, 'learned policies: a stop before this step is not taken (0: plain argmax)'),
-    'avoid_blocked': (DEFAULT_RULES.avoid_blocked,
-                      'learned policies: after a move that did not move the camera, not the same action again'),
-}
+
+@dataclass(frozen=True)
+class PolicyParams(Config):
+    """The policy node's parameters (ros2_ws/params/policy.yaml, robot/policy.yaml)."""
+
+    policy: str = param('ours', 'ours (the trained LSSG+GSSG model), random, frontier, a variant name, or a '
+                        'checkpoint path')
+    models_dir: str = param('', 'directory of the trained checkpoints; empty: share/essg_policy/models')
+    encoder: str = param('', 'visual encoder weights; empty: <models_dir>/encoder.pt')
+    mode: str = param('lockstep', 'lockstep (simulation: one action per step) or free (robot: act on each new '
+                      'graph)', choices=('lockstep', 'free'))
+    max_steps: int = param(40, 'the episode budget: the action of this step is a stop', low=1)
+    seed: int = param(0, 'seed of the random policy (plus the episode number)')
+    grid: float = param(0.25, 'the move step (m), for the goal pose', low=0.0, low_exclusive=True)
+    sample: bool = param(False, 'sample the learned policy instead of taking its most likely action')
+    min_steps: int = param(DEFAULT_RULES.min_steps, 'learned policies: a stop before this step is not taken '
+                           '(0: plain argmax)', low=0)
+    avoid_blocked: bool = param(DEFAULT_RULES.avoid_blocked, 'learned policies: after a move the simulator '
+                                'reports as blocked (essg/episode), not the same action again')
 
 
 def default_models_dir() -> Path:
-    from ament_index_python.packages import (
-        PackageNotFoundError,
-        get_package_share_directory,
-    )
-    try:
-        return Path(get_package_share_directory('essg_policy')) / 'models'
-    except PackageNotFoundError:
-        return Path(__file__).resolve().parents[1] / 'models'
+    """share/essg_policy/models (or the source tree's models/)."""
+    return share_dir('essg_policy', package_root(__file__)) / 'models'
 
 
 def load_named_policy(name: str, models: Path, sample: bool = False, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    from essg_policy.evaluation import make_policy
+    """A policy by name (essg_policy.evaluation.make_policy); a learned one acts greedily unless ``sample``."""
     policy = make_policy(name, models, rules)
     if isinstance(policy, LearnedPolicy):
         policy.sample = sample
@@ -72,35 +68,32 @@ def load_named_policy(name: str, models: Path, sample: bool = False, rules: Acti
 
 
 class PolicyNode(Node):
+    """Frame, local and global graph of a step in; the next action, goal and stop decision out."""
+
     def __init__(self):
         super().__init__('policy')
-        from rcl_interfaces.msg import ParameterDescriptor
-        for name, (default, text) in PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {name: self.get_parameter(name).value for name in PARAMS}
-        models = Path(p['models_dir']) if p['models_dir'] else default_models_dir()
-        rules = ActingRules(int(p['min_steps']), bool(p['avoid_blocked']))
-        self.policy = load_named_policy(p['policy'], models, p['sample'], rules)
+        p = self.params = declare_params(self, PolicyParams)
+        models = Path(p.models_dir) if p.models_dir else default_models_dir()
+        self.policy = load_named_policy(p.policy, models, p.sample, ActingRules(p.min_steps, p.avoid_blocked))
         self.encoder = None
         if isinstance(self.policy, LearnedPolicy):
-            from essg_policy.encoder import load_encoder
-            self.encoder = load_encoder(Path(p['encoder']) if p['encoder'] else models / 'encoder.pt')
-        self.mode, self.max_steps, self.seed, self.grid = p['mode'], int(p['max_steps']), int(p['seed']), float(p['grid'])
-        if self.mode not in ('lockstep', 'free'):
-            raise PolicyError(f'mode must be lockstep or free, got {self.mode!r}')
-        self.action_pub = self.create_publisher(NavAction, 'essg/action', 5)
+            self.encoder = load_encoder(Path(p.encoder) if p.encoder else models / 'encoder.pt')
+        self.rules = EpisodeRules(p.max_steps)
+        self.mode, self.seed, self.grid = p.mode, p.seed, p.grid
+        self.action_pub = self.create_publisher(NavAction, 'essg/action', COMMANDS)
         self.goal_pub = self.create_publisher(PoseStamped, 'essg/goal', 1)
         self.stop_pub = self.create_publisher(Bool, 'essg/stop', LATCHED)
-        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, 5)
-        self.create_subscription(SceneGraph, 'essg/local_graph', self.on_local, 10)
+        self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, FRAMES)
+        self.create_subscription(SceneGraph, 'essg/local_graph', self.on_local, UPDATES)
         self.create_subscription(SceneGraph, 'essg/global_graph', self.on_global, LATCHED)
+        self.create_subscription(EpisodeStatus, 'essg/episode', self.on_status, LATCHED)
         self.frames: dict[tuple[int, int], RGBDFrame] = {}
         self.locals: dict[tuple[int, int], SceneGraph] = {}
         self.globals: dict[tuple[int, int], SceneGraph] = {}
+        self.statuses: dict[tuple[int, int], EpisodeStatus] = {}
         self.episode: int | None = None
         self.acted: set[tuple[int, int]] = set()
         self.last_action = START_ACTION
-        self.last_position: np.ndarray | None = None   # camera position when last_action was chosen
         self.get_logger().info(f'policy up: {self.policy.name} ({self.mode})')
 
     # inputs -------------------------------------------------------------------------------------
@@ -112,6 +105,10 @@ class PolicyNode(Node):
 
     def on_global(self, msg: SceneGraph) -> None:
         self._keep(self.globals, msg)
+
+    def on_status(self, msg: EpisodeStatus) -> None:
+        """The simulator's status of a step: whether the move that led to it was blocked."""
+        self._keep(self.statuses, msg)
 
     def _keep(self, store: dict, msg) -> None:
         key = (int(msg.episode), int(msg.step))
@@ -127,13 +124,15 @@ class PolicyNode(Node):
             return
         if key in self.acted or not (key in self.frames and key in self.locals and key in self.globals):
             return
+        if self.statuses and key not in self.statuses and key[1] > 0:
+            return   # a simulator reports each step's status (blocked or not): act once it is here
         self._act(key, key, key)
 
     # acting -------------------------------------------------------------------------------------
     def _act(self, frame_key, local_key, global_key) -> None:
         episode, step = global_key
         if episode != self.episode:
-            self.episode, self.last_action, self.last_position = episode, START_ACTION, None
+            self.episode, self.last_action = episode, START_ACTION
             self.policy.reset(self.seed + episode)
             self.acted = {k for k in self.acted if k[0] == episode}
             self.stop_pub.publish(Bool(data=False))
@@ -141,8 +140,8 @@ class PolicyNode(Node):
         frame_msg = self.frames[frame_key]
         try:
             obs = self.observation(frame_msg, self.locals[local_key], self.globals[global_key], step)
-            action = STOP if step >= self.max_steps else self.policy.act(obs)
-        except (FrameError, ConversionError, PolicyError) as exc:
+            action = STOP if self.rules.budget_spent(step) else self.policy.act(obs)
+        except EssgError as exc:
             self.get_logger().error(f'cannot act on step {step} of episode {episode}: {exc}')
             return
         move, rotate = decode_action(action)
@@ -154,21 +153,18 @@ class PolicyNode(Node):
         self.goal_pub.publish(self.goal(out, obs))
         if action == STOP:
             self.stop_pub.publish(Bool(data=True))
-        self.last_action, self.last_position = action, np.asarray(obs.position, float)
+        self.last_action = action
 
-    def observation(self, frame_msg, local_msg, global_msg, step: int) -> PolicyObservation:
+    def observation(self, frame_msg: RGBDFrame, local_msg: SceneGraph, global_msg: SceneGraph,
+                    step: int) -> PolicyObservation:
+        """The policy's observation of a step, from its three messages (and its status, when one came)."""
         frame = frame_from_msg(frame_msg)
         feature = None
         if self.encoder is not None:
-            from essg_policy.encoder import encode, thumbnail_frame
-            feature = encode(self.encoder, thumbnail_frame(frame.rgb))[0].astype(np.float32)
-        scan = depth_to_scan(frame.depth, frame.K, frame.rotation, float(frame.position[2]))
-        return PolicyObservation(step=step, position=tuple(frame.position), yaw=frame.yaw, feature=feature,
-                                 local_graph=msg_to_graph(local_msg), global_graph=msg_to_graph(global_msg),
-                                 scan=scan, K=frame.K, width=frame.depth.shape[1],
-                                 last_action=self.last_action,
-                                 blocked=move_was_blocked(self.last_action, self.last_position, frame.position,
-                                                          self.grid))
+            feature = encode(self.encoder, thumbnail(frame.rgb)[None])[0].astype(np.float32)
+        status = self.statuses.get((int(global_msg.episode), step))
+        return frame_observation(frame, msg_to_graph(local_msg), msg_to_graph(global_msg), step, feature=feature,
+                                 last_action=self.last_action, blocked=bool(status and status.last_move_blocked))
 
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""
@@ -184,7 +180,7 @@ class PolicyNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PolicyNode, 'policy', config_errors=(PolicyError, OSError), args=args)
+    return run_node(PolicyNode, 'policy', config_errors=(EssgError, OSError), args=args)
 
 
 if __name__ == '__main__':

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from essg_common.files import atomic_path
 from essg_policy.episode import CachedEpisode
 from essg_policy.expert import Demonstration, expert_action
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
@@ -103,9 +104,9 @@ class Curves:
             writer.writerows(self.rows)
 
     def plot(self, x: str, ys: Sequence[str], title: str) -> Path:
-        import matplotlib
+        import matplotlib  # noqa: PLC0415  heavy: matplotlib
         matplotlib.use('Agg')
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # noqa: PLC0415  heavy: matplotlib
         fig, axes = plt.subplots(1, len(ys), figsize=(4.5 * len(ys), 3.5), squeeze=False)
         for ax, y in zip(axes[0], ys):
             ax.plot([r[x] for r in self.rows], [r[y] for r in self.rows])
@@ -140,11 +141,10 @@ def _resume(out: Path, model: nn.Module, optimizer) -> int:
 
 
 def _save_state(out: Path, model: nn.Module, optimizer, progress: int) -> None:
-    tmp = out / 'last.pt.tmp'
-    torch.save({'model': model.state_dict(), 'optimizer': optimizer.state_dict(), 'progress': progress,
-                'torch_rng': torch.get_rng_state(), 'numpy_rng': np.random.get_state(),
-                'python_rng': random.getstate()}, tmp)
-    tmp.replace(out / 'last.pt')
+    with atomic_path(out / 'last.pt') as tmp:
+        torch.save({'model': model.state_dict(), 'optimizer': optimizer.state_dict(), 'progress': progress,
+                    'torch_rng': torch.get_rng_state(), 'numpy_rng': np.random.get_state(),
+                    'python_rng': random.getstate()}, tmp)
 
 
 def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig, out: Path,

@@ -8,6 +8,10 @@ counter-clockwise, i.e. yaw + 90 degrees, REP 103).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+from essg_sim_bridge.errors import EssgSimBridgeError
+
 STAY, FORWARD, FORWARD_LEFT, LEFT, BACK_LEFT, BACK, BACK_RIGHT, RIGHT, FORWARD_RIGHT = range(9)
 MOVE_NAMES = ('stay', 'forward', 'forward_left', 'left', 'back_left', 'back', 'back_right', 'right',
               'forward_right')
@@ -21,7 +25,7 @@ MOVE_OFFSETS: tuple[tuple[int, int], ...] = (
     (0, 0), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
 
-class ActionError(ValueError):
+class ActionError(EssgSimBridgeError, ValueError):
     """An action index, move or rotation outside the action space."""
 
 
@@ -60,3 +64,34 @@ def world_offset(move: int, heading: int) -> tuple[int, int]:
     for _ in range(heading % 4):
         f, l = -l, f
     return f, l
+
+
+# episode rules ---------------------------------------------------------------------------------------
+RUNNING, STOPPED, MAX_STEPS = 'running', 'stopped', 'max_steps'
+MAX_EPISODE_STEPS = 40   # the paper's T <= 40
+
+
+@dataclass(frozen=True)
+class EpisodeRules:
+    """When an episode ends (paper section 5.2.2): on the stop action, or when the step budget is spent.
+
+    One rule for the sim_bridge node, the policy node and the cached episodes of training and
+    evaluation. NoS counts the actions taken, the stop included: an episode has at most
+    ``max_steps`` actions, and the frame after the last move is still observed.
+    """
+
+    max_steps: int = MAX_EPISODE_STEPS
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ActionError(f'max_steps must be an integer >= 1, got {self.max_steps!r}')
+
+    def outcome(self, action: int, moves: int) -> str:
+        """RUNNING, STOPPED or MAX_STEPS after ``action``, where ``moves`` counts the non-stop actions so far."""
+        if action == STOP:
+            return STOPPED
+        return MAX_STEPS if moves >= self.max_steps else RUNNING
+
+    def budget_spent(self, step: int) -> bool:
+        """Whether no action may follow the frame of ``step`` but the stop (the policy's answer there)."""
+        return step >= self.max_steps

@@ -30,11 +30,11 @@ import numpy as np
 
 from essg_graph.scene_graph import SceneGraph
 from essg_sim_bridge.actions import decode_action, world_offset
+from essg_sim_bridge.backend import Observation, SimConfig, SimulatorBackend, SimulatorError
 from essg_sim_bridge.ground_truth import ground_truth_graph
 from essg_sim_bridge.navigation import Viewpoint, heading_of_yaw, viewpoint_pose
 from essg_sim_bridge.render import CameraConfig
 from essg_sim_bridge.scenes import Scene, scene_from_metadata, scene_split, unity_to_map, unity_yaw_to_map
-from essg_sim_bridge.simulator import Observation, SimConfig, SimulatorBackend, SimulatorError
 
 
 class BackendUnavailableError(SimulatorError):
@@ -156,7 +156,7 @@ class Ai2ThorBackend(SimulatorBackend):
         self._camera = config.camera
         if controller is None:
             try:
-                from ai2thor.controller import Controller
+                from ai2thor.controller import Controller  # noqa: PLC0415  optional: imports ai2thor
             except ImportError as exc:
                 raise BackendUnavailableError(
                     'the ai2thor backend needs `pip install ai2thor` and its Unity build (downloaded on first '

@@ -10,10 +10,11 @@ import numpy as np
 
 from essg_graph.relationships import RelObject, ground_truth_relations
 from essg_graph.scene_graph import ObjectNode, SceneGraph
+from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.scenes import Scene, SceneObject
 
 
-class GroundTruthError(ValueError):
+class GroundTruthError(EssgSimBridgeError, ValueError):
     """An observation that does not carry what ground-truth visibility needs."""
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from essg_sim_bridge.scenes import OrientedBox, Scene, SceneObject
 
@@ -110,7 +111,6 @@ def _counter_mask(scene: Scene, counter: SceneObject, holes: bool):
     key = ('counter_mask', counter.index, holes)
     if key in scene.cache:
         return scene.cache[key]
-    from scipy import ndimage
 
     lo, hi = counter.box.min, counter.box.max
     nx, ny = max(1, int(math.ceil((hi[0] - lo[0]) / CELL))), max(1, int(math.ceil((hi[1] - lo[1]) / CELL)))
@@ -163,7 +163,6 @@ def counter_bodies(scene: Scene) -> list[OrientedBox]:
     dishwasher or oven between them, and an island's base) is the room's mesh: without it a
     counter floats. The carcass stays behind the cabinet fronts and leaves the sinks' holes open.
     """
-    from scipy import ndimage
     out = []
     for counter in scene.objects:
         bottom = float(counter.box.min[2])

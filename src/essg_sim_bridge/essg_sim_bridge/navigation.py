@@ -20,6 +20,7 @@ import numpy as np
 
 from essg_graph.scene_graph import VIEWPOINT_GRID
 from essg_sim_bridge.actions import NUM_ACTIONS, decode_action, world_offset
+from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.layout import footprint_boxes, stove_bodies
 from essg_sim_bridge.scenes import Scene
 
@@ -29,7 +30,7 @@ WORLD_DIRECTIONS: tuple[tuple[int, int], ...] = tuple(
 _DIR_INDEX = {d: i for i, d in enumerate(WORLD_DIRECTIONS)}
 
 
-class NavigationError(ValueError):
+class NavigationError(EssgSimBridgeError, ValueError):
     """A viewpoint is not reachable, or no cell of the scene is."""
 
 

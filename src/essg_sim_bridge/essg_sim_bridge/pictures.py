@@ -11,18 +11,20 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from essg_sim_bridge.appearance import instance_appearance
+from essg_sim_bridge.errors import EssgSimBridgeError
+from essg_sim_bridge.layout import footprint_boxes, stove_bodies
 from essg_sim_bridge.scenes import Scene
 
 _FURNITURE_EDGE = (0.15, 0.15, 0.15)
 
 
-class PictureError(Exception):
+class PictureError(EssgSimBridgeError):
     """A picture cannot be drawn or written."""
 
 
 def object_colour(scene: Scene, index: int) -> tuple[float, float, float]:
     """The instance's main colour in the renderer (RGB in [0, 1])."""
-    from essg_sim_bridge.appearance import instance_appearance
     obj = scene.objects[index - 1]
     return tuple(float(c) for c in instance_appearance(scene.name, obj.object_id, obj.label).colours[0])
 
@@ -36,12 +38,11 @@ def draw_topdown(ax, scene: Scene, *, grid=None, trajectory: Sequence | None = N
     field of view. Objects are drawn low to high, so a cup stays visible on its table;
     ``labels`` names the objects whose footprint is at least ``min_label_area`` m^2.
     """
-    from matplotlib.patches import Polygon, Rectangle
+    from matplotlib.patches import Polygon, Rectangle  # noqa: PLC0415  heavy: matplotlib
 
     xmin, ymin, xmax, ymax = scene.extent
     ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=(0.93, 0.91, 0.86),
                            edgecolor=(0.2, 0.2, 0.2), linewidth=3, zorder=0))
-    from essg_sim_bridge.layout import footprint_boxes, stove_bodies
     for stove in stove_bodies(scene):  # structure under free-standing burners
         ax.add_patch(Polygon(stove.footprint(), closed=True, facecolor=(0.45, 0.45, 0.47), edgecolor=_FURNITURE_EDGE,
                              linewidth=0.5, zorder=0.9))
@@ -86,7 +87,7 @@ def _draw_trajectory(ax, trajectory: Iterable, grid: float) -> None:
 
 
 def _draw_camera(ax, vp, grid: float, fov_deg: float) -> None:
-    from matplotlib.patches import Wedge
+    from matplotlib.patches import Wedge  # noqa: PLC0415  heavy: matplotlib
     x, y, yaw = vp[0] * grid, vp[1] * grid, math.degrees(vp[2] * math.pi / 2)
     ax.add_patch(Wedge((x, y), 1.2, yaw - fov_deg / 2, yaw + fov_deg / 2, facecolor=(1.0, 0.8, 0.1),
                        alpha=0.35, zorder=5))
@@ -96,7 +97,7 @@ def _draw_camera(ax, vp, grid: float, fov_deg: float) -> None:
 def topdown_figure(scene: Scene, *, grid=None, trajectory=None, viewpoint=None, fov_deg: float = 90.0,
                    size: float = 7.0):
     """A matplotlib Figure holding the top-down map (Agg backend: no display needed)."""
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # noqa: PLC0415  heavy: matplotlib
     xmin, ymin, xmax, ymax = scene.extent
     aspect = (ymax - ymin + 0.6) / max(xmax - xmin + 0.6, 1e-3)
     fig = Figure(figsize=(size, max(3.0, size * aspect)), dpi=120)
@@ -108,7 +109,7 @@ def topdown_figure(scene: Scene, *, grid=None, trajectory=None, viewpoint=None, 
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write an (H, W, 3) uint8 image as PNG."""
-    from matplotlib.image import imsave
+    from matplotlib.image import imsave  # noqa: PLC0415  heavy: matplotlib
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise PictureError(f'expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}')
@@ -120,7 +121,7 @@ def save_png(image: np.ndarray, path: str | Path) -> Path:
 
 def depth_picture(depth: np.ndarray, max_depth: float | None = None) -> np.ndarray:
     """An RGB picture of a depth image (viridis, near dark; NaN black)."""
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # noqa: PLC0415  heavy: matplotlib
     d = np.asarray(depth, float)
     finite = np.isfinite(d)
     top = max_depth or (float(np.nanmax(d)) if finite.any() else 1.0)
@@ -136,7 +137,7 @@ def instance_picture(instances: np.ndarray) -> np.ndarray:
     hue = (ids * 0.618033988749895) % 1.0
     sat = 0.55 + 0.45 * ((ids * 0.37) % 1.0)
     val = 0.65 + 0.35 * ((ids * 0.71) % 1.0)
-    from matplotlib.colors import hsv_to_rgb
+    from matplotlib.colors import hsv_to_rgb  # noqa: PLC0415  heavy: matplotlib
     rgb = hsv_to_rgb(np.stack([hue, sat, val], axis=-1))
     rgb[ids == 0] = 0.0
     return (rgb * 255).round().astype(np.uint8)

@@ -23,8 +23,10 @@ import numpy as np
 
 from essg_graph.conversions import optical_rotation
 from essg_sim_bridge.appearance import instance_appearance, pattern_factor, seeded_rng, structure_appearance
+from essg_sim_bridge.errors import EssgSimBridgeError
+from essg_sim_bridge.layout import counter_bodies, stove_bodies
 from essg_sim_bridge.scenes import Scene
-from essg_sim_bridge.shapes import object_mesh
+from essg_sim_bridge.shapes import Parts, object_mesh
 
 WALL_THICKNESS = 0.1
 SUN = np.array([0.35, 0.2, 1.0]) / np.linalg.norm([0.35, 0.2, 1.0])  # light from the ceiling
@@ -32,7 +34,7 @@ AMBIENT, SUN_WEIGHT, HEAD_WEIGHT = 0.34, 0.30, 0.42
 STRUCTURE_MATERIALS = ('floor', 'wall', 'ceiling', 'stove', 'carcass')
 
 
-class RenderError(Exception):
+class RenderError(EssgSimBridgeError):
     """The renderer got an invalid camera or pose."""
 
 
@@ -90,7 +92,6 @@ class SceneMesh:
 
 
 def _box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
-    from essg_sim_bridge.shapes import Parts
     p = Parts()
     p.box(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2], 0)
     v, f, _ = p.arrays()
@@ -99,7 +100,6 @@ def _box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 
 def structure_boxes(scene: Scene) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(material, lo, hi) of stoves, counter carcasses, the floor, the 4 walls (outside the extent), the ceiling."""
-    from essg_sim_bridge.layout import counter_bodies, stove_bodies
     xmin, ymin, xmax, ymax = scene.extent
     z0, z1, w = scene.floor_z, scene.ceiling_z, WALL_THICKNESS
     extra = [(name, np.asarray(b.center) - np.asarray(b.size) / 2, np.asarray(b.center) + np.asarray(b.size) / 2)
@@ -165,7 +165,7 @@ class Renderer:
     """Ray-casts one scene mesh from any camera pose (thread count 0: Open3D's default, all cores)."""
 
     def __init__(self, mesh: SceneMesh, camera: CameraConfig = CameraConfig(), *, threads: int = 0):
-        import open3d as o3d
+        import open3d as o3d  # noqa: PLC0415  heavy: open3d
         self.mesh, self.camera, self.threads = mesh, camera, int(threads)
         self._o3d = o3d
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from essg_graph.scene_graph import SceneGraph
+from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.ground_truth import ground_truth_graph
 from essg_sim_bridge.navigation import NavConfig, NavGrid
 from essg_sim_bridge.render import CameraConfig, Renderer, build_scene_mesh
@@ -28,7 +29,7 @@ from essg_sim_bridge.scenes import load_scene
 STREAMS = ('color', 'depth', 'info', 'pose', 'instances')
 
 
-class StreamError(ValueError):
+class StreamError(EssgSimBridgeError, ValueError):
     """A stream configuration that cannot be played (rate, frame count, drops of unknown streams)."""
 
 

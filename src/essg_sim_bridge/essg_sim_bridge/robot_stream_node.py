@@ -18,92 +18,98 @@ import json
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from essg_graph.conversions import array_to_image
-from essg_graph.node_runner import run_node
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from essg_common.config import Config, param
+from essg_common.errors import EssgError
+from essg_common.files import atomic_write
+from essg_common.node_runner import run_node
+from essg_common.parameters import declare_params
+from essg_common.qos import SENSOR
+from essg_graph.conversions import array_to_image
 from essg_interfaces.msg import Detection, DetectionArray
-from essg_sim_bridge.robot_stream import (
-    STREAMS,
-    RobotFrame,
-    RobotStream,
-    StreamConfig,
-    StreamError,
-)
-from essg_sim_bridge.scenes import SceneError
-from essg_sim_bridge.sim_bridge_node import camera_info
+from essg_sim_bridge.messages import camera_info
+from essg_sim_bridge.robot_stream import STREAMS, RobotFrame, RobotStream, StreamConfig
 
-PARAMS = {  # name: (default, description)
-    'scene': ('FloorPlan26', 'iTHOR scene'),
-    'frames': (45, 'frames of one pass of the path'),
-    'rate': (15.0, 'Hz: camera rate'),
-    'turn_deg': (360.0, 'deg the robot turns in place over one pass'),
-    'start_yaw': (0.0, 'rad: heading of the first frame'),
-    'width': (300, 'px'), 'height': (300, 'px'), 'fov_deg': (90.0, 'deg, vertical'),
-    'camera_height': (1.5, 'm: camera above base_link'), 'pitch_deg': (15.0, 'deg, positive looks down'),
-    'jitter': (0.008, 's: each stamp is nominal + uniform(-jitter, jitter), per stream'),
-    'seed': (0, 'seed of jitter and publication order'),
-    'color_topic': ('camera/color/image_raw', ''), 'depth_topic': ('camera/depth/image_raw', ''),
-    'camera_info_topic': ('camera/color/camera_info', ''), 'pose_topic': ('odom', ''),
-    'instances_topic': ('', 'ground-truth DetectionArray (simulation/test aid); empty: not published'),
-    'odom_frame': ('odom', 'frame of the odometry'), 'base_frame': ('base_link', 'its child frame'),
-    'camera_frame': ('camera_color_optical_frame', 'frame_id of images and camera info'),
-    'wait_for_start': (True, 'begin on the ~/start service (else once every topic has a subscriber, at most 5 s)'),
-    'loop': (False, 'repeat the path forever'),
-    'manifest': ('', 'write the JSON of the run here when it ends; empty: none'),
-}
-DROPS = [f'drop_{s}' for s in STREAMS]
+
+@dataclass(frozen=True)
+class RobotStreamParams(Config):
+    """The robot_stream node's parameters (ros2_ws/params/robot/ and the robot launch file)."""
+
+    scene: str = param('FloorPlan26', 'iTHOR scene')
+    frames: int = param(45, 'frames of one pass of the path', low=1)
+    rate: float = param(15.0, 'Hz: camera rate', low=0.0, low_exclusive=True)
+    turn_deg: float = param(360.0, 'deg the robot turns in place over one pass')
+    start_yaw: float = param(0.0, 'rad: heading of the first frame')
+    width: int = param(300, 'px', low=1)
+    height: int = param(300, 'px', low=1)
+    fov_deg: float = param(90.0, 'deg, vertical', low=0.0, high=180.0, low_exclusive=True)
+    camera_height: float = param(1.5, 'm: camera above base_link')
+    pitch_deg: float = param(15.0, 'deg, positive looks down')
+    jitter: float = param(0.008, 's: each stamp is nominal + uniform(-jitter, jitter), per stream', low=0.0)
+    seed: int = param(0, 'seed of jitter and publication order')
+    color_topic: str = param('camera/color/image_raw', 'colour image topic')
+    depth_topic: str = param('camera/depth/image_raw', 'depth image topic (16UC1 mm)')
+    camera_info_topic: str = param('camera/color/camera_info', 'camera info topic')
+    pose_topic: str = param('odom', 'odometry topic')
+    instances_topic: str = param('', 'ground-truth DetectionArray (simulation/test aid); empty: not published')
+    odom_frame: str = param('odom', 'frame of the odometry')
+    base_frame: str = param('base_link', 'its child frame')
+    camera_frame: str = param('camera_color_optical_frame', 'frame_id of images and camera info')
+    wait_for_start: bool = param(True, 'begin on the ~/start service (else once every topic has a subscriber, '
+                                 'at most 5 s)')
+    loop: bool = param(False, 'repeat the path forever')
+    manifest: str = param('', 'write the JSON of the run here when it ends; empty: none')
+    drop_color: list = param([], 'frame indices of the colour stream not sent', item_type=int)
+    drop_depth: list = param([], 'frame indices of the depth stream not sent', item_type=int)
+    drop_info: list = param([], 'frame indices of the camera info stream not sent', item_type=int)
+    drop_pose: list = param([], 'frame indices of the pose stream not sent', item_type=int)
+    drop_instances: list = param([], 'frame indices of the instances stream not sent', item_type=int)
+
+    def stream_config(self) -> StreamConfig:
+        """The simulated camera path these parameters ask for."""
+        drops = {s: tuple(int(v) for v in getattr(self, f'drop_{s}')) for s in STREAMS}
+        return StreamConfig(scene=self.scene, frames=self.frames, rate=self.rate, turn_deg=self.turn_deg,
+                            start_yaw=self.start_yaw, width=self.width, height=self.height, fov_deg=self.fov_deg,
+                            camera_height=self.camera_height, pitch_deg=self.pitch_deg, jitter=self.jitter,
+                            seed=self.seed, drops={s: v for s, v in drops.items() if v})
 
 
 class RobotStreamNode(Node):
+    """Publishes a simulated robot's camera, depth, camera info and odometry at camera rate."""
+
     def __init__(self):
         super().__init__('robot_stream')
-        for name, (default, text) in PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        for name in DROPS:
-            self.declare_parameter(name, Parameter.Type.INTEGER_ARRAY,
-                                   ParameterDescriptor(description='frame indices of this stream not sent'))
-        p = {name: self.get_parameter(name).value for name in PARAMS}
-        drops = {name[5:]: self._int_list(name) for name in DROPS}
-        self.p = p
-        config = StreamConfig(scene=p['scene'], frames=int(p['frames']), rate=float(p['rate']),
-                              turn_deg=float(p['turn_deg']), start_yaw=float(p['start_yaw']), width=int(p['width']),
-                              height=int(p['height']), fov_deg=float(p['fov_deg']),
-                              camera_height=float(p['camera_height']), pitch_deg=float(p['pitch_deg']),
-                              jitter=float(p['jitter']), seed=int(p['seed']),
-                              drops={s: v for s, v in drops.items() if v})
+        p = self.p = declare_params(self, RobotStreamParams)
+        config = p.stream_config()
         started = time.perf_counter()
         self.stream = RobotStream(config)
         for i in range(config.frames):   # render everything first: publishing must keep the camera's rate
             self.stream.frame(i)
         self.get_logger().info(f'{config.frames} frames of {config.scene} rendered in '
                                f'{time.perf_counter() - started:.1f} s; robot at {self.stream.position}')
-        qos = qos_profile_sensor_data
-        self.pubs = {'color': self.create_publisher(Image, p['color_topic'], qos),
-                     'depth': self.create_publisher(Image, p['depth_topic'], qos),
-                     'info': self.create_publisher(CameraInfo, p['camera_info_topic'], qos),
-                     'pose': self.create_publisher(Odometry, p['pose_topic'], qos)}
-        if p['instances_topic']:
-            self.pubs['instances'] = self.create_publisher(DetectionArray, p['instances_topic'], qos)
+        self.pubs = {'color': self.create_publisher(Image, p.color_topic, SENSOR),
+                     'depth': self.create_publisher(Image, p.depth_topic, SENSOR),
+                     'info': self.create_publisher(CameraInfo, p.camera_info_topic, SENSOR),
+                     'pose': self.create_publisher(Odometry, p.pose_topic, SENSOR)}
+        if p.instances_topic:
+            self.pubs['instances'] = self.create_publisher(DetectionArray, p.instances_topic, SENSOR)
         self.sent = {s: 0 for s in self.pubs}
         self.stamps: list[dict[str, float]] = []
         self._run: threading.Thread | None = None
         self._stop = threading.Event()
         self.create_service(Trigger, '~/start', self.on_start)
         self.create_service(Trigger, '~/status', self.on_status)
-        if not p['wait_for_start']:   # begin once every topic has a subscriber (at most 5 s): nothing is lost to discovery
+        if not p.wait_for_start:   # begin once every topic has a subscriber (at most 5 s): nothing is lost to discovery
             self._waiting_since = time.monotonic()
             self._wait_timer = self.create_timer(0.1, self._begin_when_subscribed)
 
@@ -113,12 +119,6 @@ class RobotStreamNode(Node):
         if all(p.get_subscription_count() for p in self.pubs.values()) or time.monotonic() - self._waiting_since > 5:
             self._wait_timer.cancel()
             self._begin()
-
-    def _int_list(self, name: str) -> tuple[int, ...]:
-        try:   # an integer-array parameter without a default stays uninitialised until it is set
-            return tuple(int(v) for v in self.get_parameter(name).value)
-        except ParameterUninitializedException:
-            return ()
 
     # running -----------------------------------------------------------------------------------------
     def on_start(self, request, response):
@@ -150,7 +150,7 @@ class RobotStreamNode(Node):
                     return
                 self._publish(self.stream.frame(i), start_ns + int(round(passes * c.frames / c.rate * 1e9)))
             passes += 1
-            if not self.p['loop']:
+            if not self.p.loop:
                 break
         self._finish()
 
@@ -164,7 +164,7 @@ class RobotStreamNode(Node):
 
     def _message(self, stream: str, f: RobotFrame, stamp: Time):
         p = self.p
-        cam = Header(stamp=stamp, frame_id=p['camera_frame'])
+        cam = Header(stamp=stamp, frame_id=p.camera_frame)
         if stream == 'color':
             return array_to_image(f.rgb, 'rgb8', cam)
         if stream == 'depth':
@@ -172,7 +172,7 @@ class RobotStreamNode(Node):
         if stream == 'info':
             return camera_info(self.stream.K, f.rgb.shape[1], f.rgb.shape[0], cam)
         if stream == 'pose':
-            msg = Odometry(header=Header(stamp=stamp, frame_id=p['odom_frame']), child_frame_id=p['base_frame'])
+            msg = Odometry(header=Header(stamp=stamp, frame_id=p.odom_frame), child_frame_id=p.base_frame)
             x, y, yaw = f.base
             msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = x, y, f.floor_z
             msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = np.sin(yaw / 2), np.cos(yaw / 2)
@@ -183,15 +183,12 @@ class RobotStreamNode(Node):
         summary = self.stream.summary()
         summary['sent'] = self.sent
         self.get_logger().info(f'run done: sent {self.sent}')
-        if self.p['manifest']:
+        if self.p.manifest:
             seen = self.stream.visible(min_pixels=1)
             summary['stamps'] = self.stamps
             summary['objects_seen'] = {str(k): {'label': self.stream.scene.objects[k - 1].label, 'frames': n}
                                        for k, n in sorted(seen.items())}
-            path = Path(self.p['manifest'])
-            tmp = path.with_suffix('.tmp')
-            tmp.write_text(json.dumps(summary, indent=1))
-            tmp.replace(path)   # readers never see half a file
+            atomic_write(Path(self.p.manifest), json.dumps(summary, indent=1))   # readers never see half a file
 
     def stop(self) -> None:
         self._stop.set()
@@ -217,7 +214,8 @@ def _time(ns: int) -> Time:
 
 
 def main(args=None) -> int:
-    return run_node(RobotStreamNode, 'robot_stream', config_errors=(StreamError, SceneError), on_exit=lambda node: node.stop(), args=args)
+    return run_node(RobotStreamNode, 'robot_stream', config_errors=(EssgError,), on_exit=lambda node: node.stop(),
+                    args=args)
 
 
 if __name__ == '__main__':

@@ -34,6 +34,7 @@ import numpy as np
 
 from essg_graph.labels import CLASS_INDEX
 from essg_graph.scene_graph import Box3D
+from essg_sim_bridge.errors import EssgSimBridgeError
 
 METADATA_ENV = 'ESSG_SCENE_METADATA'  # overrides the path of the metadata JSON
 
@@ -52,7 +53,7 @@ ROBOTHOR_MARGIN = 0.4         # metres added around the objects' extent (RoboTHO
 SNAP_DEGREES = 2.0            # yaws this close to a multiple of 90 degrees are treated as exact
 
 
-class SceneError(Exception):
+class SceneError(EssgSimBridgeError):
     """The scene metadata cannot be read or is inconsistent."""
 
 
@@ -200,7 +201,7 @@ def metadata_path() -> Path:
     if os.environ.get(METADATA_ENV):
         return Path(os.environ[METADATA_ENV])
     try:
-        import procthor
+        import procthor  # noqa: PLC0415  optional
     except ImportError:
         raise SceneError('the procthor wheel is not installed (pip install --no-deps procthor) and '
                          f'{METADATA_ENV} is not set: no scene metadata') from None

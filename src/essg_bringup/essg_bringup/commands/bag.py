@@ -86,6 +86,7 @@ def _recover(args: argparse.Namespace) -> int:
 
 def _play(args: argparse.Namespace) -> int:
     import rclpy
+
     from essg_bringup.bag_player import PlayError, PlayOptions, parse_remaps, play
 
     try:

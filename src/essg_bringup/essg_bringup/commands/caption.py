@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from essg_graph.caption_metrics import caption_scores, reference_caption
-    from essg_graph.captioning import CaptionError, Captioner
+    from essg_graph.captioning import Captioner, CaptionError
     from essg_graph.scene_graph import GraphError, SceneGraph
 
     captioner = Captioner(comparisons=args.comparisons)

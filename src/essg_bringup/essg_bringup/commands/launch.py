@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 HELP = 'start the nodes of a launch file (YAML), each as its own process'
 
@@ -18,22 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='shut down after this many seconds (default: run until Ctrl-C)')
 
 
-def resolve_launch_file(name: str) -> Path:
-    """A path as given, else a file of essg_bringup's installed config/ directory."""
-    path = Path(name)
-    if path.is_file():
-        return path
-    from ament_index_python.packages import get_package_share_directory
-    for candidate in (name, f'{name}.yaml'):
-        installed = Path(get_package_share_directory('essg_bringup')) / 'config' / candidate
-        if installed.is_file():
-            return installed
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
-    from essg_bringup.launch_config import LaunchConfigError, load, parse_overrides
-    from essg_bringup.launcher import LaunchError, Launcher
+    from essg_bringup.launch_config import LaunchConfigError, load, parse_overrides, resolve_launch_file
+    from essg_bringup.launcher import Launcher, LaunchError
 
     try:
         config = load(resolve_launch_file(args.file), parse_overrides(args.overrides))

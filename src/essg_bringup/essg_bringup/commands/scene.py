@@ -117,9 +117,10 @@ def _best_viewpoint(sim, limit: int = 240):
 def _show(args) -> int:
     import numpy as np
 
+    from essg_sim_bridge.backend import SimConfig
     from essg_sim_bridge.ground_truth import visible_objects
     from essg_sim_bridge.pictures import depth_picture, instance_picture, save_png, topdown_figure
-    from essg_sim_bridge.simulator import EmbeddedSimulator, SimConfig
+    from essg_sim_bridge.simulator import EmbeddedSimulator
     sim = EmbeddedSimulator(SimConfig(width=args.width, height=args.height, fov_deg=args.fov,
                                       camera_pitch_deg=args.pitch))
     sim.load(args.name)

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.scenes import Scene, SceneObject
 
 SEGMENTS = 12  # around a revolved primitive
 
 
-class ShapeError(Exception):
+class ShapeError(EssgSimBridgeError):
     """A shape could not be built for an object."""
 
 

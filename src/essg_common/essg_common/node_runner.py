@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import sys
-from typing import Callable, TypeVar
+from collections.abc import Callable
+from typing import TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from essg_common.errors import ConfigError
 
 N = TypeVar('N', bound=Node)
 
@@ -15,14 +18,15 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
              on_exit: Callable[[N], None] | None = None, args: list[str] | None = None) -> int:
     """Spin the node ``make()`` until Ctrl-C / SIGTERM / shutdown; return the process exit code.
 
-    An exception of ``config_errors`` while building the node (an invalid parameter, a missing
-    checkpoint) is printed with the node's name and gives exit code 2, without a traceback.
+    A ConfigError (essg_common.parameters: a parameter out of range, of the wrong type) or an
+    exception of ``config_errors`` while building the node (a missing checkpoint, an unknown
+    scene) is printed with the node's name and gives exit code 2, without a traceback.
     ``on_exit`` runs before the node is destroyed (final counts, closing files).
     """
     rclpy.init(args=sys.argv if args is None else args)
     try:
         node = make()
-    except config_errors as exc:
+    except (ConfigError, *config_errors) as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2

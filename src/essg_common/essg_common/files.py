@@ -1,0 +1,49 @@
+"""Files that are complete or absent: written to a temporary name beside the target, then renamed.
+
+A crash, a kill or a full disk mid-write leaves the old file (or none), never half a new one,
+so a resumable stage that finds a file can trust it. The temporary name carries the process id:
+two processes writing the same target never share a temporary file.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+
+def temporary_path(target: str | Path) -> Path:
+    """The temporary name used while ``target`` is written (same directory, same suffix)."""
+    target = Path(target)
+    return target.with_name(f'.{target.stem}.{os.getpid()}.tmp{target.suffix}')
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write; on success it replaces ``target``, on an error it is removed.
+
+        with atomic_path(out / 'nodes.npz') as tmp:
+            np.savez_compressed(tmp, **arrays)
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_path(target)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def atomic_write(target: str | Path, data: bytes | str) -> Path:
+    """Write ``data`` (text as UTF-8) to ``target`` atomically; returns ``target``."""
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+    return Path(target)
+
+
+def is_temporary(path: str | Path) -> bool:
+    """Whether ``path`` is a temporary file of atomic_path (to be skipped by readers of a directory)."""
+    name = Path(path).name
+    return name.startswith('.') and '.tmp' in name
