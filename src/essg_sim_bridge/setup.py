@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='ESSG developers',
     maintainer_email='essg@example.org',
-    description='Embedded simulator on the iTHOR layouts (Open3D ray casting), the AI2-THOR adapter and the sim_bridge node.',
+    description=('Embedded simulator on the iTHOR layouts (Open3D ray casting), the AI2-THOR adapter '
+                 'and the sim_bridge node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -44,6 +44,7 @@ class BoxIndex:
         return self._boxes[key]
 
     def clear(self) -> None:
+        """Remove every box."""
         self._cells.clear()
         self._boxes.clear()
         self._span.clear()

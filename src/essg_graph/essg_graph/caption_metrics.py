@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import re
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
-from typing import Iterable
 
 import sacrebleu
 
@@ -122,10 +122,12 @@ class ParsedCaption:
 
     @property
     def relation_counts(self) -> Counter:
+        """How many times the caption states each (subject, predicate, object) triple."""
         return Counter(self.relations)
 
 
 def split_sentences(text: str) -> list[str]:
+    """The sentences of ``text`` (split after each full stop), without empty ones."""
     return [s for s in _SENTENCE_END.split(text.strip()) if s]
 
 
@@ -185,6 +187,7 @@ class CaptionScores:
     sentences: int
 
     def as_dict(self) -> dict:
+        """The scores as a plain dict (field name -> value)."""
         return asdict(self)
 
 
@@ -265,6 +268,7 @@ class CaptionSummary:
     words: float                 # mean caption length
 
     def as_dict(self) -> dict:
+        """The summary as a plain dict (field name -> value)."""
         return asdict(self)
 
 
@@ -320,6 +324,7 @@ class CaptionEvaluator:
         return scores
 
     def summary(self) -> CaptionSummary:
+        """The summary of the episodes added so far (corpus BLEU included)."""
         return summarize(self.scores, self.hypotheses, self.references)
 
     def rows(self) -> list[dict]:

@@ -94,6 +94,7 @@ class CaptionerNode(Node):
 
     # inputs --------------------------------------------------------------------------------------
     def on_graph(self, msg) -> None:
+        """Handle an essg/global_graph message: caption the graph (a malformed or stale one is logged, dropped)."""
         try:
             graph = msg_to_graph(msg)
             validate_graph(graph)
@@ -105,6 +106,7 @@ class CaptionerNode(Node):
         self._caption(graph)
 
     def on_update(self, msg) -> None:
+        """Handle an essg/graph_update message: apply it to the last graph and caption the result."""
         episode, step = int(msg.episode), int(msg.step)
         if episode == self.episode and step <= self.step:
             return  # the step was captioned from its full graph already
@@ -155,6 +157,7 @@ class CaptionerNode(Node):
 
 
 def main(args=None) -> int:
+    """Run the captioner node until shutdown; return the process exit status."""
     return run_node(CaptionerNode, 'captioner', config_errors=(EssgError,), args=args)
 
 

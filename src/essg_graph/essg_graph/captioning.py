@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import re
 from collections import Counter, defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CATEGORY_OF, CLASS_INDEX, PREDICATE_INDEX
@@ -217,6 +217,7 @@ class Statement:
 
     @property
     def category(self) -> str:
+        """The category of the predicate (one of ``labels.PREDICATE_CATEGORIES``)."""
         return CATEGORY_OF[self.predicate]
 
     @property

@@ -118,6 +118,7 @@ def cloud_to_fields(msg: PointCloud2) -> dict[str, np.ndarray]:
 
 # scene graphs ------------------------------------------------------------------------------------
 def node_to_msg(node: ObjectNode):
+    """An ObjectNode message of a node (class scores sorted by label, the count of viewpoints only)."""
     labels = sorted(node.class_scores)
     return ObjectNodeMsg(
         id=int(node.id), label=node.label, score=float(node.score), class_labels=labels,
@@ -129,6 +130,7 @@ def node_to_msg(node: ObjectNode):
 
 
 def msg_to_node(msg) -> ObjectNode:
+    """An ObjectNode from its message; ConversionError when the class scores or the box are malformed."""
     if len(msg.class_labels) != len(msg.class_scores):
         raise ConversionError(f'node {msg.id}: {len(msg.class_labels)} class labels but '
                               f'{len(msg.class_scores)} scores')
@@ -164,6 +166,7 @@ def graph_to_msg(graph: SceneGraph, header=None, local: LocalSceneGraph | None =
 
 
 def msg_to_graph(msg) -> SceneGraph:
+    """A SceneGraph from its message; ConversionError when a node or an edge is malformed."""
     graph = SceneGraph(scene=msg.scene, episode=int(msg.episode), step=int(msg.step))
     for n in msg.nodes:
         graph.add_node(msg_to_node(n))
@@ -246,6 +249,7 @@ def quaternion_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
 
 
 def matrix_from_quaternion(q) -> np.ndarray:
+    """Rotation matrix of an (x, y, z, w) quaternion, normalised; ConversionError when it is zero or not finite."""
     x, y, z, w = q
     n = x * x + y * y + z * z + w * w
     if not np.isfinite(n) or n < 1e-12:

@@ -106,6 +106,7 @@ class GlobalGraphNode(Node):
 
     # fusion ---------------------------------------------------------------------------------------
     def on_local_graph(self, msg: SceneGraphMsg) -> None:
+        """Handle an essg/local_graph message: fuse it into the global graph, publish the update and graph."""
         log = self.get_logger()
         where = f'local graph (episode {msg.episode}, step {msg.step})'
         if msg.header.frame_id and msg.header.frame_id != self.frame_id:
@@ -175,6 +176,7 @@ class GlobalGraphNode(Node):
 
     # services -------------------------------------------------------------------------------------
     def on_get_graph(self, request, response):
+        """Serve essg/get_graph: the global graph, or its nodes of one label when ``request.label`` is set."""
         label = request.label.strip()
         if label and label not in CLASS_INDEX:
             response.success = False
@@ -187,6 +189,7 @@ class GlobalGraphNode(Node):
         return response
 
     def on_save_graph(self, request, response):
+        """Serve essg/save_graph: write the global graph as JSON or PNG (relative paths under output_dir)."""
         fmt = (request.format or 'json').strip().lower()
         if fmt not in ('json', 'png'):
             response.success, response.message = False, f"unknown format {request.format!r} (use 'json' or 'png')"
@@ -208,6 +211,7 @@ class GlobalGraphNode(Node):
         return response
 
     def on_reset_graph(self, request, response):
+        """Serve essg/reset_graph (Trigger): empty the global graph and publish the empty graph."""
         n = len(self.fusion.graph.nodes)
         self.fusion.reset()
         self._episode, self._fused_steps, self._last_msg, self._pending = None, set(), None, None
@@ -218,6 +222,7 @@ class GlobalGraphNode(Node):
 
 
 def main(args=None) -> int:
+    """Run the global graph node until shutdown; return the process exit status."""
     return run_node(GlobalGraphNode, 'global_graph', config_errors=(EssgError,), args=args)
 
 

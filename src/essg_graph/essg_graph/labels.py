@@ -59,6 +59,7 @@ def class_index(label: str) -> int:
 
 
 def predicate_index(predicate: str) -> int:
+    """Index of a predicate; ValueError naming the predicate when it is not in the set."""
     try:
         return PREDICATE_INDEX[predicate]
     except KeyError:

@@ -36,6 +36,7 @@ class MarkerBuilder:
         self._link_ids: dict[tuple[int, int], int] = {}
 
     def build(self, graph: SceneGraph, stamp=None) -> MarkerArray:
+        """The MarkerArray of ``graph`` (a DELETEALL first), each marker stamped with ``stamp`` when given."""
         clear = Marker(action=Marker.DELETEALL)
         clear.header.frame_id = self.frame_id
         out = [clear]

@@ -85,6 +85,7 @@ class GraphMetrics:
     node_matches: dict[int, int] = field(default_factory=dict, compare=False)  # predicted id -> GT id
 
     def as_dict(self) -> dict[str, float]:
+        """The precisions, recalls, F1 scores and counts as a dict (without the node matches)."""
         return {k: getattr(self, k) for k in ('p_node', 'r_node', 'f1_node', 'p_edge', 'r_edge', 'f1_edge',
                                               'tp_node', 'n_pred_node', 'n_gt_node', 'tp_edge',
                                               'n_pred_edge', 'n_gt_edge')}
@@ -124,10 +125,12 @@ class GroundTruthIndex:
 
     @property
     def num_nodes(self) -> int:
+        """Number of ground-truth nodes."""
         return len(self._ids)
 
     @property
     def num_edges(self) -> int:
+        """Number of ground-truth edges."""
         return len(self._edge_keys)
 
     def _edge_key(self, s, o, p):
@@ -268,6 +271,7 @@ class ResultsTable:
         self.results: list[EpisodeResult] = list(results)
 
     def add(self, method: str, steps: int, metrics: GraphMetrics, scene: str = '') -> None:
+        """Add the result of one episode of ``method``."""
         self.results.append(EpisodeResult(method, int(steps), metrics, scene))
 
     def methods(self) -> list[str]:
@@ -275,10 +279,12 @@ class ResultsTable:
         return list(dict.fromkeys(r.method for r in self.results))
 
     def summary(self) -> dict[str, dict[str, float]]:
+        """Per method: the mean of each table column over its episodes, and its number of episodes."""
         return {m: {**average([r for r in self.results if r.method == m]),
                     'episodes': sum(r.method == m for r in self.results)} for m in self.methods()}
 
     def to_text(self, title: str = '') -> str:
+        """The summary as a fixed-width text table, one row per method, under ``title`` when given."""
         width = max([len(m) for m in self.methods()] + [6])
         head = f'{"method":<{width}}  ' + ' '.join(f'{c:>8}' for c in TABLE_COLUMNS) + '  episodes'
         lines = [title] if title else []

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -39,12 +39,14 @@ class Box3D:
         object.__setattr__(self, 'size', tuple(float(v) for v in self.size))
 
     @classmethod
-    def from_min_max(cls, lo: Iterable[float], hi: Iterable[float]) -> 'Box3D':
+    def from_min_max(cls, lo: Iterable[float], hi: Iterable[float]) -> Box3D:
+        """The box spanning the corners ``lo`` and ``hi``."""
         lo, hi = np.asarray(list(lo), float), np.asarray(list(hi), float)
         return cls(tuple((lo + hi) / 2), tuple(hi - lo))
 
     @classmethod
-    def from_points(cls, points: np.ndarray) -> 'Box3D':
+    def from_points(cls, points: np.ndarray) -> Box3D:
+        """The smallest box holding the (N, 3) points; GraphError when there are none."""
         points = np.asarray(points, float).reshape(-1, 3)
         if len(points) == 0:
             raise GraphError('cannot make a box from no points')
@@ -52,14 +54,17 @@ class Box3D:
 
     @property
     def min(self) -> np.ndarray:
+        """The minimum corner (x, y, z)."""
         return np.asarray(self.center) - np.asarray(self.size) / 2
 
     @property
     def max(self) -> np.ndarray:
+        """The maximum corner (x, y, z)."""
         return np.asarray(self.center) + np.asarray(self.size) / 2
 
     @property
     def volume(self) -> float:
+        """Volume in cubic metres."""
         return float(np.prod(self.size))
 
     def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
@@ -67,19 +72,22 @@ class Box3D:
         points = np.asarray(points, float).reshape(-1, 3)
         return np.all((points >= self.min - margin) & (points <= self.max + margin), axis=1)
 
-    def intersection_volume(self, other: 'Box3D') -> float:
+    def intersection_volume(self, other: Box3D) -> float:
+        """Volume of the overlap of the two boxes (0 when they do not overlap)."""
         overlap = np.minimum(self.max, other.max) - np.maximum(self.min, other.min)
         return float(np.prod(np.clip(overlap, 0.0, None)))
 
-    def iou(self, other: 'Box3D') -> float:
+    def iou(self, other: Box3D) -> float:
+        """Intersection over union of the two boxes' volumes (0 when both are empty)."""
         inter = self.intersection_volume(other)
         union = self.volume + other.volume - inter
         return inter / union if union > 0 else 0.0
 
-    def union(self, other: 'Box3D') -> 'Box3D':
+    def union(self, other: Box3D) -> Box3D:
+        """The smallest box holding both boxes."""
         return Box3D.from_min_max(np.minimum(self.min, other.min), np.maximum(self.max, other.max))
 
-    def gap(self, other: 'Box3D') -> float:
+    def gap(self, other: Box3D) -> float:
         """Euclidean distance between the two boxes (0 when they touch or overlap)."""
         d = np.maximum(0.0, np.maximum(self.min - other.max, other.min - self.max))
         return float(np.linalg.norm(d))
@@ -144,10 +152,12 @@ class SceneGraph:
     step: int = 0
 
     def add_node(self, node: ObjectNode) -> ObjectNode:
+        """Add (or replace) a node under its id; return it."""
         self.nodes[node.id] = node
         return node
 
     def add_edge(self, relation: Relation) -> Relation:
+        """Add (or replace) the edge subject -> object; GraphError for a self-loop or an unknown node."""
         if relation.subject not in self.nodes or relation.object not in self.nodes:
             raise GraphError(f'edge {relation} names a node that is not in the graph')
         if relation.subject == relation.object:
@@ -164,18 +174,22 @@ class SceneGraph:
         return gone
 
     def relations(self) -> Iterator[Relation]:
+        """The edges, in insertion order."""
         return iter(self.edges.values())
 
     def labels(self) -> list[str]:
+        """The label of each node, in insertion order."""
         return [n.label for n in self.nodes.values()]
 
-    def subgraph(self, node_ids: Iterable[int]) -> 'SceneGraph':
+    def subgraph(self, node_ids: Iterable[int]) -> SceneGraph:
+        """The graph restricted to ``node_ids`` (ids not in the graph are ignored) and the edges between them."""
         keep = set(node_ids) & set(self.nodes)
         return SceneGraph(nodes={i: self.nodes[i] for i in sorted(keep)},
                           edges={k: r for k, r in self.edges.items() if k[0] in keep and k[1] in keep},
                           scene=self.scene, episode=self.episode, step=self.step)
 
-    def by_label(self, label: str) -> 'SceneGraph':
+    def by_label(self, label: str) -> SceneGraph:
+        """The subgraph of the nodes labelled ``label``."""
         return self.subgraph(i for i, n in self.nodes.items() if n.label == label)
 
     # networkx node-link JSON ------------------------------------------------------------------
@@ -196,7 +210,8 @@ class SceneGraph:
         }
 
     @classmethod
-    def from_node_link(cls, data: dict) -> 'SceneGraph':
+    def from_node_link(cls, data: dict) -> SceneGraph:
+        """A graph from node-link data (as ``to_node_link`` writes it); GraphError when it is malformed."""
         try:
             meta = data.get('graph', {})
             graph = cls(scene=meta.get('scene', ''), episode=int(meta.get('episode', 0)),
@@ -216,13 +231,15 @@ class SceneGraph:
         return graph
 
     def save_json(self, path: str | Path) -> Path:
+        """Write the graph as node-link JSON to ``path`` (parents created); return the path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(self.to_node_link(), indent=1))
         return path
 
     @classmethod
-    def load_json(cls, path: str | Path) -> 'SceneGraph':
+    def load_json(cls, path: str | Path) -> SceneGraph:
+        """Read a graph written by ``save_json``; GraphError when the file is unreadable or malformed."""
         try:
             return cls.from_node_link(json.loads(Path(path).read_text()))
         except (OSError, json.JSONDecodeError) as exc:

@@ -49,21 +49,23 @@ STOP = action_index(STAY, NO_ROTATION)
 
 
 def is_stop(index: int) -> bool:
+    """Whether an action index is the stop action."""
     return index == STOP
 
 
 def action_name(index: int) -> str:
+    """Readable name of an action index ('stop', or move+rotation such as 'forward+rotate_left')."""
     move, rotate = decode_action(index)
     return 'stop' if index == STOP else f'{MOVE_NAMES[move]}+{ROTATE_NAMES[rotate]}'
 
 
 def world_offset(move: int, heading: int) -> tuple[int, int]:
     """Grid offset (dx, dy) in map of ``move`` made with ``heading`` (0 = +x, 1 = +y, 2 = -x, 3 = -y)."""
-    f, l = MOVE_OFFSETS[move]
+    f, left = MOVE_OFFSETS[move]
     # heading h turns the agent frame by h * 90 degrees: forward (1,0)->(0,1)->(-1,0)->(0,-1)
     for _ in range(heading % 4):
-        f, l = -l, f
-    return f, l
+        f, left = -left, f
+    return f, left
 
 
 # episode rules ---------------------------------------------------------------------------------------

@@ -24,7 +24,8 @@ The mapping, in the same conventions as the embedded backend:
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -149,8 +150,9 @@ class Ai2ThorBackend(SimulatorBackend):
 
     name = 'ai2thor'
 
-    def __init__(self, config: SimConfig = SimConfig(), *, controller: Any = None, **controller_kwargs):
+    def __init__(self, config: SimConfig | None = None, *, controller: Any = None, **controller_kwargs):
         super().__init__()
+        config = config or SimConfig()
         self.config = config
         self.grid_size = config.grid
         self._camera = config.camera
@@ -195,12 +197,15 @@ class Ai2ThorBackend(SimulatorBackend):
                                       blocked=blocked, action=action, grid=self.config.grid)
 
     def viewpoints(self) -> list[Viewpoint]:
+        """Every reachable cell x 4 headings, sorted."""
         return [Viewpoint(ix, iy, h) for ix, iy in sorted(self._cells) for h in range(4)]
 
     def is_reachable(self, viewpoint) -> bool:
+        """Whether the viewpoint's cell is reachable and its heading is one of 0..3."""
         return (viewpoint[0], viewpoint[1]) in self._cells and 0 <= viewpoint[2] < 4
 
     def transition(self, viewpoint, action: int) -> tuple[Viewpoint, bool]:
+        """(next viewpoint, blocked): the move first (blocked: the agent stays), then the rotation."""
         move, rotate = decode_action(action)
         dx, dy = world_offset(move, viewpoint[2])
         target = (viewpoint[0] + dx, viewpoint[1] + dy)
@@ -209,23 +214,28 @@ class Ai2ThorBackend(SimulatorBackend):
         return Viewpoint(ix, iy, (viewpoint[2] + rotate) % 4), blocked
 
     def random_viewpoint(self, seed: int) -> Viewpoint:
+        """A reachable viewpoint drawn with ``seed`` (the same seed gives the same viewpoint)."""
         rng = np.random.default_rng(seed)
         cells = sorted(self._cells)
         ix, iy = cells[int(rng.integers(len(cells)))]
         return Viewpoint(ix, iy, int(rng.integers(4)))
 
     def nearest_viewpoint(self, x: float, y: float, yaw: float) -> Viewpoint:
+        """The reachable cell nearest to the map point (x, y), at the heading nearest to ``yaw``."""
         g = self.config.grid
         ix, iy = min(sorted(self._cells), key=lambda c: (c[0] * g - x) ** 2 + (c[1] * g - y) ** 2)
         return Viewpoint(ix, iy, heading_of_yaw(yaw))
 
     def ground_truth(self) -> SceneGraph:
+        """The current scene's ground-truth scene graph, from its AI2-THOR metadata."""
         return ground_truth_graph(self.scene)
 
     def intrinsics(self) -> np.ndarray:
+        """The 3x3 pinhole matrix K of the camera."""
         return self._camera.intrinsics()
 
     def close(self) -> None:
+        """Stop the AI2-THOR controller (its Unity process)."""
         stop = getattr(self._controller, 'stop', None)
         if stop is not None:
             stop()

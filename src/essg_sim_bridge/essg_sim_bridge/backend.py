@@ -47,11 +47,13 @@ class SimConfig:
 
     @property
     def camera(self) -> CameraConfig:
+        """The camera settings as a CameraConfig."""
         return CameraConfig(width=self.width, height=self.height, fov_deg=self.fov_deg,
                             camera_height=self.camera_height, pitch_deg=self.camera_pitch_deg)
 
     @property
     def nav(self) -> NavConfig:
+        """The navigation settings as a NavConfig."""
         return NavConfig(grid=self.grid, agent_radius=self.agent_radius)
 
 
@@ -77,6 +79,7 @@ class Observation:
 
     @property
     def stopped(self) -> bool:
+        """Whether the action that led here was the stop action."""
         return self.action == STOP
 
 
@@ -134,20 +137,24 @@ class SimulatorBackend(ABC):
     # state ------------------------------------------------------------------------------------------
     @property
     def scene(self) -> Scene:
+        """The current scene; SimulatorError before the first reset() or load()."""
         if self._scene is None:
             raise SimulatorError('no scene loaded: call reset() first')
         return self._scene
 
     @property
     def viewpoint(self) -> Viewpoint | None:
+        """The agent's current viewpoint (None before the first reset())."""
         return self._viewpoint
 
     @property
     def episode(self) -> int:
+        """Number of episodes started so far (the current episode's number)."""
         return self._episode
 
     @property
     def step_count(self) -> int:
+        """Steps taken in the current episode."""
         return self._step
 
     # navigation graph ----------------------------------------------------------------------------------
@@ -156,6 +163,7 @@ class SimulatorBackend(ABC):
         return {a: self.transition(viewpoint, a) for a in range(NUM_ACTIONS)}
 
     def viewpoint_pose(self, viewpoint: Viewpoint) -> tuple[float, float, float]:
+        """Map (x, y, yaw) of a viewpoint on this backend's grid; yaw in (-pi, pi]."""
         return viewpoint_pose(Viewpoint(*viewpoint), self.grid_size)
 
     grid_size = VIEWPOINT_GRID
@@ -174,14 +182,16 @@ class SimulatorBackend(ABC):
         """Every reachable grid cell x 4 headings of the current scene."""
 
     @abstractmethod
-    def is_reachable(self, viewpoint: Viewpoint) -> bool: ...
+    def is_reachable(self, viewpoint: Viewpoint) -> bool:
+        """Whether a viewpoint is on the current scene's navigation graph."""
 
     @abstractmethod
     def transition(self, viewpoint: Viewpoint, action: int) -> tuple[Viewpoint, bool]:
         """(next viewpoint, blocked) of an action at a viewpoint, without rendering."""
 
     @abstractmethod
-    def random_viewpoint(self, seed: int) -> Viewpoint: ...
+    def random_viewpoint(self, seed: int) -> Viewpoint:
+        """A reachable viewpoint of the current scene drawn with ``seed`` (the same seed, the same viewpoint)."""
 
     @abstractmethod
     def nearest_viewpoint(self, x: float, y: float, yaw: float) -> Viewpoint:
@@ -192,9 +202,10 @@ class SimulatorBackend(ABC):
         """The current scene's full ground-truth scene graph."""
 
     @abstractmethod
-    def intrinsics(self) -> np.ndarray: ...
+    def intrinsics(self) -> np.ndarray:
+        """The 3x3 pinhole matrix K of the rendered images."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027  optional hook, subclasses may override
         """Release what the backend holds (processes, windows)."""
 
 

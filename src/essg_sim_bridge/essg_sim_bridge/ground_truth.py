@@ -19,6 +19,7 @@ class GroundTruthError(EssgSimBridgeError, ValueError):
 
 
 def rel_object(obj: SceneObject) -> RelObject:
+    """The relationships module's view of a scene object (parents None where the metadata has none)."""
     return RelObject(id=obj.index, label=obj.label, box=obj.box, object_id=obj.object_id,
                      parent_receptacles=tuple(obj.parent_receptacles) if obj.parents_known else None)
 

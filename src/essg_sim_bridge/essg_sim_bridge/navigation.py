@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -58,6 +59,7 @@ def heading_of_yaw(yaw: float) -> int:
 
 @dataclass(frozen=True)
 class NavConfig:
+    """Grid spacing and agent dimensions (metres) that decide which cells are reachable."""
     grid: float = VIEWPOINT_GRID
     agent_radius: float = 0.2     # metres: clearance kept to walls and obstacle footprints
     agent_height: float = 1.8     # metres: objects whose bottom is higher do not block
@@ -116,6 +118,7 @@ class NavGrid:
         return np.minimum(walls, np.hypot(du, dv).min(axis=1))
 
     def is_free(self, points: np.ndarray) -> np.ndarray:
+        """Boolean mask (N,) of the map points (N, 2) with at least the agent radius of clearance."""
         return self.clearance(points) >= self.config.agent_radius
 
     # grid -----------------------------------------------------------------------------------------
@@ -173,6 +176,7 @@ class NavGrid:
 
     # queries ----------------------------------------------------------------------------------------
     def is_reachable(self, vp: Viewpoint | tuple[int, int, int]) -> bool:
+        """Whether the viewpoint's cell is reachable and its heading is one of 0..3."""
         return (vp[0], vp[1]) in self.cells and 0 <= vp[2] < 4
 
     def viewpoints(self) -> list[Viewpoint]:
@@ -180,6 +184,7 @@ class NavGrid:
         return [Viewpoint(ix, iy, h) for ix, iy in self._sorted for h in range(4)]
 
     def can_move(self, cell: tuple[int, int], offset: tuple[int, int]) -> bool:
+        """Whether the agent can move from ``cell`` by the grid ``offset`` (staying always can)."""
         if offset == (0, 0):
             return True
         return bool(self._moves.get(cell, 0) >> _DIR_INDEX[offset] & 1)

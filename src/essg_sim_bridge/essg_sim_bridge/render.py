@@ -58,6 +58,7 @@ class CameraConfig:
 
     @property
     def focal(self) -> float:
+        """Focal length in pixels (square pixels), from the vertical field of view."""
         return (self.height / 2) / math.tan(math.radians(self.fov_deg) / 2)
 
     def intrinsics(self) -> np.ndarray:
@@ -88,6 +89,7 @@ class SceneMesh:
 
     @property
     def num_triangles(self) -> int:
+        """Number of triangles."""
         return len(self.triangles)
 
 

@@ -113,9 +113,11 @@ class RobotStream:
 
     @property
     def K(self) -> np.ndarray:
+        """The 3x3 pinhole matrix K of the camera."""
         return self.camera.intrinsics()
 
     def base_pose(self, i: int) -> tuple[float, float, float]:
+        """Map (x, y, yaw) of the robot base at frame ``i``; yaw in (-pi, pi]."""
         c = self.config
         yaw = c.start_yaw + math.radians(c.turn_deg) * i / max(c.frames - 1, 1)
         return self.position[0], self.position[1], math.atan2(math.sin(yaw), math.cos(yaw))
@@ -127,6 +129,7 @@ class RobotStream:
         return offsets, order
 
     def frame(self, i: int) -> RobotFrame:
+        """Frame ``i`` (rendered on first use, then cached); StreamError outside 0..frames-1."""
         if not 0 <= i < self.config.frames:
             raise StreamError(f'frame {i} is outside 0..{self.config.frames - 1}')
         if i not in self._frames:
@@ -143,9 +146,11 @@ class RobotStream:
         return self._frames[i]
 
     def ground_truth(self) -> SceneGraph:
+        """The scene's ground-truth scene graph."""
         return ground_truth_graph(self.scene)
 
-    def visible(self, min_pixels: int = 1, streams: tuple[str, ...] = ('color', 'depth', 'info', 'pose')) -> dict[int, int]:
+    def visible(self, min_pixels: int = 1,
+                streams: tuple[str, ...] = ('color', 'depth', 'info', 'pose')) -> dict[int, int]:
         """Object index -> number of frames whose every one of ``streams`` was sent and that show it
         with at least ``min_pixels`` pixels: what a synchroniser could have passed on."""
         seen: dict[int, int] = {}

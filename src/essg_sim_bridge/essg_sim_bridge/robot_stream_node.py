@@ -122,6 +122,7 @@ class RobotStreamNode(Node):
 
     # running -----------------------------------------------------------------------------------------
     def on_start(self, request, response):
+        """Serve ~/start (Trigger): start playing the stream (once: a second call fails); reply its summary."""
         response.success = self._run is None
         response.message = json.dumps(self.stream.summary()) if response.success else 'already running'
         if response.success:
@@ -129,6 +130,7 @@ class RobotStreamNode(Node):
         return response
 
     def on_status(self, request, response):
+        """Serve ~/status (Trigger): the messages sent per stream and whether the stream is playing, as JSON."""
         response.success = True
         response.message = json.dumps({'sent': self.sent, 'running': bool(self._run and self._run.is_alive())})
         return response
@@ -191,6 +193,7 @@ class RobotStreamNode(Node):
             atomic_write(Path(self.p.manifest), json.dumps(summary, indent=1))   # readers never see half a file
 
     def stop(self) -> None:
+        """Stop playing and wait (up to 2 s) for the playing thread to end."""
         self._stop.set()
         if self._run is not None:
             self._run.join(timeout=2.0)
@@ -214,6 +217,7 @@ def _time(ns: int) -> Time:
 
 
 def main(args=None) -> int:
+    """Run the robot stream node until shutdown; return the process exit status."""
     return run_node(RobotStreamNode, 'robot_stream', config_errors=(EssgError,), on_exit=lambda node: node.stop(),
                     args=args)
 

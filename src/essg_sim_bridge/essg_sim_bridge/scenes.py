@@ -26,9 +26,10 @@ import functools
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -80,13 +81,14 @@ class OrientedBox:
 
     def footprint(self) -> np.ndarray:
         """The 4 corners (4, 2) of its projection on the floor, counter-clockwise."""
-        f, l = self.rotation[:2, 0], self.rotation[:2, 1]
-        hf, hl = self.size[0] / 2 * f, self.size[1] / 2 * l
+        f, left = self.rotation[:2, 0], self.rotation[:2, 1]
+        hf, hl = self.size[0] / 2 * f, self.size[1] / 2 * left
         c = np.asarray(self.center[:2])
         return np.array([c - hf - hl, c + hf - hl, c + hf + hl, c - hf + hl])
 
     @property
     def yaw(self) -> float:
+        """Map yaw (radians, counter-clockwise from +x) of the box's forward axis."""
         return float(math.atan2(self.rotation[1, 0], self.rotation[0, 0]))
 
 
@@ -125,6 +127,7 @@ class Scene:
     cache: dict = field(default_factory=dict, repr=False, compare=False)  # derived data (graphs, meshes)
 
     def object(self, object_id: str) -> SceneObject:
+        """The object with AI2-THOR objectId ``object_id``; SceneError when the scene has none."""
         for obj in self.objects:
             if obj.object_id == object_id:
                 return obj
@@ -132,6 +135,7 @@ class Scene:
 
     @property
     def ceiling_z(self) -> float:
+        """Map z of the ceiling."""
         return self.floor_z + self.wall_height
 
 
@@ -145,7 +149,7 @@ def _robothor_names() -> list[str]:
     return [f'FloorPlan_{kind}{group}_{k}' for kind, group, count in ROBOTHOR_GROUPS for k in range(1, count + 1)]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _index() -> dict[str, tuple[str, int, str]]:
     """name -> (metadata key, list index, split)."""
     index = {}
@@ -178,6 +182,7 @@ def scene_names(split: str | None = None, room_type: str | None = None) -> list[
 
 
 def scene_split(name: str) -> str:
+    """The split (train, val, test or robothor) of a scene; SceneNotFoundError for unknown names."""
     return _lookup(name)[2]
 
 
@@ -248,6 +253,7 @@ def unity_to_map(v: dict | Sequence[float]) -> np.ndarray:
 
 
 def unity_size_to_map(v: dict) -> np.ndarray:
+    """A Unity size {x, y, z} as map extents (x, y, z)."""
     return np.array([v['z'], v['x'], v['y']], float)
 
 

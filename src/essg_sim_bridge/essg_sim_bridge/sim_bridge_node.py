@@ -152,6 +152,7 @@ class SimBridge(Node):
 
     # reset ---------------------------------------------------------------------------------------------------
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
+        """Serve essg/reset_episode: start an episode in the requested scene and publish its first frame."""
         scene = request.scene or (self.ep.scene if self.ep else self.params.scene)
         try:
             obs = self._start(scene, bool(request.random_start), int(request.seed),
@@ -189,6 +190,7 @@ class SimBridge(Node):
 
     # actions ---------------------------------------------------------------------------------------------------
     def on_action(self, msg: NavAction) -> None:
+        """Handle an essg/action message: step the running episode and publish the status and the next frame."""
         ep = self.ep
         if ep is None or not ep.running:
             self.get_logger().warning(f'action for episode {msg.episode} step {msg.step} dropped: no episode '
@@ -286,6 +288,7 @@ class SimBridge(Node):
 
 
 def main(args=None) -> int:
+    """Run the sim_bridge node until shutdown; return the process exit status."""
     return run_node(SimBridge, 'sim_bridge: invalid parameters', config_errors=(EssgError,),
                     on_exit=lambda node: node.sim.close(), args=args)
 

@@ -32,8 +32,9 @@ class EmbeddedSimulator(SimulatorBackend):
 
     name = 'embedded'
 
-    def __init__(self, config: SimConfig = SimConfig()):
+    def __init__(self, config: SimConfig | None = None):
         super().__init__()
+        config = config or SimConfig()
         self.config = config
         self.grid_size = config.grid
         self._camera = config.camera
@@ -76,27 +77,35 @@ class EmbeddedSimulator(SimulatorBackend):
 
     @property
     def nav_grid(self) -> NavGrid:
+        """The current scene's navigation grid."""
         return self._loaded().grid
 
     def viewpoints(self) -> list[Viewpoint]:
+        """Every reachable viewpoint of the current scene, sorted."""
         return self._loaded().grid.viewpoints()
 
     def is_reachable(self, viewpoint) -> bool:
+        """Whether the viewpoint's cell is reachable and its heading is one of 0..3."""
         return self._loaded().grid.is_reachable(viewpoint)
 
     def transition(self, viewpoint, action: int) -> tuple[Viewpoint, bool]:
+        """(next viewpoint, blocked) of an action at a viewpoint, without rendering."""
         return self._loaded().grid.transition(Viewpoint(*viewpoint), action)
 
     def random_viewpoint(self, seed: int) -> Viewpoint:
+        """A reachable viewpoint drawn with ``seed`` (the same seed, the same viewpoint)."""
         return self._loaded().grid.random_viewpoint(seed)
 
     def nearest_viewpoint(self, x: float, y: float, yaw: float) -> Viewpoint:
+        """The reachable viewpoint nearest to a map pose; NavigationError when it is not finite."""
         if not all(math.isfinite(v) for v in (x, y, yaw)):
             raise NavigationError(f'invalid pose ({x}, {y}, {yaw})')
         return self._loaded().grid.nearest(x, y, yaw)
 
     def ground_truth(self) -> SceneGraph:
+        """The current scene's ground-truth scene graph."""
         return ground_truth_graph(self._loaded().scene)
 
     def intrinsics(self) -> np.ndarray:
+        """The 3x3 pinhole matrix K of the rendered images."""
         return self._camera.intrinsics()
