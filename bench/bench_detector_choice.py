@@ -56,7 +56,8 @@ def time_maskrcnn(data, size, steps, batch=2):
     torch.manual_seed(0)
     model = maskrcnn(size)
     fs = frames(data, batch * steps + 1)
-    imgs = [torch.from_numpy(cv2.resize(f[0], (size, size), interpolation=cv2.INTER_AREA)).permute(2, 0, 1).float() / 255 for f in fs]
+    imgs = [torch.from_numpy(cv2.resize(f[0], (size, size), interpolation=cv2.INTER_AREA))
+            .permute(2, 0, 1).float() / 255 for f in fs]
     tgts = [maskrcnn_targets(f[2], f[3], size) for f in fs]
     opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9)
     model.train()
@@ -64,7 +65,9 @@ def time_maskrcnn(data, size, steps, batch=2):
     for s in range(steps):
         t0 = time.perf_counter()
         loss = sum(model(imgs[s * batch:(s + 1) * batch], tgts[s * batch:(s + 1) * batch]).values())
-        opt.zero_grad(); loss.backward(); opt.step()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
         t.append(time.perf_counter() - t0)
     model.eval()
     with torch.no_grad():
@@ -90,7 +93,9 @@ def time_segnet(data, size, steps, batch=8):
         t0 = time.perf_counter()
         x, y, b = tr.batch(np.arange(s * batch, (s + 1) * batch) % len(tr))
         loss, _ = losses(model, x, y, b, weights, TrainConfig())
-        opt.zero_grad(); loss.backward(); opt.step()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
         t.append(time.perf_counter() - t0)
     model.eval()
     x = tr.batch(np.arange(3))[0]

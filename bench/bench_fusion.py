@@ -19,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 

@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES
 from essg_graph.metrics import GroundTruthIndex, evaluate, score
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph

@@ -51,7 +51,8 @@ def main() -> None:
         walls.append(result.wall_s)
         digests.add(tuple(e.digest for e in result.episodes))
         same = all(e.matches_recording for e in result.episodes)
-        print(f'offline run {k + 1}: {frames} frames in {result.wall_s:.2f} s (read {result.timings["read bag"]:.2f} s, '
+        print(f'offline run {k + 1}: {frames} frames in {result.wall_s:.2f} s '
+              f'(read {result.timings["read bag"]:.2f} s, '
               f'perception + fusion {result.timings["perception + fusion"]:.2f} s = '
               f'{1e3 * result.timings["perception + fusion"] / max(frames, 1):.1f} ms/frame); '
               f'predicates {result.predictor}; equals the recording: {same}')

@@ -16,9 +16,10 @@ import json
 import statistics
 import time
 
+from std_srvs.srv import Trigger
+
 from essg_bringup.testing import NodeProcesses, RosProbe, isolated_domain, wait_until
 from essg_interfaces.msg import SceneGraph, SceneGraphUpdate
-from std_srvs.srv import Trigger
 
 MOUNT = {'camera_translation': [0.0, 0.0, 1.5], 'camera_rpy': [0.0, 0.2617993877991494, 0.0],
          'camera_convention': 'body'}
@@ -58,7 +59,8 @@ def run(frames: int, rate: float, width: int, height: int) -> dict:
                           30, 'rgbd_sync to finish')
         last = sync['frames_out'] - 1
         wait_until(lambda: any(u.step == last for u in updates), 120, 'the last frame fused')
-        latency = [arrival - (u.header.stamp.sec + u.header.stamp.nanosec * 1e-9) for u, arrival in zip(updates, arrivals)]
+        latency = [arrival - (u.header.stamp.sec + u.header.stamp.nanosec * 1e-9)
+                   for u, arrival in zip(updates, arrivals)]
         return {'sent': frames, 'frames_out': sync['frames_out'], 'dropped': sync['dropped'],
                 'perceived': len(local), 'fused': len(updates), 'latency': sorted(latency)}
 

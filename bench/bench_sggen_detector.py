@@ -56,8 +56,8 @@ def resolution(data: Path, frames_per_scene: int, threads: int) -> None:
         model = SegNet(SegNetConfig(input_size=inp))
         rt = OnnxRuntime(export_onnx(model, tmp / f'{inp}.onnx', inp), threads)
         x = np.zeros((1, 4, inp, inp), np.float32)
-        print(f'{inp:>6} {out:>7} {np.mean(ious >= 0.5):>15.3f} {ious.mean():>9.3f} {timed(lambda: rt(x), 5):>7.0f}',
-              flush=True)
+        print(f'{inp:>6} {out:>7} {np.mean(ious >= 0.5):>15.3f} {ious.mean():>9.3f} '
+              f'{timed(lambda rt=rt, x=x: rt(x), 5):>7.0f}', flush=True)
 
 
 def speed(data: Path, weights: Path | None, repeat: int) -> None:
@@ -76,8 +76,8 @@ def speed(data: Path, weights: Path | None, repeat: int) -> None:
             size = network_size(frames[0].shape, det.input_size, det.multiple)
             xs = [input_tensor(*resize_frame(f.rgb, f.depth, size))[None] for f in frames]
             it = iter(range(10 ** 9))
-            net = timed(lambda: det.runtime(xs[next(it) % len(xs)]), len(xs))
-            full = timed(lambda: det.detect(frames[next(it) % len(frames)]), len(frames))
+            net = timed(lambda det=det, xs=xs, it=it: det.runtime(xs[next(it) % len(xs)]), len(xs))
+            full = timed(lambda det=det, it=it: det.detect(frames[next(it) % len(frames)]), len(frames))
             print(f'{runtime:<12} {threads:>7} {net:>11.1f} {full:>12.1f}', flush=True)
 
 

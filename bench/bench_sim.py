@@ -82,10 +82,11 @@ def bench_renderer(frames: int) -> None:
 
 
 def bench_node(episodes: int) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
     from essg_bringup.testing import NodeProcesses, RosProbe, isolated_domain
     from essg_interfaces.msg import NavAction, RGBDFrame
     from essg_interfaces.srv import ResetEpisode
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     params = str(Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params' / 'sim_bridge.yaml')
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     print(f'\nsim_bridge node, 300x300: reset + 40 actions in lock-step from another process, {episodes} episodes')

@@ -95,7 +95,8 @@ def standin_graph(objects: list[dict], name: str) -> SceneGraph:
             elif nb.volume > 2 * na.volume:
                 g.add_edge(Relation(b, a, 'bigger_than'))
             else:
-                g.add_edge(Relation(a, b, 'higher_than') if na.center[2] > nb.center[2] else Relation(b, a, 'higher_than'))
+                g.add_edge(Relation(a, b, 'higher_than') if na.center[2] > nb.center[2]
+                           else Relation(b, a, 'higher_than'))
     return g
 
 
@@ -183,7 +184,8 @@ def main() -> None:
             example_deltas = deltas
 
     print('\nreference captions of the stand-in graphs, mean per scene:')
-    print(f'  {"room":12s} {"scenes":>6s} {"objects":>8s} {"edges":>6s} {"said rel.":>9s} {"sentences":>9s} {"words":>6s}')
+    print(f'  {"room":12s} {"scenes":>6s} {"objects":>8s} {"edges":>6s} {"said rel.":>9s} {"sentences":>9s} '
+          f'{"words":>6s}')
     for room, s in stats.items():
         n = s['scenes']
         print(f'  {room:12s} {n:6d} {s["objects"] / n:8.1f} {s["edges"] / n:6.0f} {s["statements"] / n:9.1f} '

@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.metrics import GroundTruthIndex, score

@@ -37,6 +37,7 @@ def fix(prefix: Path) -> int:
 
 
 def main() -> int:
+    """Patch the export files of this interpreter's prefix; return 1 if build-host paths remain, else 0."""
     prefix = Path(sys.prefix)
     changed = fix(prefix)
     leftovers = [p for p in prefix.glob('share/*/cmake/*.cmake') if '/opt/python/' in p.read_text()]

@@ -6,7 +6,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 sys.path.insert(0, str(Path(__file__).parent / 'nodes'))
-from bag_publisher import make_frame, make_graph, make_image  # noqa: E402,F401
+from bag_publisher import make_frame, make_graph, make_image  # noqa: F401
 
 
 def mcap_messages(path: Path):

@@ -183,7 +183,8 @@ def test_bag_recorder_drops_past_its_backlog_bound_and_says_so(tmp_path):
     for step in range(3):
         rec.on_message('/essg/frame', step, serialize_message(make_frame(step)))
     stats = rec.close('test')
-    assert stats['totals'] == {'received': 3, 'written': 0, 'dropped': 3, 'bytes_received': stats['totals']['bytes_received']}
+    assert stats['totals'] == {'received': 3, 'written': 0, 'dropped': 3,
+                               'bytes_received': stats['totals']['bytes_received']}
     assert not stats['complete']
 
 

@@ -151,7 +151,8 @@ def test_essg_caption_command_streams_files_and_scores(tmp_path, capsys):
     assert main(['caption', *paths, '--reference', paths[-1], '--json']) == 0
     import json
     out = json.loads(capsys.readouterr().out)
-    assert out['steps'][0]['new'] == ['The room has a desk.', 'A laptop is on the desk.', 'A chair is next to the desk.']
+    assert out['steps'][0]['new'] == ['The room has a desk.', 'A laptop is on the desk.',
+                                      'A chair is next to the desk.']
     assert out['scores']['object_recall'] == 1.0 and out['reference'] == reference_caption(study())
     assert main(['caption', str(tmp_path / 'missing.json')]) == 1
     assert 'missing.json' in capsys.readouterr().err

@@ -69,7 +69,8 @@ def assert_bag_matches_what_was_published(bag: Path) -> dict:
     stamps = []
     for raw in read_raw_messages(bag):
         msg = deserialize_rclpy(raw.data, raw.msgtype)
-        expected = {FRAMES: lambda: make_frame(msg.step), IMAGES: lambda: make_image(msg.header.stamp.sec - 100),
+        expected = {FRAMES: lambda msg=msg: make_frame(msg.step),
+                    IMAGES: lambda msg=msg: make_image(msg.header.stamp.sec - 100),
                     GRAPH: make_graph}[raw.topic]()
         assert msg == expected, raw.topic
         stamps.append(raw.timestamp)

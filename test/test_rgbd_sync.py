@@ -219,7 +219,8 @@ def test_depth_16uc1_millimetres_become_32fc1_metres_with_nan_for_no_return():
     mm = np.array([[0, 1500], [65535, 250]], np.uint16)
     depth = depth_metres(array_to_image(mm, '16UC1'))
     assert depth.dtype == np.float32 and math.isnan(depth[0, 0])
-    assert depth[0, 1] == pytest.approx(1.5) and depth[1, 0] == pytest.approx(65.535) and depth[1, 1] == pytest.approx(0.25)
+    assert (depth[0, 1] == pytest.approx(1.5) and depth[1, 0] == pytest.approx(65.535)
+            and depth[1, 1] == pytest.approx(0.25))
     metres = depth_metres(array_to_image(np.array([[0.0, np.inf], [2.0, -1.0]], np.float32), '32FC1'))
     assert np.isnan(metres[0]).all() and metres[1, 0] == 2.0 and math.isnan(metres[1, 1])
     with pytest.raises(SyncError, match='rgb8'):

@@ -61,7 +61,7 @@ def test_standard_topics_become_frames_and_drops_are_counted(nodes, probe):
         for name in ('pose', 'depth', 'info', 'rgb'):   # arrival order differs from the stamp order
             if (name, i) not in skip:
                 pubs[name].publish(msgs[name])
-        wait_until(lambda: stats(probe)['streams']['rgb']['received'] == i + 1, 10, f'colour image {i} received')
+        wait_until(lambda i=i: stats(probe)['streams']['rgb']['received'] == i + 1, 10, f'colour image {i} received')
     # the idle flush (max_delay of wall time without input) decides the last colour image
     s = wait_until(lambda: (lambda s: s if s['pending'] == 0 else None)(stats(probe)), 10, 'nothing pending')
     assert s['dropped'] == {'invalid': 1, 'no_depth': 1, 'no_pose': 1}, s
@@ -72,7 +72,8 @@ def test_standard_topics_become_frames_and_drops_are_counted(nodes, probe):
         assert (f.episode, f.scene, f.header.frame_id) == (0, '', 'odom')
         assert f.rgb.encoding == 'rgb8' and bytes(f.rgb.data)[0] == i
         depth = np.frombuffer(bytes(f.depth.data), np.float32).reshape(H, W)
-        assert f.depth.encoding == '32FC1' and math.isnan(depth[0, 0]) and depth[1, 1] == pytest.approx((1000 + i) / 1e3)
+        assert (f.depth.encoding == '32FC1' and math.isnan(depth[0, 0])
+                and depth[1, 1] == pytest.approx((1000 + i) / 1e3))
         q = f.camera_pose.orientation
         rot = matrix_from_quaternion((q.x, q.y, q.z, q.w))
         assert np.allclose(rot, optical_rotation(0.1 * i, 0.2), atol=1e-6)   # yaw 2 * 0.05 i, pitch 0.2

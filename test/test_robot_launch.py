@@ -134,8 +134,8 @@ def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_
         nodes.start('essg_sim_bridge', 'robot_stream', params={'frames': 30, 'turn_deg': 270.0,
                                                                 'instances_topic': 'camera/instances'})
         for topic in ('/camera/color/image_raw', '/odom'):   # the recorder subscribes to new topics every second
-            wait_until(lambda: {'recorder', 'rgbd_sync'} <= {i.node_name for i in
-                                                             probe.node.get_subscriptions_info_by_topic(topic)},
+            wait_until(lambda topic=topic: {'recorder', 'rgbd_sync'} <= {
+                           i.node_name for i in probe.node.get_subscriptions_info_by_topic(topic)},
                        30, f'rgbd_sync and the recorder on {topic}')
         probe.call('/robot_stream/start', Trigger, Trigger.Request(), timeout=60)
         graph = probe.wait_for_message('/essg/global_graph', SceneGraph, qos=LATCHED, timeout=90,
@@ -146,5 +146,6 @@ def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_
         launch.send(signal.SIGINT)
         wait_until(lambda: launch.poll() is not None, 60, 'the launch to stop')
     summary = summarize(tmp_path / 'run')
-    assert {'/camera/color/image_raw', '/odom', '/essg/frame', '/essg/global_graph', '/essg/goal'} <= set(summary.topics)
+    assert ({'/camera/color/image_raw', '/odom', '/essg/frame', '/essg/global_graph', '/essg/goal'}
+            <= set(summary.topics))
     assert summary.stats['totals']['received'] == summary.stats['totals']['written']

@@ -39,8 +39,10 @@ def main():
     pubs = {'/essg/frame': node.create_publisher(RGBDFrame, '/essg/frame', QoSProfile(
         depth=5, reliability=ReliabilityPolicy.RELIABLE))}
     if with_images:
-        pubs['/camera/color/image_raw'] = node.create_publisher(Image, '/camera/color/image_raw', qos_profile_sensor_data)
-        pubs['/camera/depth/image_raw'] = node.create_publisher(Image, '/camera/depth/image_raw', qos_profile_sensor_data)
+        pubs['/camera/color/image_raw'] = node.create_publisher(Image, '/camera/color/image_raw',
+                                                                qos_profile_sensor_data)
+        pubs['/camera/depth/image_raw'] = node.create_publisher(Image, '/camera/depth/image_raw',
+                                                                qos_profile_sensor_data)
     variants = [images(width, height, seed) for seed in range(4)]  # content varies, generation is not timed
     while any(p.get_subscription_count() == 0 for p in pubs.values()):
         time.sleep(0.05)

@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='ESSG developers',
     maintainer_email='essg@example.org',
-    description='The essg command line, the process launcher, the MCAP recorder, replay and evaluation, launch files and parameters.',
+    description=('The essg command line, the process launcher, the MCAP recorder, replay and evaluation, '
+                 'launch files and parameters.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

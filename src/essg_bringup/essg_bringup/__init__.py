@@ -1,1 +1,2 @@
-"""The essg command line, the process launcher, the MCAP recorder, replay and evaluation, launch files and parameters."""
+"""The essg command line, the process launcher, the MCAP recorder, replay and evaluation,
+launch files and parameters."""

@@ -11,9 +11,9 @@ on those, so a robot run replays through a fresh node graph as it was recorded.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from builtin_interfaces.msg import Time
 from rclpy.duration import Duration
@@ -61,9 +61,10 @@ def parse_remaps(items: list[str]) -> dict[str, str]:
         raise PlayError(str(exc)) from None
 
 
-def play(bag: str | Path, node, options: PlayOptions = PlayOptions(),
+def play(bag: str | Path, node, options: PlayOptions | None = None,
          progress: Callable[[str, int], None] | None = None) -> dict[str, int]:
     """Publish the bag's messages from ``node`` (an rclpy Node); return the count per bag topic."""
+    options = options or PlayOptions()
     summary = summarize(bag)
     topics = options.topics or sorted(summary.topics)
     unknown = set(topics) - set(summary.topics)

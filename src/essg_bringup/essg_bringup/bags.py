@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import importlib
 import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import yaml
 from mcap.exceptions import McapError
@@ -202,7 +203,7 @@ class BagWriter:
         self.counts: dict[str, int] = {}
         self._open = False
 
-    def __enter__(self) -> 'BagWriter':
+    def __enter__(self) -> BagWriter:
         self.open()
         return self
 
@@ -210,6 +211,7 @@ class BagWriter:
         self.close()
 
     def open(self) -> None:
+        """Create the bag on disk; BagError if it cannot be created."""
         try:
             self._writer.open()
         except (self._writer_error, OSError) as exc:
@@ -230,6 +232,7 @@ class BagWriter:
         self.counts[topic] = 0
 
     def has_topic(self, topic: str) -> bool:
+        """Whether ``topic`` was declared with :meth:`add_topic`."""
         return topic in self._connections
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
@@ -329,6 +332,8 @@ def read_raw_messages(bag_path: str | Path, topics: Iterable[str] | None = None)
 
 @dataclass
 class TopicSummary:
+    """One topic of a bag: its name, type, message count and the publishers' offered QoS."""
+
     name: str
     msgtype: str
     count: int
@@ -337,6 +342,8 @@ class TopicSummary:
 
 @dataclass
 class BagSummary:
+    """What :func:`summarize` reads from a bag: its topics, message count, time span, size and recorder stats."""
+
     path: Path
     topics: dict[str, TopicSummary]
     message_count: int
@@ -347,6 +354,7 @@ class BagSummary:
 
     @property
     def duration_s(self) -> float:
+        """Seconds from the first message to the last (0 for an empty bag)."""
         return max(0, self.end_ns - self.start_ns) / 1e9
 
     def format(self) -> str:

@@ -26,6 +26,7 @@ COMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `essg` parser with one subcommand per module of ``COMMANDS`` (imports each module, not its run's needs)."""
     parser = argparse.ArgumentParser(
         prog='essg', description='Embodied Semantic Scene Graph Generation for ROS 2.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the subcommand of ``argv`` (default ``sys.argv``); return its exit status (2 without one, 130 on Ctrl-C)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, '_run', None):

@@ -22,10 +22,11 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Callable, Mapping, TextIO
+from typing import TextIO
 
 import psutil
 from std_msgs.msg import String
@@ -72,6 +73,8 @@ class Choice:
 
 @dataclass
 class DemoConfig:
+    """What to run: the scene and seed, the policy and predictor, the output, the image size and the timeouts."""
+
     scene: str = 'FloorPlan26'
     seed: int = 0
     policy: str = 'auto'             # auto | ours | frontier | random | <variant>[:stage] | a .pt path
@@ -88,6 +91,8 @@ class DemoConfig:
 
 @dataclass
 class DemoResult:
+    """What a demo run made: its directory, bag, report and files, the episode, the choices, timings and exit codes."""
+
     out: Path
     bag: Path
     report: str                       # the text of report.md
@@ -119,11 +124,13 @@ def choose_policy(requested: str = 'auto', models: Path | None = None) -> Choice
 
 
 def choose_predictor(requested: str = 'auto') -> Choice:
+    """``auto``: the GCN when its checkpoint is installed, else the geometric rules."""
     return Choice(*replay.choose_predictor(requested))
 
 
 # output ----------------------------------------------------------------------------------------------
 def default_out(config: DemoConfig) -> Path:
+    """``out/demo/<scene>_seed<seed>_<date>_<time>`` under $ESSG_ROOT (or the working directory)."""
     root = Path(os.environ.get('ESSG_ROOT') or Path.cwd())
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
     return root / 'out' / 'demo' / f'{config.scene}_seed{config.seed}_{stamp}'
@@ -144,6 +151,7 @@ def demo_launch_file() -> Path:
 
 
 def launch_arguments(config: DemoConfig, policy: str, predictor: str, out: Path) -> dict[str, str]:
+    """The arguments of config/demo.yaml for this run (the bag goes to ``out/bag``)."""
     return {'scene': config.scene, 'seed': str(config.seed), 'policy': policy, 'predictor': predictor,
             'max_steps': str(config.max_steps), 'width': str(config.width), 'height': str(config.height),
             'use_sim_time': 'true' if config.use_sim_time else 'false', 'bag_dir': str(out), 'bag_name': 'bag'}
@@ -179,7 +187,7 @@ class DemoGraph:
         self.deltas_at_reset = 0
 
     # lifecycle -------------------------------------------------------------------------------
-    def __enter__(self) -> 'DemoGraph':
+    def __enter__(self) -> DemoGraph:
         self.launch = Launcher(self.launch_config, sink=self.sink, env=self.env, up_timeout=self.config.up_timeout)
         self.launch.start()
         return self
@@ -201,6 +209,7 @@ class DemoGraph:
         return codes
 
     def process(self, name: str):
+        """The launched process of node ``name`` (StopIteration when there is none)."""
         return next(p for p in self.launch.processes if p.name == name)
 
     def check_alive(self) -> None:

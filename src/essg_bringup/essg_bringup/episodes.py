@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -77,6 +77,7 @@ class RecordedEpisode:
         return self.end in ('STOPPED', 'MAX_STEPS')
 
     def metrics(self, rule: MatchRule | None = None) -> GraphMetrics:
+        """The final global graph's metrics against the ground truth; EpisodeBagError when either is missing."""
         if self.ground_truth is None or self.final_graph is None:
             raise EpisodeBagError(f'{self.bag} episode {self.episode}: no '
                                   f'{"ground truth" if self.ground_truth is None else "global graph"} recorded')

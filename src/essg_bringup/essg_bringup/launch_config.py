@@ -28,9 +28,10 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -70,6 +71,8 @@ class NodeSpec:
 
 @dataclass
 class LaunchConfig:
+    """A loaded launch file: its path, the launch arguments (defaults with the overrides) and its nodes."""
+
     path: Path
     arguments: dict[str, str]
     nodes: list[NodeSpec]

@@ -14,8 +14,9 @@ import signal
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping, TextIO
+from typing import TextIO
 
 import rclpy
 import yaml
@@ -84,7 +85,7 @@ class Launcher:
         self._stop_requested = False
         self.exit_reason = ''
 
-    def __enter__(self) -> 'Launcher':
+    def __enter__(self) -> Launcher:
         self.start()
         return self
 
@@ -92,11 +93,13 @@ class Launcher:
         self.shutdown()
 
     def log(self, message: str) -> None:
+        """Write ``[launch] message`` to the sink, if there is one."""
         if self.sink is not None:
             self.sink.write(f'[launch] {message}\n')
             self.sink.flush()
 
     def start(self) -> None:
+        """Start every node of the launch file as its own process (does not wait for them to come up)."""
         param_dir = Path(self._tmp.name)
         commands = [(spec, node_command(spec, param_dir)) for spec in self.config.nodes]
         for spec, cmd in commands:
@@ -140,6 +143,7 @@ class Launcher:
                 raise LaunchError(f'{proc.name} exited with code {code} before the graph was up:\n{tail}')
 
     def request_stop(self, *_: object) -> None:
+        """Make :meth:`spin` return (the SIGINT / SIGTERM handler while it runs)."""
         self._stop_requested = True
 
     def spin(self, timeout: float | None = None) -> int:
@@ -172,6 +176,7 @@ class Launcher:
         return next(s for s in self.config.nodes if s.name == name)
 
     def shutdown(self, timeout: float = 20.0) -> dict[str, int]:
+        """Stop every process (SIGINT, then SIGTERM / SIGKILL after ``timeout``); return the exit code per node."""
         codes = stop_all(self.processes, timeout=timeout)
         if codes:
             self.log('stopped: ' + ', '.join(f'{n} ({c})' for n, c in codes.items()))

@@ -9,8 +9,9 @@ Replay's offline path runs the nodes' pure modules with the nodes' own parameter
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 

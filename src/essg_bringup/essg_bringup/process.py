@@ -12,8 +12,9 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence, TextIO
+from typing import TextIO
 
 from essg_bringup.errors import EssgBringupError
 
@@ -62,7 +63,8 @@ class ManagedProcess:
     popen: subprocess.Popen | None = field(default=None, init=False)
     _reader: threading.Thread | None = field(default=None, init=False)
 
-    def start(self) -> 'ManagedProcess':
+    def start(self) -> ManagedProcess:
+        """Start the child in its own process group and forward its lines; return self (ProcessError if it fails)."""
         self.lines = deque(maxlen=self.keep_lines)
         env = dict(os.environ if self.env is None else self.env)
         env.setdefault('PYTHONUNBUFFERED', '1')
@@ -95,6 +97,7 @@ class ManagedProcess:
 
     @property
     def pid(self) -> int:
+        """The child's process id, or -1 before it started."""
         return self.popen.pid if self.popen else -1
 
     def poll(self) -> int | None:
@@ -102,9 +105,11 @@ class ManagedProcess:
         return None if self.popen is None else self.popen.poll()
 
     def alive(self) -> bool:
+        """Whether the child was started and is still running."""
         return self.popen is not None and self.popen.poll() is None
 
     def output(self) -> str:
+        """The kept lines of the child's output, joined by newlines."""
         return '\n'.join(self.lines)
 
     def send(self, sig: int) -> None:

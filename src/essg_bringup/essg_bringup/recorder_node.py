@@ -91,11 +91,13 @@ def endpoint_qos(profile: QoSProfile) -> EndpointQos:
 
 
 def rclpy_qos(qos: EndpointQos) -> QoSProfile:
+    """The rclpy QoSProfile of ``qos`` (unknown history is keep-last)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL if qos.history == 'keep_all' else HistoryPolicy.KEEP_LAST,
         depth=qos.depth,
         reliability=ReliabilityPolicy.BEST_EFFORT if qos.reliability == 'best_effort' else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == 'transient_local' else DurabilityPolicy.VOLATILE)
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == 'transient_local'
+                    else DurabilityPolicy.VOLATILE))
 
 
 def default_output_dir() -> Path:
@@ -267,6 +269,10 @@ class _StopFlag:
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run the recorder node until SIGINT, SIGTERM or SIGHUP, then finish its bag.
+
+    Returns 0; 1 when the node cannot start (2 on a bad configuration); 2 after an unexpected error.
+    """
     # our own handlers, not rclpy's: they only set a flag, so the bag is always finished
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopFlag()

@@ -12,10 +12,10 @@ import queue
 import re
 import threading
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Sequence
 
 from essg_bringup.bags import BagError, BagWriter, make_qos, message_definition, write_stats
 from essg_bringup.errors import EssgBringupError
@@ -72,7 +72,7 @@ class EndpointQos:
     depth: int = 10
     history: str = 'keep_last'          # 'keep_last' | 'keep_all' ('unknown' for discovered publishers)
 
-    def compatible_with(self, offered: 'EndpointQos') -> bool:
+    def compatible_with(self, offered: EndpointQos) -> bool:
         """Whether a subscription with this QoS matches a publisher offering ``offered``."""
         if self.reliability == 'reliable' and offered.reliability == 'best_effort':
             return False
@@ -123,6 +123,8 @@ def choose_qos(publishers: Sequence[EndpointQos], *, depth: int = 100,
 # recording ----------------------------------------------------------------------------------------
 @dataclass
 class TopicStats:
+    """The counts of one recorded topic: messages received, written and dropped, and bytes received."""
+
     msgtype: str
     qos: str = ''
     received: int = 0
@@ -195,6 +197,7 @@ class BagRecorder:
         self._queue.put(('topic', topic, msgtype, qos, msgdef))
 
     def skip(self, topic: str, reason: str) -> None:
+        """Note that ``topic`` is not recorded, and why (listed in the stats)."""
         self.skipped[topic] = reason
 
     def on_message(self, topic: str, timestamp_ns: int, data: bytes) -> None:
@@ -241,10 +244,12 @@ class BagRecorder:
     # queries ------------------------------------------------------------------------------------
     @property
     def backlog_bytes(self) -> int:
+        """Bytes queued and not yet written."""
         return self._backlog.bytes
 
     @property
     def backlog_messages(self) -> int:
+        """Messages queued and not yet written."""
         return self._backlog.messages
 
     def stats(self, stop_reason: str = '') -> dict:
@@ -308,7 +313,7 @@ def _qos_text(qos: EndpointQos | None) -> str:
 
 
 def _now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec='milliseconds')
+    return datetime.now(UTC).isoformat(timespec='milliseconds')
 
 
 def wait_drained(recorder: BagRecorder, timeout: float) -> bool:

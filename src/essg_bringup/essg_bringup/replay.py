@@ -24,9 +24,10 @@ import json
 import struct
 import sys
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, TextIO
+from typing import TextIO
 
 from rclpy.serialization import deserialize_message, serialize_message
 from tqdm import tqdm
@@ -73,6 +74,7 @@ class ReplayedEpisode:
 
     @property
     def digest(self) -> str:
+        """The :func:`graph_digest` of the replayed final graph."""
         return graph_digest(self.graph)
 
     @property
@@ -83,6 +85,8 @@ class ReplayedEpisode:
 
 @dataclass
 class ReplayResult:
+    """A replay of one bag: its mode and predictor, the replayed episodes, the wall time and the phase timings."""
+
     bag: Path
     mode: str                               # 'offline', 'lockstep' or 'recorded'
     predictor: str
@@ -288,15 +292,15 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
                         time.sleep(delay)   # the recorded timing is the point here, not a synchronisation
                     frames.publish(raw.data)
                     continue
-                _publish_until(frames, raw.data, lambda: got(episode, step), alive, step_timeout, resend_after,
-                               f'the global graph of episode {episode} step {step}')
+                _publish_until(frames, raw.data, lambda episode=episode, step=step: got(episode, step), alive,
+                               step_timeout, resend_after, f'the global graph of episode {episode} step {step}')
             bar.close()
             last = {}
             for episode, step, _raw in content.frames:
                 last[episode] = step
             for episode, step in last.items():
                 try:
-                    wait_until(lambda: got(episode, step), step_timeout,
+                    wait_until(lambda episode=episode, step=step: got(episode, step), step_timeout,
                                f'the global graph of episode {episode} step {step}')
                 except HarnessError as exc:
                     raise ReplayError(str(exc)) from None
@@ -363,4 +367,5 @@ def save_outputs(result: ReplayResult, out: str | Path) -> list[Path]:
 
 
 def print_summary(result: ReplayResult, file: TextIO = sys.stdout) -> None:
+    """Print :func:`summary_text` of ``result`` to ``file``."""
     print(summary_text(result), file=file)

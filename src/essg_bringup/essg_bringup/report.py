@@ -7,9 +7,9 @@ the odometry and the final graph's boxes and edges) and ``graph.json`` (node-lin
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -37,6 +37,7 @@ class ReportInputs:
 
 
 def end_text(ep: RecordedEpisode, max_steps: int | None = None) -> str:
+    """How the episode ended, in words: stopped by the policy, the step budget, or cut short by the recording."""
     if ep.end == 'STOPPED':
         return f'stopped by the policy after {ep.steps} steps'
     if ep.end == 'MAX_STEPS':
@@ -45,6 +46,7 @@ def end_text(ep: RecordedEpisode, max_steps: int | None = None) -> str:
 
 
 def metrics_text(ep: RecordedEpisode, m: GraphMetrics) -> str:
+    """The results table of the episode's final graph, its match counts, Sim, Div and p_t."""
     table = ResultsTable()
     table.add(ep.policy or 'unknown', ep.steps, m, ep.scene)
     assert ep.final_graph is not None

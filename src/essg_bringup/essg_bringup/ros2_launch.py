@@ -9,9 +9,10 @@ instantiates the classes.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from essg_bringup.launch_config import LaunchConfig, LaunchConfigError, NodeSpec, load
 from essg_bringup.launcher import node_command

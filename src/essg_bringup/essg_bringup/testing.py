@@ -18,9 +18,10 @@ import os
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -94,7 +95,7 @@ class NodeProcesses:
         self.processes: list[ManagedProcess] = []
         self._tmp = tempfile.TemporaryDirectory(prefix='essg-test-')
 
-    def __enter__(self) -> 'NodeProcesses':
+    def __enter__(self) -> NodeProcesses:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -118,17 +119,20 @@ class NodeProcesses:
         return proc
 
     def assert_alive(self) -> None:
+        """HarnessError, with its last output, when a started node has exited."""
         for proc in self.processes:
             if not proc.alive():
                 raise HarnessError(f'{proc.name} exited with code {proc.poll()}:\n{proc.output()[-3000:]}')
 
     def stop(self) -> dict[str, int]:
+        """Stop every started node (SIGINT first) and remove the parameter files; return the exit code per node."""
         codes = stop_all(self.processes)
         self.processes = []
         self._tmp.cleanup()
         return codes
 
     def logs(self) -> str:
+        """The last output of every started node, one section per node."""
         return '\n'.join(f'--- {p.name} ---\n{p.output()[-4000:]}' for p in self.processes)
 
 
@@ -159,13 +163,14 @@ class RosProbe:
                     raise
                 return
 
-    def __enter__(self) -> 'RosProbe':
+    def __enter__(self) -> RosProbe:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
     def close(self) -> None:
+        """Shut down the executor, the node and the probe's context, and join the spinning thread."""
         if self.context.ok():
             self.executor.shutdown(timeout_sec=1.0)
             self.node.destroy_node()
@@ -174,15 +179,18 @@ class RosProbe:
 
     # graph waits ------------------------------------------------------------------------------
     def wait_for_node(self, name: str, timeout: float = 30.0) -> None:
+        """Wait until node ``name`` is in the ROS graph; HarnessError after ``timeout`` s."""
         fqn = name if name.startswith('/') else '/' + name
         wait_until(lambda: fqn in {(ns.rstrip('/') + '/' + n)
                                    for n, ns in self.node.get_node_names_and_namespaces()},
                    timeout, f'node {fqn} in the ROS graph')
 
     def wait_for_publisher(self, topic: str, timeout: float = 30.0) -> None:
+        """Wait until ``topic`` has a publisher; HarnessError after ``timeout`` s."""
         wait_until(lambda: self.node.count_publishers(topic) > 0, timeout, f'a publisher on {topic}')
 
     def wait_for_subscriber(self, topic: str, timeout: float = 30.0) -> None:
+        """Wait until ``topic`` has a subscriber; HarnessError after ``timeout`` s."""
         wait_until(lambda: self.node.count_subscribers(topic) > 0, timeout, f'a subscriber on {topic}')
 
     def subscribe(self, topic: str, msg_type: type, qos: Any = 10, *, callback: Callable[[Any], Any] | None = None,
@@ -227,7 +235,7 @@ class RosProbe:
         return future.result()
 
 
-def drive_fixed_path(probe: 'RosProbe', actions_pub, graphs: list, scene: str, start: tuple[int, int, int],
+def drive_fixed_path(probe: RosProbe, actions_pub, graphs: list, scene: str, start: tuple[int, int, int],
                      actions: list[int], timeout: float = 60.0):
     """Reset ``scene`` at grid cell ``start`` (x, y, heading) and take ``actions`` in lock-step: each
     one after the global graph of its step arrived in ``graphs`` (a probe subscription). Returns

@@ -35,6 +35,7 @@ def _actions(context):
 
 
 def generate_launch_description():
+    """Declare the ``config`` argument and the default file's arguments; start the chosen file's nodes."""
     # declare the default file's arguments with their defaults, so `ros2 launch --show-args` lists them
     defaults = load(resolve_launch_file(DEFAULT_CONFIG)).arguments
     return LaunchDescription(

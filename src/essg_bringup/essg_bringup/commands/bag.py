@@ -11,6 +11,7 @@ HELP = ("inspect a recorded bag (info), decode every message (check), salvage a 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the actions info, check, recover and play and their options to ``parser``."""
     sub = parser.add_subparsers(dest='bag_command', metavar='ACTION', required=True)
     info = sub.add_parser('info', help='topics, types, counts, duration, the recorder\'s counts')
     info.add_argument('bag')
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the chosen bag action; return its exit status (1 on a BagError)."""
     from essg_bringup.bags import BagError
 
     try:

@@ -9,6 +9,7 @@ HELP = 'caption scene graph files (one per step, in order) and optionally score 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the graph files and the reference, comparison and JSON options to ``parser``."""
     parser.add_argument('graphs', nargs='+', help='node-link JSON graphs (essg/save_graph), one per step')
     parser.add_argument('--reference', metavar='GT_JSON', help='ground-truth graph: print the caption scores')
     parser.add_argument('--comparisons', action='store_true', help='also say size and height comparisons')
@@ -16,6 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Caption the graphs in order and print the captions (and scores); return 1 on a bad graph, else 0."""
     from essg_graph.caption_metrics import caption_scores, reference_caption
     from essg_graph.captioning import Captioner, CaptionError
     from essg_graph.scene_graph import GraphError, SceneGraph

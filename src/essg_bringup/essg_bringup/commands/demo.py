@@ -9,6 +9,7 @@ HELP = 'run one episode of the whole node graph on a held-out floorplan, record 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the scene, seed, policy, predictor, output and timeout options to ``parser``."""
     parser.add_argument('--scene', default='FloorPlan26', help='floorplan (default: FloorPlan26, a test scene)')
     parser.add_argument('--seed', type=int, default=0, help='seed of the random start (default 0)')
     parser.add_argument('--policy', default='auto',
@@ -30,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run one demo episode and print its report; return 0, 1 on a failed run, 2 on bad options, 130 on Ctrl-C."""
     from essg_bringup.demo import DemoConfig, DemoError, run_demo
     from essg_bringup.episodes import EpisodeBagError
     from essg_bringup.launch_config import LaunchConfigError

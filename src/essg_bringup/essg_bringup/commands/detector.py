@@ -9,6 +9,7 @@ HELP = 'SGGen detector: render the dataset, train, evaluate (mask AP), export to
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the actions dataset, train, evaluate, export, walks and nodes and their options to ``parser``."""
     sub = parser.add_subparsers(dest='detector_command', metavar='ACTION')
     ds = sub.add_parser('dataset', help='render training / validation frames with instance masks and labels')
     ds.add_argument('--out', type=Path, default=Path('data/detector'), help='dataset directory')
@@ -78,6 +79,7 @@ def _make(args):
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the chosen detector action; return its exit status (1 on its errors, 2 without an action)."""
     handlers = {'dataset': _dataset, 'train': _train, 'evaluate': _evaluate, 'export': _export, 'walks': _walks,
                 'nodes': _nodes}
     if args.detector_command not in handlers:

@@ -1,4 +1,5 @@
-"""`essg evaluate`: the paper's table (text and CSV), from the viewpoint cache (--policies) or recorded bags (--bags)."""
+"""`essg evaluate`: the paper's table (text and CSV), from the viewpoint cache (--policies) or recorded bags
+(--bags)."""
 from __future__ import annotations
 
 import argparse
@@ -9,6 +10,7 @@ HELP = 'the paper\'s table (NoS, P/R/F1 of nodes and edges): policies on the vie
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the bag, policy, split, predictor, detector and output options to ``parser``."""
     parser.add_argument('--bags', nargs='+', type=Path, metavar='DIR',
                         help='evaluate recorded episodes instead: every bag at or below these directories; '
                              'each episode\'s final recorded global graph against its recorded ground truth, '
@@ -39,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Print the table of the recorded bags (``--bags``) or of the policies on the cache; return 0, or 1 on errors."""
     return _bags(args) if args.bags else _cache(args)
 
 

@@ -9,6 +9,7 @@ HELP = 'draw a saved scene graph (node-link JSON) or evaluate it against a groun
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the actions draw and eval and their options to ``parser``."""
     sub = parser.add_subparsers(dest='action', metavar='ACTION', required=True)
     draw = sub.add_parser('draw', help='write a PNG of a graph (node-link JSON, e.g. from essg/save_graph)')
     draw.add_argument('graph', type=Path)
@@ -24,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Draw or evaluate the saved graph; return 0, or 1 on a bad graph or failed drawing."""
     from essg_graph.drawing import DrawingError, draw_graph, draw_map_png
     from essg_graph.metrics import MatchRule, MetricsError, diversity, evaluate, score, similarity
     from essg_graph.scene_graph import GraphError, SceneGraph

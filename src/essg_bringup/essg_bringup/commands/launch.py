@@ -8,6 +8,7 @@ HELP = 'start the nodes of a launch file (YAML), each as its own process'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the launch file, its overrides and the timeouts to ``parser``."""
     parser.add_argument('file', help='launch file (YAML); a bare name is looked up in '
                         'essg_bringup/config/ (e.g. "demo" or "demo.yaml")')
     parser.add_argument('overrides', nargs='*', metavar='name:=value', help='launch arguments')
@@ -18,6 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the launch file's nodes until Ctrl-C or ``--timeout``; return the launch's exit status (1 on errors)."""
     from essg_bringup.launch_config import LaunchConfigError, load, parse_overrides, resolve_launch_file
     from essg_bringup.launcher import Launcher, LaunchError
 

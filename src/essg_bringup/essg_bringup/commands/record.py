@@ -10,6 +10,7 @@ HELP = 'record the running graph\'s topics (all, or a list) into a rosbag2 MCAP 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the topics, output, parameter file, sim time and exclude options to ``parser``."""
     parser.add_argument('topics', nargs='*', help='topics to record (default: every topic, re-scanned)')
     parser.add_argument('-o', '--output', default='', help='bag path (must not exist); default: '
                         '$ESSG_ROOT/out/bags/essg_<date>_<time>')
@@ -49,6 +50,7 @@ def _default_params_file() -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Replace this process by the recorder node; return 1 only when its command cannot be built."""
     from essg_bringup.launcher import LaunchError
 
     try:

@@ -9,6 +9,7 @@ HELP = "replay a bag's frames through perception + global graph (processes, or -
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the bag, the online / offline mode, the predictor and the output options to ``parser``."""
     parser.add_argument('bag', type=Path, help='bag directory written by the recorder (e.g. out/demo/latest/bag)')
     parser.add_argument('--offline', action='store_true',
                         help='run the pure modules in this process instead of node processes (fast, no ROS graph)')
@@ -22,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Replay the bag, print its summary and write the outputs; return 0, or 1 on a failed replay."""
     from essg_bringup.launch_config import LaunchConfigError
     from essg_bringup.launcher import LaunchError
     from essg_bringup.replay import ReplayError, replay_offline, replay_online, save_outputs, summary_text

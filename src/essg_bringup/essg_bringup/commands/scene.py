@@ -11,6 +11,7 @@ HELP = 'list, describe and picture the embedded simulator\'s scenes (list, info,
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the actions list, info, show and stats and their options to ``parser``."""
     sub = parser.add_subparsers(dest='scene_command', metavar='ACTION')
     ls = sub.add_parser('list', help='scene names, optionally of one split')
     ls.add_argument('--split', choices=['train', 'val', 'test', 'robothor', 'ithor'], default=None)
@@ -36,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the chosen scene action; return its exit status (1 on a bad scene or viewpoint, 2 without an action)."""
     from essg_sim_bridge.navigation import NavigationError
     from essg_sim_bridge.scenes import SceneError
     handlers = {'list': _list, 'info': _info, 'show': _show, 'stats': _stats}

@@ -10,6 +10,7 @@ VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the stage, data, scene, policy and per-stage training options to ``parser``."""
     parser.add_argument('stage', choices=STAGES, help='which stage (all: every stage in order)')
     parser.add_argument('--data', type=Path, default=Path('data'), help='data directory (default: data/)')
     parser.add_argument('--scenes', nargs='*', help='scenes of the cache/features/edges stages (default: all iTHOR)')
@@ -24,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='train the encoder on every n-th viewpoint of the training scenes')
     parser.add_argument('--gcn-epochs', type=int, default=12)
     parser.add_argument('--predictors', nargs='+', default=['gcn', 'geometric'], choices=('gcn', 'geometric'),
-                        help='predicate predictors of the edges stage (training needs gcn; geometric is for evaluation)')
+                        help='predicate predictors of the edges stage '
+                             '(training needs gcn; geometric is for evaluation)')
     parser.add_argument('--demos-per-scene', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--render-threads', type=int, default=0,
@@ -32,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the chosen training stage (or every stage in order); return 0."""
     from essg_policy import pipeline as p
     from essg_sim_bridge.scenes import scene_names
     paths = p.Paths(args.data)
