@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='ESSG developers',
     maintainer_email='essg@example.org',
-    description='The exploration policy (paper section 5): models, expert, imitation and reinforcement learning, baselines, the policy node.',
+    description=('The exploration policy (paper section 5): models, expert, imitation and reinforcement learning, '
+                 'baselines, the policy node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

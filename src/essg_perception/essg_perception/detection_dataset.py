@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import numpy as np
 from tqdm import tqdm
@@ -46,6 +46,7 @@ class DatasetConfig:
     seed: int = 0
 
     def frames_for(self, split: str) -> int:
+        """Frames rendered per floorplan of ``split`` (``frames_train`` for 'train', else ``frames_val``)."""
         return self.frames_train if split == 'train' else self.frames_val
 
 
@@ -85,6 +86,7 @@ def scene_seed(seed: int, scene: str) -> int:
 
 
 def sample_viewpoints(viewpoints: list, n: int, seed: int, scene: str) -> list:
+    """Up to ``n`` of ``viewpoints``, drawn without replacement with the scene's seed, in their given order."""
     rng = np.random.default_rng(scene_seed(seed, scene))
     picks = rng.choice(len(viewpoints), size=min(n, len(viewpoints)), replace=False)
     return [viewpoints[i] for i in sorted(picks.tolist())]
@@ -109,10 +111,12 @@ def render_scene(sim, scene: str, n: int, seed: int) -> SceneFrames:
 
 
 def scene_path(root: Path, split: str, scene: str) -> Path:
+    """Where a scene's frames are stored: ``<root>/<split>/<scene>.npz``."""
     return Path(root) / split / f'{scene}.npz'
 
 
 def save_scene(frames: SceneFrames, path: Path) -> None:
+    """Write a scene's frames to ``path`` (compressed npz), atomically, creating its folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:   # a scene file exists only once it is complete
         np.savez_compressed(tmp, rgb=frames.rgb, depth=frames.depth, instances=frames.instances,
@@ -120,6 +124,7 @@ def save_scene(frames: SceneFrames, path: Path) -> None:
 
 
 def load_scene_frames(path: Path) -> SceneFrames:
+    """The frames stored at ``path``; raises DatasetError when the file cannot be read."""
     try:
         z = np.load(path)
     except (OSError, ValueError) as exc:
@@ -143,6 +148,7 @@ def check_config(root: Path, config: DatasetConfig) -> None:
 
 
 def read_config(root: Path) -> DatasetConfig:
+    """The DatasetConfig a dataset directory was rendered with; raises DatasetError when it has none."""
     path = Path(root) / 'config.json'
     if not path.is_file():
         raise DatasetError(f'{root}: no dataset here (run: essg detector dataset --out {root})')

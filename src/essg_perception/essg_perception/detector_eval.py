@@ -37,6 +37,8 @@ class FrameResult:
 
 @dataclass
 class DetectionMetrics:
+    """Mask AP and recall of a detector over a set of frames, overall and per class."""
+
     ap50: float
     ap: float                                          # AP@[.5:.95]
     per_class_ap50: dict[str, float]

@@ -36,6 +36,7 @@ class Instance:
 
     @property
     def pixel_count(self) -> int:
+        """Pixels in the mask."""
         return int(self.mask.sum())
 
     def box2d(self) -> tuple[int, int, int, int]:
@@ -67,6 +68,8 @@ class RelClsDetector(Detector):
         self.min_pixels = int(min_pixels)
 
     def detect(self, frame: Frame) -> list[Instance]:
+        """The labelled instances of ``frame`` with at least ``min_pixels`` pixels, in instance id order;
+        raises DetectorError when the frame has no ground-truth instance image."""
         if frame.instances is None:
             raise DetectorError('RelCls needs the ground-truth instance image; this frame has none '
                                 '(a robot or SGGen frame): choose a learned detector')

@@ -5,4 +5,4 @@ from essg_common.errors import EssgError
 
 
 class EssgPerceptionError(EssgError):
-    """An error raised on purpose by the perception package (frames, detectors, back-projection, local graphs, rgbd_sync)."""
+    """An error raised on purpose by essg_perception (frames, detectors, back-projection, local graphs, rgbd_sync)."""

@@ -85,6 +85,8 @@ def default_checkpoint(filename: str = DEFAULT_GCN) -> Path:
 
 
 def make_predictor(name: str, *, checkpoint: str | Path = '') -> PredicatePredictor:
+    """The predicate predictor ``name`` ('geometric', 'none' or 'gcn', the GCN read from ``checkpoint``,
+    by default the shipped one); raises PerceptionConfigError for an unknown name or unreadable checkpoint."""
     if name == 'geometric':
         return GeometricPredictor()
     if name == 'none':

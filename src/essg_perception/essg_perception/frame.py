@@ -45,10 +45,11 @@ class Frame:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(H, W) of the frame's images."""
         return self.depth.shape
 
     @classmethod
-    def from_observation(cls, obs) -> 'Frame':
+    def from_observation(cls, obs) -> Frame:
         """From a simulator Observation (essg_sim_bridge.simulator), without any ROS message."""
         return cls(rgb=obs.rgb, depth=obs.depth, K=np.asarray(obs.K, float),
                    rotation=optical_rotation(obs.camera_yaw, getattr(obs, 'camera_pitch', 0.0)),
@@ -59,6 +60,7 @@ class Frame:
 
 
 def validate(frame: Frame) -> None:
+    """Raise FrameError unless the images, intrinsics and camera pose of ``frame`` are consistent."""
     h, w = frame.depth.shape[:2] if frame.depth.ndim >= 2 else (0, 0)
     if frame.depth.ndim != 2 or h == 0 or w == 0:
         raise FrameError(f'depth must be a non-empty (H, W) array, got shape {frame.depth.shape}')

@@ -11,8 +11,8 @@ and box from its state.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -27,13 +27,16 @@ EDGE_GEOM = 16
 
 @dataclass(frozen=True)
 class GCNConfig:
+    """Sizes of the GCN: class embedding, hidden width, number of triplet layers; and its dropout."""
+
     class_embedding: int = 32
     hidden: int = 96
     layers: int = 3
     dropout: float = 0.1
 
 
-def node_features(nodes: Sequence[ObjectNode], camera_position: np.ndarray, camera_yaw: float) -> tuple[np.ndarray, np.ndarray]:
+def node_features(nodes: Sequence[ObjectNode], camera_position: np.ndarray,
+                  camera_yaw: float) -> tuple[np.ndarray, np.ndarray]:
     """(class indices (N,), geometry (N, 6)) of the nodes in the camera-heading frame."""
     c, s = np.cos(-camera_yaw), np.sin(-camera_yaw)
     classes = np.array([CLASS_INDEX.get(n.label, 0) for n in nodes], np.int64)
@@ -68,6 +71,7 @@ def pair_features(a: ObjectNode, b: ObjectNode, camera_yaw: float) -> np.ndarray
 
 
 def mlp(sizes: Sequence[int], dropout: float = 0.0) -> nn.Sequential:
+    """Linear layers between consecutive ``sizes``, with ReLU (and dropout when non-zero) between them."""
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
@@ -87,6 +91,7 @@ class TripletConv(nn.Module):
         self.norm_n, self.norm_e = nn.LayerNorm(hidden), nn.LayerNorm(hidden)
 
     def forward(self, h: torch.Tensor, e: torch.Tensor, edges: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Updated node states (N, hidden) and edge states (E, hidden); unchanged without edges."""
         if len(edges) == 0:
             return h, e
         s, o = edges[:, 0], edges[:, 1]
@@ -115,6 +120,7 @@ class LocalGraphGCN(nn.Module):
         self.box_head = nn.Linear(hid, NODE_GEOM)
 
     def forward(self, classes, node_geom, edge_geom, edges):
+        """(predicate logits (E, 17), class logits (N, 117), box (N, 6)) of a collated batch."""
         h = self.node_in(torch.cat([self.class_embedding(classes), node_geom], dim=1))
         e = self.edge_in(edge_geom)
         for conv in self.convs:

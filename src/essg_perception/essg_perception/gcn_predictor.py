@@ -1,9 +1,9 @@
 """The GCN as a PredicatePredictor, and its checkpoint format."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -24,6 +24,8 @@ def save_gcn(model: LocalGraphGCN, path: str | Path, **meta) -> Path:
 
 
 def load_gcn(path: str | Path) -> LocalGraphGCN:
+    """The GCN saved by ``save_gcn``, on the CPU in eval mode; raises KeyError when it was trained
+    with another label or predicate set."""
     ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
     if ckpt['classes'] != list(OBJECT_CLASSES) or ckpt['predicates'] != list(PREDICATES):
         raise KeyError(f'{path} was trained with another label or predicate set')
@@ -43,6 +45,7 @@ class GCNPredictor(PredicatePredictor):
 
     @torch.no_grad()
     def predict(self, nodes: Sequence[ObjectNode], camera_position: np.ndarray, camera_yaw: float) -> list[Relation]:
+        """The GCN's relations among the candidate pairs of ``nodes`` (none when no pair is in range)."""
         nodes = list(nodes)
         pairs = candidate_pairs(nodes)
         if not pairs:

@@ -58,6 +58,7 @@ class InstanceParams:
 
 
 def softmax(logits: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Softmax of ``logits`` along ``axis`` (shifted by the maximum, so it does not overflow)."""
     z = logits - logits.max(axis=axis, keepdims=True)
     np.exp(z, out=z)
     z /= z.sum(axis=axis, keepdims=True)
@@ -154,6 +155,7 @@ class TorchRuntime:
         self.model = model.eval()
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Class logits and boundary logits of a (B, 4, H, W) float32 input, as arrays."""
         import torch  # noqa: PLC0415  heavy: torch
         with torch.inference_mode():
             logits, boundary = self.model(torch.from_numpy(x))
@@ -179,6 +181,7 @@ class OnnxRuntime:
         self.input = self.session.get_inputs()[0].name
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Class logits and boundary logits of a (B, 4, H, W) float32 input (the model's first two outputs)."""
         logits, boundary = self.session.run(None, {self.input: x})[:2]
         return logits, boundary
 
@@ -208,10 +211,12 @@ def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[s
 
 
 def file_digest(path: Path) -> str:
+    """The first 16 hex digits of the file's SHA-256."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
 def onnx_metadata(path: Path) -> dict[str, str]:
+    """The metadata_props of an ONNX file as a dict (empty when the file cannot be read)."""
     import onnx  # noqa: PLC0415  heavy: onnx
     try:
         return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
@@ -247,7 +252,9 @@ class LearnedDetector(Detector):
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, runtime: str = 'auto', params: InstanceParams = InstanceParams(),
-                        threads: int = 0, onnx_cache: Path | None = None) -> 'LearnedDetector':
+                        threads: int = 0, onnx_cache: Path | None = None) -> LearnedDetector:
+        """A detector from SegNet weights, on onnxruntime ('auto' falls back to torch when the ONNX
+        export or load fails) or torch; raises LearnedDetectorError for an unknown runtime or unreadable weights."""
         if runtime not in RUNTIMES:
             raise LearnedDetectorError(f'unknown runtime {runtime!r}; one of {RUNTIMES}')
         path = Path(path).resolve()   # a symlinked install: the .onnx beside the real file
@@ -266,6 +273,7 @@ class LearnedDetector(Detector):
 
     @property
     def runtime_name(self) -> str:
+        """Name of the runtime the network runs on ('onnxruntime' or 'torch')."""
         return self.runtime.name
 
     def predict(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -280,6 +288,7 @@ class LearnedDetector(Detector):
         return softmax(logits[0].astype(np.float32)), 1.0 / (1.0 + np.exp(-boundary[0, 0])), depth
 
     def detect(self, frame: Frame) -> list[Instance]:
+        """The instances SegNet finds in ``frame`` (RGB and depth only), at the frame's resolution."""
         probs, boundary, depth = self.predict(frame)
         regions, dists = segment_instances(probs, boundary, depth, self.params)
         return instances_from_regions(regions, dists, frame.shape, self.params)

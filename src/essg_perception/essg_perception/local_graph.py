@@ -29,10 +29,10 @@ class LocalGraphBuilder:
     """Frame -> LSSG: a detector, the cloud parameters and a predicate predictor."""
 
     def __init__(self, detector: Detector, predictor: PredicatePredictor,
-                 cloud: CloudParams = CloudParams()):
+                 cloud: CloudParams | None = None):
         self.detector = detector
         self.predictor = predictor
-        self.cloud = cloud
+        self.cloud = cloud or CloudParams()
         self._rays: tuple[tuple, np.ndarray] | None = None
 
     def _rays_for(self, frame: Frame) -> np.ndarray:
@@ -42,6 +42,7 @@ class LocalGraphBuilder:
         return self._rays[1]
 
     def build(self, frame: Frame) -> LocalGraphResult:
+        """The LSSG of ``frame``: detections back-projected and boxed, then related by the predictor."""
         instances = self.detector.detect(frame)
         rays = self._rays_for(frame)
         graph = SceneGraph(scene=frame.scene, episode=frame.episode, step=frame.step)
@@ -53,7 +54,8 @@ class LocalGraphBuilder:
             if len(cloud) == 0:
                 dropped[inst.instance_id] = 'too few valid depth points'
                 continue
-            graph.add_node(ObjectNode(id=inst.instance_id, label=inst.label, box=robust_box(cloud, self.cloud.box_percentile),
+            graph.add_node(ObjectNode(id=inst.instance_id, label=inst.label,
+                                      box=robust_box(cloud, self.cloud.box_percentile),
                                       score=inst.score, class_scores=dict(inst.class_scores),
                                       num_points=len(cloud), viewpoints={vp}, observed_steps=[frame.step]))
             points[inst.instance_id] = cloud

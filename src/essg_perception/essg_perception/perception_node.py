@@ -43,6 +43,8 @@ class PerceptionNode(Node):
                                f'predictor={self.builder.predictor.name}')
 
     def on_frame(self, msg: RGBDFrame) -> None:
+        """Handle an essg/frame message: build its local graph, publish it with the detections and cloud
+        (a resent frame gets the last graph again; an invalid one is logged and dropped)."""
         self.frames_in += 1
         key = (msg.episode, msg.step)
         if self.last is not None and self.last[0] == key:  # a resent frame: same answer, no recompute
@@ -67,6 +69,7 @@ class PerceptionNode(Node):
                                 f'in {1000 * (time.perf_counter() - t0):.1f} ms')
 
     def detections_msg(self, frame_msg: RGBDFrame, result: LocalGraphResult) -> DetectionArray:
+        """The DetectionArray of a frame's instances, with their instance image as ``mask``."""
         out = DetectionArray(header=frame_msg.header, episode=frame_msg.episode, step=frame_msg.step,
                              detector=self.builder.detector.name)
         if not result.instances:
@@ -82,6 +85,7 @@ class PerceptionNode(Node):
         return out
 
     def semantic_cloud(self, frame_msg: RGBDFrame, frame, result: LocalGraphResult) -> PointCloud2:
+        """The local graph's object points as a PointCloud2 (x, y, z, rgb by class, label, instance)."""
         ids = [i for i in result.local.points if len(result.local.points[i])]
         if not ids:
             return fields_to_cloud({'x': np.zeros(0, np.float32)}, header=frame_msg.header)
@@ -100,6 +104,7 @@ def _label_colours() -> np.ndarray:
 
 
 def main(args=None) -> int:
+    """Run the perception node until shutdown; return the process exit status."""
     return run_node(PerceptionNode, 'perception', config_errors=(EssgError,),
                     on_exit=lambda node: node.get_logger().info(
                         f'frames in {node.frames_in}, local graphs out {node.frames_out}, '

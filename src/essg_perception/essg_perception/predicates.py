@@ -8,7 +8,7 @@ to the observed boxes, without receptacle metadata: the reference and fallback o
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -33,6 +33,7 @@ class GeometricPredictor(PredicatePredictor):
     name = 'geometric'
 
     def predict(self, nodes, camera_position, camera_yaw):
+        """The ground-truth relationship rules applied to the nodes' observed boxes (no receptacle data)."""
         objects = [relationships.RelObject(id=n.id, label=n.label, box=n.box) for n in nodes]
         return relationships.ground_truth_relations(objects, receptacle_info=False)
 
@@ -55,4 +56,5 @@ class NoRelations(PredicatePredictor):
     name = 'none'
 
     def predict(self, nodes, camera_position, camera_yaw):
+        """No relations."""
         return []

@@ -24,8 +24,9 @@ import bisect
 import copy
 import math
 from collections import Counter, deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Pose
@@ -92,6 +93,7 @@ class StreamCounts:
     unused: int = 0                    # left the queue unmatched (superseded, too old, late), or a dropped reference
 
     def as_dict(self, queued: int) -> dict[str, int]:
+        """The counts as a dict, with ``queued`` (messages still waiting) added."""
         return {'received': self.received, 'used': self.used, 'unused': self.unused, 'queued': queued}
 
 
@@ -351,6 +353,7 @@ def depth_metres(img) -> np.ndarray:
 
 
 def check_camera_info(info, width: int, height: int) -> None:
+    """Raise SyncError unless ``info`` has valid intrinsics and is for ``width`` x ``height`` images (or no size)."""
     k = np.asarray(info.k, float)
     if k.shape != (9,) or not np.isfinite(k).all() or k[0] <= 0 or k[4] <= 0:
         raise SyncError(f'camera info has invalid intrinsics K={k.tolist()}')

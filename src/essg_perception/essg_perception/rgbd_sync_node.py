@@ -95,6 +95,8 @@ class RgbdSyncParams(Config):
 
 
 class RgbdSyncNode(Node):
+    """Synchronises the colour, depth, camera info and pose topics into essg/frame (see the module docstring)."""
+
     def __init__(self, **kwargs):
         super().__init__('rgbd_sync', **kwargs)
         p = self.p = declare_params(self, RgbdSyncParams)
@@ -153,10 +155,12 @@ class RgbdSyncNode(Node):
 
     # input -------------------------------------------------------------------------------------------
     def on_message(self, stream: str, msg) -> None:
+        """Handle a message of ``stream``: add it to the synchroniser and publish the frames it completes."""
         self._last_input = time.monotonic()
         self._handle(self.sync.add(stream, stamp_ns(msg.header.stamp), msg))
 
     def on_latest_info(self, msg: CameraInfo) -> None:
+        """Handle a CameraInfo message (latest mode): keep it for the next frames."""
         self.latest_info = msg
 
     def _flush_if_idle(self) -> None:
@@ -194,6 +198,7 @@ class RgbdSyncNode(Node):
 
     # stats ---------------------------------------------------------------------------------------------
     def stats(self) -> dict:
+        """The counts: frames out, dropped by reason, per stream, and the topics with their publishers."""
         s = self.sync.stats()
         s['frames_out'] = self.frames_out
         s['dropped'] = dict(sorted((Counter(s['dropped']) + self.node_drops).items()))
@@ -208,6 +213,7 @@ class RgbdSyncNode(Node):
         return s
 
     def on_stats(self, request, response):
+        """Serve ~/stats (Trigger): the counts of ``stats`` as JSON."""
         response.success, response.message = True, json.dumps(self.stats())
         return response
 
@@ -220,6 +226,7 @@ class RgbdSyncNode(Node):
 
 
 def main(args=None) -> int:
+    """Run the rgbd_sync node until shutdown; return the process exit status."""
     return run_node(RgbdSyncNode, 'rgbd_sync: invalid parameters', config_errors=(EssgError,),
                     on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'),
                     args=args)

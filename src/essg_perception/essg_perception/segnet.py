@@ -52,10 +52,12 @@ class SegNetConfig:
         return 2 ** DOWNSAMPLINGS * self.stem_stride
 
     def to_dict(self) -> dict:
+        """The config as a dict of plain values (for checkpoints and settings files)."""
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> 'SegNetConfig':
+    def from_dict(cls, data: dict) -> SegNetConfig:
+        """The config of ``to_dict``'s output (``widths`` back to a tuple)."""
         return cls(**{**data, 'widths': tuple(data['widths'])})
 
 
@@ -85,6 +87,7 @@ class SegNet(nn.Module):
         self.boundary = nn.Conv2d(w[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Class logits (B, C, H/s, W/s) and boundary logits (B, 1, H/s, W/s) of a (B, 4, H, W) input."""
         skips = []
         for i, block in enumerate(self.down):
             x = block(x if i == 0 else F.max_pool2d(x, 2))
@@ -133,6 +136,7 @@ def boundary_target(instances: np.ndarray) -> np.ndarray:
 
 
 def count_parameters(model: nn.Module) -> int:
+    """Number of weights of ``model`` (trainable or not)."""
     return sum(p.numel() for p in model.parameters())
 
 

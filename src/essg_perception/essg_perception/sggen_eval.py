@@ -26,6 +26,8 @@ from essg_sim_bridge.simulator import EmbeddedSimulator
 
 @dataclass
 class PathResult:
+    """One detector's walk through one scene: global graph precision and recall, replacements, time."""
+
     scene: str
     detector: str
     steps: int
@@ -41,10 +43,13 @@ class PathResult:
 
 @dataclass
 class PathSummary:
+    """One detector's walks over all scenes."""
+
     detector: str
     results: list[PathResult] = field(default_factory=list)
 
     def mean(self, attr: str) -> float:
+        """Mean of the attribute ``attr`` over the walks (0.0 without any)."""
         return float(np.mean([getattr(r, attr) for r in self.results])) if self.results else 0.0
 
 

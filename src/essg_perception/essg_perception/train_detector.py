@@ -46,6 +46,8 @@ class TrainingError(EssgPerceptionError, RuntimeError):
 
 @dataclass(frozen=True)
 class TrainConfig:
+    """How a SegNet is trained (optimiser, loss weights, checkpoints, validation, threads)."""
+
     epochs: int = 4
     batch: int = 8
     lr: float = 2e-3
@@ -72,6 +74,8 @@ class Tensors:
         return len(self.rgb)
 
     def batch(self, idx: np.ndarray, flip: np.ndarray | None = None, gain: np.ndarray | None = None):
+        """Network input (B, 4, h, w), class targets and boundary targets of frames ``idx`` as tensors;
+        ``flip`` (bool per frame) mirrors frames left-right, ``gain`` scales their colour."""
         xs = []
         for j, i in enumerate(idx.tolist()):
             rgb = self.rgb[i].astype(np.float32)
@@ -112,6 +116,7 @@ def class_weights(classes: np.ndarray, max_weight: float) -> np.ndarray:
 
 
 def losses(model: SegNet, x, y, b, weights: torch.Tensor, tc: TrainConfig) -> tuple[torch.Tensor, dict]:
+    """The training loss (class cross-entropy + ``boundary_weight`` x boundary BCE) and its parts as floats."""
     logits, boundary = model(x)
     ce = F.cross_entropy(logits, y, weight=weights)
     bce = F.binary_cross_entropy_with_logits(boundary[:, 0], b, pos_weight=torch.tensor(tc.boundary_pos_weight))
@@ -148,6 +153,7 @@ def validate(model: SegNet, val: Tensors, weights: torch.Tensor, tc: TrainConfig
 
 
 def plot_history(history: dict, path: Path) -> None:
+    """Plot the training loss, validation loss and validation scores of ``history`` to ``path`` (PNG)."""
     import matplotlib  # noqa: PLC0415  heavy: matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt  # noqa: PLC0415  heavy: matplotlib
@@ -178,11 +184,12 @@ def plot_history(history: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNetConfig = SegNetConfig(),
+def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNetConfig | None = None,
           *, train_scenes=None, val_scenes=None, init: Path | None = None, progress: bool = True) -> Path:
     """Train (or resume) a SegNet; returns the path of the best weights (``best.pt``).
 
     ``init``: start from these SegNet weights (a second stage with a fresh learning-rate schedule)."""
+    mc = mc or SegNetConfig()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(tc.threads)

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -25,6 +25,8 @@ from essg_perception.gcn_predictor import save_gcn
 
 @dataclass
 class GCNTrainConfig:
+    """How the GCN is trained (epochs, batch size, optimiser, auxiliary loss weight, seed)."""
+
     epochs: int = 12
     batch_size: int = 32
     lr: float = 2e-3
@@ -46,6 +48,7 @@ class PredicateScores:
     gt_edges: int
 
     def row(self) -> str:
+        """The scores on one line, for logs."""
         return (f'accuracy {self.accuracy:.3f}  precision {self.precision:.3f}  recall {self.recall:.3f}  '
                 f'F1 {self.f1:.3f}  ({self.gt_edges} GT edges in {self.pairs} candidate pairs)')
 
@@ -70,6 +73,7 @@ def score_predictions(pred: np.ndarray, target: np.ndarray) -> PredicateScores:
 
 
 def class_weights(samples: Sequence[GraphSample]) -> torch.Tensor:
+    """Edge-class loss weights: inverse square root of the class counts of ``samples``, mean 1."""
     counts = np.bincount(np.concatenate([s.targets for s in samples]), minlength=NO_RELATION + 1).astype(float)
     w = 1.0 / np.sqrt(np.maximum(counts, 1.0))
     return torch.tensor(w / w.mean(), dtype=torch.float32)
@@ -77,6 +81,7 @@ def class_weights(samples: Sequence[GraphSample]) -> torch.Tensor:
 
 @torch.no_grad()
 def predict_classes(model: LocalGraphGCN, samples: Sequence[GraphSample], batch: int = 256) -> np.ndarray:
+    """The predicted edge class (E,) of every candidate edge of ``samples``, in sample order."""
     model.eval()
     out = []
     for i in range(0, len(samples), batch):
@@ -87,8 +92,10 @@ def predict_classes(model: LocalGraphGCN, samples: Sequence[GraphSample], batch:
 
 
 def train_gcn(train: list[GraphSample], val: list[GraphSample], out: Path,
-              tc: GCNTrainConfig = GCNTrainConfig(), config: GCNConfig = GCNConfig()) -> tuple[Path, list[dict]]:
+              tc: GCNTrainConfig | None = None, config: GCNConfig | None = None) -> tuple[Path, list[dict]]:
     """Train; keep the weights with the best validation F1; return (checkpoint, curve rows)."""
+    tc = tc or GCNTrainConfig()
+    config = config or GCNConfig()
     random.seed(tc.seed)
     np.random.seed(tc.seed)
     torch.manual_seed(tc.seed)

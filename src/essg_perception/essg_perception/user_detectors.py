@@ -57,6 +57,7 @@ class ClassMap:
     dropped: list = field(default_factory=list)
 
     def label(self, index: int) -> str | None:
+        """Our label of the model's class ``index``, or None when the class is not mapped."""
         return self.classes.get(int(index))
 
 
@@ -172,6 +173,7 @@ class TorchvisionDetector(Detector):
         self.model.eval().to(self.device)
 
     def detect(self, frame: Frame) -> list[Instance]:
+        """The mapped instances the model finds in ``frame``'s RGB above the score threshold."""
         import torch  # noqa: PLC0415  heavy: torch
         x = torch.from_numpy(np.ascontiguousarray(frame.rgb)).permute(2, 0, 1).float().div(255).to(self.device)
         with torch.inference_mode():
@@ -210,6 +212,7 @@ class OnnxDetector(Detector):
         self.outputs = list(ONNX_OUTPUTS) if set(ONNX_OUTPUTS) <= set(names) else names[:4]
 
     def detect(self, frame: Frame) -> list[Instance]:
+        """The mapped instances the model finds in ``frame``'s RGB above the score threshold."""
         rgb = frame.rgb
         if self.fixed and rgb.shape[:2] != self.fixed:
             rgb = cv2.resize(rgb, (self.fixed[1], self.fixed[0]), interpolation=cv2.INTER_AREA)

@@ -1,1 +1,2 @@
-"""The exploration policy (paper section 5): models, expert, imitation and reinforcement learning, baselines, the policy node."""
+"""The exploration policy (paper section 5): models, expert, imitation and reinforcement learning,
+baselines, the policy node."""

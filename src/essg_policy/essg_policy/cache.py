@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
@@ -52,6 +52,7 @@ def csr(rows: list[np.ndarray], dtype) -> tuple[np.ndarray, np.ndarray]:
 
 
 def subsample(points: np.ndarray, limit: int = MAX_POINTS) -> np.ndarray:
+    """At most ``limit`` of ``points``, evenly spaced in their order (all of them when there are fewer)."""
     if len(points) <= limit:
         return points
     return points[np.linspace(0, len(points) - 1, limit).round().astype(int)]
@@ -72,9 +73,10 @@ def pack_local_nodes(local: LocalSceneGraph, gt_ids: dict[int, int]) -> tuple[np
     return np.array(rows, np.float64).reshape(-1, 11), (np.concatenate(pts) if pts else np.zeros((0, 3)))
 
 
-def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams = ScanParams(),
+def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams | None = None,
                 progress=None) -> Path:
     """Render every viewpoint of ``scene`` with ``sim`` and write its cache directory."""
+    scan_params = scan_params or ScanParams()
     out = Path(root) / scene
     if (out / 'meta.json').is_file():
         return out
@@ -141,7 +143,8 @@ class SceneCache:
     _nodes: dict
 
     @classmethod
-    def open(cls, root: str | Path, scene: str) -> 'SceneCache':
+    def open(cls, root: str | Path, scene: str) -> SceneCache:
+        """The cache of ``scene`` under ``root``; raises CacheError when it is missing or of another version."""
         d = Path(root) / scene
         try:
             meta = json.loads((d / 'meta.json').read_text())
@@ -157,30 +160,37 @@ class SceneCache:
 
     @property
     def scene(self) -> str:
+        """The scene's name."""
         return self.meta['scene']
 
     @property
     def num_viewpoints(self) -> int:
+        """Number of cached viewpoints (V)."""
         return len(self.meta['viewpoints'])
 
     @property
     def K(self) -> np.ndarray:
+        """(3, 3) camera intrinsics of the rendered frames."""
         return np.asarray(self.meta['K'])
 
     def viewpoint(self, v: int) -> tuple[int, int, int]:
+        """Viewpoint ``v`` as (ix, iy, heading): grid cell and heading in quarter turns."""
         return tuple(self.meta['viewpoints'][v])
 
     def index_of(self, viewpoint) -> int:
+        """Index of the viewpoint (ix, iy, heading); raises KeyError when it is not cached."""
         if not hasattr(self, '_index'):
             self._index = {tuple(vp): i for i, vp in enumerate(self.meta['viewpoints'])}
         return self._index[tuple(int(x) for x in viewpoint)]
 
     def pose(self, v: int) -> tuple[tuple[float, float, float], float]:
+        """Camera position (x, y, height) in metres and yaw in radians of viewpoint ``v``."""
         ix, iy, h = self.viewpoint(v)
         g = self.meta['grid']
         return (ix * g, iy * g, self.meta['camera_height']), h * math.pi / 2
 
     def ground_truth(self) -> SceneGraph:
+        """The scene's ground-truth scene graph (read from ground_truth.json on every call)."""
         return SceneGraph.load_json(self.root / 'ground_truth.json')
 
     def visible(self, v: int, min_pixels: int = 1) -> dict[int, int]:
@@ -190,9 +200,12 @@ class SceneCache:
         return {int(i): int(c) for i, c in rows if c >= min_pixels}
 
     def thumbs(self) -> np.ndarray:
+        """(V, S, S, 3) uint8 thumbnails of every viewpoint, memory-mapped."""
         return np.load(self.root / 'thumbs.npy', mmap_mode='r')
 
     def features(self) -> np.ndarray:
+        """(V, 128) float16 visual features of every viewpoint, memory-mapped; raises CacheError
+        when ``essg train features`` has not written them yet."""
         path = self.root / 'features.npy'
         if not path.is_file():
             raise CacheError(f'{path} missing: run essg train features')
@@ -218,6 +231,8 @@ class SceneCache:
         return nodes, points, gt_ids
 
     def edges(self, predictor: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """(ptr, data) CSR of the stored edges of ``predictor`` (rows: subject, object, predicate, score),
+        or None when there are none."""
         path = self.root / f'edges_{predictor}.npz'
         if not path.is_file():
             return None
@@ -273,4 +288,5 @@ def write_edges(cache: SceneCache, predictor, name: str, nodes_of=None) -> Path:
 
 
 def complete_scenes(root: str | Path, scenes: Iterable[str]) -> list[str]:
+    """The scenes of ``scenes`` whose cache under ``root`` is complete (has its meta.json), in order."""
     return [s for s in scenes if (Path(root) / s / 'meta.json').is_file()]

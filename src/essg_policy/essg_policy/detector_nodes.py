@@ -35,6 +35,7 @@ TOP_CLASSES = 5
 
 
 def nodes_path(cache: SceneCache, name: str) -> Path:
+    """Where the nodes of detector ``name`` are stored: ``nodes_<name>.npz`` in the scene's cache."""
     return cache.root / f'nodes_{name}.npz'
 
 

@@ -64,9 +64,11 @@ class VisualEncoder(nn.Module):
         return (x - MEAN) / STD
 
     def features(self, thumbs) -> torch.Tensor:
+        """(B, 128) features of (B, S, S, 3) uint8 thumbnails."""
         return self.trunk(self.preprocess(thumbs))
 
     def forward(self, thumbs) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, 128) features and (B, 117) class logits of (B, S, S, 3) uint8 thumbnails."""
         f = self.features(thumbs)
         return f, self.head(f)
 
@@ -80,6 +82,7 @@ def encode(model: VisualEncoder, thumbs: np.ndarray, batch: int = 128) -> np.nda
 
 
 def save_encoder(model: VisualEncoder, path: str | Path, **meta) -> Path:
+    """Save the encoder's weights, with the class set and ``meta``, to ``path`` (creating its folder)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({'state_dict': model.state_dict(), 'classes': list(OBJECT_CLASSES), 'meta': meta}, path)
@@ -87,6 +90,7 @@ def save_encoder(model: VisualEncoder, path: str | Path, **meta) -> Path:
 
 
 def load_encoder(path: str | Path) -> VisualEncoder:
+    """The encoder saved by ``save_encoder``, on the CPU in eval mode."""
     ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
     model = VisualEncoder()
     model.load_state_dict(ckpt['state_dict'])

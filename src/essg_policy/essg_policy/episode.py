@@ -8,8 +8,8 @@ moves the agent (or not, when blocked) and fuses the new frame; the stop action 
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -25,6 +25,8 @@ from essg_sim_bridge.actions import RUNNING, STOP, STOPPED, EpisodeRules
 
 @dataclass
 class Rollout:
+    """One episode of a policy: its actions, viewpoints, rewards, final metrics and caption."""
+
     scene: str
     start: int
     policy: str
@@ -37,6 +39,7 @@ class Rollout:
 
     @property
     def steps(self) -> int:
+        """Number of actions taken, the stop included (NoS)."""
         return len(self.actions)
 
 
@@ -60,6 +63,7 @@ class CachedEpisode:
         self.width = int(cache.meta['width'])
 
     def reset(self, start: int) -> PolicyObservation:
+        """Start an episode at viewpoint ``start``: an empty global graph with frame 0 fused; its observation."""
         self.fusion.reset(scene=self.cache.scene)
         self.v, self.t, self.done, self.last_action = int(start), 0, False, START_ACTION
         self.blocked = False
@@ -79,6 +83,7 @@ class CachedEpisode:
         return score(self.metrics, self.fusion.graph, self.t)
 
     def observation(self) -> PolicyObservation:
+        """The policy's observation of the current step."""
         pos, yaw = self.cache.pose(self.v)
         return PolicyObservation(
             step=self.t, position=pos, yaw=yaw,
@@ -88,6 +93,7 @@ class CachedEpisode:
             last_action=self.last_action, blocked=self.blocked)
 
     def step(self, action: int) -> tuple[PolicyObservation, float, bool]:
+        """Take ``action``: (observation, reward, done); raises RuntimeError when the episode is over."""
         if self.done:
             raise RuntimeError('step() on a finished episode')
         action = int(action)

@@ -1,8 +1,8 @@
 """`essg evaluate`: policies over the test floorplans, several seeded starts each, as the paper's tables."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from tqdm import tqdm
 
@@ -93,10 +93,11 @@ def caption_table(rollouts: Sequence[Rollout], cache_root: Path) -> str:
             gts[r.scene] = SceneCache.open(cache_root, r.scene).ground_truth()
         evaluators.setdefault(r.policy, CaptionEvaluator()).add(r.caption, gt_graph=gts[r.scene], key=r.scene)
     w = max([16] + [len(name) for name in evaluators])
-    head = f'{"method":<{w}} {"BLEU":>7} {"corpusBLEU":>10} {"obj.R":>7} {"obj.P":>7} {"rel.R":>7} {"rel.P":>7} {"words":>7}'
+    head = (f'{"method":<{w}} {"BLEU":>7} {"corpusBLEU":>10} {"obj.R":>7} {"obj.P":>7} {"rel.R":>7} {"rel.P":>7} '
+            f'{"words":>7}')
     lines = [head, '-' * len(head)]
     for name, ev in evaluators.items():
         s = ev.summary()
-        lines.append(f'{name:<{w}} {s.bleu:7.2f} {s.corpus_bleu:10.2f} {s.object_recall:7.3f} {s.object_precision:7.3f} '
-                     f'{s.relation_recall:7.3f} {s.relation_precision:7.3f} {s.words:7.1f}')
+        lines.append(f'{name:<{w}} {s.bleu:7.2f} {s.corpus_bleu:10.2f} {s.object_recall:7.3f} '
+                     f'{s.object_precision:7.3f} {s.relation_recall:7.3f} {s.relation_precision:7.3f} {s.words:7.1f}')
     return '\n'.join(lines)

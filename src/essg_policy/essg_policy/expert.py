@@ -15,8 +15,8 @@ viewpoint shows anything new, or when the step budget is spent.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -80,7 +80,7 @@ def interpolate(transitions: np.ndarray, visible: Sequence[frozenset], current: 
     for depth in range(steps):
         remaining = steps - depth - 1
         candidates = []
-        for score, path, gained in beam:
+        for _score, path, gained in beam:
             v = states[path]
             for a in range(transitions.shape[1]):
                 w = int(transitions[v, a])

@@ -23,11 +23,14 @@ MOVE_OFFSETS = ((0, 0), (1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, 
 
 
 def action_index(move: int, rotate: int) -> int:
+    """The action index of ``move`` (0..8, NavAction order) and ``rotate`` (-1, 0, +1)."""
     return move * 3 + (rotate + 1)
 
 
 @dataclass(frozen=True)
 class FrontierParams:
+    """Grid sizes and radii of the frontier explorer (metres)."""
+
     cell: float = 0.25              # the agent's grid (m)
     resolution: float = 0.125       # occupancy grid (m)
     size: float = 24.0              # occupancy grid side (m), centred on the start
@@ -40,11 +43,13 @@ class FrontierExplorer:
 
     name = 'frontier'
 
-    def __init__(self, params: FrontierParams = FrontierParams(), scan: ScanParams = ScanParams()):
+    def __init__(self, params: FrontierParams = FrontierParams(), scan: ScanParams | None = None):
+        scan = scan or ScanParams()
         self.p, self.scan_params = params, scan
         self.reset()
 
     def reset(self, origin: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Forget everything: an unknown occupancy grid centred on ``origin`` (x, y in metres)."""
         n = int(round(self.p.size / self.p.resolution))
         self.grid = np.zeros((n, n), np.uint8)
         self.origin = np.asarray(origin, float) - self.p.size / 2
@@ -60,6 +65,8 @@ class FrontierExplorer:
         return np.floor((xy - self.origin) / self.p.resolution).astype(int)
 
     def integrate(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> None:
+        """Mark the occupancy cells along each bearing of ``scan`` free up to its range (at most
+        ``max_range``), and the obstacle's cell occupied when the range is below ``max_range``."""
         if self._bearings is None or len(self._bearings) != len(scan):
             self._bearings = bin_bearings(K, width, len(scan))
         start = np.asarray(position[:2], float)
@@ -89,6 +96,8 @@ class FrontierExplorer:
         return self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
 
     def traversable(self, cell: tuple[int, int]) -> bool:
+        """Whether the agent can stand on agent grid ``cell``: not seen blocked, every cell within the
+        agent radius known free."""
         return cell not in self.blocked and bool((self._window(cell, self.p.agent_radius) == FREE).all())
 
     def _update_frontier_cells(self) -> None:
@@ -106,6 +115,7 @@ class FrontierExplorer:
         self._frontier = (self.grid == UNKNOWN) & touch
 
     def is_frontier(self, cell: tuple[int, int]) -> bool:
+        """Whether agent grid ``cell`` has unknown space within ``frontier_radius`` and was not explored yet."""
         if cell in self.explored:
             return False
         centre = np.array(cell, float) * self.p.cell
@@ -135,6 +145,7 @@ class FrontierExplorer:
 
     # acting -----------------------------------------------------------------------------------
     def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> int:
+        """The next action for the pose and scan of this step (the stop when no frontier is reachable)."""
         cell = self._agent_cell(position)
         heading = int(round(yaw / (math.pi / 2))) % 4
         if self.last is not None and self.last[0] == cell and self.last[1] != 0:

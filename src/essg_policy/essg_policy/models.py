@@ -32,13 +32,15 @@ class PolicyConfig:
 
     @property
     def variant(self) -> str:
+        """The variant name of these inputs: lssg_gssg, lssg, gssg, baseline or lstm_act_pose."""
         if self.use_pose:
             return 'lstm_act_pose'
         return {(True, True): 'lssg_gssg', (True, False): 'lssg', (False, True): 'gssg',
                 (False, False): 'baseline'}[(self.use_lssg, self.use_gssg)]
 
     @classmethod
-    def for_variant(cls, variant: str, **kw) -> 'PolicyConfig':
+    def for_variant(cls, variant: str, **kw) -> PolicyConfig:
+        """The config of a variant name (``kw``: the other fields); raises ValueError for an unknown one."""
         flags = {'lssg_gssg': (True, True, False), 'lssg': (True, False, False), 'gssg': (False, True, False),
                  'baseline': (False, False, False), 'lstm_act_pose': (False, False, True)}
         if variant not in flags:
@@ -95,6 +97,7 @@ def save_policy(model: PolicyNet, path: str | Path, *, half: bool = False, **met
 
 
 def load_policy(path: str | Path) -> tuple[PolicyNet, dict]:
+    """The policy saved by ``save_policy`` (float32, on the CPU, in eval mode) and its metadata."""
     ckpt = torch.load(Path(path), map_location='cpu', weights_only=True)
     model = PolicyNet(PolicyConfig(**ckpt['config']))
     model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ckpt['state_dict'].items()})

@@ -15,9 +15,9 @@ from __future__ import annotations
 import json
 import pickle
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -56,22 +56,28 @@ MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's 
 
 @dataclass
 class Paths:
+    """Where the training pipeline keeps its data: the cache, models and runs under ``root``."""
+
     root: Path = Path('data')
 
     @property
     def cache(self) -> Path:
+        """The viewpoint cache: ``<root>/cache``."""
         return self.root / 'cache'
 
     @property
     def models(self) -> Path:
+        """The trained models: ``<root>/models``."""
         return self.root / 'models'
 
     @property
     def runs(self) -> Path:
+        """Training runs (curves, reports, resumable state): ``<root>/runs``."""
         return self.root / 'runs'
 
 
 def timed(fn):
+    """Decorate ``fn`` so that each call prints its name and wall time in seconds."""
     def wrapper(*args, **kw):
         t0 = time.time()
         out = fn(*args, **kw)
@@ -84,6 +90,7 @@ def timed(fn):
 @timed
 def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0, width: int = 300,
                 height: int = 300) -> None:
+    """Build the viewpoint cache of every scene of ``scenes`` that has none yet (RelCls nodes, no edges)."""
     sim = EmbeddedSimulator(SimConfig(render_threads=render_threads, width=width, height=height))
     builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
     todo = [s for s in scenes if not (paths.cache / s / 'meta.json').is_file()]
@@ -131,6 +138,7 @@ def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs
 
 @timed
 def stage_features(scenes: Sequence[str], paths: Paths) -> None:
+    """Write the encoder's features.npy of every scene of ``scenes`` that has none yet."""
     model = load_encoder(paths.models / 'encoder.pt')
     for s in tqdm(scenes, desc='features', unit='scene'):
         c = SceneCache.open(paths.cache, s)
@@ -162,8 +170,10 @@ def gcn_samples(cache: SceneCache, stride: int = 1) -> list:
 def stage_gcn(train: Sequence[str], val: Sequence[str], paths: Paths, epochs: int = 12, stride: int = 3) -> dict:
     """Train the GCN; report it and the geometric predictor on the validation scenes."""
     out = paths.models / 'lssg_gcn.pt'
-    train_s = [s for sc in tqdm(train, desc='GCN samples (train)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
-    val_s = [s for sc in tqdm(val, desc='GCN samples (val)') for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
+    train_s = [s for sc in tqdm(train, desc='GCN samples (train)')
+               for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
+    val_s = [s for sc in tqdm(val, desc='GCN samples (val)')
+             for s in gcn_samples(SceneCache.open(paths.cache, sc), stride)]
     rows = []
     if not out.is_file():
         _, rows = train_gcn(train_s, val_s, out, GCNTrainConfig(epochs=epochs))
@@ -200,6 +210,7 @@ def geometric_classes(scenes: Sequence[str], paths: Paths, stride: int) -> np.nd
 
 @timed
 def stage_edges(scenes: Sequence[str], paths: Paths, predictors: Sequence[str] = ('gcn', 'geometric')) -> None:
+    """Write the local edges of each of ``predictors`` for every scene of ``scenes`` where they are missing."""
     made = {name: make_predictor(name, checkpoint=paths.models / 'lssg_gcn.pt' if name == 'gcn' else '')
             for name in predictors}
     for s in tqdm(scenes, desc='local edges', unit='scene'):
@@ -216,12 +227,14 @@ def visible_sets(cache: SceneCache) -> list[frozenset]:
 
 
 def scene_demos(cache: SceneCache, starts: Sequence[int], max_steps: int = 40) -> list[Demonstration]:
+    """The expert's demonstrations of a cached scene, one per start viewpoint."""
     visible = visible_sets(cache)
     return [expert_demonstration(cache.scene, cache.transitions, visible, s, max_steps) for s in starts]
 
 
 @timed
 def stage_demos(scenes: Sequence[str], paths: Paths, per_scene: int = 10, seed: int = 0) -> Path:
+    """Add the expert demonstrations of every scene of ``scenes`` not in ``<root>/demos.json`` yet; its path."""
     out = paths.root / 'demos.json'
     done = json.loads(out.read_text()) if out.is_file() else {}
     for s in tqdm(scenes, desc='expert demonstrations', unit='scene'):
@@ -240,12 +253,14 @@ def hash_scene(name: str) -> int:
 
 
 def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
+    """The stored demonstrations of ``scenes`` (from ``<root>/demos.json``), in scene order."""
     data = json.loads((paths.root / 'demos.json').read_text())
     return [Demonstration(**d) for s in scenes for d in data.get(s, [])]
 
 
 # policies ---------------------------------------------------------------------------------------------
 def environments(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn'):
+    """One CachedEpisode per scene of ``scenes``, with the local edges of ``predictor``."""
     return [CachedEpisode(SceneCache.open(paths.cache, s), predictor=predictor) for s in scenes]
 
 

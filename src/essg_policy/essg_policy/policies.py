@@ -27,9 +27,11 @@ class PolicyError(EssgPolicyError, ValueError):
 
 
 class Policy(ABC):
+    """Chooses one of the 27 action indices from each step's PolicyObservation."""
+
     name = 'policy'
 
-    def reset(self, seed: int = 0) -> None:
+    def reset(self, seed: int = 0) -> None:  # noqa: B027  optional hook, subclasses may override
         """Start a new episode."""
 
     @abstractmethod
@@ -46,9 +48,11 @@ class RandomPolicy(Policy):
         self.reset(seed)
 
     def reset(self, seed: int = 0) -> None:
+        """Start a new episode: reseed the action draws with ``seed``."""
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: PolicyObservation) -> int:
+        """A uniformly drawn action index."""
         return int(self.rng.integers(NUM_ACTIONS))
 
 
@@ -63,9 +67,11 @@ class FixedPathPolicy(Policy):
     PATTERN = (1 * 3 + 1,) * 4 + (0 * 3 + 2,)   # FORWARD x4, then stay + rotate left
 
     def reset(self, seed: int = 0) -> None:
+        """Start a new episode: back to the start of the pattern."""
         self.t = 0
 
     def act(self, obs: PolicyObservation) -> int:
+        """The next action of the pattern."""
         self.t += 1
         return self.PATTERN[(self.t - 1) % len(self.PATTERN)]
 
@@ -79,23 +85,29 @@ class ReplayPolicy(Policy):
         self.actions, self.name = list(actions), name
 
     def reset(self, seed: int = 0) -> None:
+        """Start a new episode: back to the first recorded action."""
         self.t = 0
 
     def act(self, obs: PolicyObservation) -> int:
+        """The next recorded action; raises IndexError past the end of the recording."""
         self.t += 1
         return self.actions[self.t - 1]
 
 
 class FrontierPolicy(Policy):
+    """The frontier exploration baseline (essg_policy.frontier) on the obstacle scan of each frame."""
+
     name = 'frontier'
 
     def __init__(self):
         self.explorer = FrontierExplorer()
 
     def reset(self, seed: int = 0) -> None:
+        """Start a new episode: the explorer restarts at the first observation's position."""
         self._started = False
 
     def act(self, obs: PolicyObservation) -> int:
+        """The frontier explorer's action; raises PolicyError when the observation has no scan or intrinsics."""
         if obs.scan is None or obs.K is None:
             raise PolicyError('the frontier policy needs the obstacle scan and intrinsics of each frame')
         if not getattr(self, '_started', False):
@@ -117,11 +129,13 @@ class ActingRules:
     avoid_blocked: bool = False   # after a blocked move, not the same action again
 
     def describe(self) -> str:
+        """The rules in words, for tables and logs ('plain argmax' when there are none)."""
         parts = ([f'no stop before step {self.min_steps}'] if self.min_steps > 0 else []) \
             + (['no blocked move repeated'] if self.avoid_blocked else [])
         return ', '.join(parts) or 'plain argmax'
 
     def mask(self, logits: torch.Tensor, obs: PolicyObservation) -> torch.Tensor:
+        """``logits`` (27,) with the actions the rules forbid at this step set to -inf (a copy when changed)."""
         if obs.step + 1 < self.min_steps:
             logits = logits.clone()
             logits[STOP] = -math.inf
@@ -150,6 +164,8 @@ class LearnedPolicy(Policy):
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, **kw) -> LearnedPolicy:
+        """A policy of the network saved at ``path`` (``kw``: as the constructor); raises PolicyError
+        when it cannot be loaded."""
         try:
             model, meta = load_policy(path)
         except (OSError, KeyError, RuntimeError) as exc:
@@ -157,17 +173,20 @@ class LearnedPolicy(Policy):
         return cls(model, name=kw.pop('name', None) or meta.get('name'), **kw)
 
     def reset(self, seed: int = 0) -> None:
+        """Start a new episode: no recurrent state, no start pose, the sampler seeded with ``seed``."""
         self.state: dict | None = None
         self.start: tuple | None = None
         self.generator = torch.Generator().manual_seed(seed)
 
     def inputs(self, obs: PolicyObservation) -> dict[str, torch.Tensor]:
+        """The network inputs of this step (1, 1, ·), relative to the episode's first pose."""
         if self.start is None:
             self.start = (obs.position, obs.yaw)
         return step_inputs(obs, self.start)
 
     @torch.no_grad()
     def act(self, obs: PolicyObservation) -> int:
+        """The action the network chooses (argmax, or drawn when sampling) after the acting rules."""
         logits, self.state = self.model(self.inputs(obs), self.state)
         logits = self.rules.mask(logits[0, -1], obs)
         if self.sample:
@@ -194,4 +213,5 @@ def step_inputs(obs: PolicyObservation, start: tuple) -> dict[str, torch.Tensor]
 
 
 def heading(yaw: float) -> int:
+    """The heading of ``yaw`` (radians) in quarter turns, 0..3 (0 = +x, counter-clockwise)."""
     return int(round(yaw / (math.pi / 2))) % 4

@@ -98,12 +98,15 @@ class PolicyNode(Node):
 
     # inputs -------------------------------------------------------------------------------------
     def on_frame(self, msg: RGBDFrame) -> None:
+        """Handle an essg/frame message: keep it and act when the step's inputs are complete."""
         self._keep(self.frames, msg)
 
     def on_local(self, msg: SceneGraph) -> None:
+        """Handle an essg/local_graph message: keep it and act when the step's inputs are complete."""
         self._keep(self.locals, msg)
 
     def on_global(self, msg: SceneGraph) -> None:
+        """Handle an essg/global_graph message: keep it and act when the step's inputs are complete."""
         self._keep(self.globals, msg)
 
     def on_status(self, msg: EpisodeStatus) -> None:
@@ -180,6 +183,7 @@ class PolicyNode(Node):
 
 
 def main(args=None) -> int:
+    """Run the policy node until shutdown; return the process exit status."""
     return run_node(PolicyNode, 'policy', config_errors=(EssgError, OSError), args=args)
 
 

@@ -15,6 +15,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class ScanParams:
+    """How a depth image becomes an obstacle scan: bins, obstacle heights, range (metres), pixel stride."""
+
     n_bins: int = 60
     min_height: float = 0.15     # m above the floor; lower points are floor or rugs
     max_height: float = 1.8      # m; the agent is not taller

@@ -11,9 +11,9 @@ import csv
 import json
 import math
 import random
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -79,6 +79,8 @@ def sequence_log_probs(model: PolicyNet, seqs: Sequence[Sequence_]) -> tuple[tor
 
 @dataclass
 class TrainConfig:
+    """How a policy is trained by imitation (epochs, batch size, Adam settings, seed)."""
+
     epochs: int = 30
     batch_size: int = 16
     lr: float = 1e-3
@@ -97,6 +99,7 @@ class Curves:
                 self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
     def add(self, **row) -> None:
+        """Append one row (column name -> value) and rewrite the CSV."""
         self.rows.append(row)
         with open(self.path, 'w', newline='') as f:
             writer = csv.DictWriter(f, fieldnames=list(self.rows[0]))
@@ -104,6 +107,7 @@ class Curves:
             writer.writerows(self.rows)
 
     def plot(self, x: str, ys: Sequence[str], title: str) -> Path:
+        """Draw each of ``ys`` against ``x`` beside one another; returns the PNG's path (the CSV's, .png)."""
         import matplotlib  # noqa: PLC0415  heavy: matplotlib
         matplotlib.use('Agg')
         import matplotlib.pyplot as plt  # noqa: PLC0415  heavy: matplotlib
@@ -148,11 +152,12 @@ def _save_state(out: Path, model: nn.Module, optimizer, progress: int) -> None:
 
 
 def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig, out: Path,
-              tc: TrainConfig = TrainConfig(), name: str = '', init: PolicyNet | None = None) -> Path:
+              tc: TrainConfig | None = None, name: str = '', init: PolicyNet | None = None) -> Path:
     """Behaviour cloning with the loss of eq. 1; keeps the checkpoint with the best validation loss.
 
     ``init``: start from these weights (a DAgger round continues the previous round's model).
     """
+    tc = tc or TrainConfig()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _seed(tc.seed)
@@ -189,6 +194,7 @@ def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig
 
 @torch.no_grad()
 def evaluate_imitation(model: PolicyNet, seqs: list[Sequence_], batch: int = 64) -> tuple[float, float]:
+    """Mean negative log-likelihood and accuracy of the recorded actions of ``seqs`` (per step)."""
     model.eval()
     total = correct = nll = 0.0
     for i in range(0, len(seqs), batch):
@@ -204,6 +210,9 @@ def evaluate_imitation(model: PolicyNet, seqs: list[Sequence_], batch: int = 64)
 
 @dataclass
 class RLConfig:
+    """How a policy is trained by REINFORCE (updates, episodes per update, SGD settings, discount,
+    entropy bonus, seed, step budget)."""
+
     updates: int = 200
     episodes_per_update: int = 16
     lr: float = 1e-4            # the paper's SGD learning rate
@@ -266,6 +275,7 @@ class ExpertLabeler:
         self.seen: set = set()
 
     def __call__(self, env: CachedEpisode) -> int:
+        """The expert's action at the episode's current viewpoint, given what the episode has seen."""
         if env.t == 0:
             self.seen = set()
         self.seen |= self.visible[env.v]
@@ -273,9 +283,10 @@ class ExpertLabeler:
 
 
 def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int, random.Random], tuple[int, int]],
-              out: Path, rc: RLConfig = RLConfig(), name: str = '',
+              out: Path, rc: RLConfig | None = None, name: str = '',
               validate: Callable[[PolicyNet], dict] | None = None, validate_every: int = 25) -> Path:
     """REINFORCE with the reward of eqs. 2-5 (normalised advantages, an entropy bonus)."""
+    rc = rc or RLConfig()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _seed(rc.seed)
@@ -327,4 +338,6 @@ def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int
 
 
 def write_json(path: Path, data: dict) -> None:
-    Path(path).write_text(json.dumps(data, indent=1, default=lambda o: asdict(o) if hasattr(o, '__dataclass_fields__') else str(o)))
+    """Write ``data`` to ``path`` as indented JSON (dataclasses as dicts, anything else as its str)."""
+    Path(path).write_text(json.dumps(data, indent=1,
+                                     default=lambda o: asdict(o) if hasattr(o, '__dataclass_fields__') else str(o)))

@@ -59,6 +59,7 @@ def _polar(graph: SceneGraph, position, yaw: float) -> tuple[np.ndarray, np.ndar
 
 
 def lssg_vector(local: SceneGraph, camera_position, camera_yaw: float) -> np.ndarray:
+    """The LSSG vector (LSSG_DIM,) float32 of a local graph seen from the camera pose (module docstring)."""
     classes, predicates = _histograms(local)
     sector, dist, _ = _polar(local, camera_position, camera_yaw)
     sectors = np.log1p(np.bincount(sector, minlength=N_SECTORS)).astype(np.float32)
@@ -68,6 +69,7 @@ def lssg_vector(local: SceneGraph, camera_position, camera_yaw: float) -> np.nda
 
 
 def gssg_vector(graph: SceneGraph, agent_position, agent_yaw: float, step: int) -> np.ndarray:
+    """The GSSG vector (GSSG_DIM,) float32 of the global graph around the agent at ``step`` (module docstring)."""
     classes, predicates = _histograms(graph)
     sector, dist, views = _polar(graph, agent_position, agent_yaw)
     ring = np.searchsorted(np.asarray(RINGS), dist) if len(dist) else np.zeros(0, int)
