@@ -39,7 +39,7 @@ def offline_graph():
 
 def test_three_nodes_build_the_graph_of_a_fixed_path(nodes, probe):
     nodes.start('essg_sim_bridge', 'sim_bridge', param_files=[str(PARAMS / 'sim_bridge.yaml')],
-                params={**SIZE, 'resend_timeout': 0.0})
+                params={**SIZE, 'resend_timeout': 1.0})   # a frame lost to discovery is sent again
     nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')],
                 params={'predictor': 'geometric', 'min_pixels': 20})
     nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS / 'global_graph.yaml')])
@@ -47,7 +47,6 @@ def test_three_nodes_build_the_graph_of_a_fixed_path(nodes, probe):
     status = probe.subscribe('/essg/episode', EpisodeStatus, LATCHED, wait_for_publishers=1, timeout=60)
     actions = probe.publisher('/essg/action', NavAction, RELIABLE)
     probe.wait_for_subscriber('/essg/local_graph')
-    probe.wait_for_subscriber('/essg/frame')   # perception: frame 0 must not go out before it listens
     last = drive_fixed_path(probe, actions, graphs, 'FloorPlan1', START, ACTIONS)
     online = msg_to_graph(last)
     offline, gt = offline_graph()

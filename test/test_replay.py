@@ -16,7 +16,7 @@ from essg_bringup.bags import BagWriter, make_typestore, read_messages, read_sta
 from essg_bringup.cli import main as essg
 from essg_bringup.demo import DemoConfig, DemoGraph, prepare_out
 from essg_bringup.episodes import evaluate_bags, find_bags, read_episodes
-from essg_bringup.replay import replay_offline, replay_online
+from essg_bringup.replay import load_frames, replay_offline, replay_online
 from essg_bringup.testing import isolated_domain, wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
@@ -115,3 +115,29 @@ def test_evaluate_bags_makes_the_table_per_policy(recorded, tmp_path, capsys):
     assert lines['frontier'][-1] == '1' and lines['oracle'][1:] == ['7.000'] + ['1.000'] * 6 + ['1']
     assert csv.read_text().splitlines()[0] == 'method,episodes,NoS,P_node,R_node,F1_node,P_edge,R_edge,F1_edge'
     assert essg(['evaluate', '--bags', str(tmp_path / 'nothing_here')]) == 1
+
+
+@pytest.fixture(scope='module')
+def recorded_sggen(tmp_path_factory) -> Path:
+    """A short SGGen episode: the perception node runs the learned detector (no ground-truth masks)."""
+    config = DemoConfig(max_steps=3, width=96, height=96, detector='learned',
+                        out=tmp_path_factory.mktemp('replay_sggen') / 'run', up_timeout=60, progress=False)
+    out = prepare_out(config)
+    with isolated_domain() as env, DemoGraph(config, policy='frontier', predictor='geometric', out=out,
+                                             env=env) as graph:
+        graph.wait_ready()
+        graph.reset()
+        assert not graph.settle(graph.follow())
+        assert graph.close()['recorder'] == 0
+    return out / 'bag'
+
+
+def test_offline_replay_of_an_sggen_bag_runs_what_the_node_ran(recorded_sggen):
+    """The bag records the perception parameters; the offline replay runs the same detector and gets the graph."""
+    content = load_frames(recorded_sggen)
+    assert content.perception['detector'] == 'learned' and content.perception['predictor'] == 'geometric'
+    replayed = replay_offline(recorded_sggen).episodes[0]
+    assert replayed.matches_recording, 'the offline replay of the SGGen bag differs from the recorded graph'
+    # the recorded parameters matter: the same frames with the ground-truth masks give another graph
+    relcls = replay_offline(recorded_sggen, param_files=None, perception={'detector': 'relcls'}).episodes[0]
+    assert relcls.digest != replayed.digest

@@ -15,6 +15,8 @@ setup(
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
+    # `colcon test` runs pytest here: test/ links to the workspace's suite (the repository's test/)
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='ESSG developers',
     maintainer_email='essg@example.org',

@@ -10,6 +10,7 @@ arguments:
   seed: '0'                   # seed of the random start (auto_reset) and of the random policy
   policy: frontier            # ours | frontier | random | <variant>[:il|rl|il_rl|dagger|dagger_rl] | a .pt path
   predictor: geometric        # gcn (needs share/essg_perception/models/lssg_gcn.pt) | geometric | none
+  detector: relcls            # relcls (ground-truth masks, RelCls) | learned (the SGGen detector) | torchvision | onnx
   max_steps: '40'             # the episode's step budget (sim_bridge and policy)
   width: '300'                # image size (px)
   height: '300'
@@ -32,7 +33,7 @@ nodes:
     executable: perception
     parameters:
       - ../../../ros2_ws/params/perception.yaml
-      - {predictor: $(arg predictor)}
+      - {predictor: $(arg predictor), detector: $(arg detector)}
   - package: essg_graph
     executable: global_graph
     parameters:

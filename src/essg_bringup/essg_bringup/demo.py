@@ -79,6 +79,7 @@ class DemoConfig:
     seed: int = 0
     policy: str = 'auto'             # auto | ours | frontier | random | <variant>[:stage] | a .pt path
     predictor: str = 'auto'          # auto | gcn | geometric | none
+    detector: str = 'relcls'         # relcls (ground-truth masks: RelCls) | learned (SGGen) | torchvision | onnx
     out: Path | None = None          # None: out/demo/<scene>_seed<seed>_<date>_<time> under $ESSG_ROOT
     max_steps: int = 40
     width: int = 300
@@ -153,6 +154,7 @@ def demo_launch_file() -> Path:
 def launch_arguments(config: DemoConfig, policy: str, predictor: str, out: Path) -> dict[str, str]:
     """The arguments of config/demo.yaml for this run (the bag goes to ``out/bag``)."""
     return {'scene': config.scene, 'seed': str(config.seed), 'policy': policy, 'predictor': predictor,
+            'detector': config.detector,
             'max_steps': str(config.max_steps), 'width': str(config.width), 'height': str(config.height),
             'use_sim_time': 'true' if config.use_sim_time else 'false', 'bag_dir': str(out), 'bag_name': 'bag'}
 
@@ -357,7 +359,6 @@ class DemoGraph:
 def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: TextIO | None = None,
              say: Callable[[str], None] = print) -> DemoResult:
     """Run one episode and write the report; ``sink`` gets the nodes' log lines (default: nodes.log)."""
-
 
     t0 = time.monotonic()
     _check_scene(config.scene)

@@ -32,6 +32,7 @@ from essg_graph.scene_graph import SceneGraph, viewpoint_key
 
 FRAME, LOCAL, GLOBAL, ACTION = '/essg/frame', '/essg/local_graph', '/essg/global_graph', '/essg/action'
 TRUTH, STATUS, ODOM, CAPTION = '/essg/ground_truth', '/essg/episode', '/odom', '/essg/caption'
+PERCEPTION_PARAMS = '/essg/perception/parameters'   # latched JSON of what the perception node ran
 EPISODE_TOPICS = (TRUTH, STATUS, GLOBAL, ACTION, ODOM, CAPTION)
 TIMING_TOPICS = (FRAME, LOCAL)
 STATES = {0: 'RUNNING', 1: 'STOPPED', 2: 'MAX_STEPS', 3: 'FAILED'}   # essg_interfaces/EpisodeStatus

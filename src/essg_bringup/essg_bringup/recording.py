@@ -300,7 +300,6 @@ class BagRecorder:
                 self._backlog.messages -= 1
                 self._backlog.bytes -= len(data)
 
-
     def _flush(self) -> None:
         try:
             self._writer.flush()

@@ -33,7 +33,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from tqdm import tqdm
 
 from essg_bringup.bags import BagError, RawBagMessage, deserialize_rclpy, read_raw_messages, summarize
-from essg_bringup.episodes import FRAME, GLOBAL, TRUTH
+from essg_bringup.episodes import FRAME, GLOBAL, PERCEPTION_PARAMS, TRUTH
 from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import load, resolve_launch_file
 from essg_bringup.launcher import Launcher
@@ -121,6 +121,13 @@ def choose_predictor(requested: str = 'auto') -> tuple[str, str]:
     return 'geometric', f'no GCN checkpoint at {path}: the geometric rules'
 
 
+def replay_predictor(requested: str, recorded: Mapping[str, object] | None) -> tuple[str, str]:
+    """The predictor of a replay: as requested, else the one the bag's perception ran, else ``auto``."""
+    if requested == 'auto' and recorded and recorded.get('predictor'):
+        return str(recorded['predictor']), 'as recorded'
+    return choose_predictor(requested)
+
+
 # the bag's content ---------------------------------------------------------------------------------
 @dataclass
 class BagFrames:
@@ -130,6 +137,7 @@ class BagFrames:
     ground_truth: dict[int, SceneGraph]
     recorded_final: dict[int, SceneGraph]
     scenes: dict[int, str]
+    perception: dict | None = None      # the perception node's parameters as it ran (PERCEPTION_PARAMS)
 
 
 def load_frames(bag: str | Path) -> BagFrames:
@@ -140,8 +148,9 @@ def load_frames(bag: str | Path) -> BagFrames:
         if FRAME not in present:
             raise ReplayError(f'bag {path} has no {FRAME} messages to replay')
         frames, seen = [], set()
-        truths, finals, final_steps, scenes = {}, {}, {}, {}
-        for raw in read_raw_messages(path, topics=[t for t in (FRAME, TRUTH, GLOBAL) if t in present]):
+        truths, finals, final_steps, scenes, perception = {}, {}, {}, {}, None
+        wanted = [t for t in (FRAME, TRUTH, GLOBAL, PERCEPTION_PARAMS) if t in present]
+        for raw in read_raw_messages(path, topics=wanted):
             if raw.topic == FRAME:
                 episode, step = _frame_key(raw)
                 if (episode, step) not in seen:
@@ -149,6 +158,9 @@ def load_frames(bag: str | Path) -> BagFrames:
                     frames.append((episode, step, raw))
                 continue
             msg = deserialize_rclpy(raw.data, raw.msgtype)
+            if raw.topic == PERCEPTION_PARAMS:
+                perception = _recorded_params(msg.data, path)
+                continue
             episode = int(msg.episode)
             if raw.topic == TRUTH:
                 truths[episode], scenes[episode] = msg_to_graph(msg), msg.scene
@@ -156,7 +168,18 @@ def load_frames(bag: str | Path) -> BagFrames:
                 final_steps[episode], finals[episode] = int(msg.step), msg
     except BagError as exc:
         raise ReplayError(str(exc)) from exc
-    return BagFrames(frames, truths, {e: msg_to_graph(m) for e, m in finals.items()}, scenes)
+    return BagFrames(frames, truths, {e: msg_to_graph(m) for e, m in finals.items()}, scenes, perception)
+
+
+def _recorded_params(text: str, bag: Path) -> dict:
+    """The perception parameters a bag recorded (JSON object); ReplayError when unreadable."""
+    try:
+        values = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ReplayError(f'bag {bag}: {PERCEPTION_PARAMS} is not JSON: {exc}') from None
+    if not isinstance(values, dict):
+        raise ReplayError(f'bag {bag}: {PERCEPTION_PARAMS} is not a JSON object')
+    return values
 
 
 def _frame_key(raw: RawBagMessage) -> tuple[int, int]:
@@ -207,15 +230,21 @@ def offline_pipeline(predictor: str, param_files: Path | None = None,
 
 
 def replay_offline(bag: str | Path, *, predictor: str = 'auto', rule: MatchRule | None = None,
-                   param_files: Path | None = None, progress: bool = False) -> ReplayResult:
-    """The bag's frames through the pure perception and fusion modules, in this process (no ROS graph)."""
+                   param_files: Path | None = None, perception: Mapping[str, object] | None = None,
+                   progress: bool = False) -> ReplayResult:
+    """The bag's frames through the pure perception and fusion modules, in this process (no ROS graph).
 
-
+    Perception runs with the parameters the bag recorded (``/essg/perception/parameters``: the
+    detector, its weights and thresholds as the node ran them), else with the parameter files;
+    ``predictor`` other than ``auto`` replaces the recorded predicate predictor, and ``perception``
+    (parameter names and values) replaces recorded ones: a what-if replay.
+    """
     t0 = time.perf_counter()
-    predictor, _why = choose_predictor(predictor)
     content = load_frames(bag)
+    recorded = {**(content.perception or {}), **(perception or {})}
+    predictor, _why = replay_predictor(predictor, recorded)
     t_read = time.perf_counter()
-    builder, params = offline_pipeline(predictor, param_files)
+    builder, params = offline_pipeline(predictor, param_files, recorded)
     fusions: dict[int, GlobalGraphFusion] = {}
     for episode, step, raw in tqdm(content.frames, desc='replay', unit='frame', disable=not progress):
         msg = deserialize_rclpy(raw.data, raw.msgtype)
@@ -252,15 +281,16 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
     graph of each episode only (a node slower than the recording may then drop frames).
     """
 
-
-
     if rate not in RATES:
         raise ReplayError(f'rate {rate!r} is not one of {RATES}')
     t0 = time.perf_counter()
-    predictor, _why = choose_predictor(predictor)
     content = load_frames(bag)
+    predictor, _why = replay_predictor(predictor, content.perception)
     env = ros_env(env)
     config = load(replay_launch_file(), {'predictor': predictor})
+    for node in config.nodes:   # the perception node as the bag's ran (the predictor as chosen)
+        if node.executable == 'perception' and content.perception:
+            node.inline_params.update({**content.perception, 'predictor': predictor})
     timings: dict[str, float] = {}
     with Launcher(config, sink=sink, env=env, up_timeout=up_timeout) as launch:
         launch.wait_until_up()

@@ -81,7 +81,6 @@ def draw_topdown_with_graph(ep: RecordedEpisode, path: str | Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415  heavy: matplotlib
     from matplotlib.figure import Figure  # noqa: PLC0415  heavy: matplotlib
 
-
     scene = load_scene(ep.scene)
     xmin, ymin, xmax, ymax = scene.extent
     aspect = (ymax - ymin + 0.6) / max(xmax - xmin + 0.6, 1e-3)

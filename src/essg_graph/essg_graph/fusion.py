@@ -115,10 +115,12 @@ class NodeOp:
 
     @property
     def node(self) -> ObjectNode:
+        """The node after the operation (before it, for REMOVE)."""
         return self.after if self.after is not None else self.before
 
     @property
     def previous_label(self) -> str:
+        """The label a REPLACE replaced ('' for every other operation)."""
         return self.before.label if self.op == Op.REPLACE and self.before is not None else ''
 
 
@@ -133,10 +135,12 @@ class EdgeOp:
 
     @property
     def relation(self) -> Relation:
+        """The edge after the operation (before it, for REMOVE)."""
         return self.after if self.after is not None else self.before
 
     @property
     def previous_predicate(self) -> str:
+        """The predicate a REPLACE replaced ('' for every other operation)."""
         return self.before.predicate if self.op == Op.REPLACE and self.before is not None else ''
 
 
@@ -152,9 +156,11 @@ class FusionStep:
     skipped: dict[int, str] = field(default_factory=dict)    # local node id -> why it was dropped
 
     def count(self, op: Op, edges: bool = False) -> int:
+        """How many node (or, with ``edges``, edge) operations of kind ``op`` the step made."""
         return sum(1 for o in (self.edge_ops if edges else self.node_ops) if o.op == op)
 
     def summary(self) -> str:
+        """One log line: the counts of every operation on nodes and edges, and the skipped objects."""
         n = ' '.join(f'{o.name.lower()}={self.count(o)}' for o in Op)
         e = ' '.join(f'{o.name.lower()}={self.count(o, True)}' for o in Op)
         return f'step {self.step}: nodes {n}; edges {e}; skipped {len(self.skipped)}'

@@ -27,8 +27,8 @@ parents are unknown (``None``) fall back to the geometric rules, which are all t
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 

@@ -1,17 +1,19 @@
 """The perception node: RGBDFrame in; the local scene graph, detections and semantic cloud out."""
 from __future__ import annotations
 
+import json
 import sys
 import time
 
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2, RegionOfInterest
+from std_msgs.msg import String
 
 from essg_common.errors import EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
-from essg_common.qos import SENSOR, keep_last
+from essg_common.qos import LATCHED, SENSOR, keep_last
 from essg_graph.conversions import array_to_image, fields_to_cloud, graph_to_msg
 from essg_graph.labels import CLASS_INDEX
 from essg_interfaces.msg import Detection, DetectionArray, RGBDFrame, SceneGraph
@@ -36,6 +38,9 @@ class PerceptionNode(Node):
         # the graph lags the camera by one processing time, not by a queue of old frames
         depth = 1 if p.frame_reliability == 'best_effort' else 5
         self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, keep_last(depth, p.frame_reliability))
+        # what this node runs, latched: a recorded bag says it, and replay runs the same (docs/replay.md)
+        self.params_pub = self.create_publisher(String, 'essg/perception/parameters', LATCHED)
+        self.params_pub.publish(String(data=json.dumps(p.as_dict(), sort_keys=True)))
         self.last: tuple[tuple[int, int], SceneGraph] | None = None
         self.frames_in = self.frames_out = self.frames_dropped = 0
         runtime = getattr(detector, 'runtime_name', '')

@@ -6,8 +6,8 @@ compose on it; ``save_png`` writes an array image. Map frame: x to the right, y 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
