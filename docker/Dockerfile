@@ -45,7 +45,8 @@ RUN python3 -c 'import numpy; print(f"numpy=={numpy.__version__}")' > /tmp/const
 #    paths resolve).
 COPY . /ws
 RUN source /opt/ros/jazzy/setup.bash \
- && cd ros2_ws && colcon build --base-paths ../src --build-base build --install-base install --symlink-install \
+ && cd ros2_ws && colcon build --base-paths ../src $(python3 ../scripts/workspace_skip.py --colcon-args) \
+      --build-base build --install-base install --symlink-install \
       --event-handlers console_cohesion+ --cmake-args -DBUILD_TESTING=OFF
 
 # 4. Every command runs with the ROS install and the overlay sourced.

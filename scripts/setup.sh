@@ -90,7 +90,11 @@ build() {
     [ -f "$cache" ] || continue
     grep -q "^CMAKE_COMMAND:INTERNAL=$VENV/" "$cache" || rm -rf "$(dirname "$cache")"
   done
-  cd "$ROOT/ros2_ws" && colcon --log-base log build --base-paths ../src \
+  # vendored message packages (tf2_msgs) step aside where an underlay already provides them
+  local skip
+  skip="$("$VENV/bin/python" "$ROOT/scripts/workspace_skip.py" --colcon-args)"
+  # shellcheck disable=SC2086
+  cd "$ROOT/ros2_ws" && colcon --log-base log build --base-paths ../src $skip \
     --build-base build --install-base install --symlink-install \
     --event-handlers console_cohesion- summary+ status- \
     --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \

@@ -4,7 +4,7 @@ import pytest
 
 from essg_graph.box_index import BoxIndex, BoxIndexError
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion, Op
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 
 def cloud(lo, hi, n=400, seed=0):
@@ -250,3 +250,72 @@ def test_box_index_matches_brute_force():
     assert len(index) == len(boxes)
     with pytest.raises(BoxIndexError):
         index.insert(1, (0, 0, 0), (-1, 0, 0))
+
+
+# existence belief ------------------------------------------------------------------------------------
+def camera_view(depth_m: float, binning: int = 6):
+    """A 300 x 300 camera at the origin looking along +x (optical z), every pixel seeing a surface at depth_m."""
+    K = np.array([[150.0, 0.0, 149.5], [0.0, 150.0, 149.5], [0.0, 0.0, 1.0]])
+    rotation = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])   # optical -> map
+    return DepthView.from_depth(np.full((300, 300), depth_m, np.float32), K, rotation, np.zeros(3), binning)
+
+
+def detection(label, lo, hi, score, step, view=None):
+    local = lssg([(label, lo, hi, {label: score})], step=step)
+    local.graph.nodes[1].score = score
+    local.view = view
+    return local
+
+
+def test_a_weak_detection_is_published_only_once_it_is_confirmed():
+    fusion = GlobalGraphFusion()
+    first = fusion.fuse(detection('Chair', (2, -0.3, -0.3), (2.5, 0.3, 0.3), 0.5, 0), step=0)
+    assert not first.node_ops and not fusion.graph.nodes and len(fusion.candidates.nodes) == 1
+    assert fusion.existence(1) == pytest.approx(0.5)
+    second = fusion.fuse(detection('Chair', (2, -0.3, -0.3), (2.5, 0.3, 0.3), 0.6, 1), step=1)
+    assert ops(second) == [(Op.ADD, 1)] and set(fusion.graph.nodes) == {1}
+
+
+def test_a_node_missed_in_view_is_removed_and_an_occluded_one_is_not():
+    for depth, removed in ((5.0, True), (1.0, False)):   # a wall behind the chair, or a surface in front of it
+        fusion = GlobalGraphFusion()
+        fusion.fuse(detection('Chair', (2, -0.3, -0.3), (2.5, 0.3, 0.3), 1.0, 0), step=0)
+        assert set(fusion.graph.nodes) == {1}
+        steps = [fusion.fuse(lssg([], step=t), step=t) for t in range(1, 3)]
+        for t in range(3, 8):
+            empty = lssg([], step=t)
+            empty.view = camera_view(depth)
+            steps.append(fusion.fuse(empty, step=t))
+        removes = [(s.step, o.node_id) for s in steps for o in s.node_ops if o.op == Op.REMOVE]
+        if removed:   # 1.0 of evidence, 0.5 per miss: gone at the 4th miss (-1.0)
+            assert removes == [(6, 1)] and not fusion.graph.nodes and not fusion.candidates.nodes
+        else:
+            assert not removes and set(fusion.graph.nodes) == {1} and fusion.existence(1) == 1.0
+
+
+def test_nodes_outside_the_view_or_too_small_are_not_missed():
+    fusion = GlobalGraphFusion()
+    behind = ('Sofa', (-3, -1, -0.5), (-2, 1, 0.5))
+    tiny = ('Cup', (4.0, 0.0, 0.0), (4.06, 0.06, 0.06), {'Cup': 1.0}, 60)
+    fusion.fuse(lssg([behind, tiny]), step=0)   # behind the camera, and 6 cm at 4 m (~4 pixels)
+    for t in range(1, 6):
+        empty = lssg([], step=t)
+        empty.view = camera_view(5.0)
+        fusion.fuse(empty, step=t)
+    assert set(fusion.graph.nodes) == {1, 2} and fusion.existence(1) == fusion.existence(2) == 1.0
+
+
+def test_edges_appear_with_their_confirmed_ends():
+    fusion = GlobalGraphFusion()
+    objs = [('DiningTable', (2, -1, -0.8), (3, 1, 0)), ('Cup', (2.4, 0, 0), (2.6, 0.2, 0.2))]
+    weak = lssg([(lbl, lo, hi, {lbl: 0.6}) for lbl, lo, hi in objs], [(2, 1, 'on', 0.9)], step=0)
+    for n in weak.graph.nodes.values():
+        n.score = 0.6
+    first = fusion.fuse(weak, step=0)
+    assert not first.edge_ops and not fusion.graph.edges
+    again = lssg([(lbl, lo, hi, {lbl: 0.6}) for lbl, lo, hi in objs], [(2, 1, 'on', 0.9)], step=1)
+    for n in again.graph.nodes.values():
+        n.score = 0.6
+    second = fusion.fuse(again, step=1)
+    assert sorted(ops(second)) == [(Op.ADD, 1), (Op.ADD, 2)] and ops(second, edges=True) == [(Op.ADD, (2, 1))]
+    assert fusion.graph.edges[(2, 1)].predicate == 'on'

@@ -32,7 +32,7 @@ def lssg_msg(objects, edges=(), *, episode=1, step=0, position=(1.0, -1.0, 1.5),
     points = {}
     for i, (label, lo, hi) in enumerate(objects, 1):
         points[i] = rng.uniform(lo, hi, size=(300, 3))
-        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=0.9))
+        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=1.0))   # sure: confirmed at once
     for s, o, p in edges:
         graph.add_edge(Relation(s, o, p, 0.8))
     local = LocalSceneGraph(graph, points, viewpoint=(0, 0, 0), camera_position=position, camera_yaw=yaw)

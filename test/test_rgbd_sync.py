@@ -297,3 +297,34 @@ def test_instances_become_the_relcls_fields():
     match.messages['instances'].detections = [Detection(instance_id=5, label='Apple')]
     with pytest.raises(SyncError, match=r'without a label: \[2\]'):
         assemble_frame(match, FrameSettings(), 0)
+
+
+def test_transform_buffer_composes_chains_and_names_what_is_missing():
+    from geometry_msgs.msg import TransformStamped
+
+    from essg_common.tf import TransformBuffer, TransformError
+    from essg_perception.rgbd_sync import CameraMount, rotation_from_rpy, rpy_from_rotation
+    from tf2_msgs.msg import TFMessage
+
+    def tf(parent, child, xyz, yaw):
+        t = TransformStamped()
+        t.header.frame_id, t.child_frame_id = parent, child
+        t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = xyz
+        t.transform.rotation.z, t.transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        return t
+    buffer = TransformBuffer()
+    buffer.add(TFMessage(transforms=[tf('odom', 'base_link', (1.0, 0.0, 0.0), math.pi / 2)]), static=False)
+    buffer.add(TFMessage(transforms=[tf('base_link', 'camera', (0.5, 0.0, 1.0), 0.0)]), static=True)
+    pose, static = buffer.lookup('odom', 'camera')
+    assert np.allclose(pose[:3, 3], [1.0, 0.5, 1.0]) and not static        # base turned 90 degrees: x -> y
+    mount, static = buffer.lookup('base_link', 'camera')
+    assert static and np.allclose(mount[:3, 3], [0.5, 0.0, 1.0])
+    back, _ = buffer.lookup('camera', 'odom')
+    assert np.allclose(back @ pose, np.eye(4))
+    with pytest.raises(TransformError, match='map'):
+        buffer.lookup('map', 'camera')
+    rpy = (0.1, -0.4, 2.0)
+    assert np.allclose(rpy_from_rotation(rotation_from_rpy(*rpy)), rpy)
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = rotation_from_rpy(*rpy), (0.2, 0.0, 1.4)
+    assert np.allclose(CameraMount.from_matrix(m).rotation, m[:3, :3])

@@ -20,7 +20,16 @@ from essg_graph.conversions import (
     xyz_yaw_from_pose,
 )
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES, class_index, predicate_index
-from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
+from essg_graph.scene_graph import (
+    Box3D,
+    DepthView,
+    GraphError,
+    LocalSceneGraph,
+    ObjectNode,
+    Relation,
+    SceneGraph,
+    viewpoint_key,
+)
 
 
 def small_graph() -> SceneGraph:
@@ -137,3 +146,24 @@ def test_graph_message_round_trip_with_local_points():
                                   'z': np.zeros(2, np.float32), 'node_id': np.array([7, 7], np.uint32)})
     with pytest.raises(ConversionError, match='not in the graph'):
         msg_to_local_graph(msg)
+
+
+def test_depth_view_bins_to_the_nearest_return_and_survives_the_message():
+    depth = np.full((12, 12), 3.0, np.float32)
+    depth[0, 0], depth[5, 5], depth[6:, 6:] = 1.0, np.nan, np.nan
+    K = np.array([[6.0, 0.0, 5.5], [0.0, 6.0, 5.5], [0.0, 0.0, 1.0]])
+    view = DepthView.from_depth(depth, K, optical_rotation(0.3, 0.1), np.array([1.0, 2.0, 1.5]), binning=3)
+    assert view.depth.shape == (4, 4) and view.depth[0, 0] == 1.0 and view.depth[1, 1] == 3.0   # nearest return
+    assert np.isnan(view.depth[2:, 2:]).all() and view.pixel_area == 9
+    ahead = view.position + view.rotation @ np.array([0.0, 0.0, 2.0])     # on the optical axis, 2 m away
+    left = view.position + view.rotation @ np.array([-1.0, 0.0, 2.0])     # half a frame to the left
+    row, col, z = view.project(np.stack([ahead, left, view.position - view.rotation @ np.array([0.0, 0.0, 1.0])]))
+    assert (row[0], col[0]) == (2, 2) and z[0] == pytest.approx(2.0) and (row[1], col[1]) == (2, 0)
+    assert row[2] == col[2] == -1                                          # behind the camera
+    local = LocalSceneGraph(SceneGraph(), {}, (0, 0, 0), view=view)
+    back = msg_to_local_graph(graph_to_msg(local.graph, local=local)).view
+    assert back.binning == 3 and np.array_equal(np.isnan(back.depth), np.isnan(view.depth))
+    assert np.allclose(np.nan_to_num(back.depth), np.nan_to_num(view.depth)) and np.allclose(back.K, K)
+    assert np.allclose(back.rotation, view.rotation, atol=1e-6) and np.allclose(back.position, view.position)
+    bare = LocalSceneGraph(SceneGraph(), {}, (0, 0, 0))
+    assert msg_to_local_graph(graph_to_msg(bare.graph, local=bare)).view is None

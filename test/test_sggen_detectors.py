@@ -142,7 +142,7 @@ def test_shipped_learned_detector_needs_no_ground_truth():
     obs = EmbeddedSimulator(SimConfig(width=160, height=160)).reset('FloorPlan1', start=(2, 4, 2))
     f = Frame.from_observation(obs)
     f.instances, f.instance_labels = None, {}      # a robot frame: no ground truth at all
-    det = make_detector('learned', min_pixels=20)
+    det = make_detector('segnet', min_pixels=20)
     found = det.detect(f)
     assert det.runtime_name == 'onnxruntime'
     assert found and {i.label for i in found} & set(obs.instance_labels.values())
@@ -223,9 +223,9 @@ def test_factory_rejects_unknown_names_and_devices(random_checkpoint):
     with pytest.raises(PerceptionConfigError, match="'maskrcnn'"):
         make_detector('maskrcnn')
     with pytest.raises(PerceptionConfigError, match='cuda'):
-        make_detector('learned', weights=random_checkpoint, device='cuda')
+        make_detector('segnet', weights=random_checkpoint, device='cuda')
     with pytest.raises(PerceptionConfigError, match='SegNet'):
-        make_detector('learned', weights=Path(__file__))
+        make_detector('segnet', weights=Path(__file__))
     assert OBJECT_CLASSES[CHAIR - 1] == 'Chair'
 
 

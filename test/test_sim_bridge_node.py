@@ -142,3 +142,28 @@ def test_auto_reset_starts_once_a_frame_subscriber_matches(nodes, probe):
     start_bridge(nodes, probe, auto_reset=True, scene='FloorPlan427', seed=3)
     f0 = frame_with(frames, 0, timeout=60)
     assert f0.scene == 'FloorPlan427' and f0.episode == 1
+
+
+def test_tf_tree_places_the_camera_where_the_frames_say(nodes, probe):
+    """map -> base_link on /tf per frame; base_link -> camera_link -> camera_optical latched on /tf_static."""
+    from essg_common.tf import TF_QOS, TF_STATIC_QOS, TransformBuffer
+    from essg_graph.conversions import matrix_from_quaternion
+    from tf2_msgs.msg import TFMessage
+    start_bridge(nodes, probe, camera_pitch_deg=10.0)
+    frames = probe.subscribe('/essg/frame', RGBDFrame, RELIABLE)
+    static = probe.subscribe('/tf_static', TFMessage, TF_STATIC_QOS, wait_for_publishers=1)
+    dynamic = probe.subscribe('/tf', TFMessage, TF_QOS, wait_for_publishers=1)
+    probe.wait_for_publisher('/essg/frame')
+    reset(probe, scene='FloorPlan1', random_start=True, seed=2)
+    frame = frame_with(frames, 0)
+    wait_until(lambda: static and dynamic, 30, 'the transforms')
+    assert {(t.header.frame_id, t.child_frame_id) for t in static[-1].transforms} == {
+        ('base_link', 'camera_link'), ('camera_link', 'camera_optical')}
+    buffer = TransformBuffer()
+    buffer.add(static[-1], static=True)
+    buffer.add(dynamic[-1], static=False)
+    assert dynamic[-1].transforms[0].header.stamp == frame.header.stamp   # one time base: the frame's sim time
+    pose, all_static = buffer.lookup('map', 'camera_optical')
+    q, p = frame.camera_pose.orientation, frame.camera_pose.position
+    assert not all_static and np.allclose(pose[:3, 3], [p.x, p.y, p.z], atol=1e-6)
+    assert np.allclose(pose[:3, :3], matrix_from_quaternion((q.x, q.y, q.z, q.w)), atol=1e-6)

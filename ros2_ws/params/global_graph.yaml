@@ -49,3 +49,16 @@
       index_cell: 1.0
       # reject local graphs with labels or predicates outside essg_graph.labels
       validate_labels: true
+      # existence belief (docs/fusion.md): a node is published once its evidence reaches existence_confirm;
+      # each aligned detection adds existence_hit x its score (one RelCls detection confirms), each frame
+      # whose depth view shows the node (in view, unoccluded, >= visibility_min_pixels) without a detection
+      # of it removes existence_miss; at existence_remove the node is removed (REMOVE on the wire)
+      existence_confirm: 1.0
+      existence_hit: 1.0
+      existence_miss: 0.5
+      existence_remove: -1.0
+      existence_max: 4.0
+      visibility_min_pixels: 100
+      visibility_min_fraction: 0.5
+      visibility_tolerance: 0.08
+      visibility_max_depth: 6.0

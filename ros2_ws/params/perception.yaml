@@ -15,5 +15,6 @@
     voxel_size: 0.03            # object clouds (m)
     max_depth: 10.0             # m
     min_points: 5               # objects with fewer cloud points are dropped
+    depth_view_binning: 6       # the LSSG carries the depth binned 6x6 (global graph's negative evidence); 0: none
     publish_cloud: true         # semantic PointCloud2 on essg/semantic_cloud (only with subscribers)
     frame_reliability: reliable # reliable (lock-step) or best_effort (camera-rate robot streams)

@@ -24,6 +24,9 @@
     camera_translation: [0.0, 0.0, 0.0]   # m
     camera_rpy: [0.0, 0.0, 0.0]           # rad, roll pitch yaw
     camera_convention: optical            # 'optical' (z fwd, x right, y down) | 'body' (x fwd, y left, z up)
+    camera_mount: auto                    # 'auto': the mount from /tf_static + /tf when published, else the
+                                          # parameters above; 'tf': TF only; 'parameters'
+    base_frame: base_link                 # the pose's child frame for TF when the pose message names none
     # what every frame carries
     episode: 0
     scene: ''

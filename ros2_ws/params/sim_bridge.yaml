@@ -21,6 +21,7 @@
     auto_reset: false          # start an episode as soon as essg/frame has a subscriber
     publish_clock: true
     frame_id: map
-    camera_frame: camera_optical
-    base_frame: base_link
+    camera_frame: camera_optical     # optical frame (/tf_static: base_link -> camera_link -> camera_optical)
+    camera_link_frame: camera_link
+    base_frame: base_link            # /tf: map -> base_link
     render_threads: 0          # 0: all cores

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DetectionArray.msg"
   "msg/ObjectNode.msg"
   "msg/Relation.msg"
+  "msg/DepthView.msg"
   "msg/SceneGraph.msg"
   "msg/NodeOperation.msg"
   "msg/EdgeOperation.msg"

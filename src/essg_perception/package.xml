@@ -9,6 +9,7 @@
 
   <exec_depend>essg_interfaces</exec_depend>
   <exec_depend>essg_common</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>essg_graph</exec_depend>
   <!-- the detector's training data and walks render the embedded simulator -->
   <exec_depend>essg_sim_bridge</exec_depend>

@@ -9,6 +9,7 @@
 
   <exec_depend>essg_interfaces</exec_depend>
   <exec_depend>essg_common</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>essg_graph</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -25,8 +26,6 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <!-- TF of the camera when tf2_ros imports (a full ROS install; not on PyPI) -->
-  <exec_depend>tf2_ros</exec_depend>
   <!-- the scene metadata comes from the procthor wheel, installed without its dependencies (no rosdep key); ai2thor is optional -->
 
   <test_depend>python3-pytest</test_depend>

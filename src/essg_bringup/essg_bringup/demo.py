@@ -410,14 +410,17 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
     facts = [('scene', f'{ep.scene}, seed {config.seed}, start x {reply.start_x:.2f} m, y {reply.start_y:.2f} m, '
                        f'yaw {reply.start_yaw:.2f} rad'),
              ('policy', f'{policy.value} ({policy.why})'),
-             ('predicates', f'{predictor.value} ({predictor.why}); instances: RelCls (ground-truth masks)'),
+             ('predicates', f'{predictor.value} ({predictor.why})'),
+             ('task', 'RelCls: the instances are the ground-truth masks' if config.detector == 'relcls' else
+              f'SGGen: the instances come from the {config.detector} detector (no ground-truth masks)'),
              ('images', f'{config.width}x{config.height}'),
              ('bag', f'`{out / "bag"}`: {totals.get("written", "?")} messages on {len(stats.get("topics", {}))} '
                      f'topics, received {totals.get("received", "?")} = written {totals.get("written", "?")}'
                      + ('' if stats.get('complete') else ' (INCOMPLETE)'))]
     facts += [('warning', w) for w in warnings]
     phase('read the bag')
-    inputs = ReportInputs(title=f'ESSG demo: {ep.scene}', facts=facts, phases=list(phases), cpu=cpu,
+    task = 'RelCls' if config.detector == 'relcls' else 'SGGen'
+    inputs = ReportInputs(title=f'ESSG demo ({task}): {ep.scene}', facts=facts, phases=list(phases), cpu=cpu,
                           files=[('bag', str(out / 'bag')), ('node logs', str(out / 'nodes.log'))])
     text, files = write_report(ep, out, inputs, max_steps=config.max_steps)
     phase('write the report')

@@ -11,7 +11,17 @@ from geometry_msgs.msg import Point, Pose, Vector3
 from sensor_msgs.msg import Image, PointCloud2, PointField
 
 from essg_graph.errors import EssgGraphError
-from essg_graph.scene_graph import Box3D, GraphError, LocalSceneGraph, ObjectNode, Relation, SceneGraph, viewpoint_key
+from essg_graph.scene_graph import (
+    Box3D,
+    DepthView,
+    GraphError,
+    LocalSceneGraph,
+    ObjectNode,
+    Relation,
+    SceneGraph,
+    viewpoint_key,
+)
+from essg_interfaces.msg import DepthView as DepthViewMsg
 from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import ObjectNode as ObjectNodeMsg
 from essg_interfaces.msg import Relation as RelationMsg
@@ -162,7 +172,46 @@ def graph_to_msg(graph: SceneGraph, header=None, local: LocalSceneGraph | None =
         msg.points = fields_to_cloud({'x': xyz[:, 0], 'y': xyz[:, 1], 'z': xyz[:, 2], 'node_id': node_id},
                                      header=msg.header)
         msg.camera_pose = pose_from_xyz_yaw(local.camera_position, local.camera_yaw)
+        if local.view is not None:
+            msg.view = view_to_msg(local.view, msg.header)
     return msg
+
+
+def view_to_msg(view: DepthView, header=None) -> DepthViewMsg:
+    """A DepthView message: the binned depth (32FC1), the full frame's intrinsics with the binning, the pose."""
+    msg = DepthViewMsg(depth=array_to_image(view.depth.astype(np.float32), '32FC1', header))
+    if header is not None:
+        msg.camera_info.header = header
+    msg.camera_info.height, msg.camera_info.width = (int(n) * view.binning for n in view.depth.shape)
+    msg.camera_info.k = [float(v) for v in np.asarray(view.K, float).ravel()]
+    msg.camera_info.binning_x = msg.camera_info.binning_y = int(view.binning)
+    pose = msg.camera_pose
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in view.position)
+    q = quaternion_from_matrix(view.rotation)
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+    return msg
+
+
+def msg_to_view(msg: DepthViewMsg) -> DepthView | None:
+    """The DepthView of a message; None when it is empty; ConversionError when it is inconsistent."""
+    if not (msg.depth.width and msg.depth.height):
+        return None
+    depth = image_to_array(msg.depth, '32FC1').astype(np.float32, copy=True)
+    binning = int(msg.camera_info.binning_x or 1)
+    if int(msg.camera_info.binning_y or 1) != binning:
+        raise ConversionError(f'depth view binning {msg.camera_info.binning_x} x {msg.camera_info.binning_y}: '
+                              'only square binning is supported')
+    K = np.asarray(msg.camera_info.k, float).reshape(3, 3) if len(msg.camera_info.k) == 9 else np.zeros((3, 3))
+    if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ConversionError(f'depth view intrinsics {K.tolist()} are invalid')
+    q = msg.camera_pose.orientation
+    p = msg.camera_pose.position
+    position = np.array([p.x, p.y, p.z], float)
+    if not np.isfinite(position).all():
+        raise ConversionError(f'depth view position {position.tolist()} is not finite')
+    depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+    return DepthView(depth=depth, K=K, rotation=matrix_from_quaternion((q.x, q.y, q.z, q.w)), position=position,
+                     binning=binning)
 
 
 def msg_to_graph(msg) -> SceneGraph:
@@ -198,7 +247,7 @@ def msg_to_local_graph(msg) -> LocalSceneGraph:
             points[int(node_id)] = chunk
     position, yaw = xyz_yaw_from_pose(msg.camera_pose)
     return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(position[0], position[1], yaw),
-                           camera_position=position, camera_yaw=yaw)
+                           camera_position=position, camera_yaw=yaw, view=msg_to_view(msg.view))
 
 
 # poses -------------------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ from essg_common.errors import ConfigError
 from essg_graph.box_index import BoxIndex
 from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 
 class FusionError(EssgGraphError, ValueError):
@@ -97,11 +97,41 @@ class FusionParams(Config):
                               low_exclusive=True)
     validate_labels: bool = param(
         True, 'reject local graphs with labels or predicates outside essg_graph.labels')
+    existence_confirm: float = param(
+        1.0, "a node is published once its existence evidence reaches this (each aligned detection adds "
+        "existence_hit x its score; 1.0 with the defaults: one RelCls detection, two or more of a learned "
+        "detector's)", low=0.0, low_exclusive=True)
+    existence_hit: float = param(
+        1.0, 'existence evidence an aligned detection adds, times its score', low=0.0, low_exclusive=True)
+    existence_miss: float = param(
+        0.5, "existence evidence removed by a frame in which the node is in view, not occluded (the frame's "
+        'depth view) and large enough, and yet not detected; 0 = no negative evidence', low=0.0)
+    existence_remove: float = param(
+        -1.0, 'a node whose evidence falls to this is removed (REMOVE on the wire when it was published)',
+        high=0.0)
+    existence_max: float = param(
+        4.0, 'cap on the accumulated evidence, so that a node detected for long can still be removed once '
+        'it keeps being missed', low=0.0, low_exclusive=True)
+    visibility_min_pixels: int = param(
+        100, 'a node counts as missed only when its visible, unoccluded part covers at least this many '
+        'pixels of the frame', low=1)
+    visibility_min_fraction: float = param(
+        0.5, '... and at least this fraction of its (sampled) points lie in the image, in front of the '
+        'camera and unoccluded', low=0.0, high=1.0, low_exclusive=True)
+    visibility_tolerance: float = param(
+        0.08, "metres (plus 3 % of the depth): a point is occluded only when the view's depth at its pixel "
+        'is nearer than its own by more than this', low=0.0)
+    visibility_max_depth: float = param(
+        6.0, 'metres: points farther from the camera are not expected to be detected', low=0.0,
+        low_exclusive=True)
 
     def check(self) -> None:
-        """box_percentile must stay below 50 (both ends cut)."""
+        """box_percentile stays below 50 (both ends cut); existence_remove < existence_confirm <= existence_max."""
         if self.box_percentile >= 50.0:
             raise FusionConfigError(f'parameter box_percentile={self.box_percentile!r} must be < 50')
+        if not self.existence_remove < self.existence_confirm <= self.existence_max:
+            raise FusionConfigError(f'existence_remove={self.existence_remove} < existence_confirm='
+                                    f'{self.existence_confirm} <= existence_max={self.existence_max} must hold')
 
 
 @dataclass(frozen=True)
@@ -178,6 +208,8 @@ _VOXEL_BITS = 3 * _KEY_BITS                    # the object's index in the frame
 _VOXEL_MASK = (1 << _VOXEL_BITS) - 1
 _MAX_OBJECTS = (1 << (63 - _VOXEL_BITS)) - 1   # 4095 objects per frame
 _BOX_SAMPLE = 256                              # robust boxes are computed on this many points per set
+_VISIBILITY_SAMPLES = 48                       # points per node tested against a frame's depth view
+_NEAR = 0.1                                    # m: points nearer to the camera than this are not tested
 
 
 def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
@@ -309,6 +341,7 @@ class _Frame:
 
     ids: list[int]            # local node ids, ascending
     labels: list[str]
+    scores: list[float]       # the detector's confidence of each object (its existence evidence)
     counts: list[int]         # points the local graph gave per object
     votes: list[dict[str, float]]
     points: np.ndarray        # (3, S): <= max_points_per_object per object, what joins a node's point set
@@ -336,7 +369,10 @@ class GlobalGraphFusion:
     # state ------------------------------------------------------------------------------------
     def reset(self, scene: str = '', episode: int = 0) -> None:
         """Forget everything: an empty graph, node ids start again at 1."""
-        self._graph = SceneGraph(scene=scene, episode=episode, step=0)
+        self._graph = SceneGraph(scene=scene, episode=episode, step=0)      # every node, confirmed or not
+        self._public = SceneGraph(scene=scene, episode=episode, step=0)     # what is published: confirmed
+        self._evidence: dict[int, float] = {}                               # node id -> existence evidence
+        self._confirmed: set[int] = set()
         self._stores: dict[int, _PointStore] = {}
         self._edge_votes: dict[tuple[int, int], dict[str, float]] = {}
         self._index = BoxIndex(self.params.index_cell)
@@ -345,12 +381,21 @@ class GlobalGraphFusion:
 
     @property
     def graph(self) -> SceneGraph:
-        """The live global graph (do not modify it; ``snapshot()`` gives a copy)."""
+        """The live global graph: its confirmed nodes and their edges (do not modify it; ``snapshot()`` copies)."""
+        return self._public
+
+    @property
+    def candidates(self) -> SceneGraph:
+        """Every node the fusion holds, confirmed or not yet (do not modify it)."""
         return self._graph
 
+    def existence(self, node_id: int) -> float:
+        """The existence evidence of a node (confirmed at ``existence_confirm``, removed at ``existence_remove``)."""
+        return self._evidence[node_id]
+
     def snapshot(self) -> SceneGraph:
-        """A deep copy of the global graph."""
-        g = self._graph
+        """A deep copy of the global graph (the published one)."""
+        g = self._public
         return SceneGraph(nodes={i: _copy_node(n) for i, n in g.nodes.items()}, edges=dict(g.edges),
                           scene=g.scene, episode=g.episode, step=g.step)
 
@@ -383,20 +428,29 @@ class GlobalGraphFusion:
                 skipped[local_id] = f'{frame.counts[k]} points, fewer than min_points_new_node'
         changed = self._add_points(frame, targets)
         for k, node_id in targets.items():
+            self._support(node_id, frame.scores[k])
             if k in matched:  # (the snapshot taken here still has the old box: boxes follow below)
                 self._observe(node_id, frame.votes[k], step, viewpoint)
         self._refresh_geometry(changed)
         if self.params.merge_containment > 0:
             self._merge_contained(self._merge_candidates(changed))
         alignment = {frame.ids[k]: self._resolve(node_id) for k, node_id in targets.items()}
+        if local.view is not None and self.params.existence_miss > 0:
+            aligned = set(alignment.values())
+            known = [n for n in self._graph.nodes if n not in aligned and self._node_before.get(n, True) is not None]
+            for node_id in self._missed(local.view, known):
+                self._touch_node(node_id)
+                self._evidence[node_id] -= self.params.existence_miss
+        self._settle_existence()
         self._fuse_edges(local.graph, alignment)
 
-        g = self._graph
-        g.step, g.episode = step, int(local.graph.episode)
-        g.scene = local.graph.scene or g.scene
+        for g in (self._graph, self._public):
+            g.step, g.episode = step, int(local.graph.episode)
+            g.scene = local.graph.scene or g.scene
         self.steps_fused += 1
-        return FusionStep(episode=g.episode, step=step, node_ops=self._node_ops(),
-                          edge_ops=self._edge_ops(), alignment=alignment, skipped=skipped)
+        node_ops = self._node_ops()
+        return FusionStep(episode=self._graph.episode, step=step, node_ops=node_ops,
+                          edge_ops=self._edge_ops(node_ops), alignment=alignment, skipped=skipped)
 
     # input --------------------------------------------------------------------------------------
     def _prepare(self, local: LocalSceneGraph) -> tuple[_Frame, dict[int, str]]:
@@ -417,7 +471,7 @@ class GlobalGraphFusion:
                 raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
             if not (math.isfinite(rel.score) and rel.score >= 0):
                 raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
-        ids, labels, counts, votes, samples, probes, skipped = [], [], [], [], [], [], {}
+        ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], {}
         for node_id in sorted(graph.nodes):
             node = graph.nodes[node_id]
             pts = np.asarray(local.points.get(node_id, np.zeros((0, 3))), float)
@@ -433,13 +487,14 @@ class GlobalGraphFusion:
             sample = pts[::_stride(len(pts), p.max_points_per_object)]
             ids.append(node_id)
             labels.append(node.label)
+            scores.append(min(max(float(node.score), 0.0), 1.0))
             counts.append(len(pts))
             votes.append(vote)
             samples.append(sample)
             probes.append(sample[::_stride(len(sample), p.alignment_points)])
         if not ids:
             empty = np.zeros((3, 0))
-            return _Frame([], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
+            return _Frame([], [], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
                           np.zeros((0, 3)), np.zeros((0, 3))), skipped
         points = np.ascontiguousarray(np.concatenate(samples).T)
         probe = np.ascontiguousarray(np.concatenate(probes).T)
@@ -449,7 +504,8 @@ class GlobalGraphFusion:
                                              p.box_percentile)
         box_lo -= p.box_margin
         box_hi += p.box_margin
-        return _Frame(ids, labels, counts, votes, points, starts, probe, probe_starts, box_lo, box_hi), skipped
+        return _Frame(ids, labels, scores, counts, votes, points, starts, probe, probe_starts, box_lo,
+                      box_hi), skipped
 
     def _check_scores(self, node: ObjectNode) -> None:
         labels = [node.label, *node.class_scores]
@@ -567,6 +623,7 @@ class GlobalGraphFusion:
             score=scores[label] / sum(scores.values()), class_scores=scores,
             viewpoints={viewpoint}, observed_steps=[step]))
         self._node_before[node_id] = None
+        self._evidence[node_id] = 0.0
         return node_id
 
     def _resolve(self, node_id: int) -> int:
@@ -631,11 +688,71 @@ class GlobalGraphFusion:
             new_key = tuple(keep if n == gone else n for n in key)
             if new_key[0] != new_key[1]:
                 self._vote_edge(new_key, votes)
-        self._graph.remove_node(gone)
-        del self._stores[gone]
-        self._index.remove(gone)
+        self._evidence[keep] = min(self._evidence[keep] + self._evidence[gone], self.params.existence_max)
+        self._forget(gone)
         self._redirect[gone] = keep
         self._refresh_geometry([keep])
+
+    def _forget(self, node_id: int) -> None:
+        """Remove a node from the fusion's state (its edges must be handled by the caller)."""
+        self._graph.remove_node(node_id)
+        del self._stores[node_id]
+        self._index.remove(node_id)
+        del self._evidence[node_id]
+        self._confirmed.discard(node_id)
+
+    # existence ------------------------------------------------------------------------------------
+    def _support(self, node_id: int, score: float) -> None:
+        """An aligned (or new) detection of confidence ``score`` is evidence that the node exists."""
+        p = self.params
+        self._evidence[node_id] = min(self._evidence[node_id] + p.existence_hit * score, p.existence_max)
+
+    def _missed(self, view: DepthView, node_ids: list[int]) -> list[int]:
+        """The nodes the camera of ``view`` should have detected.
+
+        Enough of their (sampled) points lie in the image, in front of the camera within
+        visibility_max_depth and are not occluded by a nearer surface of the view, and the visible
+        part covers at least visibility_min_pixels of the frame. One vectorised pass over all nodes.
+        """
+        p = self.params
+        samples = [_sample(self._stores[n].points, _VISIBILITY_SAMPLES) for n in node_ids]
+        pairs = [(n, s) for n, s in zip(node_ids, samples) if s.shape[1]]
+        if not pairs:
+            return []
+        node_ids, samples = [n for n, _ in pairs], [s for _, s in pairs]
+        counts = np.fromiter((s.shape[1] for s in samples), np.int64, len(samples))
+        row, col, z = view.project(np.concatenate(samples, axis=1).T)
+        inside = (row >= 0) & (z > _NEAR) & (z < p.visibility_max_depth)
+        seen = np.full(len(z), np.nan, np.float32)
+        seen[inside] = view.depth[row[inside], col[inside]]
+        # occluded: the view saw a surface nearer than the point, beyond the tolerance (no return: free)
+        occluded = np.isfinite(seen) & (seen < z - (p.visibility_tolerance + 0.03 * z))
+        visible = inside & ~occluded
+        starts = np.concatenate([[0], np.cumsum(counts[:-1])])
+        fraction = np.add.reduceat(visible.astype(np.int64), starts) / counts
+        far = 1 << 30
+        r0 = np.minimum.reduceat(np.where(visible, row, far), starts)
+        c0 = np.minimum.reduceat(np.where(visible, col, far), starts)
+        r1 = np.maximum.reduceat(np.where(visible, row, -1), starts)
+        c1 = np.maximum.reduceat(np.where(visible, col, -1), starts)
+        area = np.where(r1 >= 0, (r1 - r0 + 1) * (c1 - c0 + 1), 0) * view.pixel_area
+        expected = (fraction >= p.visibility_min_fraction) & (area >= p.visibility_min_pixels)
+        return [n for n, e in zip(node_ids, expected.tolist()) if e]
+
+    def _settle_existence(self) -> None:
+        """Confirm nodes whose evidence reached existence_confirm; drop those at or below existence_remove."""
+        p = self.params
+        for node_id in sorted(self._node_before):
+            if node_id not in self._graph.nodes:
+                continue
+            evidence = self._evidence[node_id]
+            if evidence <= p.existence_remove:
+                for key in [k for k in self._edge_votes if node_id in k]:
+                    self._touch_edge(key)
+                    del self._edge_votes[key]
+                self._forget(node_id)
+            elif evidence >= p.existence_confirm:
+                self._confirmed.add(node_id)
 
     # edges ----------------------------------------------------------------------------------------
     def _touch_edge(self, key: tuple[int, int]) -> None:
@@ -664,13 +781,20 @@ class GlobalGraphFusion:
 
     # operations -------------------------------------------------------------------------------------
     def _node_ops(self) -> list[NodeOp]:
+        """The step's operations on the published graph, which they bring up to date.
+
+        A node is published while confirmed: ADD when it becomes confirmed, UPDATE / REPLACE while
+        it is, REMOVE when it is absorbed or its existence evidence falls to existence_remove.
+        """
+        public = self._public.nodes
         ops = []
         for node_id in sorted(self._node_before):
-            before, after = self._node_before[node_id], self._graph.nodes.get(node_id)
-            if after is not None:
-                after = _copy_node(after)
-            if before is None and after is None:
-                continue  # added and absorbed within the step
+            node = self._graph.nodes.get(node_id)
+            now = node is not None and node_id in self._confirmed
+            before = self._node_before[node_id] if node_id in public else None
+            if before is None and not now:
+                continue  # not published before nor now (a candidate, or added and gone within the step)
+            after = _copy_node(node) if now else None
             if before is None:
                 op = Op.ADD
             elif after is None:
@@ -678,19 +802,39 @@ class GlobalGraphFusion:
             else:
                 op = Op.REPLACE if after.label != before.label else Op.UPDATE
             ops.append(NodeOp(op, node_id, before, after))
+            if now:
+                public[node_id] = node
+            else:
+                del public[node_id]
         return ops
 
-    def _edge_ops(self) -> list[EdgeOp]:
+    def _edge_ops(self, node_ops: list[NodeOp]) -> list[EdgeOp]:
+        """The step's operations on the published edges: an edge is published while both its ends are."""
+        public, nodes = self._public.edges, self._public.nodes
+        keys = set(self._edge_before)
+        for op in node_ops:   # a node published or withdrawn publishes or withdraws its edges
+            if op.op == Op.ADD:
+                keys.update(k for k in self._graph.edges if op.node_id in k)
+            elif op.op == Op.REMOVE:
+                keys.update(k for k in public if op.node_id in k)
         ops = []
-        for key in sorted(self._edge_before):
-            before, after = self._edge_before[key], self._graph.edges.get(key)
+        for key in sorted(keys):
+            rel = self._graph.edges.get(key)
+            after = rel if rel is not None and key[0] in nodes and key[1] in nodes else None
+            before = public.get(key)
             if before is None and after is None:
                 continue
             if before is None:
                 op = Op.ADD
             elif after is None:
                 op = Op.REMOVE
-            else:
+            elif key in self._edge_before:
                 op = Op.REPLACE if after.predicate != before.predicate else Op.UPDATE
+            else:
+                continue
             ops.append(EdgeOp(op, key, before, after))
+            if after is None:
+                del public[key]
+            else:
+                public[key] = after
         return ops

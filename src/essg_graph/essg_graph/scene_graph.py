@@ -247,6 +247,57 @@ class SceneGraph:
 
 
 @dataclass
+class DepthView:
+    """A frame's depth at reduced resolution with its camera: what the visibility test of fusion needs.
+
+    ``depth`` (h, w) float32 metres, NaN = no return: each pixel the nearest return of a
+    ``binning`` x ``binning`` block of the frame (conservative: an occluder anywhere in the block
+    occludes). ``K`` is the full frame's pinhole matrix (as sensor_msgs/CameraInfo with binning);
+    ``rotation`` maps optical-frame vectors (z forward, x right, y down) to map, ``position`` is
+    the optical centre in map.
+    """
+
+    depth: np.ndarray
+    K: np.ndarray
+    rotation: np.ndarray
+    position: np.ndarray
+    binning: int = 1
+
+    @classmethod
+    def from_depth(cls, depth: np.ndarray, K: np.ndarray, rotation: np.ndarray, position: np.ndarray,
+                   binning: int) -> DepthView:
+        """Bin a full-resolution depth image (nearest return per block; a block without any is NaN)."""
+        if binning < 1:
+            raise GraphError(f'binning must be >= 1, got {binning}')
+        h, w = depth.shape
+        hb, wb = h // binning, w // binning
+        blocks = np.asarray(depth[:hb * binning, :wb * binning], np.float32).reshape(hb, binning, wb, binning)
+        near = np.where(np.isfinite(blocks) & (blocks > 0), blocks, np.inf).min(axis=(1, 3))
+        near[~np.isfinite(near)] = np.nan
+        return cls(depth=near.astype(np.float32), K=np.asarray(K, float), rotation=np.asarray(rotation, float),
+                   position=np.asarray(position, float), binning=int(binning))
+
+    @property
+    def pixel_area(self) -> int:
+        """Full-frame pixels per pixel of ``depth``."""
+        return self.binning * self.binning
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row, col) of (N, 3) map points in ``depth`` (-1 outside the image or behind) and their depth."""
+        cam = (np.asarray(points, float) - self.position) @ self.rotation   # map -> optical frame
+        z = cam[:, 2]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            u = self.K[0, 0] * cam[:, 0] / z + self.K[0, 2]
+            v = self.K[1, 1] * cam[:, 1] / z + self.K[1, 2]
+        h, w = self.depth.shape
+        ok = (z > 0) & np.isfinite(u) & np.isfinite(v) & (np.abs(u) < 1e7) & (np.abs(v) < 1e7)
+        col = np.floor((np.where(ok, u, -1.0) + 0.5) / self.binning).astype(np.int64)
+        row = np.floor((np.where(ok, v, -1.0) + 0.5) / self.binning).astype(np.int64)
+        inside = ok & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        return np.where(inside, row, -1), np.where(inside, col, -1), z
+
+
+@dataclass
 class LocalSceneGraph:
     """A local scene graph (LSSG) of one frame with the observed points of each node.
 
@@ -259,3 +310,4 @@ class LocalSceneGraph:
     viewpoint: ViewpointKey
     camera_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     camera_yaw: float = 0.0
+    view: DepthView | None = None   # the frame's binned depth: which known nodes the camera should have seen

@@ -11,3 +11,5 @@ sensor_msgs/PointCloud2 points    # LSSG: the observed points of its nodes in th
                                   # x, y, z (float32) and node_id (uint32, = ObjectNode.id);
                                   # the global graph aligns local objects by these points.
                                   # GSSG: empty (width 0)
+DepthView view                    # LSSG: the frame's binned depth, for the global graph's negative evidence
+                                  # (empty, width 0, when perception sends none); GSSG: empty

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,9 +26,13 @@ import numpy as np
 from tqdm import tqdm
 
 from essg_common.files import atomic_path, is_temporary
+from essg_graph.conversions import optical_rotation
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_perception.errors import EssgPerceptionError
+from essg_perception.frame import Frame
 from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.navigation import Viewpoint, viewpoint_pose
+from essg_sim_bridge.scenes import load_scene
 from essg_sim_bridge.simulator import EmbeddedSimulator
 
 
@@ -67,6 +72,19 @@ class SceneFrames:
     def class_map(self, i: int) -> np.ndarray:
         """(H, W) int: class index + 1 of every pixel of frame ``i`` (0 = background)."""
         return self.instance_class[self.instances[i]]
+
+    def frame(self, i: int, camera: SimConfig | None = None) -> Frame:
+        """Frame ``i`` as the perception node receives it: intrinsics and the camera pose of its viewpoint.
+
+        The dataset was rendered by the embedded simulator with ``camera`` (default: its defaults,
+        a horizontal camera at 1.5 m); no ground-truth instances are attached (SGGen input).
+        """
+        camera = camera or SimConfig(width=self.rgb.shape[2], height=self.rgb.shape[1])
+        x, y, yaw = viewpoint_pose(Viewpoint(*(int(v) for v in self.viewpoints[i])), camera.grid)
+        position = np.array([x, y, load_scene(self.scene).floor_z + camera.camera_height])
+        return Frame(rgb=self.rgb[i], depth=self.depth[i].astype(np.float32), K=camera.camera.intrinsics(),
+                     rotation=optical_rotation(yaw, math.radians(camera.camera_pitch_deg)), position=position,
+                     scene=self.scene, step=i)
 
     def ground_truth(self, i: int, min_pixels: int = 1) -> list[tuple[int, np.ndarray]]:
         """(class index + 1, mask) of the labelled objects of frame ``i`` with at least ``min_pixels``."""

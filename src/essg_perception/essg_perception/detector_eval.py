@@ -17,7 +17,6 @@ import numpy as np
 
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.errors import EssgPerceptionError
-from essg_perception.frame import Frame
 
 THRESHOLDS = tuple(np.round(np.arange(0.5, 0.951, 0.05), 2).tolist())
 RECALL_POINTS = np.linspace(0, 1, 101)
@@ -181,21 +180,11 @@ def _class_tp(entries: list, thr: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def frames_of_dataset(detector, frames, min_pixels: int = 50) -> list[FrameMatches]:
-    """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset) and match
-    (ground-truth objects under ``min_pixels`` are crowd)."""
+    """Run ``detector`` on every frame of a SceneFrames (essg_perception.detection_dataset, with the camera pose
+    of each viewpoint) and match (ground-truth objects under ``min_pixels`` are crowd)."""
     out = []
-    K = _intrinsics(frames.rgb.shape[1:3])
     for i in range(len(frames)):
-        frame = Frame(rgb=frames.rgb[i], depth=frames.depth[i].astype(np.float32), K=K, rotation=np.eye(3),
-                      position=np.zeros(3), scene=frames.scene, step=i)
-        dets = [(d.label, d.score, d.mask) for d in detector.detect(frame)]
+        dets = [(d.label, d.score, d.mask) for d in detector.detect(frames.frame(i))]
         gts = [(OBJECT_CLASSES[c - 1], m) for c, m in frames.ground_truth(i, 1)]
         out.append(match_frame(FrameResult(dets, gts), min_pixels))
     return out
-
-
-def _intrinsics(shape: tuple[int, int], fov_deg: float = 90.0) -> np.ndarray:
-    """The simulator's pinhole (vertical FoV; only needed to build a valid Frame)."""
-    h, w = shape
-    f = (h / 2) / np.tan(np.radians(fov_deg) / 2)
-    return np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])

@@ -13,12 +13,14 @@ from pathlib import Path
 from essg_common.config import Config, param
 from essg_common.share import package_root, share_dir
 from essg_perception.backprojection import CloudParams
-from essg_perception.detectors import Detector, RelClsDetector
+from essg_perception.detectors import Detector, DetectorError, RelClsDetector
 from essg_perception.errors import EssgPerceptionError
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor, NoRelations, PredicatePredictor
+from essg_perception.segment_detector import SegmentDetector
 
-DETECTORS = ('relcls', 'learned', 'torchvision', 'onnx')
+DETECTORS = ('relcls', 'learned', 'segments', 'segnet', 'torchvision', 'onnx')
+LEARNED = 'segments'   # what 'learned' means: the shipped learned detector that was best on validation (docs/sggen.md)
 PREDICTORS = ('gcn', 'geometric', 'none')
 DEFAULT_GCN = 'lssg_gcn.pt'
 
@@ -28,6 +30,7 @@ class PerceptionConfigError(EssgPerceptionError, ValueError):
 
 
 DEFAULT_DETECTOR = 'sggen_segnet.pt'
+DEFAULT_SEGMENTS = 'sggen_segments.npz'
 
 
 def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', class_map: str | Path = '',
@@ -36,7 +39,10 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
     """A detector by name (docs/sggen.md):
 
     - ``relcls``: the frame's ground-truth instances (RelCls);
-    - ``learned``: the SGGen SegNet (``weights``: a SegNet checkpoint, default the shipped one;
+    - ``learned``: the shipped learned detector that did best on the validation floorplans (LEARNED);
+    - ``segments``: the segment detector (geometric segments, learned merge and class models;
+      ``weights``: a weights file of essg detector train-segments, default the shipped one);
+    - ``segnet``: the SegNet U-Net (``weights``: a SegNet checkpoint, default the shipped one;
       ``runtime`` auto / onnxruntime / torch; ``grouping`` class / objectness, see learned_detector);
     - ``torchvision``: a user's Mask R-CNN state dict (``weights``) with a ``class_map`` file;
     - ``onnx``: a user's ONNX instance segmentation model (``weights``) with a ``class_map`` file.
@@ -44,18 +50,29 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
     if name == 'relcls':
         return RelClsDetector(min_pixels=min_pixels)
     if name == 'learned':
+        name = LEARNED
+    if name == 'segnet':
         from essg_perception.learned_detector import (  # noqa: PLC0415  heavy: torch / onnxruntime
             InstanceParams,
             LearnedDetector,
             LearnedDetectorError,
         )
         if device != 'cpu':
-            raise PerceptionConfigError(f'the learned detector runs on cpu; device {device!r} is not supported')
+            raise PerceptionConfigError(f'the SegNet detector runs on cpu; device {device!r} is not supported')
         path = Path(weights) if str(weights) else default_checkpoint(DEFAULT_DETECTOR)
         try:
             params = InstanceParams(min_pixels=min_pixels, score_threshold=score_threshold, grouping=grouping)
             return LearnedDetector.from_checkpoint(path, runtime=runtime, threads=threads, params=params)
         except LearnedDetectorError as exc:
+            raise PerceptionConfigError(str(exc)) from exc
+    if name == 'segments':
+        path = Path(weights) if str(weights) else default_checkpoint(DEFAULT_SEGMENTS)
+        if not path.is_file():
+            raise PerceptionConfigError(f'segment detector weights {str(path)!r} not found (train them with '
+                                        'essg detector train-segments)')
+        try:
+            return SegmentDetector.load(path, score_threshold=score_threshold, min_pixels=min_pixels)
+        except DetectorError as exc:
             raise PerceptionConfigError(str(exc)) from exc
     if name in ('torchvision', 'onnx'):
         from essg_perception.user_detectors import (  # noqa: PLC0415  heavy: torch / onnxruntime
@@ -108,7 +125,8 @@ _CLOUD = CloudParams()
 class PerceptionParams(Config):
     """The perception node's parameters (ros2_ws/params/perception.yaml; docs/perception.md, docs/sggen.md)."""
 
-    detector: str = param('relcls', 'relcls (ground-truth instances of the frame), learned (the SGGen SegNet), '
+    detector: str = param('relcls', 'relcls (ground-truth instances of the frame), learned (the shipped SGGen '
+                          'detector, today segments), segments, segnet, '
                           'torchvision (a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md',
                           choices=DETECTORS)
     detector_weights: str = param('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: '
@@ -133,6 +151,8 @@ class PerceptionParams(Config):
     max_depth: float = param(_CLOUD.max_depth, 'depth returns beyond this are ignored (m)', low=0.0,
                              low_exclusive=True)
     min_points: int = param(_CLOUD.min_points, 'objects with fewer cloud points are dropped', low=1)
+    depth_view_binning: int = param(6, "the local graph carries the frame's depth binned by this factor (300 x 300 "
+                                    '-> 50 x 50), for the global graph\'s negative evidence; 0: none', low=0)
     publish_cloud: bool = param(True, 'publish the semantic PointCloud2 for viewers')
     frame_reliability: str = param('reliable', 'QoS reliability of the frame subscription: reliable (lock-step) '
                                    'or best_effort', choices=('reliable', 'best_effort'))
@@ -149,4 +169,4 @@ def perception_from_params(params: PerceptionParams) -> LocalGraphBuilder:
                              runtime=params.detector_runtime, device=params.device, threads=params.detector_threads,
                              grouping=params.instance_grouping)
     return LocalGraphBuilder(detector, make_predictor(params.predictor, checkpoint=params.gcn_checkpoint),
-                             params.cloud())
+                             params.cloud(), view_binning=params.depth_view_binning)

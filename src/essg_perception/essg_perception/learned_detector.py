@@ -242,7 +242,7 @@ def onnx_for(checkpoint: Path, model, input_size: int, cache_dir: Path | None = 
 class LearnedDetector(Detector):
     """SegNet instances (SGGen): needs only RGB and depth, never the frame's ground truth."""
 
-    name = 'learned'
+    name = 'segnet'
 
     def __init__(self, runtime, input_size: int, params: InstanceParams = InstanceParams(), multiple: int = 16):
         self.runtime = runtime

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from essg_graph.scene_graph import LocalSceneGraph, ObjectNode, SceneGraph, viewpoint_key
+from essg_graph.scene_graph import DepthView, LocalSceneGraph, ObjectNode, SceneGraph, viewpoint_key
 from essg_perception.backprojection import CloudParams, object_cloud, pixel_rays, robust_box
 from essg_perception.detectors import Detector, Instance
 from essg_perception.frame import Frame
@@ -26,13 +26,19 @@ class LocalGraphResult:
 
 
 class LocalGraphBuilder:
-    """Frame -> LSSG: a detector, the cloud parameters and a predicate predictor."""
+    """Frame -> LSSG: a detector, the cloud parameters and a predicate predictor.
+
+    ``view_binning`` > 0 attaches the frame's depth binned by that factor (a DepthView) to the
+    LSSG, so the global graph can tell which of its nodes the frame should have shown (negative
+    evidence of existence, essg_graph.fusion); 0 attaches none.
+    """
 
     def __init__(self, detector: Detector, predictor: PredicatePredictor,
-                 cloud: CloudParams | None = None):
+                 cloud: CloudParams | None = None, view_binning: int = 0):
         self.detector = detector
         self.predictor = predictor
         self.cloud = cloud or CloudParams()
+        self.view_binning = int(view_binning)
         self._rays: tuple[tuple, np.ndarray] | None = None
 
     def _rays_for(self, frame: Frame) -> np.ndarray:
@@ -61,6 +67,9 @@ class LocalGraphBuilder:
             points[inst.instance_id] = cloud
         for relation in self.predictor.predict(list(graph.nodes.values()), frame.position, frame.yaw):
             graph.add_edge(relation)
+        view = DepthView.from_depth(frame.depth, frame.K, frame.rotation, frame.position, self.view_binning) \
+            if self.view_binning > 0 else None
         local = LocalSceneGraph(graph=graph, points=points, viewpoint=vp,
-                                camera_position=tuple(float(v) for v in frame.position), camera_yaw=frame.yaw)
+                                camera_position=tuple(float(v) for v in frame.position), camera_yaw=frame.yaw,
+                                view=view)
         return LocalGraphResult(local=local, instances=instances, dropped=dropped)

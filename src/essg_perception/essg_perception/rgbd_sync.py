@@ -267,6 +267,14 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
+def rpy_from_rotation(m: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a rotation matrix, the inverse of rotation_from_rpy."""
+    pitch = math.asin(max(-1.0, min(1.0, -float(m[2, 0]))))
+    if abs(math.cos(pitch)) < 1e-9:   # gimbal lock: put everything into yaw
+        return 0.0, pitch, math.atan2(-float(m[0, 1]), float(m[1, 1]))
+    return math.atan2(float(m[2, 1]), float(m[2, 2])), pitch, math.atan2(float(m[1, 0]), float(m[0, 0]))
+
+
 @dataclass(frozen=True)
 class CameraMount:
     """Where the camera is relative to the frame a pose message gives (its child frame).
@@ -295,6 +303,12 @@ class CameraMount:
         """pose frame <- optical frame."""
         rot = rotation_from_rpy(*self.rpy)
         return rot @ BODY_FROM_OPTICAL if self.convention == 'body' else rot
+
+    @classmethod
+    def from_matrix(cls, pose: np.ndarray) -> CameraMount:
+        """The mount of a 4 x 4 pose of the optical frame in the pose's child frame (a TF lookup)."""
+        return cls(translation=tuple(float(v) for v in pose[:3, 3]), rpy=rpy_from_rotation(pose[:3, :3]),
+                   convention='optical')
 
     def optical_pose(self, position, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position, rotation map <- optical) of the camera, from the pose of the pose's frame in map."""

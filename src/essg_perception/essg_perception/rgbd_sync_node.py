@@ -24,9 +24,10 @@ import json
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy._rclpy_pybind11 import RCLError
@@ -41,6 +42,7 @@ from essg_common.errors import EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import FRAMES, LATCHED, keep_last
+from essg_common.tf import TF_QOS, TF_STATIC_QOS, TransformBuffer, TransformError
 from essg_interfaces.msg import DetectionArray, RGBDFrame
 from essg_perception.rgbd_sync import (
     ApproximateSync,
@@ -52,6 +54,7 @@ from essg_perception.rgbd_sync import (
     assemble_frame,
     stamp_ns,
 )
+from tf2_msgs.msg import TFMessage
 
 POSE_TYPES = {'pose': PoseStamped, 'odometry': Odometry, 'pose_cov': PoseWithCovarianceStamped}
 
@@ -83,6 +86,12 @@ class RgbdSyncParams(Config):
                                      length=3)
     camera_rpy: list = param([0.0, 0.0, 0.0], "rad: camera frame rotation in the pose's child frame (roll, pitch, "
                              'yaw; URDF convention)', length=3)
+    camera_mount: str = param('auto', "where the camera's mount comes from: 'auto' (the transform from the pose's "
+                              "child frame to the image's frame on /tf_static and /tf when there is one, else the "
+                              "camera_translation / camera_rpy parameters), 'tf' (only TF: frames wait until it "
+                              "is there) or 'parameters'", choices=('auto', 'tf', 'parameters'))
+    base_frame: str = param('base_link', "the pose's child frame for TF when the pose message does not name one "
+                            '(PoseStamped, PoseWithCovarianceStamped)')
     camera_convention: str = param('optical', "the camera frame placed by translation/rpy: 'optical' (z forward, "
                                    "x right, y down) or 'body' (ROS camera_link: x forward, y left, z up)",
                                    choices=('optical', 'body'))
@@ -132,6 +141,11 @@ class RgbdSyncNode(Node):
             self.create_subscription(CameraInfo, p.camera_info_topic, self.on_latest_info, LATCHED,
                                      event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda _: None))
             # (it cannot match a best-effort publisher: expected, so not reported as incompatible QoS)
+        self.tf = TransformBuffer()
+        self._mount_source = ''
+        if p.camera_mount != 'parameters':
+            self.create_subscription(TFMessage, '/tf_static', lambda m: self.tf.add(m, static=True), TF_STATIC_QOS)
+            self.create_subscription(TFMessage, '/tf', lambda m: self.tf.add(m, static=False), TF_QOS)
         self.create_service(Trigger, '~/stats', self.on_stats)
         self.create_timer(min(0.1, p.max_delay / 2), self._flush_if_idle, clock=self._steady)
         if p.stats_period > 0:
@@ -179,14 +193,42 @@ class RgbdSyncNode(Node):
                                f'{self.resolve_topic_name(self.p.camera_info_topic)}')
                     continue
                 outcome.messages['info'] = self.latest_info
+            settings = self._settings_for(outcome)
+            if settings is None:
+                self.node_drops['no_transform'] += 1
+                continue
             try:
-                frame = assemble_frame(outcome, self.settings, step=self.frames_out)
+                frame = assemble_frame(outcome, settings, step=self.frames_out)
             except EssgError as exc:
                 self.node_drops['invalid'] += 1
                 self._warn('invalid', f'frame dropped (colour {outcome.stamp_ns * 1e-9:.3f} s): {exc}')
                 continue
             self.pub.publish(frame)
             self.frames_out += 1
+
+    def _settings_for(self, match: Match) -> FrameSettings | None:
+        """The frame settings with the camera mount from TF when it is known (and chosen), else the parameters."""
+        if self.p.camera_mount == 'parameters':
+            return self._use('parameters', self.settings, 'from the parameters camera_translation / camera_rpy')
+        pose_msg, image = match.messages['pose'], match.messages['rgb']
+        child = getattr(pose_msg, 'child_frame_id', '') or self.p.base_frame
+        try:
+            pose, static = self.tf.lookup(child, image.header.frame_id)
+        except TransformError as exc:
+            if self.p.camera_mount == 'tf':
+                self._warn('no_transform', f'frame dropped (camera_mount tf): {exc}')
+                return None
+            return self._use('parameters', self.settings, f'from the parameters (TF has none: {exc})')
+        settings = replace(self.settings, mount=CameraMount.from_matrix(pose))
+        kind = '/tf_static' if static else '/tf'
+        return self._use(f'tf {child} {image.header.frame_id}', settings,
+                         f'from {kind}: {image.header.frame_id} in {child} at {np.round(pose[:3, 3], 3).tolist()}')
+
+    def _use(self, source: str, settings: FrameSettings, how: str) -> FrameSettings:
+        if source != self._mount_source:   # say where the mount comes from, and when that changes
+            self._mount_source = source
+            self.get_logger().info(f'camera mount {how}')
+        return settings
 
     def _warn(self, reason: str, text: str) -> None:
         """The first of each reason is logged in full; then at most every 5 s."""

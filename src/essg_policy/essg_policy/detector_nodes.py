@@ -22,16 +22,18 @@ from pathlib import Path
 import numpy as np
 
 from essg_common.files import atomic_path
+from essg_graph.conversions import optical_rotation
 from essg_graph.fusion import GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.metrics import evaluate
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, viewpoint_key
+from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, viewpoint_key
 from essg_perception.frame import Frame
 from essg_policy.cache import CacheError, SceneCache, csr, pack_local_nodes, write_edges
 from essg_sim_bridge.backend import SimConfig
 from essg_sim_bridge.simulator import EmbeddedSimulator
 
 TOP_CLASSES = 5
+VIEW_BINNING = 6   # the perception node's default depth_view_binning
 
 
 def nodes_path(cache: SceneCache, name: str) -> Path:
@@ -63,11 +65,14 @@ def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim
         raise CacheError(f'{cache.root}: the simulator\'s camera {sim.intrinsics().tolist()} is not the '
                          f'cache\'s {cache.K.tolist()}')
     gt_of = {n.object_id: i for i, n in cache.ground_truth().nodes.items()}
-    node_rows, point_rows, class_rows = [], [], []
+    binning = builder.view_binning or VIEW_BINNING
+    node_rows, point_rows, class_rows, views = [], [], [], []
     for v in range(cache.num_viewpoints):
         obs = sim.render(cache.viewpoint(v))
         frame = Frame.from_observation(obs)
         result = builder.build(frame)
+        views.append(DepthView.from_depth(frame.depth, frame.K, frame.rotation, frame.position, binning)
+                     .depth.astype(np.float16))
         masks = {inst.instance_id: inst.mask for inst in result.instances}
         gt_ids = {nid: _majority_gt(masks[nid], obs.instances, obs.instance_object_ids, gt_of)
                   for nid in result.local.graph.nodes}
@@ -89,7 +94,7 @@ def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim
     with atomic_path(path) as tmp:   # complete or absent
         np.savez(tmp, ptr=nptr, data=nodes.astype(np.float32).reshape(-1, 11), point_ptr=node_point_ptr,
                  points=points.reshape(-1, 3), class_ids=cls[:, :, 0].astype(np.int16),
-                 class_probs=cls[:, :, 1].astype(np.float32))
+                 class_probs=cls[:, :, 1].astype(np.float32), views=np.stack(views), view_binning=binning)
     return path
 
 
@@ -142,7 +147,19 @@ def detector_local_graph(cache: SceneCache, v: int, predictor: str, name: str = 
     """The SGGen LSSG of viewpoint ``v``: the detector's nodes with the edges of ``predictor``
     (``edges_<name>_<predictor>.npz``; CacheError when missing)."""
     nodes, points, _ = read_detector_nodes(cache, v, name)
-    return cache.assemble_local_graph(v, nodes, points, f'{name}_{predictor}', step, episode)
+    local = cache.assemble_local_graph(v, nodes, points, f'{name}_{predictor}', step, episode)
+    local.view = detector_view(cache, v, name)
+    return local
+
+
+def detector_view(cache: SceneCache, v: int, name: str = 'sggen') -> DepthView | None:
+    """The binned depth of viewpoint ``v`` stored with the detector's nodes (None in files without views)."""
+    z = _load(cache, name)
+    if 'views' not in z:
+        return None
+    pos, yaw = cache.pose(v)
+    return DepthView(depth=z['views'][v].astype(np.float32), K=cache.K, rotation=optical_rotation(yaw, 0.0),
+                     position=np.asarray(pos, float), binning=int(z['view_binning']))
 
 
 def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -> dict[str, dict]:

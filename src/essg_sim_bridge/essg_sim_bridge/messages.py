@@ -45,19 +45,33 @@ def odometry(obs: Observation, header: Header, child: str, floor_z: float) -> Od
     return msg
 
 
-def transforms(obs: Observation, stamp: Time, frame_id: str, base_frame: str, camera_frame: str,
-               floor_z: float) -> list[TransformStamped]:
-    """map -> base_link (on the floor under the camera) and base_link -> the optical frame."""
-    base = TransformStamped()
-    base.header = Header(stamp=stamp, frame_id=frame_id)
-    base.child_frame_id = base_frame
-    base.transform.translation.x, base.transform.translation.y = obs.camera_position[0], obs.camera_position[1]
-    base.transform.translation.z = float(floor_z)
-    base.transform.rotation.z, base.transform.rotation.w = math.sin(obs.camera_yaw / 2), math.cos(obs.camera_yaw / 2)
-    cam = TransformStamped()
-    cam.header = Header(stamp=stamp, frame_id=base_frame)
-    cam.child_frame_id = camera_frame
-    cam.transform.translation.z = obs.camera_position[2] - float(floor_z)
-    q = quaternion_from_matrix(optical_rotation(0.0, obs.camera_pitch))
-    cam.transform.rotation.x, cam.transform.rotation.y, cam.transform.rotation.z, cam.transform.rotation.w = q
-    return [base, cam]
+def transform(parent: str, child: str, stamp: Time, translation, rotation: np.ndarray) -> TransformStamped:
+    """A TransformStamped placing ``child`` in ``parent``: translation (x, y, z), rotation a 3 x 3 matrix."""
+    t = TransformStamped()
+    t.header = Header(stamp=stamp, frame_id=parent)
+    t.child_frame_id = child
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in translation)
+    q = quaternion_from_matrix(rotation)
+    t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w = q
+    return t
+
+
+def base_transform(obs: Observation, stamp: Time, frame_id: str, base_frame: str, floor_z: float) -> TransformStamped:
+    """map -> base_link: the agent on the floor under the camera, x forward (dynamic, /tf)."""
+    c, s = math.cos(obs.camera_yaw), math.sin(obs.camera_yaw)
+    yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return transform(frame_id, base_frame, stamp, (obs.camera_position[0], obs.camera_position[1], floor_z), yaw)
+
+
+# the optical frame (z forward, x right, y down) in the body-convention camera_link (x forward, y left, z up)
+OPTICAL_IN_CAMERA_LINK = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def mount_transforms(stamp: Time, base_frame: str, camera_link: str, optical_frame: str, height: float,
+                     pitch: float) -> list[TransformStamped]:
+    """The camera mount (static, /tf_static): base_link -> camera_link (``height`` up, pitched down by ``pitch``
+    radians, REP 103: positive pitch about y looks down) -> the optical frame."""
+    c, s = math.cos(pitch), math.sin(pitch)
+    tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return [transform(base_frame, camera_link, stamp, (0.0, 0.0, height), tilt),
+            transform(camera_link, optical_frame, stamp, (0.0, 0.0, 0.0), OPTICAL_IN_CAMERA_LINK)]

@@ -35,9 +35,10 @@ from essg_common.files import atomic_write
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import SENSOR
+from essg_common.tf import TransformPublisher
 from essg_graph.conversions import array_to_image
 from essg_interfaces.msg import Detection, DetectionArray
-from essg_sim_bridge.messages import camera_info
+from essg_sim_bridge.messages import camera_info, mount_transforms, transform
 from essg_sim_bridge.robot_stream import STREAMS, RobotFrame, RobotStream, StreamConfig
 
 
@@ -65,6 +66,8 @@ class RobotStreamParams(Config):
     odom_frame: str = param('odom', 'frame of the odometry')
     base_frame: str = param('base_link', 'its child frame')
     camera_frame: str = param('camera_color_optical_frame', 'frame_id of images and camera info')
+    camera_link_frame: str = param('camera_link', 'body-convention camera frame on /tf_static (base_link -> '
+                                   'camera_link -> camera_frame)')
     wait_for_start: bool = param(True, 'begin on the ~/start service (else once every topic has a subscriber, '
                                  'at most 5 s)')
     loop: bool = param(False, 'repeat the path forever')
@@ -103,6 +106,9 @@ class RobotStreamNode(Node):
                      'pose': self.create_publisher(Odometry, p.pose_topic, SENSOR)}
         if p.instances_topic:
             self.pubs['instances'] = self.create_publisher(DetectionArray, p.instances_topic, SENSOR)
+        self.tf = TransformPublisher(self)   # the mount as a robot's URDF would give it, on /tf_static
+        self.tf.send_static(mount_transforms(Time(), p.base_frame, p.camera_link_frame, p.camera_frame,
+                                             p.camera_height, np.radians(p.pitch_deg)))
         self.sent = {s: 0 for s in self.pubs}
         self.stamps: list[dict[str, float]] = []
         self._run: threading.Thread | None = None
@@ -163,6 +169,11 @@ class RobotStreamNode(Node):
             if stream in self.pubs and f.sent[stream]:
                 self.pubs[stream].publish(self._message(stream, f, _time(stamps[stream])))
                 self.sent[stream] += 1
+                if stream == 'pose':   # the robot's odometry as TF too: odom -> base_link at the pose's stamp
+                    x, y, yaw = f.base
+                    c, s = np.cos(yaw), np.sin(yaw)
+                    self.tf.send([transform(self.p.odom_frame, self.p.base_frame, _time(stamps[stream]),
+                                            (x, y, f.floor_z), np.array([[c, -s, 0.0], [s, c, 0.0], [0, 0, 1.0]]))])
 
     def _message(self, stream: str, f: RobotFrame, stamp: Time):
         p = self.p

@@ -30,6 +30,7 @@ from essg_common.errors import EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, SENSOR
+from essg_common.tf import TransformPublisher
 from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_interfaces.srv import ResetEpisode
@@ -37,7 +38,7 @@ from essg_sim_bridge.actions import MAX_STEPS, STOP, STOPPED, ActionError, Episo
 from essg_sim_bridge.backend import Observation, SimConfig
 from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.factory import BACKENDS, make_backend
-from essg_sim_bridge.messages import camera_info, camera_pose, odometry, transforms
+from essg_sim_bridge.messages import base_transform, camera_info, camera_pose, mount_transforms, odometry
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,9 @@ class BridgeParams(Config):
     publish_clock: bool = param(True, 'publish /clock (sim time = frames x step_period)')
     frame_id: str = param('map', 'world frame of poses and the frame header')
     camera_frame: str = param('camera_optical', 'optical frame id of the images and camera info')
-    base_frame: str = param('base_link', 'child frame of the odometry')
+    camera_link_frame: str = param('camera_link', 'body-convention camera frame (x forward, z up) on /tf_static, '
+                                   'between base_frame and camera_frame')
+    base_frame: str = param('base_link', 'child frame of the odometry (map -> base_frame on /tf)')
     render_threads: int = param(0, 'ray-casting threads (0: all cores)', low=0)
 
     def sim_config(self) -> SimConfig:
@@ -114,7 +117,9 @@ class SimBridge(Node):
         self.pub_truth = self.create_publisher(SceneGraph, 'essg/ground_truth', LATCHED)
         self.create_subscription(NavAction, 'essg/action', self.on_action, COMMANDS)
         self.create_service(ResetEpisode, 'essg/reset_episode', self.on_reset)
-        self._tf = self._tf_broadcaster()
+        self._tf = TransformPublisher(self)
+        self._tf.send_static(mount_transforms(Time(), p.base_frame, p.camera_link_frame, p.camera_frame,
+                                              p.camera_height, math.radians(p.camera_pitch_deg)))
         period = min(0.25, p.resend_timeout / 4) if p.resend_timeout > 0 else 0.25
         self.create_timer(period, self._tick, clock=self._steady)
         self._auto_pending = p.auto_reset
@@ -123,13 +128,6 @@ class SimBridge(Node):
                                f'fov {p.fov_deg} deg, max_steps {p.max_steps}')
 
     # set-up --------------------------------------------------------------------------------------------
-    def _tf_broadcaster(self):
-        try:  # only on a full ROS install: tf2_ros is not on PyPI
-            from tf2_ros import TransformBroadcaster  # noqa: PLC0415  optional: a full ROS install only
-        except ImportError:
-            return None
-        return TransformBroadcaster(self)
-
     def _preload(self) -> None:
         """Load the default scene once the node is up, so the first reset does not pay for it."""
         self._preload_timer.cancel()
@@ -282,9 +280,7 @@ class SimBridge(Node):
         self.pub_pose.publish(PoseStamped(header=Header(stamp=stamp, frame_id=p.frame_id), pose=pose))
         self.pub_odom.publish(odometry(obs, Header(stamp=stamp, frame_id=p.frame_id), p.base_frame,
                                        self.sim.scene.floor_z))
-        if self._tf is not None:
-            self._tf.sendTransform(transforms(obs, stamp, p.frame_id, p.base_frame, p.camera_frame,
-                                                 self.sim.scene.floor_z))
+        self._tf.send([base_transform(obs, stamp, p.frame_id, p.base_frame, self.sim.scene.floor_z)])
 
 
 def main(args=None) -> int:

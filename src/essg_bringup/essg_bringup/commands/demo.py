@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '<variant>[:il|rl|il_rl|dagger|dagger_rl] or a checkpoint path')
     parser.add_argument('--predictor', default='auto', choices=('auto', 'gcn', 'geometric', 'none'),
                         help='predicate predictor: auto (the GCN when its checkpoint is installed, else geometric)')
+    parser.add_argument('--detector', default='relcls',
+                        help='relcls (ground-truth masks: RelCls), learned (the shipped SGGen detector: no ground '
+                             'truth), segments, segnet, or torchvision / onnx with weights in perception.yaml')
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory of this run (default: out/demo/<scene>_seed<seed>_<date>_<time>)')
     parser.add_argument('--max-steps', type=int, default=40, help='step budget of the episode (default 40)')
@@ -42,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
               f'{args.width}x{args.height}', file=sys.stderr)
         return 2
     config = DemoConfig(scene=args.scene, seed=args.seed, policy=args.policy, predictor=args.predictor,
+                        detector=args.detector,
                         out=args.out, max_steps=args.max_steps, width=args.width, height=args.height,
                         use_sim_time=args.use_sim_time, up_timeout=args.up_timeout,
                         step_timeout=args.step_timeout, progress=not args.no_progress)

@@ -33,6 +33,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     tr.add_argument('--init', type=Path, default=None, help='start from these SegNet weights (a second stage)')
     tr.add_argument('--install', type=Path, default=None,
                     help='copy the best weights here when done (e.g. src/essg_perception/models/sggen_segnet.pt)')
+    ts = sub.add_parser('train-segments', help='train the segment detector (geometric segments, learned merge and '
+                        'class models) on the dataset; resumes pass by pass')
+    ts.add_argument('--data', type=Path, default=Path('data/detector'), help='dataset directory')
+    ts.add_argument('--run', type=Path, default=Path('runs/sggen_segments'), help='run directory (passes, report)')
+    ts.add_argument('--frame-stride', type=int, default=2, help='every n-th frame of each training scene')
+    ts.add_argument('--epochs-merge', type=int, default=15)
+    ts.add_argument('--epochs-class', type=int, default=30)
+    ts.add_argument('--hidden', type=int, default=256)
+    ts.add_argument('--min-purity', type=float, default=0.6,
+                    help='a region counts as its object when at least this fraction of it lies on the object')
+    ts.add_argument('--min-iou', type=float, default=0.0, help='... and its IoU with the object reaches this')
+    ts.add_argument('--threads', type=int, default=1)
+    ts.add_argument('--seed', type=int, default=0)
+    ts.add_argument('--install', type=Path, default=None,
+                    help='copy the weights here when done (e.g. src/essg_perception/models/sggen_segments.npz)')
     ev = sub.add_parser('evaluate', help='mask AP@0.5, AP@[.5:.95] and per-class recall on a dataset split')
     ev.add_argument('--data', type=Path, default=Path('data/detector'))
     ev.add_argument('--split', default='val', choices=['train', 'val', 'test'])
@@ -60,7 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _detector_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--detector', default='learned', choices=['learned', 'torchvision', 'onnx', 'relcls'])
+    p.add_argument('--detector', default='learned', choices=['learned', 'segments', 'segnet', 'torchvision', 'onnx',
+                                                             'relcls'])
     p.add_argument('--weights', type=Path, default=None, help='default: the shipped SegNet checkpoint')
     p.add_argument('--class-map', type=Path, default=None, help='torchvision / onnx class map')
     p.add_argument('--runtime', default='auto', choices=['auto', 'onnxruntime', 'torch'])
@@ -80,18 +96,19 @@ def _make(args):
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen detector action; return its exit status (1 on its errors, 2 without an action)."""
-    handlers = {'dataset': _dataset, 'train': _train, 'evaluate': _evaluate, 'export': _export, 'walks': _walks,
-                'nodes': _nodes}
+    handlers = {'dataset': _dataset, 'train': _train, 'train-segments': _train_segments, 'evaluate': _evaluate,
+                'export': _export, 'walks': _walks, 'nodes': _nodes}
     if args.detector_command not in handlers:
         print(f'essg detector: choose one of {", ".join(handlers)} (see essg detector --help)', file=sys.stderr)
         return 2
     from essg_perception.detection_dataset import DatasetError
+    from essg_perception.detectors import DetectorError
     from essg_perception.learned_detector import LearnedDetectorError
     from essg_perception.train_detector import TrainingError
     from essg_policy.cache import CacheError
     try:
         return handlers[args.detector_command](args)
-    except (DatasetError, TrainingError, LearnedDetectorError, CacheError, ValueError) as exc:
+    except (DatasetError, TrainingError, LearnedDetectorError, DetectorError, CacheError, ValueError) as exc:
         print(f'essg detector: {exc}', file=sys.stderr)
         return 1
 
@@ -120,6 +137,22 @@ def _train(args) -> int:
     if args.install:
         args.install.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(best, args.install)
+        print(f'installed {args.install}')
+    return 0
+
+
+def _train_segments(args) -> int:
+    import shutil
+
+    from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
+    config = SegmentTrainConfig(frame_stride=args.frame_stride, hidden=args.hidden, epochs_merge=args.epochs_merge,
+                                epochs_class=args.epochs_class, min_purity=args.min_purity, min_iou=args.min_iou,
+                                threads=args.threads, seed=args.seed)
+    out = train_segment_detector(args.data, args.run, config)
+    print(f'segment detector: {out} ({out.stat().st_size / 1e6:.1f} MB); report: {args.run / "report.json"}')
+    if args.install:
+        args.install.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out, args.install)
         print(f'installed {args.install}')
     return 0
 

@@ -1,0 +1,299 @@
+"""Class-agnostic RGB-D segmentation: surface patches, their features, and learned agglomeration.
+
+Geometry first, as SceneGraphFusion and 3DSSG segment real scans: a frame is cut into surface
+patches wherever neighbouring pixels disagree in depth (a jump), meet in a concave crease, or
+differ in colour; the patches are then merged, level by level, by a learned same-object
+probability of adjacent regions (``merge_regions``), and each merged region is classified
+(essg_perception.segment_detector). Pure numpy / scipy; every array is of one frame.
+
+- ``Patches(frame, SegmentParams())``: the over-segmentation, pixel labels 1..n (0: no depth or
+  a patch under ``min_patch`` pixels), the adjacency of patches with boundary statistics;
+- ``region_features(patches, labels, n)``: (n, REGION_FEATURES) shape, height, normal, colour and
+  image statistics of regions 1..n of a label image in the map frame (z up, metres);
+- ``pair_features(...)``: features of adjacent regions for the merge model;
+- ``merge_regions(patches, probability, threshold, levels)``: union-find agglomeration.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from essg_perception.frame import Frame
+
+REGION_FEATURES = 28
+PAIR_FEATURES = 22   # pair_features' columns, the merge level included
+
+
+@dataclass(frozen=True)
+class SegmentParams:
+    """Where the over-segmentation cuts between neighbouring pixels (docs/sggen.md)."""
+
+    jump_abs: float = 0.03       # m: a depth jump larger than this ...
+    jump_rel: float = 0.02       # ... and than this fraction of the nearer depth separates surfaces
+    crease_deg: float = 25.0     # normals turning by more than this in a concave crease separate surfaces
+    colour: float = 25.0         # summed |RGB| difference (3 x 3 median) that separates surfaces
+    min_patch: int = 10          # pixels: smaller patches are dropped (label 0)
+
+
+def camera_planes(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(3, H, W) float32 optical-frame coordinates x, y, z of a depth image (NaN where depth is NaN)."""
+    h, w = depth.shape
+    u = ((np.arange(w) - K[0, 2]) / K[0, 0]).astype(np.float32)
+    v = ((np.arange(h) - K[1, 2]) / K[1, 1]).astype(np.float32)
+    z = depth.astype(np.float32)
+    return np.stack([u[None, :] * z, v[:, None] * z, z])
+
+
+def _smooth_side(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
+    """Per pixel the one-sided difference with the smaller depth change: no normal across a depth jump."""
+    f = np.abs(np.nan_to_num(forward[2], nan=np.inf))
+    b = np.abs(np.nan_to_num(backward[2], nan=np.inf))
+    return np.where(f <= b, forward, backward)
+
+
+def normal_planes(points: np.ndarray) -> np.ndarray:
+    """(3, H, W) unit normals of (3, H, W) optical-frame points (NaN: undefined).
+
+    Each axis uses the one-sided difference on the side of the smaller depth change, so a pixel at
+    the edge of an object gets the object's normal, not one bent across the depth discontinuity.
+    """
+    forward, backward = np.zeros_like(points), np.zeros_like(points)
+    forward[:, :, :-1] = backward[:, :, 1:] = points[:, :, 1:] - points[:, :, :-1]
+    dx = _smooth_side(forward, backward)
+    forward, backward = np.zeros_like(points), np.zeros_like(points)
+    forward[:, :-1, :] = backward[:, 1:, :] = points[:, 1:, :] - points[:, :-1, :]
+    dy = _smooth_side(forward, backward)
+    n = np.stack([dy[1] * dx[2] - dy[2] * dx[1], dy[2] * dx[0] - dy[0] * dx[2], dy[0] * dx[1] - dy[1] * dx[0]])
+    with np.errstate(invalid='ignore', divide='ignore'):
+        return n / np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-pixel dot product of two (3, ...) plane stacks."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+_NEIGHBOURS = ((np.s_[:, 0:-1], np.s_[:, 1:]),    # right neighbour
+               (np.s_[0:-1, :], np.s_[1:, :]))    # neighbour below
+LINK_FEATURES = 5   # per boundary link: relative depth jump, jump flag, normal cosine, concave flag, colour difference
+
+
+class Patches:
+    """The surface patches of one frame and their adjacency (``pairs`` with boundary statistics).
+
+    ``xyz``, ``normals``, ``colour``: (3, H * W) map-frame points, map-frame unit normals (0 where
+    undefined) and 3 x 3 median-filtered RGB of every pixel; ``depth`` (H * W,); ``labels`` (H, W).
+    """
+
+    def __init__(self, frame: Frame, params: SegmentParams | None = None):
+        p = params or SegmentParams()
+        depth = frame.depth.astype(np.float32)
+        h, w = depth.shape
+        self.shape = (h, w)
+        valid = np.isfinite(depth) & (depth > 0)
+        cam = camera_planes(np.where(valid, depth, np.nan), frame.K)
+        normals = normal_planes(cam)
+        # a 3 x 3 median: texture speckle goes, object borders stay sharp (no ramps of mixed colour)
+        colour = cv2.medianBlur(np.ascontiguousarray(frame.rgb, np.uint8), 3).astype(np.float32).transpose(2, 0, 1)
+        rotation = frame.rotation.astype(np.float32)
+        flat_cam = cam.reshape(3, -1)
+        self.xyz = rotation @ flat_cam + frame.position.astype(np.float32)[:, None]
+        self.normals = np.nan_to_num(rotation @ normals.reshape(3, -1))
+        self.colour = colour.reshape(3, -1)
+        self.depth = depth.ravel()
+        idx = np.arange(h * w).reshape(h, w)
+        cos_crease = np.float32(np.cos(np.radians(p.crease_deg)))
+        kept_a, kept_b, cut_a, cut_b, cut_f = [], [], [], [], []
+        for sa, sb in _NEIGHBOURS:
+            za, zb = depth[sa], depth[sb]
+            ok = valid[sa] & valid[sb]
+            near = np.minimum(za, zb)
+            gap = np.abs(za - zb)
+            jump = gap > np.maximum(p.jump_abs, p.jump_rel * near)
+            na, nb = normals[(slice(None), *sa)], normals[(slice(None), *sb)]
+            cosine = np.nan_to_num(_dot(na, nb), nan=1.0)
+            concave = np.nan_to_num(_dot(nb - na, cam[(slice(None), *sb)] - cam[(slice(None), *sa)])) < 0
+            crease = (cosine < cos_crease) & concave
+            ca, cb = colour[(slice(None), *sa)], colour[(slice(None), *sb)]
+            dcol = np.abs(ca[0] - cb[0]) + np.abs(ca[1] - cb[1]) + np.abs(ca[2] - cb[2])
+            cut = jump | crease | (dcol > p.colour)
+            keep = ok & ~cut
+            kept_a.append(idx[sa][keep])
+            kept_b.append(idx[sb][keep])
+            m = ok & cut
+            cut_a.append(idx[sa][m])
+            cut_b.append(idx[sb][m])
+            rel = gap[m] / np.maximum(near[m], 1e-3)
+            cut_f.append(np.stack([rel, jump[m], cosine[m], concave[m], dcol[m]], axis=1))
+        a, b = np.concatenate(kept_a), np.concatenate(kept_b)
+        graph = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(h * w, h * w))
+        _, comp = connected_components(graph, directed=False)
+        comp = comp + 1
+        comp[~valid.ravel()] = 0
+        big = np.bincount(comp) >= p.min_patch
+        big[0] = False
+        renumber = np.cumsum(big) * big
+        flat = renumber[comp]
+        self.labels = flat.reshape(h, w).astype(np.int32)
+        self.n = int(renumber.max())
+        # boundary links between different patches, summarised per adjacent pair
+        la, lb = flat[np.concatenate(cut_a)], flat[np.concatenate(cut_b)]
+        feats = np.concatenate(cut_f)
+        m = (la != lb) & (la > 0) & (lb > 0)
+        self.pairs, self.pair_links, self.pair_link_means = _group_pairs(la[m], lb[m], feats[m],
+                                                                         np.ones(int(m.sum())), self.n)
+
+
+def _group_pairs(a: np.ndarray, b: np.ndarray, feats: np.ndarray, weights: np.ndarray, n: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unordered region pairs (P, 2) with their summed link weights and weighted mean link features."""
+    if not len(a):
+        return np.zeros((0, 2), np.int64), np.zeros(0), np.zeros((0, LINK_FEATURES))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo.astype(np.int64) * (n + 1) + hi
+    uk, inv = np.unique(key, return_inverse=True)
+    total = np.bincount(inv, weights=weights)
+    means = np.stack([np.bincount(inv, weights=weights * feats[:, k]) / total for k in range(feats.shape[1])], axis=1)
+    return np.stack([uk // (n + 1), uk % (n + 1)], axis=1), total, means
+
+
+class PatchStats:
+    """Per-patch sums, minima and maxima of the pixel quantities, so that the features of any union of
+    patches follow from them without going back to the pixels (one pass over the frame)."""
+
+    def __init__(self, patches: Patches):
+        n = patches.n
+        lab = patches.labels.ravel()
+        region = lab - 1
+        order = np.argsort(region, kind='stable')
+        order = order[region[order] >= 0]
+        region = region[order]
+        starts = np.searchsorted(region, np.arange(n))
+        xyz = patches.xyz[:, order]
+        normal = patches.normals[:, order]
+        colour = patches.colour[:, order].astype(np.float64)
+        nz = normal[2]
+        quantities = np.concatenate([np.ones((1, len(order))), xyz, normal, [nz > 0.8, nz < -0.8, np.abs(nz) < 0.3],
+                                     colour, colour * colour, patches.depth[None, order]]).T
+        rows, cols = np.divmod(order, patches.shape[1])
+        spatial = np.concatenate([xyz, [rows, cols]]).T
+        if n:
+            self.sums = np.add.reduceat(quantities, starts, axis=0)
+            self.lows = np.minimum.reduceat(spatial, starts, axis=0)
+            self.highs = np.maximum.reduceat(spatial, starts, axis=0)
+        else:
+            self.sums, self.lows, self.highs = np.zeros((0, 17)), np.zeros((0, 5)), np.zeros((0, 5))
+        self.shape = patches.shape
+
+
+def region_features(stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarray:
+    """(n, REGION_FEATURES) float32 statistics of regions 1..n, where patch p belongs to region mapping[p].
+
+    Pixel count (and its log); mean map position; lowest and highest point, height extent and the
+    two horizontal extents (sorted); mean normal and the fractions of upward, downward and vertical
+    normals; mean and spread of colour; mean depth and metric area; image height, width, border
+    contact and fill of the image box.
+    """
+    group = mapping[1:] - 1            # region row of each patch 1..N
+    sums = np.zeros((n, stats.sums.shape[1]))
+    np.add.at(sums, group, stats.sums)
+    lows = np.full((n, 5), np.inf)
+    highs = np.full((n, 5), -np.inf)
+    np.minimum.at(lows, group, stats.lows)
+    np.maximum.at(highs, group, stats.highs)
+    count = np.maximum(sums[:, 0], 1)
+    mean = sums / count[:, None]
+    extent = highs[:, :3] - lows[:, :3]
+    horizontal = np.sort(extent[:, :2], axis=1)
+    colour_mean = mean[:, 10:13]
+    colour_spread = np.sqrt(np.maximum(mean[:, 13:16] - colour_mean ** 2, 0.0))
+    depth_mean = mean[:, 16]
+    r0, c0, r1, c1 = lows[:, 3], lows[:, 4], highs[:, 3], highs[:, 4]
+    h, w = stats.shape
+    border = ((r0 <= 0) | (c0 <= 0) | (r1 >= h - 1) | (c1 >= w - 1)).astype(np.float64)
+    box = (r1 - r0 + 1) * (c1 - c0 + 1)
+    columns = [sums[:, 0], np.log1p(sums[:, 0]), *mean[:, 1:4].T, lows[:, 2], highs[:, 2], extent[:, 2],
+               horizontal[:, 0], horizontal[:, 1], *mean[:, 4:7].T, *mean[:, 7:10].T, *colour_mean.T,
+               *colour_spread.T, depth_mean, sums[:, 0] * depth_mean ** 2 / 150.0 ** 2, r1 - r0 + 1, c1 - c0 + 1,
+               border, sums[:, 0] / np.maximum(box, 1)]
+    return np.stack(columns, axis=1).astype(np.float32)
+
+
+def pair_features(stats: np.ndarray, pairs: np.ndarray, links: np.ndarray, link_means: np.ndarray,
+                  level: int) -> np.ndarray:
+    """(P, PAIR_FEATURES) features of adjacent regions (rows of ``stats``: region - 1) for the merge model."""
+    a, b = stats[pairs[:, 0] - 1], stats[pairs[:, 1] - 1]
+    small, large = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    columns = [links, np.log1p(links), *link_means.T,
+               np.sum(a[:, 10:13] * b[:, 10:13], axis=1),            # mean normals agree
+               np.abs(a[:, 16:19] - b[:, 16:19]).sum(axis=1),        # mean colours differ
+               np.abs(a[:, 19:22] - b[:, 19:22]).sum(axis=1),        # textures differ
+               np.linalg.norm(a[:, 2:5] - b[:, 2:5], axis=1), small, large,
+               np.abs(a[:, 5] - b[:, 5]), np.abs(a[:, 6] - b[:, 6]),
+               np.minimum(a[:, 13], b[:, 13]), np.maximum(a[:, 13], b[:, 13]),
+               np.minimum(a[:, 15], b[:, 15]), np.maximum(a[:, 15], b[:, 15]),
+               links / np.exp(small), np.maximum(a[:, 6], b[:, 6]) - np.minimum(a[:, 5], b[:, 5]),
+               np.full(len(pairs), float(level))]
+    return np.stack(columns, axis=1).astype(np.float32)
+
+
+def union_find(n: int, pairs: np.ndarray, probability: np.ndarray, threshold: float) -> np.ndarray:
+    """(n + 1,) new region id of every region 0..n after merging pairs above ``threshold``, most likely first."""
+    parent = np.arange(n + 1)
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for k in np.argsort(-probability, kind='stable'):
+        if probability[k] < threshold:
+            break
+        ra, rb = root(int(pairs[k, 0])), root(int(pairs[k, 1]))
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([root(i) for i in range(n + 1)])
+    return np.unique(roots, return_inverse=True)[1]
+
+
+@dataclass
+class MergeLevel:
+    """One level of the agglomeration: the regions' label image and count, their adjacent pairs' features."""
+
+    labels: np.ndarray
+    n: int
+    pairs: np.ndarray
+    features: np.ndarray
+
+
+def merge_regions(patches: Patches, stats: PatchStats, probability: Callable[[np.ndarray], np.ndarray] | None, *,
+                  threshold: float = 0.5, levels: int = 2,
+                  on_level: Callable[[MergeLevel], np.ndarray | None] | None = None
+                  ) -> tuple[np.ndarray, int, np.ndarray]:
+    """Agglomerate the patches for ``levels`` rounds: (label image, number of regions, patch -> region).
+
+    Each round computes the features of every adjacent pair of the current regions and merges
+    the pairs whose ``probability(features)`` reaches ``threshold`` (union-find, most likely
+    first). ``on_level(level)`` sees every round (training data); when it returns an array, that
+    is used as the round's probabilities instead (the oracle merge of training).
+    """
+    mapping, n = np.arange(patches.n + 1), patches.n
+    pairs, links, means = patches.pairs, patches.pair_links, patches.pair_link_means
+    for level in range(levels):
+        if not len(pairs):
+            break
+        features = pair_features(region_features(stats, mapping, n), pairs, links, means, level)
+        chosen = on_level(MergeLevel(mapping[patches.labels], n, pairs, features)) if on_level is not None else None
+        prob = chosen if chosen is not None else probability(features)
+        renumber = union_find(n, pairs, prob, threshold)
+        mapping, n = renumber[mapping], int(renumber.max())
+        a, b = mapping[patches.pairs[:, 0]], mapping[patches.pairs[:, 1]]
+        m = a != b
+        pairs, links, means = _group_pairs(a[m], b[m], patches.pair_link_means[m], patches.pair_links[m], n)
+    return mapping[patches.labels], n, mapping
