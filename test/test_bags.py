@@ -4,6 +4,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+import yaml
 from ament_index_python.packages import get_package_share_directory
 from bagcheck import make_frame, make_graph, make_image, mcap_messages
 from rclpy.serialization import serialize_message
@@ -82,7 +83,7 @@ def test_round_trip_through_rosbags_mcap_and_rclpy(tmp_path):
         assert got == expected, topic
     # the mcap library decodes with the definitions embedded in the file alone
     by_topic = {}
-    for schema, channel, _message, decoded in mcap_messages(bag / 'episode.mcap'):
+    for schema, channel, _message, decoded in mcap_messages(bag / 'episode_0.mcap'):
         by_topic.setdefault(channel.topic, []).append(decoded)
         assert schema.encoding == 'ros2msg'
     assert [f.step for f in by_topic['/essg/frame']] == [0, 1, 2, 3, 4]
@@ -118,11 +119,11 @@ def test_missing_and_corrupt_bags_raise_bag_error(tmp_path):
     write_episode(bag)
     with pytest.raises(BagError, match='not in bag'):
         list(read_messages(bag, topics=['/nope']))
-    mcap = bag / 'episode.mcap'
+    mcap = bag / 'episode_0.mcap'
     for cut in (8, len(mcap.read_bytes()) // 2):
         broken = tmp_path / f'cut{cut}'
         shutil.copytree(bag, broken)
-        (broken / 'episode.mcap').write_bytes(mcap.read_bytes()[:cut])
+        (broken / 'episode_0.mcap').write_bytes(mcap.read_bytes()[:cut])
         with pytest.raises(BagError, match='cannot read bag'):
             list(read_messages(broken))
 
@@ -150,7 +151,7 @@ def test_recover_a_bag_whose_recorder_was_killed(tmp_path):
     writer.flush()   # what the recorder does every flush_period
     killed = tmp_path / 'killed'
     killed.mkdir()
-    shutil.copy(bag / 'live.mcap', killed / 'killed.mcap')   # the file as SIGKILL leaves it
+    shutil.copy(bag / 'live_0.mcap', killed / 'killed.mcap')   # the file as SIGKILL leaves it
     with pytest.raises(BagError, match='metadata.yaml is missing'):
         list(read_messages(killed))
     assert recover_bag(killed, tmp_path / 'saved') == {'/essg/frame': 4}
@@ -253,3 +254,36 @@ def test_essg_record_command_line():
     assert cmd[0].endswith('lib/essg_bringup/recorder') and '--ros-args' in cmd
     assert {'output_dir:=/tmp/x', 'bag_name:=ep1', 'topics:=[/essg/frame,/essg/action]',
             'use_sim_time:=true'} <= set(cmd)
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd', 'lz4'])
+def test_bags_carry_crcs_rosbag2_channel_metadata_and_the_distro(tmp_path, compression):
+    """As rosbag2 on Jazzy writes them: CRCs over chunks, data section and summary; topic_type_hash and
+    offered_qos_profiles per channel; ros_distro jazzy; chunks compressed as asked."""
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.stream_reader import StreamReader
+
+    path = tmp_path / 'episode'
+    written = {'/essg/frame': [make_frame(s) for s in range(3)]}
+    with BagWriter(path, compression=compression) as bag:
+        bag.add_topic('/essg/frame', FRAME, qos=[make_qos('reliable', 'volatile', depth=5)])
+        for step, msg in enumerate(written['/essg/frame']):
+            bag.write('/essg/frame', 1_000 + step, serialize_message(msg))
+    mcap = path / 'episode_0.mcap'
+    records = list(StreamReader(mcap.open('rb'), emit_chunks=True, validate_crcs=True).records)   # raises on a bad CRC
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert chunks and all(c.uncompressed_crc != 0 for c in chunks)
+    assert {c.compression for c in chunks} == {'' if compression == 'none' else compression}
+    assert next(r for r in records if isinstance(r, DataEnd)).data_section_crc != 0
+    assert next(r for r in records if isinstance(r, Footer)).summary_crc != 0
+    with mcap.open('rb') as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == 'ros2'
+        (channel,) = reader.get_summary().channels.values()
+    typestore = make_typestore()
+    assert channel.metadata['topic_type_hash'] == message_definition(typestore, FRAME)[1] != ''
+    assert yaml.safe_load(channel.metadata['offered_qos_profiles'])[0]['depth'] == 5
+    meta = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['ros_distro'] == 'jazzy' and meta['version'] == 9 and meta['message_count'] == 3
+    assert [m.message.step for m in read_messages(path)] == [0, 1, 2]

@@ -109,3 +109,58 @@ def test_auto_policy_is_the_trained_model_once_its_checkpoints_exist(tmp_path):
     (models / 'encoder.pt').write_bytes(b'')
     assert choose_policy('auto', models).value == 'ours'
     assert choose_policy('random', models).value == 'random'
+
+
+def stamps(msg, path=''):
+    """(field path, stamp in ns) of every std_msgs/Header inside a decoded message (nested and in lists)."""
+    if hasattr(msg, 'stamp') and hasattr(msg, 'frame_id'):
+        yield path, msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        return
+    for name in getattr(msg, '__slots__', ()) or getattr(msg, '__dataclass_fields__', {}):
+        value = getattr(msg, name, None)
+        if isinstance(value, list):
+            for item in value[:3]:
+                yield from stamps(item, f'{path}.{name}[]')
+        elif hasattr(value, '__slots__') or hasattr(value, '__dataclass_fields__'):
+            yield from stamps(value, f'{path}.{name}')
+
+
+def test_every_header_stamp_is_on_the_sim_clock_and_tf_places_every_frame(demo):
+    """One time base: every header stamp of the bag lies on /clock's time line (sim time); the TF tree of the
+    bag joins map, base_link, camera_link and the optical frame the images are in."""
+    from essg_common.tf import TransformBuffer
+    result, _ = demo
+    clock = [m.message.clock.sec * 1_000_000_000 + m.message.clock.nanosec
+             for m in read_messages(result.bag, topics=['/clock'])]
+    lo, hi = min(clock), max(clock)
+    off = []
+    for m in read_messages(result.bag):
+        if m.topic in ('/clock', '/rosout', '/parameter_events'):
+            continue
+        for where, ns in stamps(m.message):
+            if ns != 0 and not lo - 10**8 <= ns <= hi + 10**8:
+                off.append((m.topic, where, ns))
+    assert not off, f'header stamps off the sim clock ({lo}..{hi} ns): {off[:5]}'
+    buffer = TransformBuffer()
+    for m in read_messages(result.bag, topics=['/tf', '/tf_static']):   # rosbags' messages: the same fields
+        buffer.add(m.message, static=m.topic == '/tf_static')
+    image = next(iter(read_messages(result.bag, topics=['/camera/color/image_raw']))).message
+    buffer.lookup('map', image.header.frame_id)   # raises when a frame is not placed
+    assert {'map', 'base_link', 'camera_link', 'camera_optical'} <= buffer.frames()
+
+
+def test_the_foxglove_layout_shows_topics_and_frames_the_bag_has(demo):
+    import json
+    from pathlib import Path
+    result, _ = demo
+    layout = json.loads((Path(__file__).resolve().parents[1] / 'docs' / 'foxglove' / 'essg_layout.json').read_text())
+    wanted = set()
+    for config in layout['configById'].values():
+        wanted |= set(config.get('topics', {}))
+        if 'imageMode' in config:
+            wanted.add(config['imageMode']['imageTopic'])
+        wanted |= {p['value'].split('.')[0] for p in config.get('paths', [])}
+        if 'topicPath' in config:
+            wanted.add(config['topicPath'].split('.')[0])
+    in_bag = {t for t, s in summarize(result.bag).topics.items() if s.count}
+    assert wanted - in_bag == set(), f'the layout shows topics the demo bag lacks: {sorted(wanted - in_bag)}'

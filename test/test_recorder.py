@@ -76,7 +76,7 @@ def assert_bag_matches_what_was_published(bag: Path) -> dict:
         stamps.append(raw.timestamp)
     assert stamps == sorted(stamps)
     decoded = Counter()
-    for schema, channel, _message, msg in mcap_messages(bag / 'bag.mcap'):
+    for schema, channel, _message, msg in mcap_messages(bag / 'bag_0.mcap'):
         assert schema.encoding == 'ros2msg'
         decoded[channel.topic] += 1
         if channel.topic == FRAMES:

@@ -13,4 +13,5 @@ recorder:
     flush_period: 1.0              # s between chunk writes to disk: what a SIGKILL of the recorder can lose
     status_period: 10.0            # s between status log lines; 0: none
     storage: mcap
+    compression: none              # MCAP chunk compression: none | zstd | lz4
     use_sim_time: false            # true: bag timestamps are sim time (/clock) at reception

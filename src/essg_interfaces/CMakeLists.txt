@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ObjectNode.msg"
   "msg/Relation.msg"
   "msg/DepthView.msg"
+  "msg/GraphStats.msg"
   "msg/SceneGraph.msg"
   "msg/NodeOperation.msg"
   "msg/EdgeOperation.msg"

@@ -16,7 +16,8 @@ arguments:
   height: '300'
   resend_timeout: '2.0'       # sim_bridge resends the current frame after this many s without an action
   auto_reset: 'false'         # true: sim_bridge starts the episode by itself (for essg launch demo)
-  use_sim_time: 'false'       # nodes on /clock (sim time = frames x 0.1 s); the recorder stays on wall time
+  use_sim_time: 'true'        # nodes on /clock (sim time = frames x 0.1 s): every stamp on one time base;
+                              # the recorder's bag timestamps stay on wall time
   bag_dir: ''                 # recorder output directory ('' = $ESSG_ROOT/out/bags)
   bag_name: ''                # '' = essg_<date>_<time>; an existing bag is never overwritten
 parameters:

@@ -29,10 +29,11 @@ import yaml
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -43,6 +44,8 @@ from essg_common.files import atomic_write
 CUSTOM_PACKAGES = ('essg_interfaces',)
 STATS_FILE = 'recording_stats.yaml'
 BAG_VERSION = 9  # rosbag2 metadata version of Jazzy (QoS profiles as a YAML list)
+ROS_DISTRO = 'jazzy'
+BAG_LIBRARY = 'bags.BagWriter (mcap)'
 _MSGTYPE = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/msg/([A-Za-z][A-Za-z0-9_]*)$')
 
 
@@ -183,25 +186,39 @@ def make_qos(reliability: str = 'reliable', durability: str = 'volatile', *, his
 
 
 # writing -----------------------------------------------------------------------------------
-class BagWriter:
-    """A rosbag2 bag (MCAP storage, metadata.yaml) written from serialized messages.
+COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4}
 
-    A thin wrapper of rosbags' Writer that embeds full message definitions, keys connections
-    by topic and never overwrites: opening a path that exists raises BagError. Not
+
+class BagWriter:
+    """A rosbag2 bag (one MCAP file and metadata.yaml) written from serialized messages, as rosbag2 on Jazzy does.
+
+    The MCAP file has the ``ros2`` profile, one ``ros2msg`` schema per type with the full definition
+    (every type it uses embedded), one ``cdr`` channel per topic with the channel metadata rosbag2
+    writes (``offered_qos_profiles``, ``topic_type_hash``), CRCs over every chunk, the data section
+    and the summary, chunk indexes and statistics; ``metadata.yaml`` is rosbag2's version 9 with
+    ``ros_distro: jazzy``. Chunks are ``compression``-compressed (``none``, ``zstd``, ``lz4``) and
+    at most ``chunk_size`` bytes, so that a killed recorder loses little (``flush``).
+    Keys connections by topic and never overwrites: a path that exists raises BagError. Not
     thread-safe: one thread writes (the recorder's writer thread).
     """
 
-    def __init__(self, path: str | Path, *, typestore: Typestore | None = None):
-
+    def __init__(self, path: str | Path, *, typestore: Typestore | None = None, compression: str = 'none',
+                 chunk_size: int = 1 << 20):
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f'{self.path} exists already, not overwriting')
+        if compression not in COMPRESSIONS:
+            raise BagError(f'compression {compression!r} is not one of {", ".join(COMPRESSIONS)}')
         self.typestore = typestore or make_typestore()
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        self._writer_error = WriterError
-        self._connections: dict[str, Any] = {}
+        self.compression = compression
+        self.chunk_size = int(chunk_size)
+        self.file = self.path / f'{self.path.name}_0.mcap'
+        self._stream = None
+        self._writer: McapWriter | None = None
+        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, tuple[int, str, str, list]] = {}   # topic -> (channel, type, hash, qos)
         self.counts: dict[str, int] = {}
-        self._open = False
+        self._first = self._last = None
 
     def __enter__(self) -> BagWriter:
         self.open()
@@ -213,61 +230,94 @@ class BagWriter:
     def open(self) -> None:
         """Create the bag on disk; BagError if it cannot be created."""
         try:
-            self._writer.open()
-        except (self._writer_error, OSError) as exc:
+            self.path.mkdir(parents=True)
+            self._stream = self.file.open('wb')
+        except OSError as exc:
             raise BagError(f'cannot create bag {self.path}: {exc}') from exc
-        self._open = True
+        self._writer = McapWriter(self._stream, chunk_size=self.chunk_size, compression=COMPRESSIONS[self.compression],
+                                  enable_crcs=True, enable_data_crcs=True)
+        self._writer.start(profile='ros2', library=f'essg {BAG_LIBRARY}')
 
     def add_topic(self, topic: str, msgtype: str, *, qos: Sequence[Qos] = (),
                   msgdef: tuple[str, str] | None = None) -> None:
         """Declare ``topic`` of ``msgtype`` (and the publishers' QoS); ``msgdef`` = (text, rihs01)."""
-        if topic in self._connections:
+        if topic in self._topics:
             raise BagError(f'topic {topic} is already in bag {self.path}')
+        if self._writer is None:
+            raise BagError(f'bag {self.path} is not open')
         text, rihs01 = msgdef or message_definition(self.typestore, msgtype)
-        try:
-            self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, msgdef=text, rihs01=rihs01, offered_qos_profiles=list(qos))
-        except self._writer_error as exc:
-            raise BagError(f'cannot add topic {topic} ({msgtype}) to {self.path}: {exc}') from exc
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(name=msgtype, encoding='ros2msg',
+                                                                  data=text.encode())
+        profiles = dump_qos_v9(list(qos))
+        channel = self._writer.register_channel(
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype],
+            metadata={'offered_qos_profiles': yaml.safe_dump(profiles, sort_keys=False) if profiles else '',
+                      'topic_type_hash': rihs01})
+        self._topics[topic] = (channel, msgtype, rihs01, profiles)
         self.counts[topic] = 0
 
     def has_topic(self, topic: str) -> bool:
         """Whether ``topic`` was declared with :meth:`add_topic`."""
-        return topic in self._connections
+        return topic in self._topics
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message of a declared topic."""
-        connection = self._connections.get(topic)
-        if connection is None:
+        entry = self._topics.get(topic)
+        if entry is None:
             raise BagError(f'topic {topic} was not added to bag {self.path}')
+        t = int(timestamp_ns)
         try:
-            self._writer.write(connection, int(timestamp_ns), data)
-        except (self._writer_error, OSError) as exc:
+            self._writer.add_message(channel_id=entry[0], log_time=t, publish_time=t, data=bytes(data),
+                                     sequence=self.counts[topic])
+        except (McapError, OSError, ValueError) as exc:
             raise BagError(f'cannot write to {self.path}: {exc}') from exc
         self.counts[topic] += 1
+        self._first = t if self._first is None else min(self._first, t)
+        self._last = t if self._last is None else max(self._last, t)
 
     def flush(self) -> None:
         """Put the pending chunk on disk: if the process is killed later, :func:`recover_bag` gets it.
 
-        rosbags keeps up to 1 MB of messages in memory before it writes a chunk; the recorder
-        calls this about once a second so that a SIGKILL loses at most that second.
+        The recorder calls this about once a second so that a SIGKILL loses at most that second.
         """
-        storage = getattr(self._writer, 'storage', None)   # rosbags' McapWriter (internal API)
-        chunk = getattr(storage, 'chunk', None)
-        if chunk is not None and getattr(chunk, 'msgs', None):
-            storage.close_chunk()
-        if storage is not None and hasattr(storage, 'bio'):
-            storage.bio.flush()
+        if self._writer is None:
+            return
+        finalize = getattr(self._writer, '_Writer__finalize_chunk', None)   # mcap's Writer (private API)
+        if finalize is not None:
+            finalize()
+        self._stream.flush()
 
     def close(self) -> None:
         """Write the MCAP summary and footer and metadata.yaml (idempotent)."""
-        if not self._open:
+        if self._writer is None:
             return
-        self._open = False
+        writer, self._writer = self._writer, None
         try:
-            self._writer.close()
-        except (self._writer_error, OSError) as exc:
+            writer.finish()
+            self._stream.close()
+            atomic_write(self.path / 'metadata.yaml', yaml.safe_dump(self.metadata(), sort_keys=False))
+        except (McapError, OSError) as exc:
             raise BagError(f'cannot finish bag {self.path}: {exc}') from exc
+
+    def metadata(self) -> dict:
+        """The bag's metadata.yaml content (rosbag2 version 9, as Jazzy writes it)."""
+        start = self._first or 0
+        duration = (self._last - self._first) if self._first is not None else 0
+        total = sum(self.counts.values())
+        return {'rosbag2_bagfile_information': {
+            'version': BAG_VERSION, 'storage_identifier': 'mcap', 'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start}, 'message_count': total,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': topic, 'type': msgtype, 'serialization_format': 'cdr',
+                                    'offered_qos_profiles': qos, 'type_description_hash': rihs01},
+                 'message_count': self.counts[topic]}
+                for topic, (_, msgtype, rihs01, qos) in self._topics.items()],
+            'compression_format': '', 'compression_mode': '',
+            'relative_file_paths': [self.file.name],
+            'files': [{'path': self.file.name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': total}],
+            'custom_data': {}, 'ros_distro': ROS_DISTRO}}
 
 
 # reading -----------------------------------------------------------------------------------

@@ -84,7 +84,7 @@ class DemoConfig:
     max_steps: int = 40
     width: int = 300
     height: int = 300
-    use_sim_time: bool = False
+    use_sim_time: bool = True        # the nodes on /clock (sim_bridge's): one time base for every stamp
     up_timeout: float = 120.0        # s for the nodes to come up and wire
     step_timeout: float = 60.0       # s without a new step before the episode counts as stalled
     progress: bool = True            # a progress bar on stderr

@@ -73,6 +73,8 @@ class RecorderParams(Config):
                                 low=0.0, low_exclusive=True)
     status_period: float = param(10.0, 'seconds between status log lines; 0: none', low=0.0)
     storage: str = param('mcap', 'storage plugin; only mcap', choices=('mcap',))
+    compression: str = param('none', "MCAP chunk compression: 'none', 'zstd' or 'lz4' (bench/bench_recorder.py "
+                             'measures their cost)', choices=('none', 'zstd', 'lz4'))
 
 
 _RELIABILITY = {ReliabilityPolicy.RELIABLE: 'reliable', ReliabilityPolicy.BEST_EFFORT: 'best_effort'}
@@ -139,7 +141,7 @@ class Recorder(Node):
         self.qos_overrides = load_qos_overrides(p.qos_overrides_path)
         self.depth = p.qos_depth
         self.recorder = BagRecorder(self.bag_path, max_backlog_bytes=int(p.max_backlog_mb * 2**20),
-                                    flush_period=p.flush_period, log=self._log)
+                                    flush_period=p.flush_period, log=self._log, compression=p.compression)
         output_dir.mkdir(parents=True, exist_ok=True)
         try:
             self.recorder.start()

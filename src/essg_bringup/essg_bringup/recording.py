@@ -156,8 +156,10 @@ class BagRecorder:
     """
 
     def __init__(self, bag_path: str | Path, *, typestore=None, max_backlog_bytes: int = 2 << 30,
-                 flush_period: float = 1.0, log: Callable[[str, str], None] | None = None):
+                 flush_period: float = 1.0, log: Callable[[str, str], None] | None = None,
+                 compression: str = 'none'):
         self.path = Path(bag_path)
+        self.compression = compression
         self.max_backlog_bytes = int(max_backlog_bytes)
         self.flush_period = float(flush_period)   # s: at most this much is lost if the recorder is killed
         self.log = log or (lambda level, text: None)
@@ -177,7 +179,7 @@ class BagRecorder:
         """Create the bag (BagError when the path exists) and start the writer thread."""
         if self._writer is not None:
             raise RecordingError('recorder already started')
-        writer = BagWriter(self.path, typestore=self._typestore)
+        writer = BagWriter(self.path, typestore=self._typestore, compression=self.compression)
         writer.open()
         self._writer = writer
         self._started = _now_iso()

@@ -164,6 +164,7 @@ def graph_to_msg(graph: SceneGraph, header=None, local: LocalSceneGraph | None =
     msg.nodes = [node_to_msg(n) for n in graph.nodes.values()]
     msg.edges = [RelationMsg(subject_id=int(r.subject), object_id=int(r.object), predicate=r.predicate,
                              score=float(r.score)) for r in graph.edges.values()]
+    msg.points.header = msg.header   # a GSSG's cloud is empty by design, but says its frame and time
     if local is not None:
         ids = [i for i in local.points if len(local.points[i])]
         xyz = np.concatenate([local.points[i] for i in ids]).astype(np.float32) if ids else np.zeros((0, 3), np.float32)

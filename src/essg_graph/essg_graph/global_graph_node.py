@@ -34,11 +34,11 @@ from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
 from essg_graph.conversions import fusion_step_to_msg, graph_to_msg, msg_to_local_graph
 from essg_graph.drawing import draw_graph
-from essg_graph.fusion import FusionParams, GlobalGraphFusion
+from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
+from essg_interfaces.msg import GraphStats, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
-from essg_interfaces.msg import SceneGraphUpdate
 from essg_interfaces.srv import GetGraph, SaveGraph
 
 
@@ -90,6 +90,8 @@ class GlobalGraphNode(Node):
         self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
         self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', UPDATES)
         self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
+        self.pub_stats = self.create_publisher(GraphStats, 'essg/graph_stats', UPDATES)
+        self.fused = self.dropped = 0
         self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth))
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
@@ -111,11 +113,13 @@ class GlobalGraphNode(Node):
         where = f'local graph (episode {msg.episode}, step {msg.step})'
         if msg.header.frame_id and msg.header.frame_id != self.frame_id:
             log.error(f'{where}: frame {msg.header.frame_id!r} is not {self.frame_id!r}; dropped')
+            self.dropped += 1
             return
         new_episode = self._episode is None or msg.episode != self._episode
         if new_episode and self._episode is not None and msg.episode < self._episode and msg.step != 0:
             # a late message of an earlier episode; a restarted source begins again at step 0
             log.warning(f'{where} is stale (the current episode is {self._episode}); dropped')
+            self.dropped += 1
             return
         if not new_episode and msg.step in self._fused_steps:
             log.info(f'{where} was fused already; re-publishing the global graph')
@@ -125,6 +129,7 @@ class GlobalGraphNode(Node):
             local = msg_to_local_graph(msg)
         except EssgError as exc:
             log.error(f'{where} dropped: {exc}')
+            self.dropped += 1
             return
         # a new episode fuses into a fresh graph, swapped in only when the message was good
         fusion = GlobalGraphFusion(self.params) if new_episode else self.fusion
@@ -135,6 +140,7 @@ class GlobalGraphNode(Node):
             result = fusion.fuse(local, msg.step)
         except EssgError as exc:
             log.error(f'{where} dropped: {exc}')
+            self.dropped += 1
             return
         elapsed = (time.perf_counter() - start) * 1e3
         if new_episode:
@@ -148,12 +154,17 @@ class GlobalGraphNode(Node):
         self._pending = msg
         self._publish_pending()
         g = fusion.graph
+        self.fused += 1
+        self.pub_stats.publish(GraphStats(
+            header=self._header(msg), episode=msg.episode, step=msg.step, nodes=len(g.nodes), edges=len(g.edges),
+            candidates=len(fusion.candidates.nodes) - len(g.nodes), removed=result.count(Op.REMOVE),
+            fusion_ms=float(elapsed), local_graphs_fused=self.fused, local_graphs_dropped=self.dropped))
         log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
 
     def _header(self, msg: SceneGraphMsg | None) -> Header:
+        """The frame id, and the stamp of the local graph the state comes from (else the node clock's now)."""
         header = Header(frame_id=self.frame_id)
-        if msg is not None:
-            header.stamp = msg.header.stamp
+        header.stamp = msg.header.stamp if msg is not None else self.get_clock().now().to_msg()
         return header
 
     def _graph_msg(self, source: SceneGraphMsg | None) -> SceneGraphMsg:

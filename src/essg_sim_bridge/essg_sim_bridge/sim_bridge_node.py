@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -112,6 +112,8 @@ class SimBridge(Node):
         self.pub_info = self.create_publisher(CameraInfo, 'camera/color/camera_info', SENSOR)
         self.pub_pose = self.create_publisher(PoseStamped, 'camera/pose', SENSOR)
         self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR)
+        self.pub_path = self.create_publisher(Path, 'essg/trajectory', LATCHED)   # the episode's camera poses
+        self.path = Path()
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10) if p.publish_clock else None
         self.pub_status = self.create_publisher(EpisodeStatus, 'essg/episode', LATCHED)
         self.pub_truth = self.create_publisher(SceneGraph, 'essg/ground_truth', LATCHED)
@@ -277,7 +279,13 @@ class SimBridge(Node):
         self.pub_rgb.publish(frame.rgb)
         self.pub_depth.publish(frame.depth)
         self.pub_info.publish(info)
-        self.pub_pose.publish(PoseStamped(header=Header(stamp=stamp, frame_id=p.frame_id), pose=pose))
+        stamped = PoseStamped(header=Header(stamp=stamp, frame_id=p.frame_id), pose=pose)
+        self.pub_pose.publish(stamped)
+        if obs.step == 0:
+            self.path = Path(header=Header(frame_id=p.frame_id))
+        self.path.header.stamp = stamp
+        self.path.poses.append(stamped)
+        self.pub_path.publish(self.path)
         self.pub_odom.publish(odometry(obs, Header(stamp=stamp, frame_id=p.frame_id), p.base_frame,
                                        self.sim.scene.floor_z))
         self._tf.send([base_transform(obs, stamp, p.frame_id, p.base_frame, self.sim.scene.floor_z)])

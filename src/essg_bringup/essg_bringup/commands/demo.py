@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--max-steps', type=int, default=40, help='step budget of the episode (default 40)')
     parser.add_argument('--width', type=int, default=300, help='image width (default 300)')
     parser.add_argument('--height', type=int, default=300, help='image height (default 300)')
-    parser.add_argument('--use-sim-time', action='store_true', help='run the nodes on /clock (sim time)')
+    parser.add_argument('--wall-time', action='store_true',
+                        help='run the nodes on the wall clock (default: on /clock, the simulation\'s time)')
     parser.add_argument('--step-timeout', type=float, default=60.0,
                         help='seconds without a new step before the episode counts as stalled (default 60)')
     parser.add_argument('--up-timeout', type=float, default=120.0,
@@ -47,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     config = DemoConfig(scene=args.scene, seed=args.seed, policy=args.policy, predictor=args.predictor,
                         detector=args.detector,
                         out=args.out, max_steps=args.max_steps, width=args.width, height=args.height,
-                        use_sim_time=args.use_sim_time, up_timeout=args.up_timeout,
+                        use_sim_time=not args.wall_time, up_timeout=args.up_timeout,
                         step_timeout=args.step_timeout, progress=not args.no_progress)
     try:
         result = run_demo(config)
