@@ -142,6 +142,8 @@ def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_
                                        predicate=lambda m: len(m.nodes) >= 10)
         wait_until(lambda: goals, 60, 'a goal of the free-running policy')
         assert graph.header.frame_id == 'odom' and goals[-1].header.frame_id == 'odom'
+        # the robot publishes its camera mount on /tf_static (as a URDF would): rgbd_sync takes it from there
+        assert 'camera mount from /tf_static: camera_color_optical_frame in base_link' in launch.output()
     finally:
         launch.send(signal.SIGINT)
         wait_until(lambda: launch.poll() is not None, 60, 'the launch to stop')
