@@ -46,7 +46,7 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     assert target.name == 'policy_lssg_gssg_dagger_rl.pt' and target.is_file()
     assert all((paths.models / f'policy_lssg_gssg_{stage}.pt').is_file() for stage in ('il', 'dagger'))
     rounds = p.dagger_sequences(None, [SCENE], paths, paths.runs / 'policy_lssg_gssg' / 'dagger' / 'round1' /
-                                'sequences.pkl', starts_per_scene=5, beta=0.5, seed=0)   # written: read back
+                                'sequences.npz', starts_per_scene=5, beta=0.5, seed=0)   # written: read back
     assert len(rounds) == 5 and all(1 <= len(s.actions) <= 40 and s.actions.max() < 27 for s in rounds)
     curves = (paths.runs / 'policy_lssg_gssg' / 'il' / 'il_curves.csv').read_text().splitlines()
     assert len(curves) == 3                                                  # header + 2 epochs

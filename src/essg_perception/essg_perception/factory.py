@@ -7,6 +7,7 @@ runtime, threads and grouping included).
 """
 from __future__ import annotations
 
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -113,7 +114,7 @@ def make_predictor(name: str, *, checkpoint: str | Path = '') -> PredicatePredic
         path = Path(checkpoint) if checkpoint else default_checkpoint()
         try:
             return GCNPredictor(load_gcn(path))
-        except (OSError, KeyError, RuntimeError) as exc:
+        except (OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:   # a crafted file: refused
             raise PerceptionConfigError(f'cannot load the GCN checkpoint {path}: {exc}') from exc
     raise PerceptionConfigError(f'unknown predicate predictor {name!r}; one of {PREDICTORS}')
 

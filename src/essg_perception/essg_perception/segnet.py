@@ -149,7 +149,7 @@ def save_checkpoint(model: SegNet, path, **extra) -> None:
 def load_segnet(path) -> tuple[SegNet, dict]:
     """A SegNet in eval mode from a checkpoint of save_checkpoint (or a training checkpoint)."""
     try:
-        ckpt = torch.load(path, map_location='cpu', weights_only=False)
+        ckpt = torch.load(path, map_location='cpu', weights_only=True)   # tensors and plain values: no code runs
     except Exception as exc:   # torch.load raises OSError, RuntimeError, UnpicklingError, EOFError, ...
         raise SegNetError(f'cannot read the SegNet checkpoint {path}: {exc}') from None
     if not isinstance(ckpt, dict) or 'config' not in ckpt or ('state_dict' not in ckpt and 'model' not in ckpt):

@@ -218,7 +218,7 @@ def train(data: Path, run_dir: Path, tc: TrainConfig = TrainConfig(), mc: SegNet
     step = 0
     last = run_dir / 'last.pt'
     if last.is_file():
-        ckpt = torch.load(last, map_location='cpu', weights_only=False)
+        ckpt = torch.load(last, map_location='cpu', weights_only=True)
         model.load_state_dict(ckpt['model'])
         opt.load_state_dict(ckpt['optimizer'])
         step, history = ckpt['step'], ckpt['history']

@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import json
-import pickle
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,7 +22,6 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from essg_common.files import atomic_write
 from essg_graph.labels import CLASS_INDEX, NO_RELATION, PREDICATE_INDEX
 from essg_perception.detectors import RelClsDetector
 from essg_perception.factory import make_predictor
@@ -45,8 +43,10 @@ from essg_policy.training import (
     TrainConfig,
     demo_sequence,
     imitation,
+    load_sequences,
     reinforce,
     rollout,
+    save_sequences,
 )
 from essg_sim_bridge.backend import SimConfig
 from essg_sim_bridge.simulator import EmbeddedSimulator
@@ -270,12 +270,11 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
     store = paths.root / 'demo_inputs' / predictor
     store.mkdir(parents=True, exist_ok=True)
     for scene in tqdm(scenes, desc='demonstration inputs', unit='scene'):
-        path = store / f'{scene}.pkl'
+        path = store / f'{scene}.npz'
         if not path.is_file():
             env = environments([scene], paths, predictor)[0]
-            seqs = [demo_sequence(env, d) for d in load_demos(paths, [scene])]
-            atomic_write(path, pickle.dumps(seqs))   # lanes may share the store
-        out += pickle.loads(path.read_bytes())
+            save_sequences(path, [demo_sequence(env, d) for d in load_demos(paths, [scene])])   # lanes share it
+        out += load_sequences(path)
     return out
 
 
@@ -300,15 +299,14 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
     """One DAgger round's data: the model's own episodes on ``scenes``, every step labelled by the
     expert (written once to ``out``, then read: a round is resumable)."""
     if out.is_file():
-        return pickle.loads(out.read_bytes())
+        return load_sequences(out)
     seqs, generator = [], torch.Generator().manual_seed(seed)
     for scene in tqdm(scenes, desc=f'DAgger episodes (beta {beta:.2f})', unit='scene'):
         env = environments([scene], paths)[0]
         label = ExpertLabeler(env.cache.transitions, visible_sets(env.cache))
         for start in start_viewpoints(env.cache, starts_per_scene, seed + hash_scene(scene)):
             seqs.append(rollout(model, env, start, generator, expert=label, beta=beta)[0])
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, pickle.dumps(seqs))
+    save_sequences(out, seqs)
     return seqs
 
 
@@ -321,7 +319,7 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
     demos, val_seqs, extra = demo_sequences(train, paths), demo_sequences(val, paths), []
     for r in range(rounds):
         out = paths.runs / f'policy_{variant}' / 'dagger' / f'round{r + 1}'
-        extra += dagger_sequences(model, train, paths, out / 'sequences.pkl', starts_per_scene=starts_per_scene,
+        extra += dagger_sequences(model, train, paths, out / 'sequences.npz', starts_per_scene=starts_per_scene,
                                   beta=0.5 ** (r + 1), seed=seed * 1000 + r)
         best = imitation(demos + extra, val_seqs, model.config, out, TrainConfig(epochs=epochs, seed=seed + r),
                          name=f'{variant}:dagger{r + 1}', init=model)

@@ -7,6 +7,7 @@ The same objects run in the policy node, in offline episodes and in evaluation.
 from __future__ import annotations
 
 import math
+import pickle
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,7 +169,7 @@ class LearnedPolicy(Policy):
         when it cannot be loaded."""
         try:
             model, meta = load_policy(path)
-        except (OSError, KeyError, RuntimeError) as exc:
+        except (OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:   # a crafted file: refused
             raise PolicyError(f'cannot load the policy checkpoint {path}: {exc}') from exc
         return cls(model, name=kw.pop('name', None) or meta.get('name'), **kw)
 

@@ -37,6 +37,25 @@ class Sequence_:
     actions: np.ndarray
 
 
+def save_sequences(path: Path, seqs: Sequence[Sequence_]) -> Path:
+    """Write sequences as one .npz of plain arrays (steps concatenated, ``lengths`` to split them), atomically."""
+    lengths = np.array([len(s.actions) for s in seqs], np.int64)
+    arrays = {f'input_{k}': np.concatenate([s.inputs[k] for s in seqs]) if seqs else np.zeros(0) for k in KEYS}
+    with atomic_path(path) as tmp:
+        np.savez(tmp, lengths=lengths, actions=np.concatenate([s.actions for s in seqs]) if seqs else np.zeros(0),
+                 **arrays)
+    return path
+
+
+def load_sequences(path: Path) -> list[Sequence_]:
+    """The sequences of save_sequences (np.load without pickles: reading a file runs no code)."""
+    with np.load(path, allow_pickle=False) as z:
+        bounds = np.concatenate([[0], np.cumsum(z['lengths'])])
+        inputs = {k: z[f'input_{k}'] for k in KEYS}
+        actions = z['actions'].astype(np.int64)
+    return [Sequence_({k: v[a:b] for k, v in inputs.items()}, actions[a:b]) for a, b in zip(bounds, bounds[1:])]
+
+
 def demo_sequence(env: CachedEpisode, demo: Demonstration) -> Sequence_:
     """Replay a demonstration through the cached episode and record the inputs of every step."""
     obs = env.reset(demo.start)
@@ -135,20 +154,28 @@ def _resume(out: Path, model: nn.Module, optimizer) -> int:
     state = out / 'last.pt'
     if not state.is_file():
         return 0
-    ckpt = torch.load(state, map_location='cpu', weights_only=False)
+    ckpt = torch.load(state, map_location='cpu', weights_only=True)   # tensors and plain values only
     model.load_state_dict(ckpt['model'])
     optimizer.load_state_dict(ckpt['optimizer'])
     torch.set_rng_state(ckpt['torch_rng'])
-    np.random.set_state(ckpt['numpy_rng'])
-    random.setstate(ckpt['python_rng'])
+    kind, keys, pos, has_gauss, gauss = ckpt['numpy_rng']
+    np.random.set_state((kind, np.asarray(keys, np.uint32), pos, has_gauss, gauss))
+    version, internal, python_gauss = ckpt['python_rng']
+    random.setstate((version, tuple(internal), python_gauss))
     return int(ckpt['progress'])
 
 
 def _save_state(out: Path, model: nn.Module, optimizer, progress: int) -> None:
     with atomic_path(out / 'last.pt') as tmp:
         torch.save({'model': model.state_dict(), 'optimizer': optimizer.state_dict(), 'progress': progress,
-                    'torch_rng': torch.get_rng_state(), 'numpy_rng': np.random.get_state(),
-                    'python_rng': random.getstate()}, tmp)
+                    'torch_rng': torch.get_rng_state(), 'numpy_rng': _numpy_rng_state(),
+                    'python_rng': list(random.getstate())}, tmp)
+
+
+def _numpy_rng_state() -> list:
+    """numpy's global RNG state as plain values (a weights_only checkpoint holds no numpy arrays)."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    return [kind, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss), float(gauss)]
 
 
 def imitation(train: list[Sequence_], val: list[Sequence_], config: PolicyConfig, out: Path,
