@@ -116,8 +116,14 @@ def test_services_and_new_episode(graph_node, probe, tmp_path):
     assert png.success and Path(png.path).read_bytes()[:4] == b'\x89PNG'
     bad = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(format='svg'))
     assert not bad.success and 'svg' in bad.message
-    unwritable = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='/proc/essg/g.json'))
-    assert not unwritable.success and '/proc/essg/g.json' in unwritable.message
+    # confined to output_dir: no absolute path, no '..', no overwrite unless asked, the suffix must match the format
+    for path, fmt, why in (('/proc/essg/g.json', 'json', 'relative'), ('../escape.json', 'json', 'relative'),
+                           ('x.png', 'json', 'does not end in .json'), ('pic/g.png', 'png', 'exists already')):
+        refused = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path=path, format=fmt))
+        assert not refused.success and why in refused.message, (path, refused.message)
+    assert not (tmp_path.parent / 'escape.json').exists()
+    again = probe.call('/essg/save_graph', SaveGraph, SaveGraph.Request(path='pic/g.png', format='png', overwrite=True))
+    assert again.success and again.path == png.path
 
     # a new episode number starts a new graph; ids start at 1 again
     pub.publish(lssg_msg([('Bed', (5, 5, 0), (7, 6.6, 0.6))], episode=2, step=0))

@@ -34,6 +34,7 @@ from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
 from essg_graph.conversions import fusion_step_to_msg, graph_to_msg, msg_to_local_graph
 from essg_graph.drawing import draw_graph
+from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
@@ -65,6 +66,29 @@ class MarkerParams(Config):
     edges: bool = param(True, 'draw an arrow per edge in graph_markers')
     edge_labels: bool = param(True, 'write predicates at the arrows')
     text_size: float = param(0.1, 'metres; height of marker texts', low=0.0, low_exclusive=True)
+
+
+class SaveError(EssgGraphError):
+    """A save_graph request names a file outside the output directory, an existing file or a wrong format."""
+
+
+def save_target(output_dir: Path, requested: str, format_: str, episode: int, step: int, *,
+                overwrite: bool = False) -> tuple[Path, str]:
+    """(file, format) of a save request, confined to ``output_dir``; SaveError says what is refused."""
+    fmt = (format_ or 'json').strip().lower()
+    if fmt not in ('json', 'png'):
+        raise SaveError(f"unknown format {format_!r} (use 'json' or 'png')")
+    name = Path(requested) if requested else Path(f'gssg_e{episode}_s{step}.{fmt}')
+    if name.is_absolute() or '..' in name.parts or str(requested).startswith('~'):
+        raise SaveError(f'path {requested!r} must be relative to the output directory, without ".."')
+    if name.suffix and name.suffix.lower() != f'.{fmt}':
+        raise SaveError(f'path {requested!r} does not end in .{fmt} (the format asked for)')
+    path = (output_dir / name).with_suffix(f'.{fmt}') if not name.suffix else output_dir / name
+    if output_dir.resolve() not in (path.resolve(), *path.resolve().parents):
+        raise SaveError(f'path {requested!r} leaves the output directory {output_dir}')
+    if path.exists() and not overwrite:
+        raise SaveError(f'{path} exists already (set overwrite to replace it)')
+    return path, fmt
 
 
 class GlobalGraphNode(Node):
@@ -200,20 +224,14 @@ class GlobalGraphNode(Node):
         return response
 
     def on_save_graph(self, request, response):
-        """Serve essg/save_graph: write the global graph as JSON or PNG (relative paths under output_dir)."""
-        fmt = (request.format or 'json').strip().lower()
-        if fmt not in ('json', 'png'):
-            response.success, response.message = False, f"unknown format {request.format!r} (use 'json' or 'png')"
-            return response
+        """Serve essg/save_graph: write the global graph as JSON or PNG, confined to output_dir."""
         g = self.fusion.graph
-        path = Path(os.path.expanduser(request.path)) if request.path else \
-            Path(f'gssg_e{g.episode}_s{g.step}.{fmt}')
-        if not path.is_absolute():
-            path = self.output_dir / path
         try:
+            path, fmt = save_target(self.output_dir, request.path, request.format, g.episode, g.step,
+                                    overwrite=bool(request.overwrite))
             written = g.save_json(path) if fmt == 'json' else draw_graph(g, path)
         except (OSError, EssgError) as exc:
-            response.success, response.message = False, f'cannot save the graph to {path}: {exc}'
+            response.success, response.message = False, f'cannot save the graph: {exc}'
             self.get_logger().error(response.message)
             return response
         response.success, response.path = True, str(written)
