@@ -40,6 +40,8 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--images', action='store_true', help='also the separate colour and depth Image topics')
     parser.add_argument('--out', default=tempfile.gettempdir(), help='directory of the bag (default: /tmp)')
     parser.add_argument('--keep', action='store_true', help='keep the bag')
+    parser.add_argument('--compression', default='none', choices=['none', 'zstd', 'lz4'],
+                        help="the recorder's MCAP chunk compression (default none)")
     parser.add_argument('--dds-profile', default='', metavar='XML',
                         help='Fast DDS profile for both processes (FASTRTPS_DEFAULT_PROFILES_FILE), e.g. '
                              'src/essg_bringup/config/fastdds_large_data.xml; default: Fast DDS built-ins')
@@ -80,7 +82,7 @@ def run(args: argparse.Namespace, bag: Path) -> dict:
             RosProbe(env) as probe:
         recorder = nodes.start('essg_bringup', 'recorder', params={
             'output_dir': str(bag.parent), 'bag_name': bag.name, 'topics': topics, 'status_period': 0.0,
-            'discovery_period': 0.2})
+            'discovery_period': 0.2, 'compression': args.compression})
         sampler = Sampler(recorder.pid)
         publisher = nodes.start(cmd=[sys.executable, str(PUBLISHER)], name='rgbd_publisher', params={
             'rate': args.rate, 'duration': args.duration, 'width': args.width, 'height': args.height,
@@ -125,7 +127,8 @@ def run(args: argparse.Namespace, bag: Path) -> dict:
 def report(args: argparse.Namespace, r: dict) -> None:
     stats, summary, published = r['stats'], r['summary'], r['published']['published']
     print(f'\nrecorder benchmark: {args.width}x{args.height} RGB-D at {args.rate:g} Hz for {args.duration:g} s'
-          f'{" + separate Images" if args.images else ""}, DDS profile: {args.dds_profile or "Fast DDS built-in"}; '
+          f'{" + separate Images" if args.images else ""}, compression {args.compression}, '
+          f'DDS profile: {args.dds_profile or "Fast DDS built-in"}; '
           f'publisher took {r["published"]["seconds"]:.1f} s '
           f'({r["published"]["late_ticks"]} late ticks)')
     print(f'{"topic":<26} {"published":>9} {"received":>9} {"written":>8} {"lost":>6} {"MB":>8}')

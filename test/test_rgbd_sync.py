@@ -14,6 +14,7 @@ from essg_perception.rgbd_sync import (
     Match,
     SyncError,
     SyncParams,
+    TimeJump,
     assemble_frame,
     colour_rgb8,
     depth_metres,
@@ -145,6 +146,36 @@ def test_late_and_duplicate_colour_images_are_dropped_as_late():
                       ('rgb', 150 * MS), ('rgb', 200 * MS)])
     assert [type(o).__name__ for o in out] == ['Match', 'Match', 'Drop', 'Drop']
     assert {o.reason for o in out[2:]} == {'late'}
+    check_invariants(sync)
+
+
+def test_time_going_back_restarts_instead_of_dropping_everything_as_late():
+    # a bag played twice in a row: stamps restart at 1 s after reaching ~3 s
+    events = camera_events(30) + camera_events(30)
+    sync = make_sync()
+    out = feed(sync, events)
+    jumps = [o for o in out if isinstance(o, TimeJump)]
+    assert len(jumps) == 1 and jumps[0].to_ns < jumps[0].from_ns - 1_800 * MS
+    out += sync.flush()
+    matched = [o for o in out if isinstance(o, Match)]
+    assert len(matched) >= 58          # both passes framed, not the second one dropped as 'late'
+    assert sync.stats()['time_jumps'] == 1 and 'late' not in sync.stats()['dropped']
+    check_invariants(sync)
+    # without the reset (jump_back 0) the second pass is lost as late, the failure this guards against
+    legacy = make_sync(jump_back=0.0)
+    feed(legacy, events)
+    legacy.flush()
+    assert legacy.stats()['dropped'].get('late', 0) >= 29
+
+
+def test_one_stamp_in_the_future_does_not_stop_the_stream():
+    sync = make_sync(streams=['rgb', 'pose'])
+    events = [(s, 1_000 * MS + i * PERIOD) for i in range(5) for s in ('rgb', 'pose')]
+    events.append(('pose', 10**6 * 1_000 * MS))          # a broken clock: one pose 11 days ahead
+    events += [(s, 1_000 * MS + i * PERIOD) for i in range(5, 20) for s in ('rgb', 'pose')]
+    out = feed(sync, events) + sync.flush()
+    assert sum(isinstance(o, TimeJump) for o in out) == 1
+    assert sum(isinstance(o, Match) for o in out) >= 18
     check_invariants(sync)
 
 
@@ -328,3 +359,7 @@ def test_transform_buffer_composes_chains_and_names_what_is_missing():
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = rotation_from_rpy(*rpy), (0.2, 0.0, 1.4)
     assert np.allclose(CameraMount.from_matrix(m).rotation, m[:3, :3])
+    buffer.clear_dynamic()        # time went back: /tf is forgotten, the static mount stays
+    assert buffer.lookup('base_link', 'camera')[1]
+    with pytest.raises(TransformError, match='odom'):
+        buffer.lookup('odom', 'camera')

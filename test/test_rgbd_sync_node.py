@@ -108,3 +108,27 @@ def test_invalid_parameters_exit_with_a_message(nodes):
     node = nodes.start('essg_perception', 'rgbd_sync', params={'pose_type': 'tf'})
     wait_until(lambda: node.poll() is not None, 30, 'rgbd_sync to exit')
     assert node.poll() == 2 and "pose_type='tf' must be one of" in node.output()
+
+
+def test_a_bag_played_again_keeps_producing_frames_after_time_jumps_back(nodes, probe):
+    node = nodes.start('essg_perception', 'rgbd_sync', params=PARAMS)
+    pubs = {name: probe.publisher(topic, kind, qos_profile_sensor_data) for name, topic, kind in
+            [('rgb', '/camera/color/image_raw', Image), ('depth', '/camera/depth/image_raw', Image),
+             ('info', '/camera/color/camera_info', CameraInfo), ('pose', '/odom', Odometry)]}
+    wait_for_inputs(probe)
+    received = 0
+    for i in [*range(30), *range(30)]:     # 2 s of stamps, then the same 2 s again (ros2 bag play --loop)
+        cam = header(i, 'camera_color_optical_frame')
+        odom = Odometry(header=header(i, 'odom'), child_frame_id='base_link')
+        odom.pose.pose.orientation.w = 1.0
+        pubs['pose'].publish(odom)
+        pubs['depth'].publish(array_to_image(np.ones((H, W), np.float32), '32FC1', cam))
+        pubs['info'].publish(CameraInfo(header=cam, width=W, height=H, k=[50.0, 0, 31.5, 0, 50.0, 23.5, 0, 0, 1]))
+        pubs['rgb'].publish(array_to_image(np.zeros((H, W, 3), np.uint8), 'rgb8', cam))
+        received += 1
+        wait_until(lambda n=received: stats(probe)['streams']['rgb']['received'] == n, 10, f'colour image {i}')
+    s = wait_until(lambda: (lambda s: s if s['pending'] == 0 else None)(stats(probe)), 10, 'nothing pending')
+    assert s['time_jumps'] == 1 and 'late' not in s['dropped'], s
+    assert s['frames_out'] >= 58, s      # at most the frame waiting at the jump is lost
+    wait_until(lambda: 'time jumped back by 1.9' in node.output(), 10, 'the jump logged')
+    assert node.alive()

@@ -18,6 +18,7 @@
     slop: 0.025                  # s; keep it below half the camera period (33 ms at 15 Hz)
     queue_size: 10               # messages kept per stream
     max_delay: 0.5               # s a colour image waits for partners (stamp time; wall time without input)
+    jump_back: 1.0               # s a stamp may go back on a topic before the synchroniser (and /tf buffer) restart; 0: never
     # frames: the camera frame in the pose's child frame (URDF joint numbers). The default takes the
     # pose as the optical frame itself (the simulator's camera/pose).
     frame_id: map                # pose messages must be in this frame

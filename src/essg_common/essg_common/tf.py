@@ -80,6 +80,10 @@ class TransformBuffer:
             except TransformError:
                 continue
 
+    def clear_dynamic(self) -> None:
+        """Forget the /tf transforms (time went back); /tf_static ones stay."""
+        self._parent = {child: entry for child, entry in self._parent.items() if entry[2]}
+
     def frames(self) -> set[str]:
         """Every frame named by a kept transform."""
         return set(self._parent) | {p for p, _, _ in self._parent.values()}

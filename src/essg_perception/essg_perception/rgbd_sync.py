@@ -9,7 +9,10 @@ Two parts, both without rclpy:
   its stamp has arrived, so nothing closer can come), or until the newest stamp seen on any
   stream is ``max_delay`` seconds past it, or until its queue overflows; then it becomes a
   ``Match`` or a ``Drop`` with the reason (``no_<stream>``: no message of that stream within
-  slop; ``late``: older than a colour image already decided). Every message is counted:
+  slop; ``late``: older than a colour image already decided). A stamp more than ``jump_back``
+  seconds older than its stream's previous one (a bag played in a loop, a simulator reset, a
+  wrong stamp in the future before it) resets the synchroniser: waiting references become
+  ``time_jump`` drops and a ``TimeJump`` outcome reports it. Every message is counted:
   received = used + unused (+ pending) per stream, reference received = matched + dropped
   (+ pending).
 - The frame conventions and conversions of a matched set: ``CameraMount`` turns a pose message
@@ -56,6 +59,7 @@ class SyncParams:
     slop: float = 0.025       # s: the largest |stamp - reference stamp| of a partner message
     queue_size: int = 10      # messages kept per stream; a reference beyond it is decided at once
     max_delay: float = 0.5    # s of stamp time: a reference older than the newest stamp by this is decided
+    jump_back: float = 1.0    # s: a stamp this much older than its stream's previous one resets; 0: never
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.slop) and self.slop >= 0):
@@ -64,6 +68,8 @@ class SyncParams:
             raise SyncError(f'queue_size must be an integer >= 1, got {self.queue_size!r}')
         if not (math.isfinite(self.max_delay) and self.max_delay >= self.slop):
             raise SyncError(f'max_delay must be a finite number >= slop ({self.slop} s), got {self.max_delay!r}')
+        if not (math.isfinite(self.jump_back) and self.jump_back >= 0):
+            raise SyncError(f'jump_back must be a finite number >= 0 s, got {self.jump_back!r}')
 
 
 @dataclass
@@ -82,6 +88,16 @@ class Drop:
     stamp_ns: int
     reason: str                        # 'no_<stream>' or 'late'
     detail: str                        # human-readable: which stream, nearest offset
+
+
+@dataclass
+class TimeJump:
+    """The stamps of ``stream`` went back in time: the synchroniser started over."""
+
+    stream: str
+    from_ns: int                       # the stream's previous stamp
+    to_ns: int                         # the stamp that went back
+    discarded: int                     # waiting references dropped ('time_jump')
 
 
 @dataclass
@@ -125,29 +141,36 @@ class ApproximateSync:
         self._queues: dict[str, deque[_Entry]] = {s: deque() for s in streams}
         self._newest = -1                       # newest stamp seen on any stream
         self._decided = -1                      # stamp of the newest reference decided
+        self._jump = int(round(params.jump_back * 1e9))
+        self._previous: dict[str, int] = {}     # per stream: its last stamp (time-jump detection)
+        self.time_jumps = 0
         self.counts = {s: StreamCounts() for s in streams}
         self.matched = 0
         self.dropped: Counter[str] = Counter()
 
     # input ---------------------------------------------------------------------------------------
-    def add(self, stream: str, stamp_ns: int, msg: Any) -> list[Match | Drop]:
+    def add(self, stream: str, stamp_ns: int, msg: Any) -> list[Match | Drop | TimeJump]:
         """Queue one message; return the reference messages decided by it (oldest first)."""
         if stream not in self._queues:
             raise SyncError(f'unknown stream {stream!r} (streams: {self.streams})')
         stamp_ns = int(stamp_ns)
+        out: list[Match | Drop | TimeJump] = []
+        previous = self._previous.get(stream)
+        if self._jump and previous is not None and stamp_ns < previous - self._jump:
+            out.extend(self._restart(stream, previous, stamp_ns))
+        self._previous[stream] = stamp_ns
         self.counts[stream].received += 1
         if stream == self.reference and stamp_ns <= self._decided:
             self.counts[stream].unused += 1
             self.dropped['late'] += 1
-            return [Drop(stamp_ns, 'late', f'colour {stamp_ns * 1e-9:.3f} s is not newer than the last '
+            return out + [Drop(stamp_ns, 'late', f'colour {stamp_ns * 1e-9:.3f} s is not newer than the last '
                                            f'decided one ({self._decided * 1e-9:.3f} s)')]
         if stream != self.reference and stamp_ns < self._decided - self._slop:
             self.counts[stream].unused += 1   # too old for any reference still to be decided
-            return []
+            return out
         queue = self._queues[stream]
         queue.insert(bisect.bisect_right([e.stamp_ns for e in queue], stamp_ns), _Entry(stamp_ns, msg))
         self._newest = max(self._newest, stamp_ns)
-        out: list[Match | Drop] = []
         while len(queue) > self.params.queue_size:
             if stream == self.reference:
                 out.append(self._decide(force=True))
@@ -155,6 +178,24 @@ class ApproximateSync:
                 self._release(stream, queue.popleft())
         out.extend(self._run(force=False))
         return out
+
+    def _restart(self, stream: str, previous: int, stamp_ns: int) -> list[Drop | TimeJump]:
+        """Forget every queued message and the decided time: the clock went back."""
+        drops = []
+        for name, queue in self._queues.items():
+            while queue:
+                entry = queue.popleft()
+                if name == self.reference:
+                    self.counts[name].unused += 1
+                    self.dropped['time_jump'] += 1
+                    drops.append(Drop(entry.stamp_ns, 'time_jump', f'colour {entry.stamp_ns * 1e-9:.3f} s was '
+                                                                   f'waiting when time jumped back on {stream}'))
+                else:
+                    self._release(name, entry)
+        self._newest = self._decided = -1
+        self._previous.clear()
+        self.time_jumps += 1
+        return [TimeJump(stream, previous, stamp_ns, len(drops)), *drops]
 
     def flush(self) -> list[Match | Drop]:
         """Decide every waiting reference with what has arrived (no more messages are coming)."""
@@ -168,7 +209,7 @@ class ApproximateSync:
     def stats(self) -> dict:
         """Counts: matched, dropped by reason, pending, and received/used/unused/queued per stream."""
         return {'matched': self.matched, 'dropped': dict(sorted(self.dropped.items())),
-                'pending': self.pending,
+                'pending': self.pending, 'time_jumps': self.time_jumps,
                 'streams': {s: c.as_dict(len(self._queues[s])) for s, c in self.counts.items()}}
 
     # decision ------------------------------------------------------------------------------------

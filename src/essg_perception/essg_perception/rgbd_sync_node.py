@@ -43,6 +43,7 @@ from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import FRAMES, LATCHED, keep_last
 from essg_common.tf import TF_QOS, TF_STATIC_QOS, TransformBuffer, TransformError
+from essg_common.throttle import ReasonThrottle
 from essg_interfaces.msg import DetectionArray, RGBDFrame
 from essg_perception.rgbd_sync import (
     ApproximateSync,
@@ -51,6 +52,7 @@ from essg_perception.rgbd_sync import (
     FrameSettings,
     Match,
     SyncParams,
+    TimeJump,
     assemble_frame,
     stamp_ns,
 )
@@ -100,6 +102,8 @@ class RgbdSyncParams(Config):
     input_reliability: str = param('best_effort', "QoS of the inputs: 'best_effort' (sensor data) or 'reliable'",
                                    choices=('best_effort', 'reliable'))
     input_depth: int = param(5, 'QoS history depth of the input subscriptions', low=1)
+    jump_back: float = param(1.0, 's: a stamp this much older than the previous one on its topic (bag loop, '
+                             'simulator reset) restarts the synchroniser and the TF buffer; 0: never', low=0.0)
     stats_period: float = param(10.0, 's between status log lines; 0: none', low=0.0)
 
 
@@ -111,11 +115,12 @@ class RgbdSyncNode(Node):
         p = self.p = declare_params(self, RgbdSyncParams)
         self.settings, streams, reusable = self._configure(p)
         self.sync = ApproximateSync(streams, 'rgb', SyncParams(slop=p.slop, queue_size=p.queue_size,
-                                                              max_delay=p.max_delay), reusable=reusable)
+                                                              max_delay=p.max_delay, jump_back=p.jump_back),
+                                  reusable=reusable)
         self.latest_info: CameraInfo | None = None
         self.frames_out = 0
         self.node_drops: Counter[str] = Counter()   # matched sets that became no frame
-        self._reported: set[str] = set()
+        self._throttle = ReasonThrottle(5.0)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_input = time.monotonic()
 
@@ -181,8 +186,11 @@ class RgbdSyncNode(Node):
         if self.sync.pending and time.monotonic() - self._last_input > self.p.max_delay:
             self._handle(self.sync.flush())
 
-    def _handle(self, outcomes: list[Match | Drop]) -> None:
+    def _handle(self, outcomes: list[Match | Drop | TimeJump]) -> None:
         for outcome in outcomes:
+            if isinstance(outcome, TimeJump):
+                self._time_jumped(outcome)
+                continue
             if isinstance(outcome, Drop):
                 self._warn(outcome.reason, f'frame dropped: {outcome.detail}')
                 continue
@@ -230,13 +238,19 @@ class RgbdSyncNode(Node):
             self.get_logger().info(f'camera mount {how}')
         return settings
 
+    def _time_jumped(self, jump: TimeJump) -> None:
+        """Time went back (a bag loop, a simulator reset): start over, like tf2's buffer does."""
+        self.tf.clear_dynamic()
+        self.get_logger().warning(
+            f'time jumped back by {(jump.from_ns - jump.to_ns) * 1e-9:.3f} s on {jump.stream} '
+            f'({jump.from_ns * 1e-9:.3f} -> {jump.to_ns * 1e-9:.3f} s): synchroniser and /tf buffer restarted, '
+            f'{jump.discarded} waiting frame(s) discarded')
+
     def _warn(self, reason: str, text: str) -> None:
-        """The first of each reason is logged in full; then at most every 5 s."""
-        if reason not in self._reported:
-            self._reported.add(reason)
-            self.get_logger().warning(text)
-        else:
-            self.get_logger().warning(text, throttle_duration_sec=5.0)
+        """The first of each reason is logged in full; then each reason at most every 5 s, with a count."""
+        line = self._throttle(reason, text)
+        if line is not None:
+            self.get_logger().warning(line)
 
     # stats ---------------------------------------------------------------------------------------------
     def stats(self) -> dict:
