@@ -838,3 +838,86 @@ class GlobalGraphFusion:
             else:
                 public[key] = after
         return ops
+
+    # persistence (essg_graph.persistence writes and reads it) -------------------------------------
+    def state(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """The whole fusion state: (JSON-able dict, arrays); ``from_state`` rebuilds an identical fusion.
+
+        Everything a later ``fuse`` reads is in it, in the same order: every node (confirmed or
+        candidate) with its votes, box, index box and existence evidence, the published subset, the
+        edges and their predicate votes, each node's stored points, voxel keys and voxel size.
+        """
+        g, nodes = self._graph, list(self._graph.nodes.values())
+        order = [n.id for n in nodes]
+        empty = np.zeros((3, 0))
+        stores = [self._stores[i] for i in order]
+        meta = {
+            'params': self.params.as_dict(), 'scene': g.scene, 'episode': g.episode, 'step': g.step,
+            'public': {'scene': self._public.scene, 'episode': self._public.episode, 'step': self._public.step,
+                       'nodes': list(self._public.nodes),
+                       'edges': [[r.subject, r.object, r.predicate, r.score] for r in self._public.edges.values()]},
+            'nodes': [{'id': n.id, 'label': n.label, 'center': list(n.box.center), 'size': list(n.box.size),
+                       'score': n.score, 'class_scores': dict(n.class_scores), 'num_points': n.num_points,
+                       'viewpoints': sorted(list(v) for v in n.viewpoints), 'observed_steps': list(n.observed_steps),
+                       'object_id': n.object_id, 'evidence': self._evidence[n.id],
+                       'voxel': self._stores[n.id].voxel,
+                       'index_box': [list(c) for c in self._index.box(n.id)] if n.id in self._index else None}
+                      for n in nodes],
+            'confirmed': sorted(self._confirmed),
+            'edges': [[r.subject, r.object, r.predicate, r.score] for r in g.edges.values()],
+            'edge_votes': [[s, o, dict(v)] for (s, o), v in self._edge_votes.items()],
+            'next_id': self._next_id, 'steps_fused': self.steps_fused,
+        }
+        arrays = {'points': np.concatenate([s.points for s in stores], axis=1) if stores else empty,
+                  'keys': np.concatenate([s.keys for s in stores]) if stores else np.zeros(0, np.int64),
+                  'counts': np.array([s.points.shape[1] for s in stores], np.int64)}
+        return meta, arrays
+
+    @classmethod
+    def from_state(cls, meta: dict, arrays: dict[str, np.ndarray],
+                   params: FusionParams | None = None) -> GlobalGraphFusion:
+        """The fusion ``state()`` described; FusionError when the state is malformed or inconsistent."""
+        fusion = cls(params)
+        try:
+            fusion.reset(scene=str(meta['scene']), episode=int(meta['episode']))
+            g = fusion._graph
+            g.step = int(meta['step'])
+            counts = np.asarray(arrays['counts'], np.int64)
+            points = np.asarray(arrays['points'], float)
+            keys = np.asarray(arrays['keys'], np.int64)
+            if len(counts) != len(meta['nodes']) or points.shape != (3, int(counts.sum())) \
+                    or keys.shape != (points.shape[1],):
+                raise ValueError('the point arrays do not match the nodes')
+            starts = np.concatenate([[0], np.cumsum(counts)])
+            for k, d in enumerate(meta['nodes']):
+                node_id = int(d['id'])
+                g.add_node(ObjectNode(
+                    id=node_id, label=str(d['label']), box=Box3D(tuple(d['center']), tuple(d['size'])),
+                    score=float(d['score']), class_scores={str(a): float(b) for a, b in d['class_scores'].items()},
+                    num_points=int(d['num_points']), viewpoints={tuple(int(x) for x in v) for v in d['viewpoints']},
+                    observed_steps=[int(s) for s in d['observed_steps']], object_id=str(d['object_id'])))
+                store = _PointStore(float(d['voxel']))
+                store.points = np.ascontiguousarray(points[:, starts[k]:starts[k + 1]])
+                store.keys = keys[starts[k]:starts[k + 1]].copy()
+                fusion._stores[node_id] = store
+                fusion._evidence[node_id] = float(d['evidence'])
+                if d['index_box'] is not None:
+                    fusion._index.insert(node_id, d['index_box'][0], d['index_box'][1])
+            for s, o, predicate, score in meta['edges']:
+                g.edges[(int(s), int(o))] = Relation(int(s), int(o), str(predicate), float(score))
+            fusion._edge_votes = {(int(s), int(o)): {str(a): float(b) for a, b in v.items()}
+                                  for s, o, v in meta['edge_votes']}
+            fusion._confirmed = {int(i) for i in meta['confirmed']} & set(g.nodes)
+            public = meta['public']
+            fusion._public = SceneGraph(nodes={int(i): g.nodes[int(i)] for i in public['nodes']},
+                                        scene=str(public['scene']), episode=int(public['episode']),
+                                        step=int(public['step']))
+            for s, o, predicate, score in public['edges']:
+                fusion._public.edges[(int(s), int(o))] = Relation(int(s), int(o), str(predicate), float(score))
+            fusion._next_id = int(meta['next_id'])
+            fusion.steps_fused = int(meta['steps_fused'])
+            if fusion._next_id <= max(g.nodes, default=0):
+                raise ValueError(f'next_id {fusion._next_id} is not above every node id')
+        except (KeyError, TypeError, ValueError, IndexError, EssgGraphError) as exc:
+            raise FusionError(f'not a fusion state: {exc!r}') from exc
+        return fusion
