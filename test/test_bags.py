@@ -140,8 +140,8 @@ def test_resolve_any_installed_type_and_fail_clearly():
         deserialize_rclpy(b'\x00\x01\x00\x00', 'nope_msgs/msg/Thing')
 
 
-def test_recover_a_bag_whose_recorder_was_killed(tmp_path):
-    """No footer, no metadata.yaml: every flushed chunk is salvaged into a valid bag."""
+def test_a_bag_whose_recorder_was_killed_reads_and_recovers(tmp_path):
+    """No footer, no metadata.yaml: every flushed chunk is read as it is, and salvaged into a valid bag."""
     bag = tmp_path / 'live'
     writer = BagWriter(bag)
     writer.open()
@@ -149,12 +149,16 @@ def test_recover_a_bag_whose_recorder_was_killed(tmp_path):
     for step in range(4):
         writer.write('/essg/frame', 10 + step, serialize_message(make_frame(step)))
     writer.flush()   # what the recorder does every flush_period
+    writer.write('/essg/frame', 14, serialize_message(make_frame(4)))   # still in the writer's memory
     killed = tmp_path / 'killed'
     killed.mkdir()
     shutil.copy(bag / 'live_0.mcap', killed / 'killed.mcap')   # the file as SIGKILL leaves it
-    with pytest.raises(BagError, match='metadata.yaml is missing'):
-        list(read_messages(killed))
+    # readable as it is, up to the last flushed chunk: the unflushed message of step 4 is not there
+    assert [m.message.step for m in read_messages(killed)] == [0, 1, 2, 3]
+    summary = summarize(killed)
+    assert not summary.complete and summary.message_count == 4 and 'UNFINISHED' in summary.format()
     assert recover_bag(killed, tmp_path / 'saved') == {'/essg/frame': 4}
+    assert summarize(tmp_path / 'saved').complete
     steps = [deserialize_rclpy(r.data, r.msgtype).step for r in read_raw_messages(tmp_path / 'saved')]
     assert steps == [0, 1, 2, 3]
     writer.close()

@@ -13,6 +13,11 @@ messages without essg_interfaces installed.
     for m in read_messages('/tmp/episode', topics=['/essg/frame']):
         print(m.topic, m.msgtype, m.timestamp, m.message.step)
 
+A bag whose recorder was killed (no ``metadata.yaml``, an MCAP without summary and footer) is
+read too, transparently: its MCAP is scanned record by record up to the last complete chunk
+(what the recorder flushed, every ``flush_period``); :attr:`BagSummary.complete` is then False.
+:func:`recover_bag` still makes a finished copy of it.
+
 Only :func:`deserialize_rclpy` and :func:`message_class` import ROS Python packages, and only
 when called.
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import struct
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -339,19 +345,100 @@ class RawBagMessage(NamedTuple):
     data: bytes
 
 
-def _check_bag(path: Path) -> None:
+def _check_bag(path: Path) -> Path | None:
+    """None for a finished bag; the MCAP file of an unfinished one (a directory without metadata.yaml)."""
     if not path.exists():
         raise BagError(f'no bag at {path}')
     if path.is_dir() and not (path / 'metadata.yaml').is_file():
-        raise BagError(f'{path} is not a finished rosbag2 bag: metadata.yaml is missing '
-                       f'(was the recorder killed before it could close the bag?)')
+        files = sorted(f for f in path.glob('*.mcap') if f.is_file())
+        if not files:
+            raise BagError(f'{path} is not a rosbag2 bag: metadata.yaml is missing and there is no .mcap file')
+        return files[0]
+    return None
+
+
+@dataclass
+class _Scan:
+    """What a pass over an unfinished MCAP found: its channels, types and counts, up to the last complete record."""
+
+    channels: dict[int, tuple[str, str, list]]    # channel id -> (topic, msgtype, offered QoS)
+    schemas: dict[str, str]                       # msgtype -> ros2msg definition
+    counts: dict[str, int]
+    start: int = 0
+    end: int = 0
+
+
+def _records(file: Path) -> Iterator:
+    """Schema, Channel and Message records of an MCAP in file order, stopping at its unfinished end."""
+    with file.open('rb') as stream:
+        try:
+            yield from StreamReader(stream).records
+        except (McapError, EOFError, ValueError, KeyError, struct.error):
+            return   # a chunk or record cut by the kill: everything before it was yielded
+
+
+def _scan(file: Path) -> _Scan:
+    scan = _Scan({}, {}, {})
+    schemas: dict[int, Schema] = {}
+    try:
+        for record in _records(file):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel) and record.schema_id in schemas:
+                schema = schemas[record.schema_id]
+                if schema.encoding != 'ros2msg' or record.message_encoding != 'cdr':
+                    continue   # not a ROS 2 topic: rosbags would not read it either
+                qos = yaml.safe_load(record.metadata.get('offered_qos_profiles', '') or '') or []
+                scan.channels[record.id] = (record.topic, schema.name, qos if isinstance(qos, list) else [])
+                scan.schemas.setdefault(schema.name, schema.data.decode())
+                scan.counts.setdefault(record.topic, 0)
+            elif isinstance(record, Message) and record.channel_id in scan.channels:
+                first = not any(scan.counts.values())
+                scan.counts[scan.channels[record.channel_id][0]] += 1
+                t = record.log_time
+                scan.start, scan.end = (t, t) if first else (min(scan.start, t), max(scan.end, t))
+    except (UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise BagError(f'cannot read the unfinished bag {file}: {exc!r}') from exc
+    return scan
+
+
+def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool) -> Iterator:
+    """The messages of an unfinished MCAP in the order they were written (the recorder's receive order)."""
+    scan = _scan(file)
+    topics = {t for t, _, _ in scan.channels.values()}
+    if wanted is not None and (unknown := wanted - topics):
+        raise BagError(f'topics {sorted(unknown)} are not in bag {file.parent}')
+    typestore = get_typestore(Stores.EMPTY)
+    if decode:
+        try:
+            for msgtype, text in scan.schemas.items():
+                typestore.register(_types_of_msgdef(text, msgtype))
+        except Exception as exc:  # rosbags raises several kinds for an unusable definition
+            raise BagError(f'cannot read the unfinished bag {file}: bad definition: {exc!r}') from exc
+    for record in _records(file):
+        if not isinstance(record, Message) or record.channel_id not in scan.channels:
+            continue
+        topic, msgtype, _ = scan.channels[record.channel_id]
+        if wanted is not None and topic not in wanted:
+            continue
+        if decode:
+            try:
+                message = typestore.deserialize_cdr(record.data, msgtype)
+            except Exception as exc:  # as rosbags' own reader: a bad buffer raises anything
+                raise BagError(f'cannot decode a {msgtype} of {topic} in {file}: {exc!r}') from exc
+            yield BagMessage(topic, msgtype, record.log_time, message)
+        else:
+            yield RawBagMessage(topic, msgtype, record.log_time, bytes(record.data))
 
 
 def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> Iterator:
 
     path = Path(bag_path)
-    _check_bag(path)
+    unfinished = _check_bag(path)
     wanted = None if topics is None else set(topics)
+    if unfinished is not None:
+        yield from _iter_unfinished(unfinished, wanted, decode)
+        return
     try:
         with AnyReader([path]) as reader:
             if wanted is not None and (unknown := wanted - {c.topic for c in reader.connections}):
@@ -371,7 +458,10 @@ def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> I
 
 
 def read_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """Every message of the bag (or of ``topics``) decoded, in time order: (topic, msgtype, ns, msg)."""
+    """Every message of the bag (or of ``topics``) decoded, in time order: (topic, msgtype, ns, msg).
+
+    An unfinished bag (recorder killed) gives what reached the disk, in the order it was written.
+    """
     return _iter(bag_path, topics, decode=True)
 
 
@@ -401,6 +491,7 @@ class BagSummary:
     end_ns: int
     size_bytes: int
     stats: dict | None = None    # the recorder's recording_stats.yaml, when present
+    complete: bool = True        # False: the recorder did not finish it (read up to its last complete chunk)
 
     @property
     def duration_s(self) -> float:
@@ -409,7 +500,9 @@ class BagSummary:
 
     def format(self) -> str:
         """A human-readable table, like ``ros2 bag info``."""
-        lines = [f'bag:       {self.path}',
+        lines = [f'bag:       {self.path}' + ('' if self.complete else
+                                                  '  (UNFINISHED: its recorder did not close it; read up to the '
+                                                  'last complete chunk; `essg bag recover` makes a finished copy)'),
                  f'size:      {self.size_bytes / 1e6:.1f} MB',
                  f'duration:  {self.duration_s:.3f} s',
                  f'messages:  {self.message_count}',
@@ -424,10 +517,23 @@ class BagSummary:
 
 
 def summarize(bag_path: str | Path) -> BagSummary:
-    """Topics, types, counts, time span and size of a bag (from its metadata and index)."""
+    """Topics, types, counts, time span and size of a bag (from its metadata and index).
+
+    An unfinished bag (no metadata.yaml: its recorder was killed) is scanned instead: what reached
+    the disk, ``complete`` False.
+    """
 
     path = Path(bag_path)
-    _check_bag(path)
+    unfinished = _check_bag(path)
+    if unfinished is not None:
+        scan = _scan(unfinished)
+        topics = {}
+        for topic, msgtype, qos in scan.channels.values():
+            topics.setdefault(topic, TopicSummary(topic, msgtype, scan.counts[topic], qos))
+        size = sum(f.stat().st_size for f in path.iterdir() if f.is_file())
+        count = sum(scan.counts.values())
+        return BagSummary(path, topics, count, scan.start if count else 0, scan.end if count else 0, size,
+                          read_stats(path), complete=False)
     try:
         with AnyReader([path]) as reader:
             topics = {name: TopicSummary(name, info.msgtype or '?', info.msgcount,

@@ -13,10 +13,12 @@ HELP = ("inspect a recorded bag (info), decode every message (check), salvage a 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the actions info, check, recover and play and their options to ``parser``."""
     sub = parser.add_subparsers(dest='bag_command', metavar='ACTION', required=True)
-    info = sub.add_parser('info', help='topics, types, counts, duration, the recorder\'s counts')
+    info = sub.add_parser('info', help='topics, types, counts, duration, the recorder\'s counts (an unfinished '
+                          'bag: what reached the disk)')
     info.add_argument('bag')
     info.add_argument('--json', action='store_true', help='machine-readable output')
-    check = sub.add_parser('check', help='decode every message; exit 1 if any fails or counts disagree')
+    check = sub.add_parser('check', help='decode every message; exit 1 if any fails, counts disagree or the bag '
+                           'is unfinished')
     check.add_argument('bag')
     recover = sub.add_parser('recover', help='copy the complete part of an unfinished bag into a new one')
     recover.add_argument('bag', help='bag directory (or .mcap file) of a recorder that was killed')
@@ -47,7 +49,8 @@ def _info(args: argparse.Namespace) -> int:
 
     summary = summarize(args.bag)
     if args.json:
-        print(json.dumps({'path': str(summary.path), 'message_count': summary.message_count,
+        print(json.dumps({'path': str(summary.path), 'complete': summary.complete,
+                          'message_count': summary.message_count,
                           'duration_s': summary.duration_s, 'size_bytes': summary.size_bytes,
                           'topics': {t.name: {'type': t.msgtype, 'count': t.count, 'qos': t.qos}
                                      for t in summary.topics.values()},
@@ -64,6 +67,9 @@ def _check(args: argparse.Namespace) -> int:
     decoded = Counter(m.topic for m in read_messages(args.bag))
     problems = [f'{t.name}: index says {t.count}, decoded {decoded[t.name]}'
                 for t in summary.topics.values() if decoded[t.name] != t.count]
+    if not summary.complete:
+        problems.append(f'the bag is unfinished (its recorder did not close it); its {summary.message_count} '
+                        f'messages up to the last complete chunk decode; `essg bag recover` makes a finished copy')
     stats = summary.stats or {}
     for topic, counts in stats.get('topics', {}).items():
         if counts.get('written') != decoded[topic]:
