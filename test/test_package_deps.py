@@ -24,8 +24,9 @@ ROSDEP_PYTHON = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'matplotlib':
 OTHER_KEYS = {'python3-pytest-timeout'}
 # ROS 2 Jazzy packages (the key is the package name); all are in ros-base or common_interfaces
 ROS_PACKAGES = {'rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'nav_msgs', 'visualization_msgs', 'std_srvs',
-                'rcl_interfaces', 'builtin_interfaces', 'rosgraph_msgs', 'ament_index_python', 'launch', 'launch_ros',
-                'tf2_ros', 'tf2_msgs', 'ament_cmake', 'rosidl_default_generators', 'rosidl_default_runtime'}
+                'diagnostic_msgs', 'rcl_interfaces', 'builtin_interfaces', 'rosgraph_msgs', 'ament_index_python',
+                'launch', 'launch_ros', 'tf2_ros', 'tf2_msgs', 'ament_cmake', 'rosidl_default_generators',
+                'rosidl_default_runtime'}
 # modules with no usable rosdep key on noble: docker/Dockerfile installs them with pip (distribution names)
 PIP_ONLY = {'torch': 'torch', 'torchvision': 'torchvision', 'rosbags': 'rosbags', 'mcap': 'mcap',
             'mcap_ros2': 'mcap-ros2-support', 'sacrebleu': 'sacrebleu', 'onnx': 'onnx', 'procthor': 'procthor'}

@@ -18,3 +18,7 @@
     depth_view_binning: 6       # the LSSG carries the depth binned 6x6 (global graph's negative evidence); 0: none
     publish_cloud: true         # semantic PointCloud2 on essg/semantic_cloud (only with subscribers)
     frame_reliability: reliable # reliable (lock-step) or best_effort (camera-rate robot streams)
+    # the node around the pipeline (PerceptionNodeParams; docs/perception.md, "Frame accounting")
+    status_period: 1.0          # s between frame counts on /diagnostics (also at once on a drop or step gap); 0: only those
+    no_objects_warning: 10      # warn after this many frames in a row without any object; 0: never
+    known_labels_only: true     # leave out instances with a label outside essg_graph.labels (that object only)

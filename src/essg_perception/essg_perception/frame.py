@@ -1,16 +1,31 @@
 """One registered RGB-D frame as numpy arrays, from an RGBDFrame message or a simulator observation."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from essg_graph.conversions import ConversionError, image_to_array, matrix_from_quaternion, optical_rotation
+from essg_graph.labels import CLASS_INDEX
 from essg_perception.errors import EssgPerceptionError
+
+# plausibility bounds of a frame (docs/perception.md, "Frame checks")
+MIN_FOV_DEG, MAX_FOV_DEG = 1.0, 179.0   # field of view that fx, fy and the image size imply, per axis
+MAX_MEDIAN_DEPTH = 50.0                 # m: a larger median of the valid depth is millimetres sent as 32FC1
+MAX_POSITION = 1e4                      # m: a camera farther from the map origin is a broken pose
 
 
 class FrameError(EssgPerceptionError, ValueError):
-    """A frame is unusable: wrong encoding, sizes that disagree, invalid intrinsics or pose."""
+    """A frame is unusable: wrong encoding, sizes that disagree, invalid or implausible intrinsics, pose or depth.
+
+    ``reason`` is a short key of the kind of fault (the perception node counts drops by it):
+    ``encoding``, ``size``, ``intrinsics``, ``pose``, ``depth_units``, ``instances``.
+    """
+
+    def __init__(self, message: str, reason: str = 'invalid'):
+        super().__init__(message)
+        self.reason = reason
 
 
 @dataclass
@@ -33,6 +48,7 @@ class Frame:
     instances: np.ndarray | None = None
     instance_labels: dict[int, str] = field(default_factory=dict)
     instance_object_ids: dict[int, str] = field(default_factory=dict)
+    unknown_labels: dict[int, str] = field(default_factory=dict)   # instances left out: label not a known class
 
     def __post_init__(self) -> None:
         validate(self)
@@ -60,27 +76,49 @@ class Frame:
 
 
 def validate(frame: Frame) -> None:
-    """Raise FrameError unless the images, intrinsics and camera pose of ``frame`` are consistent."""
+    """Raise FrameError unless the images, intrinsics, camera pose and depth of ``frame`` are consistent
+    and plausible (field of view 1..179 degrees per axis, camera within 10 km of the map origin, a
+    median valid depth of at most 50 m)."""
     h, w = frame.depth.shape[:2] if frame.depth.ndim >= 2 else (0, 0)
     if frame.depth.ndim != 2 or h == 0 or w == 0:
-        raise FrameError(f'depth must be a non-empty (H, W) array, got shape {frame.depth.shape}')
+        raise FrameError(f'depth must be a non-empty (H, W) array, got shape {frame.depth.shape}', 'size')
     if frame.rgb.shape != (h, w, 3):
-        raise FrameError(f'rgb shape {frame.rgb.shape} does not match depth {frame.depth.shape}')
+        raise FrameError(f'rgb shape {frame.rgb.shape} does not match depth {frame.depth.shape}', 'size')
     if frame.instances is not None and frame.instances.shape != (h, w):
-        raise FrameError(f'instance image shape {frame.instances.shape} does not match depth {frame.depth.shape}')
+        raise FrameError(f'instance image shape {frame.instances.shape} does not match depth {frame.depth.shape}',
+                         'size')
     K = np.asarray(frame.K, float)
     if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise FrameError(f'invalid camera intrinsics K={K.tolist()}')
+        raise FrameError(f'invalid camera intrinsics K={K.tolist()}', 'intrinsics')
+    fov_x = math.degrees(2 * math.atan(w / 2 / K[0, 0]))
+    fov_y = math.degrees(2 * math.atan(h / 2 / K[1, 1]))
+    if not (MIN_FOV_DEG <= fov_x <= MAX_FOV_DEG and MIN_FOV_DEG <= fov_y <= MAX_FOV_DEG):
+        raise FrameError(f'implausible camera intrinsics fx={K[0, 0]:.6g}, fy={K[1, 1]:.6g}: a {w}x{h} image would '
+                         f'span {fov_x:.4g} x {fov_y:.4g} deg (plausible: {MIN_FOV_DEG:g}..{MAX_FOV_DEG:g} deg per '
+                         'axis); are fx, fy in pixels?', 'intrinsics')
     if frame.rotation.shape != (3, 3) or not np.allclose(frame.rotation @ frame.rotation.T, np.eye(3), atol=1e-4):
-        raise FrameError('camera rotation is not a rotation matrix')
+        raise FrameError('camera rotation is not a rotation matrix', 'pose')
     if frame.position.shape != (3,) or not np.isfinite(frame.position).all():
-        raise FrameError(f'invalid camera position {frame.position}')
+        raise FrameError(f'invalid camera position {frame.position}', 'pose')
+    if float(np.abs(frame.position).max()) > MAX_POSITION:
+        raise FrameError(f'implausible camera position {frame.position.tolist()}: more than {MAX_POSITION:g} m from '
+                         'the map origin', 'pose')
+    sample = frame.depth[::4, ::4]
+    valid = sample[np.isfinite(sample) & (sample > 0)]
+    if len(valid) and float(np.median(valid)) > MAX_MEDIAN_DEPTH:
+        raise FrameError(f'implausible depth: the median valid depth is {float(np.median(valid)):.4g} m (more than '
+                         f'{MAX_MEDIAN_DEPTH:g} m); this looks like millimetres in a 32FC1 image, which is metres '
+                         '(send millimetres as 16UC1)', 'depth_units')
 
 
-def frame_from_msg(msg) -> Frame:
+def frame_from_msg(msg, *, known_labels_only: bool = True) -> Frame:
     """A Frame from an essg_interfaces/RGBDFrame; FrameError says what is wrong with it.
 
     Depth may be 32FC1 metres (NaN or 0 = no return) or 16UC1 millimetres (0 = no return).
+    Each instance id may be listed once. With ``known_labels_only``, an instance whose label
+    is not one of essg_graph.labels' object classes is left out of ``instance_labels`` (so no
+    object, and no edge, is made of it) and kept in ``unknown_labels``: one bad label costs
+    that object only, not the frame.
     """
     try:
         rgb = image_to_array(msg.rgb, ('rgb8', 'bgr8'))
@@ -91,22 +129,30 @@ def frame_from_msg(msg) -> Frame:
         if msg.instances.width and msg.instances.height:
             instances = image_to_array(msg.instances, ('16UC1', 'mono16'))
     except ConversionError as exc:
-        raise FrameError(str(exc)) from None
+        raise FrameError(str(exc), 'encoding') from None
     if len(msg.instance_ids) != len(msg.instance_labels):
-        raise FrameError(f'{len(msg.instance_ids)} instance ids but {len(msg.instance_labels)} labels')
+        raise FrameError(f'{len(msg.instance_ids)} instance ids but {len(msg.instance_labels)} labels', 'instances')
+    ids = [int(i) for i in msg.instance_ids]
+    if len(set(ids)) != len(ids):
+        repeated = sorted({i for i in ids if ids.count(i) > 1})
+        raise FrameError(f'instance ids listed more than once: {repeated[:10]} (each instance id once, with one '
+                         'label)', 'instances')
     K = np.asarray(msg.camera_info.k, float).reshape(3, 3) if len(msg.camera_info.k) == 9 else np.zeros((3, 3))
     q = msg.camera_pose.orientation
     try:
         rotation = matrix_from_quaternion((q.x, q.y, q.z, q.w))
     except ConversionError as exc:
-        raise FrameError(str(exc)) from None
+        raise FrameError(str(exc), 'pose') from None
     p = msg.camera_pose.position
-    object_ids = list(msg.instance_object_ids) + [''] * (len(msg.instance_ids) - len(msg.instance_object_ids))
+    object_ids = list(msg.instance_object_ids) + [''] * (len(ids) - len(msg.instance_object_ids))
+    labels = dict(zip(ids, msg.instance_labels))
+    unknown = {i: label for i, label in labels.items() if known_labels_only and label not in CLASS_INDEX}
     return Frame(rgb=np.ascontiguousarray(rgb), depth=depth, K=K, rotation=rotation,
                  position=np.array([p.x, p.y, p.z], float), episode=int(msg.episode), step=int(msg.step),
                  scene=msg.scene, instances=instances,
-                 instance_labels={int(i): label for i, label in zip(msg.instance_ids, msg.instance_labels)},
-                 instance_object_ids={int(i): oid for i, oid in zip(msg.instance_ids, object_ids)})
+                 instance_labels={i: label for i, label in labels.items() if i not in unknown},
+                 instance_object_ids={i: oid for i, oid in zip(ids, object_ids) if i not in unknown},
+                 unknown_labels=unknown)
 
 
 def depth_to_metres(img) -> np.ndarray:
