@@ -1,15 +1,19 @@
 """SGGen detector figures: the resolution trade-off and inference time on torch vs onnxruntime.
 
     python bench/bench_sggen_detector.py --data data/detector resolution   # mask ceiling vs network size
-    python bench/bench_sggen_detector.py --data data/detector speed        # ms per 300x300 frame
+    python bench/bench_sggen_detector.py --data data/detector speed        # ms per 300x300 frame (SegNet)
+    python bench/bench_sggen_detector.py --data data/detector perception   # the shipped detector + perception
 
 resolution: for each output size the network could predict at, the ground-truth instance masks
 of the validation frames (>= 50 px at 300 x 300) are downscaled (nearest) and upsampled back; the
 share of objects whose round trip keeps IoU >= 0.5 is the recall any detector at that size can
 reach at AP@0.5, and the mean IoU its mask quality ceiling. The network's time at the matching
 input size is printed beside (random weights: the time does not depend on them).
-speed: the shipped checkpoint on real frames, network only and the whole detect() (resize,
+speed: the SegNet checkpoint on real frames, network only and the whole detect() (resize,
 network, instances, upsampled masks), torch and onnxruntime, 1 and 2 threads.
+perception: what the perception node does per frame with ``detector: learned`` (the segment
+detector): its stages (patches, patch statistics, merging, classification) and the whole LSSG
+(detect + back-projection + predicates + depth view), on one thread.
 """
 from __future__ import annotations
 
@@ -23,8 +27,6 @@ import numpy as np
 import torch
 
 from essg_perception.detection_dataset import iter_split
-from essg_perception.detector_eval import _intrinsics
-from essg_perception.frame import Frame
 
 
 def timed(fn, repeat: int) -> float:
@@ -65,8 +67,7 @@ def speed(data: Path, weights: Path | None, repeat: int) -> None:
     from essg_perception.learned_detector import LearnedDetector, input_tensor, network_size, resize_frame
     weights = weights or default_checkpoint(DEFAULT_DETECTOR)
     fr = next(iter_split(data, 'val'))
-    frames = [Frame(rgb=fr.rgb[i], depth=fr.depth[i].astype(np.float32), K=_intrinsics(fr.rgb.shape[1:3]),
-                    rotation=np.eye(3), position=np.zeros(3)) for i in range(min(repeat, len(fr)))]
+    frames = [fr.frame(i) for i in range(min(repeat, len(fr)))]
     print(f'{weights.name}, {len(frames)} frames of {frames[0].shape}')
     print(f'{"runtime":<12} {"threads":>7} {"network ms":>11} {"detect() ms":>12}')
     for runtime in ('onnxruntime', 'torch'):
@@ -81,9 +82,31 @@ def speed(data: Path, weights: Path | None, repeat: int) -> None:
             print(f'{runtime:<12} {threads:>7} {net:>11.1f} {full:>12.1f}', flush=True)
 
 
+def perception(data: Path, weights: Path | None, repeat: int) -> None:
+    from essg_perception.factory import PerceptionParams, perception_from_params
+    from essg_perception.segments import Patches, PatchStats
+    params = PerceptionParams(detector='learned', detector_weights=str(weights or ''), predictor='gcn')
+    builder = perception_from_params(params)
+    det = builder.detector
+    frames = [fr.frame(i) for fr in iter_split(data, 'val') for i in range(0, len(fr), max(1, len(fr) // 3))]
+    frames = frames[:repeat]
+    print(f'{type(det).__name__}, {len(frames)} validation frames of {frames[0].shape}, 1 thread')
+    stages = {'patches': lambda f: Patches(f, det.config.segments)}
+    stages['patch statistics'] = lambda f, p=stages['patches']: PatchStats(p(f))
+    stages['regions (patches + stats + merging)'] = det.regions
+    stages['detect (+ classification, masks)'] = det.detect
+    stages['perception LSSG (detect + cloud + predicates + view)'] = builder.build
+    previous = 0.0
+    for name, fn in stages.items():
+        it = iter(range(10 ** 9))
+        ms = timed(lambda fn=fn, it=it: fn(frames[next(it) % len(frames)]), len(frames))
+        print(f'{name:<52} {ms:7.1f} ms  (+{ms - previous:5.1f})', flush=True)
+        previous = ms
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('part', choices=['resolution', 'speed'])
+    ap.add_argument('part', choices=['resolution', 'speed', 'perception'])
     ap.add_argument('--data', type=Path, default=Path('data/detector'))
     ap.add_argument('--weights', type=Path, default=None)
     ap.add_argument('--frames-per-scene', type=int, default=10)
@@ -92,8 +115,10 @@ def main() -> None:
     args = ap.parse_args()
     if args.part == 'resolution':
         resolution(args.data, args.frames_per_scene, args.threads)
-    else:
+    elif args.part == 'speed':
         speed(args.data, args.weights, args.repeat)
+    else:
+        perception(args.data, args.weights, args.repeat)
 
 
 if __name__ == '__main__':

@@ -22,6 +22,7 @@ PARAMS = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'params'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SIZE = {'width': 160, 'height': 160}
+FULL = {'width': 300, 'height': 300}    # the detector's training resolution (the sim_bridge default)
 LEARNED = {'detector': 'learned', 'predictor': 'geometric', 'min_pixels': 20}
 
 
@@ -36,13 +37,13 @@ def test_perception_node_with_the_learned_detector_ignores_ground_truth(nodes, p
     frames.publish(msg)
     graph = wait_until(lambda: next((g for g in list(graphs) if g.step == 0), None), 60, 'the local graph')
     local = msg_to_local_graph(graph)
-    assert 'detector=learned (onnxruntime)' in proc.output()
+    assert 'detector=segments' in proc.output()      # 'learned' is the shipped SGGen detector: segments
     assert len(local.graph.nodes) >= 2
     assert {n.label for n in local.graph.nodes.values()} & set(obs.instance_labels.values())
     for node in local.graph.nodes.values():
         assert node.label in CLASS_INDEX and 0 < node.score <= 1 and node.label in node.class_scores
     det = wait_until(lambda: next((d for d in list(detections) if d.step == 0), None), 30, 'the detections')
-    assert det.detector == 'learned' and len(det.detections) >= len(local.graph.nodes)
+    assert det.detector == 'segments' and len(det.detections) >= len(local.graph.nodes)
     assert (det.mask.width, det.mask.height) == (160, 160)
     assert proc.alive()
 
@@ -60,7 +61,7 @@ START = (-6, -6, 1)
 
 def test_sggen_pipeline_builds_a_global_graph_from_learned_detections(nodes, probe):
     nodes.start('essg_sim_bridge', 'sim_bridge', param_files=[str(PARAMS / 'sim_bridge.yaml')],
-                params={**SIZE, 'resend_timeout': 3.0})   # a frame sent before a match is sent again
+                params={**FULL, 'resend_timeout': 3.0})   # a frame sent before a match is sent again
     nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')], params=LEARNED)
     nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS / 'global_graph.yaml')])
     graphs = probe.subscribe('/essg/global_graph', SceneGraph, LATCHED, wait_for_publishers=1, timeout=60)
@@ -69,10 +70,12 @@ def test_sggen_pipeline_builds_a_global_graph_from_learned_detections(nodes, pro
     probe.wait_for_subscriber('/essg/frame')        # perception is up (it loads its network first)
     last = drive_fixed_path(probe, actions, graphs, 'FloorPlan1', START, ACTIONS)
     online = msg_to_graph(last)
-    sim = EmbeddedSimulator(SimConfig(**SIZE))
+    sim = EmbeddedSimulator(SimConfig(**FULL))
     sim.load('FloorPlan1')
     m = evaluate(online, sim.ground_truth())
-    assert len(online.nodes) >= 5 and m.tp_node >= 3, m   # node precision below 1 is SGGen's normal
+    # six frames: only objects detected in several of them are confirmed (the existence belief), and
+    # those are mostly right; unconfirmed candidates stay out of the published graph
+    assert m.tp_node >= 2 and m.p_node >= 0.5, m
 
 
 class FewViewpoints:
@@ -134,4 +137,8 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     relcls_env.reset(0)
     sggen_env.reset(0)
     assert [n.label for n in sggen_env.local.graph.nodes.values()] == [n.label for n in local.graph.nodes.values()]
+    # one frame of a learned detector: candidates, not yet confirmed (RelCls detections confirm at once)
+    assert sggen_env.fusion.candidates.nodes and relcls_env.fusion.graph.nodes
+    for _ in range(2):                      # the same view again (every action stays): evidence adds up
+        sggen_env.step(0)
     assert sggen_env.fusion.graph.nodes and sggen_env.metrics.p_node <= relcls_env.metrics.p_node

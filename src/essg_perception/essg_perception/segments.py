@@ -20,8 +20,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from essg_perception.frame import Frame
 
@@ -108,7 +106,7 @@ class Patches:
         self.depth = depth.ravel()
         idx = np.arange(h * w).reshape(h, w)
         cos_crease = np.float32(np.cos(np.radians(p.crease_deg)))
-        kept_a, kept_b, cut_a, cut_b, cut_f = [], [], [], [], []
+        kept, cut_a, cut_b, cut_f = [], [], [], []
         for sa, sb in _NEIGHBOURS:
             za, zb = depth[sa], depth[sb]
             ok = valid[sa] & valid[sb]
@@ -122,19 +120,13 @@ class Patches:
             ca, cb = colour[(slice(None), *sa)], colour[(slice(None), *sb)]
             dcol = np.abs(ca[0] - cb[0]) + np.abs(ca[1] - cb[1]) + np.abs(ca[2] - cb[2])
             cut = jump | crease | (dcol > p.colour)
-            keep = ok & ~cut
-            kept_a.append(idx[sa][keep])
-            kept_b.append(idx[sb][keep])
+            kept.append(ok & ~cut)
             m = ok & cut
             cut_a.append(idx[sa][m])
             cut_b.append(idx[sb][m])
             rel = gap[m] / np.maximum(near[m], 1e-3)
             cut_f.append(np.stack([rel, jump[m], cosine[m], concave[m], dcol[m]], axis=1))
-        a, b = np.concatenate(kept_a), np.concatenate(kept_b)
-        graph = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(h * w, h * w))
-        _, comp = connected_components(graph, directed=False)
-        comp = comp + 1
-        comp[~valid.ravel()] = 0
+        comp = _components(valid, kept)
         big = np.bincount(comp) >= p.min_patch
         big[0] = False
         renumber = np.cumsum(big) * big
@@ -147,6 +139,21 @@ class Patches:
         m = (la != lb) & (la > 0) & (lb > 0)
         self.pairs, self.pair_links, self.pair_link_means = _group_pairs(la[m], lb[m], feats[m],
                                                                          np.ones(int(m.sum())), self.n)
+
+
+def _components(valid: np.ndarray, kept: list[np.ndarray]) -> np.ndarray:
+    """(H * W,) connected patches 1..: pixels joined through the kept right / down links (0: no depth).
+
+    The links become the odd cells of a (2H - 1, 2W - 1) grid between the pixels' even cells, so one
+    4-connected labelling of that grid (OpenCV, linear time) is the graph's components.
+    """
+    h, w = valid.shape
+    grid = np.zeros((2 * h - 1, 2 * w - 1), np.uint8)
+    grid[::2, ::2] = valid
+    grid[::2, 1::2] = kept[0]
+    grid[1::2, ::2] = kept[1]
+    _, labels = cv2.connectedComponents(grid, connectivity=4, ltype=cv2.CV_32S)
+    return labels[::2, ::2].ravel()
 
 
 def _group_pairs(a: np.ndarray, b: np.ndarray, feats: np.ndarray, weights: np.ndarray, n: int
@@ -169,25 +176,22 @@ class PatchStats:
     def __init__(self, patches: Patches):
         n = patches.n
         lab = patches.labels.ravel()
-        region = lab - 1
-        order = np.argsort(region, kind='stable')
-        order = order[region[order] >= 0]
-        region = region[order]
-        starts = np.searchsorted(region, np.arange(n))
-        xyz = patches.xyz[:, order]
-        normal = patches.normals[:, order]
-        colour = patches.colour[:, order].astype(np.float64)
+        xyz, normal, colour = patches.xyz, patches.normals, patches.colour.astype(np.float64)
         nz = normal[2]
-        quantities = np.concatenate([np.ones((1, len(order))), xyz, normal, [nz > 0.8, nz < -0.8, np.abs(nz) < 0.3],
-                                     colour, colour * colour, patches.depth[None, order]]).T
+        quantities = (None, *xyz, *normal, nz > 0.8, nz < -0.8, np.abs(nz) < 0.3, *colour, *(colour * colour),
+                      patches.depth)
+        # per-patch sums by weighted counting (raster order, float64: the sums of one sorted pass)
+        self.sums = np.stack([np.bincount(lab, weights=q, minlength=n + 1)[1:] for q in quantities], axis=1)
+        order = np.argsort(lab, kind='stable')
+        order = order[lab[order] > 0]
+        starts = np.searchsorted(lab[order], np.arange(1, n + 1))
         rows, cols = np.divmod(order, patches.shape[1])
-        spatial = np.concatenate([xyz, [rows, cols]]).T
+        spatial = np.concatenate([xyz[:, order], [rows, cols]]).T
         if n:
-            self.sums = np.add.reduceat(quantities, starts, axis=0)
             self.lows = np.minimum.reduceat(spatial, starts, axis=0)
             self.highs = np.maximum.reduceat(spatial, starts, axis=0)
         else:
-            self.sums, self.lows, self.highs = np.zeros((0, 17)), np.zeros((0, 5)), np.zeros((0, 5))
+            self.lows, self.highs = np.zeros((0, 5)), np.zeros((0, 5))
         self.shape = patches.shape
 
 

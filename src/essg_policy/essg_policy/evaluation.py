@@ -8,6 +8,7 @@ from tqdm import tqdm
 
 from essg_graph.caption_metrics import CaptionEvaluator
 from essg_graph.captioning import Captioner
+from essg_graph.fusion import FusionParams
 from essg_graph.metrics import ResultsTable
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, Rollout, run_episode, start_viewpoints, traverse
@@ -57,18 +58,20 @@ def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> 
 def evaluate(policies: Sequence[str], scenes: Sequence[str], cache_root: Path, models: Path, *,
              starts: int = 3, seed: int = 0, predictor: str = 'gcn', with_traverse: bool = True,
              max_steps: int = 40, captions: bool = False, detector: str = 'relcls',
-             rules: ActingRules = DEFAULT_RULES) -> tuple[ResultsTable, list[Rollout]]:
+             rules: ActingRules = DEFAULT_RULES, fusion: FusionParams | None = None
+             ) -> tuple[ResultsTable, list[Rollout]]:
     """Every policy from the same seeded starts of every scene; Traverse once per scene.
 
     With ``captions``, each episode's streaming caption (essg_graph.captioning, updated after
     every fused frame as the captioner node does) is kept in ``Rollout.caption``. ``detector``
-    'relcls' (the paper's RelCls setting) or a detector's cached nodes (SGGen, see CachedEpisode).
+    'relcls' (the paper's RelCls setting) or a detector's cached nodes (SGGen, see CachedEpisode);
+    ``fusion``: the global graph's parameters (default: global_graph's defaults).
     """
     made = {name: make_policy(name, models, rules) for name in policies}
     table, rollouts = ResultsTable(), []
     for scene in tqdm(scenes, desc='evaluate', unit='scene'):
         cache = SceneCache.open(cache_root, scene)
-        env = CachedEpisode(cache, predictor=predictor, max_steps=max_steps, detector=detector)
+        env = CachedEpisode(cache, predictor=predictor, max_steps=max_steps, detector=detector, fusion=fusion)
         for k, start in enumerate(start_viewpoints(cache, starts, seed)):
             for name, policy in made.items():
                 captioner = Captioner() if captions else None
