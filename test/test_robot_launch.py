@@ -151,3 +151,17 @@ def test_essg_launch_robot_runs_on_a_simulated_robot(ros_env, nodes, probe, tmp_
     assert ({'/camera/color/image_raw', '/odom', '/essg/frame', '/essg/global_graph', '/essg/goal'}
             <= set(summary.topics))
     assert summary.stats['totals']['received'] == summary.stats['totals']['written']
+
+
+def test_respawn_translates_to_ros_launch(tmp_path):
+    """respawn / respawn_delay / respawn_max_retries are ROS launch's own; a required node's Shutdown comes
+    at the exit that has no respawn left; every node gets the launch's ESSG_STATE_DIR."""
+    config = load(ROBOT)
+    actions = {a.kwargs['name']: a for a in launch_actions(config, tmp_path, state_dir=tmp_path / 'state')}
+    graph, policy, recorder = actions['global_graph'], actions['policy'], actions['recorder']
+    assert (graph.kwargs['respawn'], graph.kwargs['respawn_delay'], graph.kwargs['respawn_max_retries']) == \
+        (True, 1.0, 3)
+    assert [graph.ends_launch(n) for n in (1, 3, 4)] == [False, False, True]
+    assert 'respawn' not in policy.kwargs and policy.ends_launch(1)
+    assert recorder.kwargs['respawn'] and not any(recorder.ends_launch(n) for n in (1, 4, 9))   # not required
+    assert all(a.kwargs['additional_env']['ESSG_STATE_DIR'] == str(tmp_path / 'state') for a in actions.values())

@@ -5,6 +5,9 @@
 # installed copy pointing here): ros2_ws/params/<node>.yaml, then the inline values below (the last
 # one wins). docs/demo.md explains the arguments; `essg demo` chooses policy and predictor for you
 # (the trained checkpoints when installed, else the frontier baseline and the geometric rules).
+# Faults (docs/launch.md): every node death is reported. perception, global_graph (it resumes its
+# persisted graph) and the captioner are respawned; sim_bridge and the policy hold the episode
+# (the agent, the step, the policy's memory), so their death ends the launch, as the recorder's does.
 arguments:
   scene: FloorPlan26          # held-out test floorplan (split test: FloorPlan26-30, 226-230, ...)
   seed: '0'                   # seed of the random start (auto_reset) and of the random policy
@@ -25,6 +28,7 @@ parameters:
 nodes:
   - package: essg_sim_bridge
     executable: sim_bridge
+    # no respawn: a new sim_bridge would not know the running episode (agent, step, sim time)
     parameters:
       - ../../../ros2_ws/params/sim_bridge.yaml
       - {scene: $(arg scene), seed: $(arg seed), random_start: true, auto_reset: $(arg auto_reset),
@@ -32,28 +36,42 @@ nodes:
          resend_timeout: $(arg resend_timeout)}
   - package: essg_perception
     executable: perception
+    # stateless per frame: sim_bridge resends the current frame (resend_timeout) to the new one
+    respawn: true
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/perception.yaml
       - {predictor: $(arg predictor), detector: $(arg detector)}
   - package: essg_graph
     executable: global_graph
+    # resumes the graph it persisted in the launch's state directory (docs/fusion.md, "Persistence")
+    respawn: true
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/global_graph.yaml
   - package: essg_policy
     executable: policy
+    # no respawn: the learned policy's memory (LSTM state) of the episode is not persisted
     parameters:
       - ../../../ros2_ws/params/policy.yaml
       - {policy: $(arg policy), max_steps: $(arg max_steps), seed: $(arg seed), mode: lockstep}
   - package: essg_graph
     executable: captioner
     required: false             # captions are a by-product: the episode goes on without them
+    respawn: true               # starts again from the latched global graph
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/captioner.yaml
       # one caption_delta per captioned step (empty when nothing new): `essg demo` waits for the last one
       - {publish_empty_deltas: true}
   - package: essg_bringup
     executable: recorder
-    required: false             # the episode goes on if the recorder stops (disk full, ...)
+    # the bag is the demo's record of the whole episode: when the recorder dies the launch ends
+    # (exit 128 + signal); its bag reads up to the last flushed chunk (docs/recording.md)
+    required: true
     parameters:
       - ../../../ros2_ws/params/recorder.yaml
       # every topic; bag timestamps are receive times on the wall clock even under use_sim_time,

@@ -5,6 +5,8 @@
 # Parameter files are relative to this file (the source tree; colcon --symlink-install keeps
 # the installed copy pointing here): ros2_ws/params/<node>.yaml, then the robot's overrides in
 # ros2_ws/params/robot/<node>.yaml, then the inline values below (the last one wins).
+# Faults (docs/launch.md): every node death is reported; rgbd_sync, perception, global_graph (it
+# resumes its persisted graph), the captioner and the recorder (into a new bag) are respawned.
 arguments:
   # the robot's topics (default: a RealSense D4xx with colour-aligned depth and wheel odometry)
   color_topic: /camera/camera/color/image_raw
@@ -29,6 +31,9 @@ parameters:
 nodes:
   - package: essg_perception
     executable: rgbd_sync
+    respawn: true                   # stateless: it syncs the next colour/depth/pose set
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/rgbd_sync.yaml
       - ../../../ros2_ws/params/robot/rgbd_sync.yaml
@@ -39,12 +44,18 @@ nodes:
          camera_convention: $(arg camera_convention)}
   - package: essg_perception
     executable: perception
+    respawn: true
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/perception.yaml
       - ../../../ros2_ws/params/robot/perception.yaml
       - {predictor: $(arg predictor)}
   - package: essg_graph
     executable: global_graph
+    respawn: true                   # resumes its persisted graph (docs/fusion.md, "Persistence")
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/global_graph.yaml
       - ../../../ros2_ws/params/robot/global_graph.yaml
@@ -58,11 +69,19 @@ nodes:
   - package: essg_graph
     executable: captioner
     required: false                 # captions are a by-product: the graph goes on without them
+    respawn: true
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/captioner.yaml
   - package: essg_bringup
     executable: recorder
     required: false                 # the graph goes on if the recorder stops (disk full, ...)
+    # respawned into a new bag (the default bag_name '' is essg_<date>_<time>); with a fixed
+    # bag_name the new recorder refuses to overwrite the old bag and stays stopped (reported)
+    respawn: true
+    respawn_delay: 1.0
+    respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/recorder.yaml
       - ../../../ros2_ws/params/robot/recorder.yaml

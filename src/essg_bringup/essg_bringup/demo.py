@@ -39,7 +39,7 @@ from essg_bringup.episodes import read_episodes
 from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import load, resolve_launch_file
 from essg_bringup.launcher import Launcher, LaunchError
-from essg_bringup.process import ros_env, stop_all
+from essg_bringup.process import ros_env
 from essg_bringup.report import ReportInputs, write_report
 from essg_bringup.testing import HarnessError, RosProbe, wait_until
 from essg_common.qos import LATCHED, keep_last
@@ -56,7 +56,6 @@ LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_
 # ... and what the recorder must not miss (volatile topics of step 0, latched ones it would get anyway)
 RECORDED = ['/essg/frame', '/essg/local_graph', '/essg/global_graph', '/essg/graph_update', '/essg/action',
             '/essg/episode', '/essg/ground_truth', '/odom', '/essg/caption', '/essg/caption_delta']
-OPTIONAL = ('captioner',)        # the episode goes on without these (the recorder is checked apart)
 
 
 class DemoError(EssgBringupError):
@@ -204,8 +203,8 @@ class DemoGraph:
             self.probe = None
         codes: dict[str, int] = {}
         if self.launch is not None:
-            graph = [p for p in self.launch.processes if p.name != 'recorder']
-            codes.update(stop_all(graph, timeout=20.0))
+            graph = [p.name for p in self.launch.processes if p.name != 'recorder']
+            codes.update(self.launch.stop_nodes(graph, timeout=20.0))
             codes.update(self.launch.shutdown(timeout=30.0))
             self.launch = None
         return codes
@@ -215,12 +214,17 @@ class DemoGraph:
         return next(p for p in self.launch.processes if p.name == name)
 
     def check_alive(self) -> None:
-        """DemoError naming the node, with its last lines, when a node the episode needs has exited."""
-        for proc in self.launch.processes:
-            code = proc.poll()
-            if code is not None and proc.name not in OPTIONAL:
-                tail = '\n'.join(list(proc.lines)[-20:])
-                raise DemoError(f'node {proc.name} exited with code {code}:\n{tail}')
+        """Let the launcher deal with dead nodes (report, respawn); DemoError when one the episode needs is gone.
+
+        The respawn policy is the launch file's (demo.yaml): perception, global_graph and the
+        captioner come back; sim_bridge, the policy and the recorder are required.
+        """
+        code = self.launch.supervise()
+        if code is not None:
+            death = next(d for d in reversed(self.launch.deaths) if d.action == 'shutdown')
+            proc = next(p for p in self.launch.processes if p.name == death.name)
+            tail = '\n'.join(list(proc.lines)[-20:])
+            raise DemoError(f'node {self.launch.exit_reason}:\n{tail}')
 
     # readiness -------------------------------------------------------------------------------
     def wait_ready(self) -> None:
@@ -306,18 +310,21 @@ class DemoGraph:
         """
         warnings = []
         final = int(status.step)
+
+        def supervised(condition):   # the launcher goes on respawning (and reporting) while we wait
+            return lambda: self.check_alive() or condition()
         try:
-            wait_until(lambda: self.latest_step() >= final, timeout, f'the global graph of step {final}')
+            wait_until(supervised(lambda: self.latest_step() >= final), timeout, f'the global graph of step {final}')
         except HarnessError as exc:
             warnings.append(str(exc))
         # one caption delta per step 0..final (publish_empty_deltas)
         try:
-            wait_until(lambda: len(self.deltas) - self.deltas_at_reset >= final + 1, timeout,
+            wait_until(supervised(lambda: len(self.deltas) - self.deltas_at_reset >= final + 1), timeout,
                        f'the caption of step {final}')
         except HarnessError as exc:
             warnings.append(str(exc))
         try:
-            wait_until(self._recorder_caught_up, timeout, 'the recorder to receive the last messages',
+            wait_until(supervised(self._recorder_caught_up), timeout, 'the recorder to receive the last messages',
                        interval=0.2)
         except HarnessError as exc:
             warnings.append(str(exc))

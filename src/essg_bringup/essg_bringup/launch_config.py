@@ -16,9 +16,16 @@ A launch file is YAML::
         remappings: {/essg/frame: /robot/frame}
         arguments: []          # extra command-line arguments before --ros-args
         env: {}                # extra environment variables
-        required: true         # when it exits, everything is shut down (default true)
+        required: true         # when it exits (for good), everything is shut down (default true)
+        respawn: false         # start it again when it exits (ROS launch's respawn; default false)
+        respawn_delay: 1.0     # seconds to wait before each respawn (ROS launch's respawn_delay; default 0)
+        respawn_max_retries: 3 # respawns at most (ROS launch's respawn_max_retries; -1 = forever; default 3)
       - name: probe            # any other program (a ROS node or not), like ExecuteProcess:
         cmd: [python3, tools/probe.py]   # relative paths are taken from the launch file's directory
+
+A node with ``respawn`` that exits while the launch runs is started again with the same command
+line after ``respawn_delay`` seconds, up to ``respawn_max_retries`` times; after that a
+``required`` node ends the launch and any other stays stopped (docs/launch.md).
 
 ``$(arg NAME)`` and ``$(env NAME)`` / ``$(env NAME default)`` are substituted in every string.
 Parameter files are ROS 2 parameter files (``node_name: {ros__parameters: {...}}``, ``/**``
@@ -61,6 +68,9 @@ class NodeSpec:
     arguments: list[str] = field(default_factory=list)
     env: dict[str, str] = field(default_factory=dict)
     required: bool = True
+    respawn: bool = False
+    respawn_delay: float = 0.0
+    respawn_max_retries: int = 3
 
     @property
     def fqn(self) -> str:
@@ -166,7 +176,8 @@ def _node(path: Path, raw: Any, common: list, index: int) -> NodeSpec:
     if not isinstance(raw, dict):
         raise LaunchConfigError(f'{where}: must be a mapping')
     unknown = set(raw) - {'package', 'executable', 'cmd', 'name', 'namespace', 'parameters',
-                          'remappings', 'arguments', 'env', 'required'}
+                          'remappings', 'arguments', 'env', 'required', 'respawn', 'respawn_delay',
+                          'respawn_max_retries'}
     if unknown:
         raise LaunchConfigError(f'{where}: unknown keys {sorted(unknown)}')
     cmd = [str(c) for c in raw.get('cmd') or []]
@@ -182,7 +193,11 @@ def _node(path: Path, raw: Any, common: list, index: int) -> NodeSpec:
                     remappings={str(k): str(v) for k, v in (raw.get('remappings') or {}).items()},
                     arguments=[str(a) for a in raw.get('arguments') or []],
                     env={str(k): str(v) for k, v in (raw.get('env') or {}).items()},
-                    required=bool(raw.get('required', True)))
+                    required=_flag(raw.get('required', True), f'{where}: required'),
+                    respawn=_flag(raw.get('respawn', False), f'{where}: respawn'),
+                    respawn_delay=_number(raw.get('respawn_delay', 0.0), f'{where}: respawn_delay', float, 0),
+                    respawn_max_retries=_number(raw.get('respawn_max_retries', 3), f'{where}: respawn_max_retries',
+                                                int, -1))
     for entry in list(common) + list(raw.get('parameters') or []):
         if isinstance(entry, dict):
             spec.inline_params.update(entry)
@@ -194,3 +209,26 @@ def _node(path: Path, raw: Any, common: list, index: int) -> NodeSpec:
         else:
             raise LaunchConfigError(f'{where}: a parameters entry must be a file name or a mapping')
     return spec
+
+
+def _flag(value: Any, what: str) -> bool:
+    """A YAML boolean (or the strings true/false of a substituted argument); LaunchConfigError otherwise."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.strip().lower() in ('true', 'false'):
+        return value.strip().lower() == 'true'
+    raise LaunchConfigError(f'{what} must be true or false, got {value!r}')
+
+
+def _number(value: Any, what: str, kind: type, low: float) -> Any:
+    """A number of ``kind`` (int or float) that is at least ``low``; LaunchConfigError otherwise."""
+    try:
+        if isinstance(value, bool) or (kind is int and isinstance(value, float) and not value.is_integer()):
+            raise ValueError
+        number = kind(value)
+    except (TypeError, ValueError):
+        raise LaunchConfigError(f'{what} must be {"an integer" if kind is int else "a number"}, '
+                                f'got {value!r}') from None
+    if not number >= low:
+        raise LaunchConfigError(f'{what} must be >= {low}, got {value!r}')
+    return number

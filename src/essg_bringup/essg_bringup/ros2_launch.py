@@ -6,6 +6,13 @@
 (``cmd`` entries). This module builds those keyword arguments without importing launch or
 launch_ros (not on PyPI), so the translation is unit-tested here; the launch file only
 instantiates the classes.
+
+Respawn maps one to one: ``respawn``, ``respawn_delay`` and ``respawn_max_retries`` are the
+keyword arguments of the same names of ``ExecuteProcess`` / ``Node`` (Jazzy). ROS launch runs a
+node's ``on_exit`` at every exit, respawned or not, so a required node's Shutdown is decided by
+:meth:`LaunchAction.ends_launch` (the launch ends at the exit that has no respawn left), as
+`essg launch` does. Every node gets ``ESSG_STATE_DIR`` (one directory per launch) like
+`essg launch` gives it, so a respawned global_graph continues with its graph.
 """
 from __future__ import annotations
 
@@ -26,6 +33,20 @@ class LaunchAction:
     kind: str                      # 'node' (launch_ros.actions.Node) or 'process' (ExecuteProcess)
     kwargs: dict[str, Any] = field(default_factory=dict)
     required: bool = True
+
+    def ends_launch(self, exits: int) -> bool:
+        """Whether the ``exits``-th exit of this node (1 = the first) shuts the launch down.
+
+        A required node without respawn: its first exit; with respawn: the exit after its
+        ``respawn_max_retries`` respawns (never, when that is negative); a node that is not
+        required: none.
+        """
+        if not self.required:
+            return False
+        if not self.kwargs.get('respawn'):
+            return True
+        retries = int(self.kwargs.get('respawn_max_retries', -1))
+        return 0 <= retries < exits
 
 
 def node_kwargs(spec: NodeSpec) -> dict[str, Any]:
@@ -49,7 +70,16 @@ def node_kwargs(spec: NodeSpec) -> dict[str, Any]:
         kwargs['arguments'] = list(spec.arguments)
     if spec.env:
         kwargs['additional_env'] = dict(spec.env)
+    kwargs.update(respawn_kwargs(spec))
     return kwargs
+
+
+def respawn_kwargs(spec: NodeSpec) -> dict[str, Any]:
+    """``respawn``, ``respawn_delay``, ``respawn_max_retries`` of ExecuteProcess / Node (empty without respawn)."""
+    if not spec.respawn:
+        return {}
+    return {'respawn': True, 'respawn_delay': float(spec.respawn_delay),
+            'respawn_max_retries': int(spec.respawn_max_retries)}
 
 
 def process_kwargs(spec: NodeSpec, param_dir: Path) -> dict[str, Any]:
@@ -58,13 +88,22 @@ def process_kwargs(spec: NodeSpec, param_dir: Path) -> dict[str, Any]:
                               'emulate_tty': True}
     if spec.env:
         kwargs['additional_env'] = dict(spec.env)
+    kwargs.update(respawn_kwargs(spec))
     return kwargs
 
 
-def launch_actions(config: LaunchConfig, param_dir: Path) -> list[LaunchAction]:
-    """The actions of every node of ``config``; ``cmd`` entries' inline parameters go to ``param_dir``."""
-    return [LaunchAction('process', process_kwargs(spec, param_dir), spec.required) if spec.cmd
-            else LaunchAction('node', node_kwargs(spec), spec.required) for spec in config.nodes]
+def launch_actions(config: LaunchConfig, param_dir: Path, state_dir: Path | None = None) -> list[LaunchAction]:
+    """The actions of every node of ``config``; ``cmd`` entries' inline parameters go to ``param_dir``.
+
+    ``state_dir``: given to every node as ``ESSG_STATE_DIR`` (unless its entry sets one).
+    """
+    actions = [LaunchAction('process', process_kwargs(spec, param_dir), spec.required) if spec.cmd
+               else LaunchAction('node', node_kwargs(spec), spec.required) for spec in config.nodes]
+    if state_dir is not None:
+        for action in actions:
+            env = action.kwargs.setdefault('additional_env', {})
+            env.setdefault('ESSG_STATE_DIR', str(state_dir))
+    return actions
 
 
 def load_with_launch_configurations(path: str | Path, configurations: Mapping[str, str]) -> LaunchConfig:
@@ -79,4 +118,4 @@ def load_with_launch_configurations(path: str | Path, configurations: Mapping[st
 
 
 __all__ = ['LaunchAction', 'LaunchConfigError', 'launch_actions', 'load_with_launch_configurations',
-           'node_kwargs', 'process_kwargs']
+           'node_kwargs', 'process_kwargs', 'respawn_kwargs']

@@ -5,7 +5,8 @@ install: the same file, read with the same schema (essg_bringup.launch_config), 
 launchers start the same nodes with the same parameters. ``config`` is a file name of
 essg_bringup's config/ (``robot``, ``robot.yaml``) or a path; every argument the YAML declares
 can be given as ``name:=value``. A node marked ``required`` (the default) shuts the whole
-launch down when it exits, as `essg launch` does.
+launch down when it exits for good (after its respawns, when it has ``respawn: true``), as
+`essg launch` does; every node gets ``ESSG_STATE_DIR`` (one directory per launch).
 """
 import tempfile
 from pathlib import Path
@@ -26,12 +27,24 @@ def _actions(context):
     config = load_with_launch_configurations(path, context.launch_configurations)
     param_dir = Path(tempfile.mkdtemp(prefix='essg-ros2-launch-'))   # inline parameters of cmd entries
     out = []
-    for action in launch_actions(config, param_dir):
+    for action in launch_actions(config, param_dir, state_dir=param_dir / 'state'):
         kwargs = dict(action.kwargs)
         if action.required:
-            kwargs['on_exit'] = Shutdown(reason=f'{kwargs["name"]} exited (required)')
+            kwargs['on_exit'] = _shutdown_when_done(action, kwargs['name'])
         out.append(Node(**kwargs) if action.kind == 'node' else ExecuteProcess(**kwargs))
     return out
+
+
+def _shutdown_when_done(action, name):
+    """on_exit runs at every exit: shut down at the one that has no respawn left (LaunchAction.ends_launch)."""
+    exits = [0]
+
+    def on_exit(_event, _context):
+        exits[0] += 1
+        if action.ends_launch(exits[0]):
+            return Shutdown(reason=f'{name} exited (required)')
+        return None
+    return on_exit
 
 
 def generate_launch_description():

@@ -19,7 +19,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the launch file's nodes until Ctrl-C or ``--timeout``; return the launch's exit status (1 on errors)."""
+    """Run the launch file's nodes until Ctrl-C or ``--timeout``; return the launch's exit status.
+
+    0 after Ctrl-C, SIGTERM or ``--timeout``; the exit code of the required node that ended the launch,
+    or 128 + N when signal N killed it (also when it died before the graph was up); 1 on other errors.
+    """
     from essg_bringup.launch_config import LaunchConfigError, load, parse_overrides, resolve_launch_file
     from essg_bringup.launcher import Launcher, LaunchError
 
@@ -28,6 +32,9 @@ def run(args: argparse.Namespace) -> int:
         with Launcher(config, up_timeout=args.up_timeout) as launch:
             launch.wait_until_up()
             return launch.spin(timeout=args.timeout)
-    except (LaunchConfigError, LaunchError) as exc:
+    except LaunchError as exc:
+        print(f'essg launch: {exc}', file=sys.stderr)
+        return exc.exit_code or 1     # a node that died at start: its status (2: bad parameters)
+    except LaunchConfigError as exc:
         print(f'essg launch: {exc}', file=sys.stderr)
         return 1
