@@ -5,6 +5,9 @@
     frame_id: map                 # frame of every box and point; LSSGs in another frame are dropped
     output_dir: ''                # save_graph: relative/empty paths go here ('' = $ESSG_ROOT/out/graphs)
     queue_depth: 5                # local graphs held while fusing (reliable, keep-last)
+    state_dir: ''                 # snapshot of the graph, resumed at start ('' = $ESSG_STATE_DIR/<node> when set,
+                                  # as essg launch does, else none); docs/fusion.md, Persistence
+    state_every: 1                # snapshot after every N fused local graphs (before publishing) and at shutdown
     publish_period: 0.0           # s; >0: global_graph + graph_markers at most this often (every step is still
                                   # fused and its graph_update sent); 0: after every step (lock-step)
     markers:

@@ -12,6 +12,11 @@ stale and dropped, unless it is a step 0: its source restarted); one of an (epis
 already fused is not fused again (the graph is re-published instead). Bad input (points of
 unknown nodes, NaN, unknown labels, a foreign frame) is logged and dropped. The fusion
 itself is essg_graph.fusion; its parameters are ROS parameters ``fusion.<name>``.
+
+Persistence (docs/fusion.md): with a state directory (``state_dir``, or ``$ESSG_STATE_DIR/<node>``
+that `essg launch` sets) the whole fusion state is written after every ``state_every`` fused
+local graphs, before their graph is published, and at shutdown (essg_graph.persistence); a node
+that starts and finds a snapshot continues its graph, so a respawn after a crash loses nothing.
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -38,6 +44,7 @@ from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
+from essg_graph.persistence import SNAPSHOT_FILE, Snapshot, SnapshotError, load_snapshot, save_snapshot
 from essg_interfaces.msg import GraphStats, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.srv import GetGraph, SaveGraph
@@ -57,6 +64,11 @@ class GlobalGraphParams(Config):
         'camera period', low=0.0)
     queue_depth: int = param(5, 'local graphs held while fusing (reliable, keep-last): a free-running camera that '
                              'outpaces fusion for a moment loses none within this many', low=1)
+    state_dir: str = param('', "directory of the graph's snapshot (docs/fusion.md, Persistence): a node that starts "
+                           "and finds one continues its graph; '' = $ESSG_STATE_DIR/<node name> when set (essg launch "
+                           'gives each launch its own), else no persistence')
+    state_every: int = param(1, 'write the snapshot after every this many fused local graphs (before their graph is '
+                             'published) and at shutdown; 0 = at shutdown only', low=0)
 
 
 @dataclass(frozen=True)
@@ -110,12 +122,18 @@ class GlobalGraphNode(Node):
         self._episode: int | None = None
         self._fused_steps: set[int] = set()
         self._last_msg: SceneGraphMsg | None = None
+        self.state_file = self._state_file(p.state_dir)
+        self.state_every = p.state_every
+        self._unsaved = 0                         # fused local graphs not yet in the snapshot
+        self._resumed: Snapshot | None = None     # until the first local graph after a resume
+        self.fused = self.dropped = 0
+        if self.state_file is not None:
+            self._resume()
 
         self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
         self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', UPDATES)
         self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
         self.pub_stats = self.create_publisher(GraphStats, 'essg/graph_stats', UPDATES)
-        self.fused = self.dropped = 0
         self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth))
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
@@ -126,7 +144,7 @@ class GlobalGraphNode(Node):
             # steady time: under use_sim_time a replay without /clock would never fire a ROS-time timer
             self.create_timer(min(self.publish_period, 0.1), self._publish_pending,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._publish_graph(None)
+        self._publish_graph(self._last_msg)
         self.get_logger().info(f'global graph ready (frame {self.frame_id}, alignment {self.params.alignment}, '
                                f'threshold {self.params.alignment_threshold})')
 
@@ -140,6 +158,11 @@ class GlobalGraphNode(Node):
             self.dropped += 1
             return
         new_episode = self._episode is None or msg.episode != self._episode
+        resumed, self._resumed = self._resumed, None
+        if resumed is not None and not new_episode and msg.step == 0 and resumed.last_step > 0:
+            log.info(f'{where}: step 0 of the resumed episode (resumed at step {resumed.last_step}): its source '
+                     'restarted; a new global graph')
+            new_episode = True
         if new_episode and self._episode is not None and msg.episode < self._episode and msg.step != 0:
             # a late message of an earlier episode; a restarted source begins again at step 0
             log.warning(f'{where} is stale (the current episode is {self._episode}); dropped')
@@ -174,11 +197,14 @@ class GlobalGraphNode(Node):
             self.fusion, self._episode, self._fused_steps = fusion, msg.episode, set()
         self._fused_steps.add(msg.step)
         self._last_msg = msg
+        self.fused += 1
+        self._unsaved += 1
+        if self.state_every and self._unsaved >= self.state_every:
+            self.save_state()     # before the graph goes out: what others act on is on disk
         self.pub_update.publish(fusion_step_to_msg(result, header=self._header(msg)))
         self._pending = msg
         self._publish_pending()
         g = fusion.graph
-        self.fused += 1
         self.pub_stats.publish(GraphStats(
             header=self._header(msg), episode=msg.episode, step=msg.step, nodes=len(g.nodes), edges=len(g.edges),
             candidates=len(fusion.candidates.nodes) - len(g.nodes), removed=result.count(Op.REMOVE),
@@ -208,6 +234,72 @@ class GlobalGraphNode(Node):
         self._published_at = time.monotonic()
         self.pub_graph.publish(self._graph_msg(source))
         self.pub_markers.publish(self.markers.build(self.fusion.graph, stamp=self._header(source).stamp))
+
+    # persistence ----------------------------------------------------------------------------------
+    def _state_file(self, state_dir: str) -> Path | None:
+        """The snapshot file: under ``state_dir``, else $ESSG_STATE_DIR/<node name>, else None (no persistence)."""
+        if state_dir:
+            return Path(os.path.expanduser(state_dir)) / SNAPSHOT_FILE
+        root = os.environ.get('ESSG_STATE_DIR', '')
+        if not root:
+            return None
+        return Path(root) / self.get_fully_qualified_name().strip('/').replace('/', '_') / SNAPSHOT_FILE
+
+    def _resume(self) -> None:
+        """Continue the graph of the snapshot in the state directory, if there is a usable one."""
+        log = self.get_logger()
+        if not self.state_file.is_file():
+            log.info(f'persisting the global graph to {self.state_file} (every {self.state_every} fused local '
+                     f'graphs and at shutdown)' if self.state_every else
+                     f'persisting the global graph to {self.state_file} at shutdown')
+            return
+        try:
+            snap = load_snapshot(self.state_file, self.params)
+        except SnapshotError as exc:
+            log.error(f'not resuming the persisted graph: {exc}; starting with an empty one')
+            return
+        self.fusion, self._episode, self._fused_steps = snap.fusion, snap.episode, set(snap.fused_steps)
+        self.fused = int(snap.extra.get('fused', 0))
+        self.dropped = int(snap.extra.get('dropped', 0))
+        self._resumed = snap
+        if snap.episode is not None:   # what the graph's messages take from their source: stamp, camera pose
+            source = SceneGraphMsg(header=Header(frame_id=self.frame_id, stamp=Time(sec=snap.stamp[0],
+                                                                                  nanosec=snap.stamp[1])),
+                                   episode=snap.episode, step=max(snap.last_step, 0),
+                                   scene=self.fusion.graph.scene)
+            pose = snap.extra.get('camera_pose')
+            if isinstance(pose, list) and len(pose) == 7:
+                p, q = source.camera_pose.position, source.camera_pose.orientation
+                p.x, p.y, p.z, q.x, q.y, q.z, q.w = (float(v) for v in pose)
+            self._last_msg = source
+        g = self.fusion.graph
+        log.warning(f'resumed the global graph of episode {snap.episode} ({g.scene or "no scene"}) at step '
+                    f'{snap.last_step} from {self.state_file} (written {max(0.0, time.time() - snap.saved_at):.1f} s '
+                    f'ago): {len(g.nodes)} nodes, {len(g.edges)} edges, '
+                    f'{len(self.fusion.candidates.nodes) - len(g.nodes)} candidates')
+
+    def save_state(self) -> None:
+        """Write the snapshot now (atomically); an error is logged, never fatal."""
+        if self.state_file is None:
+            return
+        extra = {'fused': self.fused, 'dropped': self.dropped, 'node': self.get_fully_qualified_name()}
+        stamp = (0, 0)
+        if self._last_msg is not None:
+            stamp = (self._last_msg.header.stamp.sec, self._last_msg.header.stamp.nanosec)
+            p, q = self._last_msg.camera_pose.position, self._last_msg.camera_pose.orientation
+            extra['camera_pose'] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+        snap = Snapshot(self.fusion, self._episode, set(self._fused_steps), stamp=stamp, extra=extra)
+        try:
+            save_snapshot(self.state_file, snap)
+            self._unsaved = 0
+        except SnapshotError as exc:
+            self.get_logger().error(f'{exc}; the graph goes on unpersisted', throttle_duration_sec=10.0)
+
+    def on_shutdown(self) -> None:
+        """The last snapshot (a clean stop leaves the graph on disk for the next start)."""
+        if self.state_file is not None and (self._unsaved or not self.state_file.exists()) \
+                and self._episode is not None:
+            self.save_state()
 
     # services -------------------------------------------------------------------------------------
     def on_get_graph(self, request, response):
@@ -244,6 +336,9 @@ class GlobalGraphNode(Node):
         n = len(self.fusion.graph.nodes)
         self.fusion.reset()
         self._episode, self._fused_steps, self._last_msg, self._pending = None, set(), None, None
+        self._resumed, self._unsaved = None, 0
+        if self.state_file is not None:
+            self.state_file.unlink(missing_ok=True)   # a respawn must not bring the old graph back
         self._publish_graph(None)
         response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
         self.get_logger().info(response.message)
@@ -252,7 +347,8 @@ class GlobalGraphNode(Node):
 
 def main(args=None) -> int:
     """Run the global graph node until shutdown; return the process exit status."""
-    return run_node(GlobalGraphNode, 'global_graph', config_errors=(EssgError,), args=args)
+    return run_node(GlobalGraphNode, 'global_graph', config_errors=(EssgError,), args=args,
+                    on_exit=GlobalGraphNode.on_shutdown)
 
 
 if __name__ == '__main__':
