@@ -164,6 +164,16 @@ def test_a_bag_whose_recorder_was_killed_reads_and_recovers(tmp_path):
     writer.close()
 
 
+def test_an_unfinished_bag_that_is_not_mcap_is_refused(tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'bag_0.mcap').write_bytes(b'')           # the recorder just created it: an empty bag so far
+    assert summarize(bag).message_count == 0 and list(read_messages(bag)) == []
+    (bag / 'bag_0.mcap').write_bytes(b'not an mcap file at all')
+    with pytest.raises(BagError, match='not an MCAP file'):
+        summarize(bag)
+
+
 def test_bag_recorder_counts_everything(tmp_path):
     rec = BagRecorder(tmp_path / 'bag')
     rec.start()

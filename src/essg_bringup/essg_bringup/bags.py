@@ -377,8 +377,15 @@ def _records(file: Path) -> Iterator:
             return   # a chunk or record cut by the kill: everything before it was yielded
 
 
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
 def _scan(file: Path) -> _Scan:
     scan = _Scan({}, {}, {})
+    with file.open('rb') as stream:
+        head = stream.read(len(_MCAP_MAGIC))
+    if not _MCAP_MAGIC.startswith(head):   # (a file just created may hold less than the magic yet)
+        raise BagError(f'cannot read bag {file.parent}: {file.name} is not an MCAP file')
     schemas: dict[int, Schema] = {}
     try:
         for record in _records(file):
