@@ -117,9 +117,10 @@ def test_max_steps_resend_and_bad_input(nodes, probe):
     wait_until(lambda: any(s.state == EpisodeStatus.FAILED for s in status), 10, 'FAILED status')
     assert not reset(probe, scene='FloorPlan201', random_start=False, start_x=math.nan).success
 
-    res = reset(probe, scene='FloorPlan201', random_start=False, start_x=1.13, start_y=2.6, start_yaw=1.4)
+    # off the grid on free floor (1.13, 2.6 is inside the dining table: refused since issue 18)
+    res = reset(probe, scene='FloorPlan201', random_start=False, start_x=2.84, start_y=0.85, start_yaw=1.4)
     assert res.success, res.message
-    assert res.start_x / 0.25 == pytest.approx(round(res.start_x / 0.25))   # snapped to the grid
+    assert (res.start_x, res.start_y) == pytest.approx((2.75, 0.75))   # snapped to the grid
     assert res.start_yaw == pytest.approx(math.pi / 2)
     frame_with(frames, 0, count=2)   # no action within resend_timeout: frame 0 again
 

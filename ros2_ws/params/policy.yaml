@@ -11,3 +11,4 @@
     sample: false             # sample the learned policy instead of its most likely action
     min_steps: 35             # learned policies: a stop before this step is not taken (0 = the paper's plain argmax)
     avoid_blocked: true       # learned policies: after a move that left the camera in place, not the same action again
+    input_timeout: 5.0        # s: warn (naming the missing topics) when a step's inputs stay incomplete this long; 0: never

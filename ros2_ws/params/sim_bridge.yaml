@@ -9,6 +9,7 @@
     start_x: 0.0               # ... or this start pose (map, snapped to the 0.25 m grid / 90 deg)
     start_y: 0.0
     start_yaw: 0.0
+    start_snap_distance: 0.5   # m: a requested start (reset_episode, auto_reset) snaps to a reachable cell only this near
     width: 300                 # image size (px)
     height: 300
     fov_deg: 90.0              # vertical field of view (deg)

@@ -10,20 +10,23 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from essg_common.config import Config, param
-from essg_common.errors import EssgError
+from essg_common.errors import ConfigError, EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
 from essg_common.share import package_root, share_dir
+from essg_common.throttle import ReasonThrottle
 from essg_graph.conversions import msg_to_graph
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_perception.frame import frame_from_msg
@@ -52,6 +55,9 @@ class PolicyParams(Config):
                            '(0: plain argmax)', low=0)
     avoid_blocked: bool = param(DEFAULT_RULES.avoid_blocked, 'learned policies: after a move the simulator '
                                 'reports as blocked (essg/episode), not the same action again')
+    input_timeout: float = param(5.0, "s: warn (at most every 10 s per kind) when a step's inputs stay incomplete "
+                                 'this long, naming the missing topics, or when no frame follows an action; '
+                                 '0: never', low=0.0)
 
 
 def default_models_dir() -> Path:
@@ -74,10 +80,20 @@ class PolicyNode(Node):
         super().__init__('policy')
         p = self.params = declare_params(self, PolicyParams)
         models = Path(p.models_dir) if p.models_dir else default_models_dir()
-        self.policy = load_named_policy(p.policy, models, p.sample, ActingRules(p.min_steps, p.avoid_blocked))
+        # a checkpoint is a user's file: whatever is wrong with it (torch's unpickler raises any of several
+        # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
+        try:
+            self.policy = load_named_policy(p.policy, models, p.sample, ActingRules(p.min_steps, p.avoid_blocked))
+        except Exception as exc:   # see above
+            raise ConfigError(f'parameter policy={p.policy!r} (models_dir={str(models)!r}): cannot load it: '
+                              f'{exc}') from None
         self.encoder = None
         if isinstance(self.policy, LearnedPolicy):
-            self.encoder = load_encoder(Path(p.encoder) if p.encoder else models / 'encoder.pt')
+            encoder = Path(p.encoder) if p.encoder else models / 'encoder.pt'
+            try:
+                self.encoder = load_encoder(encoder)
+            except Exception as exc:   # see above
+                raise ConfigError(f'parameter encoder={p.encoder!r}: cannot load {encoder}: {exc}') from None
         self.rules = EpisodeRules(p.max_steps)
         self.mode, self.seed, self.grid = p.mode, p.seed, p.grid
         self.action_pub = self.create_publisher(NavAction, 'essg/action', COMMANDS)
@@ -94,27 +110,41 @@ class PolicyNode(Node):
         self.episode: int | None = None
         self.acted: set[tuple[int, int]] = set()
         self.last_action = START_ACTION
+        # silent inputs: when each topic last delivered, when each step's first input came, what is awaited
+        self._heard: dict[str, float] = {}
+        self._first_input: dict[tuple[int, int], float] = {}
+        self._awaiting: tuple[tuple[int, int], float] | None = None   # (next key, since) after a move
+        self._throttle = ReasonThrottle(10.0)
+        self.input_timeout = p.input_timeout
+        if p.input_timeout > 0:
+            self.create_timer(min(1.0, p.input_timeout / 2), self._check_inputs,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'policy up: {self.policy.name} ({self.mode})')
 
     # inputs -------------------------------------------------------------------------------------
     def on_frame(self, msg: RGBDFrame) -> None:
         """Handle an essg/frame message: keep it and act when the step's inputs are complete."""
-        self._keep(self.frames, msg)
+        self._keep(self.frames, msg, 'essg/frame')
 
     def on_local(self, msg: SceneGraph) -> None:
         """Handle an essg/local_graph message: keep it and act when the step's inputs are complete."""
-        self._keep(self.locals, msg)
+        self._keep(self.locals, msg, 'essg/local_graph')
 
     def on_global(self, msg: SceneGraph) -> None:
         """Handle an essg/global_graph message: keep it and act when the step's inputs are complete."""
-        self._keep(self.globals, msg)
+        self._keep(self.globals, msg, 'essg/global_graph')
 
     def on_status(self, msg: EpisodeStatus) -> None:
         """The simulator's status of a step: whether the move that led to it was blocked."""
-        self._keep(self.statuses, msg)
+        self._keep(self.statuses, msg, 'essg/episode')
 
-    def _keep(self, store: dict, msg) -> None:
+    def _keep(self, store: dict, msg, topic: str) -> None:
         key = (int(msg.episode), int(msg.step))
+        now = time.monotonic()
+        self._heard[topic] = now
+        self._first_input.setdefault(key, now)
+        for old in sorted(self._first_input)[:-16]:
+            del self._first_input[old]
         store[key] = msg
         for old in sorted(store)[:-8]:   # a few steps of history are enough
             del store[old]
@@ -130,6 +160,56 @@ class PolicyNode(Node):
         if self.statuses and key not in self.statuses and key[1] > 0:
             return   # a simulator reports each step's status (blocked or not): act once it is here
         self._act(key, key, key)
+
+    # silent inputs ------------------------------------------------------------------------------
+    def _missing(self, key: tuple[int, int]) -> list[str]:
+        """The inputs of a lock-step key that have not come (the status only from a simulator that sends it)."""
+        out = [topic for topic, store in (('essg/frame', self.frames), ('essg/local_graph', self.locals),
+                                          ('essg/global_graph', self.globals)) if key not in store]
+        if self.statuses and key not in self.statuses and key[1] > 0:
+            out.append('essg/episode')
+        return out
+
+    def _heard_from(self, topic: str, now: float) -> str:
+        last = self._heard.get(topic)
+        return f'{topic}: nothing yet' if last is None else f'{topic}: last message {now - last:.1f} s ago'
+
+    def _check_inputs(self) -> None:
+        """WARN, naming what is missing and since when, when the inputs of a step stay incomplete (lock-step),
+        no frame follows an action, or (free mode) frames come but no graph does."""
+        now, timeout = time.monotonic(), self.input_timeout
+        if self.mode == 'free':
+            if self.frames and now - self._heard.get('essg/frame', 0.0) < timeout:
+                for topic in ('essg/local_graph', 'essg/global_graph'):
+                    if now - self._heard.get(topic, -math.inf) >= timeout:
+                        self._warn(f'silent:{topic}', f'frames arrive but {self._heard_from(topic, now)}; no action '
+                                   'without it')
+            return
+        if self._awaiting is not None:
+            key, since = self._awaiting
+            if key in self.frames or key in self.acted:
+                self._awaiting = None
+            elif now - since >= timeout:
+                writers = self.count_publishers(self.resolve_topic_name('essg/frame'))
+                self._warn('no_frame', f'no frame of episode {key[0]} step {key[1]} on essg/frame {now - since:.1f} s '
+                           f'after the action of step {key[1] - 1} ({self._heard_from("essg/frame", now)}; '
+                           f'{writers} publisher(s) on it)')
+        done = max(self.acted, default=(-1, -1))
+        pending = [k for k in self._first_input if k > done and k not in self.acted]
+        if not pending:
+            return
+        key = max(pending)
+        missing = self._missing(key)
+        age = now - self._first_input[key]
+        if missing and age >= timeout:
+            heard = '; '.join(self._heard_from(t, now) for t in missing)
+            self._warn('missing:' + ','.join(missing), f'episode {key[0]} step {key[1]}: waiting {age:.1f} s for '
+                       f'{", ".join(missing)} ({heard}); no action until they come')
+
+    def _warn(self, reason: str, text: str) -> None:
+        line = self._throttle(reason, text)
+        if line is not None:
+            self.get_logger().warning(line)
 
     # acting -------------------------------------------------------------------------------------
     def _act(self, frame_key, local_key, global_key) -> None:
@@ -156,6 +236,8 @@ class PolicyNode(Node):
         self.goal_pub.publish(self.goal(out, obs))
         if action == STOP:
             self.stop_pub.publish(Bool(data=True))
+        elif self.mode == 'lockstep':
+            self._awaiting = ((episode, step + 1), time.monotonic())
         self.last_action = action
 
     def observation(self, frame_msg: RGBDFrame, local_msg: SceneGraph, global_msg: SceneGraph,

@@ -14,6 +14,7 @@ the camera pose in map. Backends: ``simulator.EmbeddedSimulator`` (the default) 
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -125,6 +126,33 @@ class SimulatorBackend(ABC):
         """Make ``scene`` current without starting an episode (viewpoints, transitions, rendering)."""
         self._load(scene)
         return self.scene
+
+    def snap_start(self, x: float, y: float, yaw: float, max_distance: float) -> Viewpoint:
+        """The start viewpoint for a requested map pose: the nearest reachable cell, if it lies within
+        ``max_distance`` metres and the pose is not inside an obstacle or outside the room.
+
+        NavigationError (nothing changes) for a pose that is not finite, inside furniture, outside
+        the room, or farther than ``max_distance`` from every reachable cell.
+        """
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise NavigationError(f'start pose ({x}, {y}, {yaw}) is not finite')
+        occupied = self.obstacle_at(x, y)
+        if occupied is not None:
+            where = occupied if occupied == 'outside the room' else f'inside a {occupied}'
+            raise NavigationError(f'{self.scene.name}: start ({x:.2f}, {y:.2f}) is {where}: not reachable')
+        vp = self.nearest_viewpoint(x, y, yaw)
+        cx, cy, _ = self.viewpoint_pose(vp)
+        distance = math.hypot(cx - x, cy - y)
+        if distance > max_distance:
+            raise NavigationError(f'{self.scene.name}: start ({x:.2f}, {y:.2f}) is {distance:.2f} m from the nearest '
+                                  f'reachable cell ({cx:.2f}, {cy:.2f}); a start snaps only within {max_distance:g} m '
+                                  '(start_snap_distance)')
+        return vp
+
+    def obstacle_at(self, x: float, y: float) -> str | None:
+        """What occupies the map point (x, y) ('outside the room', an obstacle's label), None for free floor
+        or where the backend cannot tell (the default)."""
+        return None
 
     def _start_viewpoint(self, start, seed: int) -> Viewpoint:
         if start is None:

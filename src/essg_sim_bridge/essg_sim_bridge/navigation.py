@@ -71,6 +71,7 @@ class NavGrid:
 
     def __init__(self, scene: Scene, config: NavConfig = NavConfig()):
         self.scene, self.config = scene, config
+        self._obstacle_labels: list[str] = []
         self._obstacles = self._obstacle_frames()
         free = self._free_cells()
         self._moves = self._allowed_moves(free)
@@ -97,8 +98,10 @@ class NavGrid:
                 local = corners @ np.stack([fwd, [-fwd[1], fwd[0]]], axis=1)
                 half = np.abs(local).max(axis=0)
                 rows.append([ob.center[0], ob.center[1], fwd[0], fwd[1], half[0], half[1]])
+                self._obstacle_labels.append(obj.label)
         for ob in stove_bodies(self.scene):  # structure that is not an object
             rows.append([ob.center[0], ob.center[1], 1.0, 0.0, ob.size[0] / 2, ob.size[1] / 2])
+            self._obstacle_labels.append('StoveBody')
         return np.array(rows, float).reshape(-1, 6)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
@@ -116,6 +119,20 @@ class NavGrid:
         du = np.maximum(np.abs(u) - ob[:, 4], 0.0)
         dv = np.maximum(np.abs(v) - ob[:, 5], 0.0)
         return np.minimum(walls, np.hypot(du, dv).min(axis=1))
+
+    def obstacle_at(self, x: float, y: float) -> str | None:
+        """What occupies the map point (x, y): 'outside the room', an obstacle's label, or None (free floor)."""
+        xmin, ymin, xmax, ymax = self.scene.extent
+        if not (xmin <= x <= xmax and ymin <= y <= ymax):
+            return 'outside the room'
+        if not len(self._obstacles):
+            return None
+        ob = self._obstacles
+        rel = np.array([x, y]) - ob[:, :2]
+        u = rel[:, 0] * ob[:, 2] + rel[:, 1] * ob[:, 3]
+        v = -rel[:, 0] * ob[:, 3] + rel[:, 1] * ob[:, 2]
+        inside = np.flatnonzero((np.abs(u) <= ob[:, 4]) & (np.abs(v) <= ob[:, 5]))   # clearance 0, as clearance()
+        return self._obstacle_labels[int(inside[0])] if len(inside) else None
 
     def is_free(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask (N,) of the map points (N, 2) with at least the agent radius of clearance."""

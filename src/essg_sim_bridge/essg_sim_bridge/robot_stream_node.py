@@ -30,7 +30,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from essg_common.config import Config, param
-from essg_common.errors import EssgError
+from essg_common.errors import ConfigError, EssgError
 from essg_common.files import atomic_write
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
@@ -40,6 +40,7 @@ from essg_graph.conversions import array_to_image
 from essg_interfaces.msg import Detection, DetectionArray
 from essg_sim_bridge.messages import camera_info, mount_transforms, transform
 from essg_sim_bridge.robot_stream import STREAMS, RobotFrame, RobotStream, StreamConfig
+from essg_sim_bridge.scenes import scene_split
 
 
 @dataclass(frozen=True)
@@ -53,9 +54,9 @@ class RobotStreamParams(Config):
     start_yaw: float = param(0.0, 'rad: heading of the first frame')
     width: int = param(300, 'px', low=1)
     height: int = param(300, 'px', low=1)
-    fov_deg: float = param(90.0, 'deg, vertical', low=0.0, high=180.0, low_exclusive=True)
-    camera_height: float = param(1.5, 'm: camera above base_link')
-    pitch_deg: float = param(15.0, 'deg, positive looks down')
+    fov_deg: float = param(90.0, 'deg, vertical (the renderer takes 1..170)', low=1.0, high=170.0)
+    camera_height: float = param(1.5, 'm: camera above base_link', low=0.0, low_exclusive=True)
+    pitch_deg: float = param(15.0, 'deg, positive looks down', low=-89.0, high=89.0)
     jitter: float = param(0.008, 's: each stamp is nominal + uniform(-jitter, jitter), per stream', low=0.0)
     seed: int = param(0, 'seed of jitter and publication order')
     color_topic: str = param('camera/color/image_raw', 'colour image topic')
@@ -77,6 +78,13 @@ class RobotStreamParams(Config):
     drop_info: list = param([], 'frame indices of the camera info stream not sent', item_type=int)
     drop_pose: list = param([], 'frame indices of the pose stream not sent', item_type=int)
     drop_instances: list = param([], 'frame indices of the instances stream not sent', item_type=int)
+
+    def check(self) -> None:
+        """An unknown ``scene`` is a bad parameter (named), not a later error."""
+        try:
+            scene_split(self.scene)
+        except EssgError as exc:
+            raise ConfigError(f'parameter scene={self.scene!r}: {exc}') from None
 
     def stream_config(self) -> StreamConfig:
         """The simulated camera path these parameters ask for."""

@@ -26,11 +26,12 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from essg_common.config import Config, param
-from essg_common.errors import EssgError
+from essg_common.errors import ConfigError, EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, SENSOR
 from essg_common.tf import TransformPublisher
+from essg_common.throttle import ReasonThrottle
 from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_interfaces.srv import ResetEpisode
@@ -39,6 +40,9 @@ from essg_sim_bridge.backend import Observation, SimConfig
 from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.factory import BACKENDS, make_backend
 from essg_sim_bridge.messages import base_transform, camera_info, camera_pose, mount_transforms, odometry
+from essg_sim_bridge.scenes import scene_split
+
+SILENT_WARNING = 10.0   # s without an action before a warning when resend_timeout is 0 (no resends)
 
 
 @dataclass(frozen=True)
@@ -52,12 +56,15 @@ class BridgeParams(Config):
     seed: int = param(0, 'auto_reset: seed of the random start')
     start_x: float = param(0.0, 'auto_reset without random_start: start x in map (m), snapped to the grid')
     start_y: float = param(0.0, 'auto_reset without random_start: start y in map (m), snapped to the grid')
+    start_snap_distance: float = param(0.5, 'm: a requested start (reset_episode, auto_reset) snaps to the nearest '
+                                       'reachable grid cell only within this distance; farther, inside furniture '
+                                       'or outside the room, the reset fails', low=0.0)
     start_yaw: float = param(0.0, 'auto_reset without random_start: start heading (rad), snapped to 90 degrees')
     width: int = param(300, 'image width (px)', low=1)
     height: int = param(300, 'image height (px)', low=1)
-    fov_deg: float = param(90.0, 'vertical field of view (deg), AI2-THOR convention')
-    camera_height: float = param(1.5, 'camera height above the floor (m)')
-    camera_pitch_deg: float = param(0.0, 'camera pitch (deg), positive looks down')
+    fov_deg: float = param(90.0, 'vertical field of view (deg), AI2-THOR convention', low=1.0, high=170.0)
+    camera_height: float = param(1.5, 'camera height above the floor (m)', low=0.0, low_exclusive=True)
+    camera_pitch_deg: float = param(0.0, 'camera pitch (deg), positive looks down', low=-89.0, high=89.0)
     agent_radius: float = param(0.2, 'agent radius for collisions (m)', low=0.0, low_exclusive=True)
     max_steps: int = param(40, 'actions per episode; the last one ends it with MAX_STEPS', low=1)
     resend_timeout: float = param(2.0, 'resend the current frame after this many seconds without an action; '
@@ -72,6 +79,14 @@ class BridgeParams(Config):
                                    'between base_frame and camera_frame')
     base_frame: str = param('base_link', 'child frame of the odometry (map -> base_frame on /tf)')
     render_threads: int = param(0, 'ray-casting threads (0: all cores)', low=0)
+
+    def check(self) -> None:
+        """The embedded backend knows its scenes: an unknown ``scene`` is a bad parameter, not a later error."""
+        if self.backend == 'embedded':
+            try:
+                scene_split(self.scene)
+            except EssgError as exc:
+                raise ConfigError(f'parameter scene={self.scene!r}: {exc}') from None
 
     def sim_config(self) -> SimConfig:
         """The simulator settings these parameters ask for."""
@@ -92,6 +107,7 @@ class _Episode:
     running: bool
     frame: RGBDFrame | None = None
     last_sent: float = 0.0
+    first_sent: float = 0.0      # when the current step's frame went out first (monotonic)
 
 
 class SimBridge(Node):
@@ -117,13 +133,14 @@ class SimBridge(Node):
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10) if p.publish_clock else None
         self.pub_status = self.create_publisher(EpisodeStatus, 'essg/episode', LATCHED)
         self.pub_truth = self.create_publisher(SceneGraph, 'essg/ground_truth', LATCHED)
-        self.create_subscription(NavAction, 'essg/action', self.on_action, COMMANDS)
+        self._action_sub = self.create_subscription(NavAction, 'essg/action', self.on_action, COMMANDS)
         self.create_service(ResetEpisode, 'essg/reset_episode', self.on_reset)
         self._tf = TransformPublisher(self)
         self._tf.send_static(mount_transforms(Time(), p.base_frame, p.camera_link_frame, p.camera_frame,
                                               p.camera_height, math.radians(p.camera_pitch_deg)))
         period = min(0.25, p.resend_timeout / 4) if p.resend_timeout > 0 else 0.25
         self.create_timer(period, self._tick, clock=self._steady)
+        self._throttle = ReasonThrottle(10.0)
         self._auto_pending = p.auto_reset
         self._preload_timer = self.create_timer(0.01, self._preload, clock=self._steady)
         self.get_logger().info(f'sim_bridge ready: backend {p.backend}, {p.width}x{p.height}, '
@@ -152,14 +169,23 @@ class SimBridge(Node):
 
     # reset ---------------------------------------------------------------------------------------------------
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
-        """Serve essg/reset_episode: start an episode in the requested scene and publish its first frame."""
+        """Serve essg/reset_episode: start an episode in the requested scene and publish its first frame.
+
+        The request is checked in full first (scene, start pose): a request that fails leaves a running
+        episode running, as it was (its status is not touched); without one, FAILED is published.
+        """
         scene = request.scene or (self.ep.scene if self.ep else self.params.scene)
         try:
             obs = self._start(scene, bool(request.random_start), int(request.seed),
                               (request.start_x, request.start_y, request.start_yaw))
         except EssgError as exc:
-            self.get_logger().error(f'reset_episode failed: {exc}')
-            self._publish_status(EpisodeStatus.FAILED, message=str(exc), scene=scene)
+            ep = self.ep
+            if ep is not None and ep.running:
+                self.get_logger().error(f'reset_episode failed: {exc}; episode {ep.episode} (step {ep.step}) '
+                                        'goes on')
+            else:
+                self.get_logger().error(f'reset_episode failed: {exc}')
+                self._publish_status(EpisodeStatus.FAILED, message=str(exc), scene=scene)
             response.success, response.message = False, str(exc)
             return response
         x, y, yaw = self.sim.viewpoint_pose(obs.viewpoint)
@@ -168,15 +194,22 @@ class SimBridge(Node):
         return response
 
     def _start(self, scene: str, random_start: bool, seed: int, pose) -> Observation:
+        """Validate the request (the scene loads, the start is reachable), then end the old episode and start."""
+        running = self.ep.scene if self.ep is not None and self.ep.running else None
+        try:
+            self.sim.load(scene)
+            start = None
+            if not random_start:
+                if not all(math.isfinite(v) for v in pose):
+                    raise BridgeError(f'start pose {tuple(pose)} is not finite')
+                start = self.sim.snap_start(*pose, self.params.start_snap_distance)
+            obs = self.sim.reset(scene, start=start, seed=seed)
+        except EssgError:
+            if running is not None and running != scene:
+                self.sim.load(running)   # the running episode goes on in its own scene (its agent is untouched)
+            raise
         if self.ep is not None:
             self.ep.running = False
-        self.sim.load(scene)
-        start = None
-        if not random_start:
-            if not all(math.isfinite(v) for v in pose):
-                raise BridgeError(f'start pose {tuple(pose)} is not finite')
-            start = self.sim.nearest_viewpoint(*pose)
-        obs = self.sim.reset(scene, start=start, seed=seed)
         self.ep = _Episode(episode=obs.episode, step=0, scene=scene, running=True)
         stamp = self._advance_clock()
         truth = self.sim.ground_truth()
@@ -238,14 +271,26 @@ class SimBridge(Node):
                 self._publish_status(EpisodeStatus.FAILED, message=str(exc), scene=p.scene)
             return
         ep, timeout = self.ep, self.params.resend_timeout
-        if ep is None or not ep.running or ep.frame is None or timeout <= 0:
+        if ep is None or not ep.running or ep.frame is None:
             return
         now = time.monotonic()
+        if timeout <= 0:
+            if now - ep.first_sent >= SILENT_WARNING:
+                self._warn_silent(ep, now, 'resend_timeout is 0: not sending it again')
+            return
         if now - ep.last_sent >= timeout:
-            self.get_logger().info(f'no action for episode {ep.episode} step {ep.step} in {timeout:.1f} s: '
-                                   'sending the frame again')
+            self._warn_silent(ep, now, 'sending the frame again')
             self.pub_frame.publish(ep.frame)
             ep.last_sent = now
+
+    def _warn_silent(self, ep: _Episode, now: float, what: str) -> None:
+        """WARN (at most every 10 s, with a count): no action has come for the current frame, and since when."""
+        writers = self._action_sub.get_publisher_count()
+        who = 'no publisher on it: is the policy running?' if not writers else f'{writers} publisher(s) on it'
+        line = self._throttle('no_action', f'no action on essg/action for episode {ep.episode} step {ep.step} '
+                              f'since its frame went out {now - ep.first_sent:.1f} s ago ({who}); {what}')
+        if line is not None:
+            self.get_logger().warning(line)
 
     # messages ---------------------------------------------------------------------------------------------------
     def _publish_status(self, state: int, *, blocked: bool = False, message: str = '', scene: str | None = None):
@@ -276,6 +321,7 @@ class SimBridge(Node):
         self.pub_frame.publish(frame)
         if self.ep is not None:
             self.ep.frame, self.ep.last_sent = frame, time.monotonic()
+            self.ep.first_sent = self.ep.last_sent
         self.pub_rgb.publish(frame.rgb)
         self.pub_depth.publish(frame.depth)
         self.pub_info.publish(info)

@@ -102,6 +102,10 @@ class EmbeddedSimulator(SimulatorBackend):
             raise NavigationError(f'invalid pose ({x}, {y}, {yaw})')
         return self._loaded().grid.nearest(x, y, yaw)
 
+    def obstacle_at(self, x: float, y: float) -> str | None:
+        """What occupies the map point (x, y): 'outside the room', an obstacle's label, or None."""
+        return self._loaded().grid.obstacle_at(x, y)
+
     def ground_truth(self) -> SceneGraph:
         """The current scene's ground-truth scene graph."""
         return ground_truth_graph(self._loaded().scene)
