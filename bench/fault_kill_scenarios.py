@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -155,7 +156,8 @@ def run_byhand(args) -> dict:
     config = load(resolve_launch_file('demo'), overrides)
     with isolated_domain() as env:
         env = dict(env)
-        env['ESSG_STATE_DIR'] = str(tmp / 'state')    # what essg launch gives its nodes (ignored before item 9)
+        if not args.no_state:   # what essg launch gives its nodes (ignored before item 9)
+            env['ESSG_STATE_DIR'] = str(tmp / 'state')
         watch = Watch(env)
         procs, cmds = [], {}
         for spec in config.nodes:
@@ -168,8 +170,14 @@ def run_byhand(args) -> dict:
             victim.send(signal.SIGKILL)
             victim.popen.wait(10)
             killed_at = watch.step()
+            at_kill = max((g for g in list(watch.graphs) if g[1] == killed_at), key=lambda g: g[2])
             procs.remove(victim)
-            procs.append(ManagedProcess('global_graph', cmds['global_graph'], env=env).start())
+            restarted = ManagedProcess('global_graph', cmds['global_graph'], env=env).start()
+            procs.append(restarted)
+            # the restarted node's own word: what it resumed, and its first fusion step
+            first = wait_until(lambda: re.search(r'step (\d+): nodes .* -> (\d+) nodes', restarted.output()), 60,
+                               'the first fusion of the restarted node')
+            resumed = re.search(r'resumed the global graph .*: (\d+) nodes', restarted.output())
             try:
                 wait_until(watch.ended, args.episode_timeout, 'the episode end')
                 wait_until(lambda: watch.step() >= args.steps, 10, 'the last graph')
@@ -180,12 +188,12 @@ def run_byhand(args) -> dict:
             graphs = list(watch.graphs)
             watch.close()
     last = max(graphs, key=lambda g: g[1], default=(0, -1, 0))
-    before = max((g for g in graphs if g[1] == killed_at), key=lambda g: g[2], default=(0, -1, 0))
-    after = [g for g in graphs if g[1] > (killed_at or 0)]
     shutil.rmtree(tmp, ignore_errors=True)
-    return {'scenario': 'kill -9 global_graph, restarted by hand', 'rc': '-', 'killed_at': killed_at,
-            'said': f'nodes at the kill {before[2]}, first graph after the restart '
-                    f'{after[0][2] if after else "-"} (step {after[0][1] if after else "-"})',
+    return {'scenario': 'kill -9 global_graph, restarted by hand' + (' (no state dir)' if args.no_state else ''),
+            'rc': '-', 'killed_at': killed_at,
+            'said': f'{at_kill[2]} nodes at the kill (step {at_kill[1]}); the restarted node resumed '
+                    f'{resumed.group(1) if resumed else 0} nodes, its first fused step {first.group(1)} -> '
+                    f'{first.group(2)} nodes',
             'final_step': last[1], 'final_nodes': last[2], 'frames_sent': '-', 'frames_in_bag': '-',
             'bag_readable': '-'}
 
@@ -197,6 +205,8 @@ def main() -> int:
     parser.add_argument('--kill-at', type=int, default=10)
     parser.add_argument('--size', type=int, default=160)
     parser.add_argument('--episode-timeout', type=float, default=60.0)
+    parser.add_argument('--no-state', action='store_true',
+                        help='byhand_global_graph without ESSG_STATE_DIR: the node starts empty, as before item 9')
     args = parser.parse_args()
     rows = []
     for name in args.only:
