@@ -29,12 +29,12 @@ import torch
 from essg_perception.detection_dataset import iter_split
 
 
-def timed(fn, repeat: int) -> float:
+def timed(fn, repeat: int, clock=time.perf_counter) -> float:
     fn()
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(repeat):
         fn()
-    return 1000 * (time.perf_counter() - t0) / repeat
+    return 1000 * (clock() - t0) / repeat
 
 
 def resolution(data: Path, frames_per_scene: int, threads: int) -> None:
@@ -90,7 +90,7 @@ def perception(data: Path, weights: Path | None, repeat: int) -> None:
     det = builder.detector
     frames = [fr.frame(i) for fr in iter_split(data, 'val') for i in range(0, len(fr), max(1, len(fr) // 3))]
     frames = frames[:repeat]
-    print(f'{type(det).__name__}, {len(frames)} validation frames of {frames[0].shape}, 1 thread')
+    print(f'{type(det).__name__}, {len(frames)} validation frames of {frames[0].shape}, 1 thread, CPU ms per frame')
     stages = {'patches': lambda f: Patches(f, det.config.segments)}
     stages['patch statistics'] = lambda f, p=stages['patches']: PatchStats(p(f))
     stages['regions (patches + stats + merging)'] = det.regions
@@ -99,7 +99,8 @@ def perception(data: Path, weights: Path | None, repeat: int) -> None:
     previous = 0.0
     for name, fn in stages.items():
         it = iter(range(10 ** 9))
-        ms = timed(lambda fn=fn, it=it: fn(frames[next(it) % len(frames)]), len(frames))
+        # CPU time of this (single-threaded) process: on a shared, busy machine it is what one free core takes
+        ms = timed(lambda fn=fn, it=it: fn(frames[next(it) % len(frames)]), len(frames), time.process_time)
         print(f'{name:<52} {ms:7.1f} ms  (+{ms - previous:5.1f})', flush=True)
         previous = ms
 

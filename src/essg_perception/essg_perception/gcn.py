@@ -49,25 +49,35 @@ def node_features(nodes: Sequence[ObjectNode], camera_position: np.ndarray,
 
 def pair_features(a: ObjectNode, b: ObjectNode, camera_yaw: float) -> np.ndarray:
     """Geometry of the ordered pair (a, b): what the relationship rules look at, and more."""
-    amin, amax, bmin, bmax = a.box.min, a.box.max, b.box.min, b.box.max
+    return edge_features([a, b], np.array([[0, 1]]), camera_yaw)[0]
+
+
+def edge_features(nodes: Sequence[ObjectNode], edges: np.ndarray, camera_yaw: float) -> np.ndarray:
+    """(E, EDGE_GEOM) float32 geometry of the ordered pairs ``edges`` (indices into ``nodes``), all at once."""
+    centre = np.array([n.box.center for n in nodes], float).reshape(-1, 3)
+    size = np.array([n.box.size for n in nodes], float).reshape(-1, 3)
+    lo, hi = centre - size / 2, centre + size / 2
+    i, j = edges[:, 0], edges[:, 1]
+    amin, amax, bmin, bmax = lo[i], hi[i], lo[j], hi[j]
     c, s = np.cos(-camera_yaw), np.sin(-camera_yaw)
-    d = np.asarray(b.box.center) - np.asarray(a.box.center)
+    d = centre[j] - centre[i]
     overlap = np.minimum(amax, bmax) - np.maximum(amin, bmin)           # >0: overlapping extent
-    asz, bsz = np.maximum(a.box.size, 1e-3), np.maximum(b.box.size, 1e-3)
-    xy_inter = max(overlap[0], 0) * max(overlap[1], 0)
-    return np.array([
-        c * d[0] - s * d[1], s * d[0] + c * d[1], d[2],
-        overlap[0], overlap[1], overlap[2],
-        amin[2] - bmax[2],                       # a's bottom above b's top (support / above)
-        bmin[2] - amax[2],
-        xy_inter / (asz[0] * asz[1]), xy_inter / (bsz[0] * bsz[1]),
-        np.log(np.prod(asz) / np.prod(bsz)),
-        np.log(asz[2] / bsz[2]),
-        a.box.gap(b.box),
-        float(np.all(amin >= bmin - 0.02) and np.all(amax <= bmax + 0.02)),  # a inside b
-        float(np.all(bmin >= amin - 0.02) and np.all(bmax <= amax + 0.02)),
-        np.linalg.norm(d[:2]),
-    ], np.float32)
+    asz, bsz = np.maximum(size[i], 1e-3), np.maximum(size[j], 1e-3)
+    xy_inter = np.maximum(overlap[:, 0], 0) * np.maximum(overlap[:, 1], 0)
+    gap = np.linalg.norm(np.maximum(0.0, np.maximum(amin - bmax, bmin - amax)), axis=1)
+    return np.stack([
+        c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1], d[:, 2],
+        overlap[:, 0], overlap[:, 1], overlap[:, 2],
+        amin[:, 2] - bmax[:, 2],                 # a's bottom above b's top (support / above)
+        bmin[:, 2] - amax[:, 2],
+        xy_inter / (asz[:, 0] * asz[:, 1]), xy_inter / (bsz[:, 0] * bsz[:, 1]),
+        np.log(np.prod(asz, axis=1) / np.prod(bsz, axis=1)),
+        np.log(asz[:, 2] / bsz[:, 2]),
+        gap,
+        np.all((amin >= bmin - 0.02) & (amax <= bmax + 0.02), axis=1),   # a inside b
+        np.all((bmin >= amin - 0.02) & (bmax <= amax + 0.02), axis=1),
+        np.linalg.norm(d[:, :2], axis=1),
+    ], axis=1).astype(np.float32)
 
 
 def mlp(sizes: Sequence[int], dropout: float = 0.0) -> nn.Sequential:
@@ -146,8 +156,7 @@ def make_sample(nodes: Sequence[ObjectNode], pairs: Sequence[tuple[int, int]], c
     """Network input for ``nodes`` and candidate ``pairs`` (indices into nodes)."""
     classes, geom = node_features(nodes, camera_position, camera_yaw)
     edges = np.array(pairs, np.int64).reshape(-1, 2)
-    edge_geom = np.stack([pair_features(nodes[i], nodes[j], camera_yaw) for i, j in edges]) if len(edges) \
-        else np.zeros((0, EDGE_GEOM), np.float32)
+    edge_geom = edge_features(nodes, edges, camera_yaw) if len(edges) else np.zeros((0, EDGE_GEOM), np.float32)
     return GraphSample(classes, geom, edges, edge_geom,
                        None if targets is None else np.asarray(targets, np.int64))
 
