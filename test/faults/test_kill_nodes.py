@@ -220,6 +220,28 @@ def test_a_killed_recorder_is_reported_and_its_bag_reads_to_the_last_flushed_chu
     assert recover_bag(bag, tmp_path / 'recovered')['/essg/frame'] == len(steps)
 
 
+def test_a_respawned_recorder_records_into_a_new_bag(ros_env, tmp_path):
+    """The robot's recorder: not required, respawned; with bag_name '' each life writes its own bag."""
+    proc = launch(ros_env, 'record_kill.yaml', f'out:={tmp_path}', 'bag:=', 'required:=false', 'respawn:=true')
+    try:
+        wait_until(lambda: 'all 2 nodes are up' in proc.output(), 60, 'the launched nodes')
+        wait_until(lambda: [b for b in tmp_path.iterdir() if len(frames_on_disk(b)) >= 5], 60, 'a first bag',
+                   interval=0.25)
+        first = next(tmp_path.iterdir())
+        kill9(proc, 'recorder')
+        wait_until(lambda: 'respawned /recorder' in proc.output(), 30, 'the respawn')
+        second = wait_until(lambda: next((b for b in tmp_path.iterdir() if b != first and len(frames_on_disk(b)) >= 5),
+                                         None), 60, 'frames in a second bag', interval=0.25)
+        proc.send(signal.SIGINT)
+        proc.popen.wait(60)
+    finally:
+        proc.stop()
+    assert proc.poll() == 0, proc.output()
+    assert not summarize(first).complete and summarize(second).complete    # the second life ended cleanly
+    before, after = frames_on_disk(first), frames_on_disk(second)
+    assert before and after and max(before) < min(after)
+
+
 # the demo -----------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_the_demo_respawns_its_nodes_and_keeps_the_graph(tmp_path):
