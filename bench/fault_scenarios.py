@@ -114,17 +114,25 @@ def burst(n: int, size: int) -> None:
         except HarnessError:
             pass
         diag = diagnostics_values(diags)
+        # one more frame after the burst (sent until answered): the losses at the burst's end become a gap
+        graphs_before = len({g.step for g in graphs})
+        try:
+            publish_until(pub, frame_msg(obs, step=n), lambda: any(g.step == n for g in graphs), 60, 'the last frame')
+        except HarnessError:
+            pass
+        time.sleep(1.5)   # one more status period
+        diag_after = diagnostics_values(diags)
         out = proc.output()
         nodes.stop()
         out = proc.output()
     gap_warnings = count_lines(out, r'WARN.*(missing|gap)')
     final = re.search(r'frames in (\d+), local graphs out (\d+), (?:resent \d+, )?dropped (\d+)', out)
     print(f'\n## burst of {n} frames ({size}x{size}, published in {sent_s:.2f} s)')
-    print('| sent | local graphs out | node: received / out / dropped (exit log) | step-gap warnings | '
-          '/diagnostics |')
-    print('| --- | --- | --- | --- | --- |')
-    print(f'| {n} | {len({g.step for g in graphs})} | {final.groups() if final else "-"} | {gap_warnings} | '
-          f'{_short(diag)} |')
+    print('| sent | local graphs out | /diagnostics after the burst | + one frame after it: /diagnostics | '
+          'node at exit: received / out / dropped | step-gap warnings |')
+    print('| --- | --- | --- | --- | --- | --- |')
+    print(f'| {n} (+1) | {graphs_before} | {_short(diag)} | {_short(diag_after)} | '
+          f'{final.groups() if final else "-"} | {gap_warnings} |')
 
 
 def _short(diag: dict[str, str]) -> str:
@@ -133,10 +141,15 @@ def _short(diag: dict[str, str]) -> str:
 
 
 def labels(size: int) -> None:
+    for known_only in (True, False):
+        _labels(size, known_only)
+
+
+def _labels(size: int, known_only: bool) -> None:
     obs = observation(size)
     with isolated_domain() as env, NodeProcesses(env) as nodes, RosProbe(env) as probe:
         perc = nodes.start('essg_perception', 'perception', param_files=[str(PARAMS / 'perception.yaml')],
-                           params={'predictor': 'geometric', 'min_pixels': 20})
+                           params={'predictor': 'geometric', 'min_pixels': 20, 'known_labels_only': known_only})
         gg = nodes.start('essg_graph', 'global_graph', param_files=[str(PARAMS / 'global_graph.yaml')])
         locs = probe.subscribe('/essg/local_graph', SceneGraph, RELIABLE, wait_for_publishers=1, timeout=60)
         globs = probe.subscribe('/essg/global_graph', SceneGraph, LATCHED, wait_for_publishers=1, timeout=60)
@@ -161,7 +174,8 @@ def labels(size: int) -> None:
         bad_local = next((g for g in locs if g.episode == 2), None)
         bad_global = next((g for g in globs if g.episode == 2), None)
         out = perc.output() + gg.output()
-    print(f'\n## one unknown label in a frame of {len(base_local.nodes)} local nodes')
+    print(f'\n## one unknown label in a frame of {len(base_local.nodes)} local nodes (perception '
+          f'known_labels_only={known_only})')
     print('| baseline LSSG nodes | baseline GSSG nodes | bad frame: LSSG nodes | GSSG of that step | '
           'GSSG nodes | unknown-label log lines |')
     print('| --- | --- | --- | --- | --- | --- |')

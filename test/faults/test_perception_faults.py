@@ -81,23 +81,28 @@ def test_burst_and_step_gaps_are_counted_and_warned(nodes, probe):
                         10, 'a WARN status on /diagnostics')
     assert warned.name == 'perception: frames' and 'missing steps 4' in warned.message
 
-    # a burst (episode 2): whatever the queues lose, every frame is processed or counted missing
+    # a burst (episode 2), then one more frame once it is over (sent until answered): losses of the burst's
+    # last frames are only visible once a later frame comes. Whatever the queues lost, every frame is then
+    # processed or counted missing
     burst = 150
-    msgs = [frame_msg(obs, episode=2, step=step) for step in range(burst)]
-    for m in msgs:
+    before = stats(probe)
+    for m in [frame_msg(obs, episode=2, step=step) for step in range(burst)]:
         frames.publish(m)
-    total = 4 + 4 + burst                                               # sent + the 4 never sent
-    s = wait_until(lambda: (lambda d: d if int(d['received']) + int(d['missing_steps']) >= total else None)(
-        delta(stats(probe), base)), 120, 'every frame of the burst accounted for')
-    received, processed = int(s['received']), int(s['processed'])
-    assert received + int(s['missing_steps']) == total                  # nothing unaccounted for
-    assert processed + int(s['resent']) + int(s['dropped']) == received
-    assert len({(g.episode, g.step) for g in list(graphs) if g.episode > 0}) == processed
-    assert stats(probe)['last_step'] == str(burst - 1)                  # the newest frame always arrives
-    if int(s['missing_steps']) > 4:                                     # the burst overflowed the queue
-        assert proc.output().count('never arrived') >= 1
-    proc_alive = proc.alive()
-    assert proc_alive
+    for _ in range(120):
+        frames.publish(frame_msg(obs, episode=2, step=burst))
+        try:
+            wait_until(lambda: any(g.episode == 2 and g.step == burst for g in list(graphs)), 1.0, 'the last frame')
+            break
+        except AssertionError:
+            continue
+    s = delta(stats(probe), before)
+    received, processed, resent = int(s['received']), int(s['processed']), int(s['resent'])
+    assert received - resent + int(s['missing_steps']) == burst + 1, s   # nothing unaccounted for
+    assert processed + resent + int(s['dropped']) == received, s
+    assert len({g.step for g in list(graphs) if g.episode == 2}) == processed
+    if int(s['missing_steps']):                                          # the burst overflowed the queue
+        assert stats(probe)['last_missing'].startswith('episode 2 step')
+    assert proc.alive()
 
 
 def test_implausible_frames_are_dropped_counted_and_named(nodes, probe):
