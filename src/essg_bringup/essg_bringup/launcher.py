@@ -34,7 +34,7 @@ from rclpy.node import Node
 
 from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import LaunchConfig, NodeSpec
-from essg_bringup.process import ManagedProcess, stop_all
+from essg_bringup.process import ManagedProcess, ProcessError, stop_all
 
 STATE_ENV = 'ESSG_STATE_DIR'   # the launch's state directory, given to every node
 
@@ -280,9 +280,18 @@ class Launcher:
         cmd, env = self._commands[name]
         self._respawns[name] = self._respawns.get(name, 0) + 1
         index = next(i for i, p in enumerate(self.processes) if p.name == name)
-        proc = ManagedProcess(name, cmd, env=env, sink=self.sink).start()
-        self.processes[index] = proc
         spec = self.spec(name)
+        try:
+            proc = ManagedProcess(name, cmd, env=env, sink=self.sink).start()
+        except ProcessError as exc:   # the executable vanished, no more processes, ...
+            self.log(f'cannot respawn {spec.fqn}: {exc}' + ('; it is required: the launch ends' if spec.required
+                                                           else '; it stays stopped'))
+            death = next(d for d in reversed(self.deaths) if d.name == name)
+            death.action = 'shutdown' if spec.required else 'left stopped'
+            if spec.required:
+                self.exit_reason, self.exit_code = f'{name} could not be respawned', 1
+            return
+        self.processes[index] = proc
         self.log(f'respawned {spec.fqn}: pid {proc.pid} (respawn {self._respawns[name]} of '
                  f'{_times(spec.respawn_max_retries, "")})')
 
