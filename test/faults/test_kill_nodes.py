@@ -93,6 +93,21 @@ def test_every_death_is_reported_respawned_and_a_required_one_ends_with_128_plus
     assert '3 node death(s) during the launch' in out
 
 
+def test_bad_respawn_options_are_refused(tmp_path):
+    from essg_bringup.launch_config import LaunchConfigError, load
+    for entry, error in (('respawn: maybe', 'respawn must be true or false'),
+                         ('respawn_delay: -1', 'respawn_delay must be >= 0'),
+                         ('respawn_max_retries: -2', 'respawn_max_retries must be >= -1'),
+                         ('respawn_max_retries: 1.5', 'respawn_max_retries must be an integer'),
+                         ('respawn_max: 3', 'unknown keys')):
+        bad = tmp_path / 'bad.yaml'
+        bad.write_text(f'nodes:\n  - name: a\n    cmd: [python3]\n    {entry}\n')
+        with pytest.raises(LaunchConfigError, match=error):
+            load(bad)
+    spec = load(HERE / 'launch' / 'record_kill.yaml', {'respawn': 'true', 'required': 'false'}).nodes[1]
+    assert (spec.respawn, spec.required, spec.respawn_delay, spec.respawn_max_retries) == (True, False, 1.0, 3)
+
+
 # global_graph -------------------------------------------------------------------------------------
 OBJECTS = [('Sofa', (0, 0, 0), (2.0, 0.9, 0.8)), ('Pillow', (0.2, 0.2, 0.5), (0.6, 0.6, 0.7)),
            ('Television', (3.0, 0.0, 1.0), (3.8, 0.2, 1.6)), ('ArmChair', (-2.0, 1.0, 0.0), (-1.2, 1.8, 0.9)),
