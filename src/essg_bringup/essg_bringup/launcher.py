@@ -226,6 +226,7 @@ class Launcher:
                 self.deaths.append(Death(proc.name, proc.pid, code, 'shutdown'))
                 self.exit_reason = f'{proc.name} {describe_exit(code)} before the graph was up'
                 self.exit_code = shell_code(code) or 1
+                self.log(f'shutting down: {self.exit_reason}')
                 tail = '\n'.join(list(proc.lines)[-15:])
                 raise LaunchError(f'{self.exit_reason}:\n{tail}', exit_code=self.exit_code)
 
