@@ -51,6 +51,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--data', type=Path, default=Path('data'))
     parser.add_argument('--split', default='val', choices=['train', 'val'])
+    parser.add_argument('--scenes', nargs='*', help='only these scenes of the split')
     parser.add_argument('--policies', nargs='+', default=['frontier', 'ours'])
     parser.add_argument('--starts', type=int, default=2)
     parser.add_argument('--detector', default='sggen')
@@ -60,6 +61,11 @@ def main() -> int:
     grid = json.loads(args.grid) if args.grid else DEFAULT_GRID
     done = json.loads(args.out.read_text()) if args.out.is_file() else {}
     scenes = scene_names(args.split)
+    if args.scenes:
+        unknown = set(args.scenes) - set(scenes)
+        if unknown:
+            parser.error(f'not {args.split} scenes: {sorted(unknown)}')
+        scenes = [s for s in scenes if s in args.scenes]
     for setting in grid:
         if key(setting) in done:
             continue

@@ -1,14 +1,14 @@
 # Parameters of the perception node (essg_perception/perception_node.py); docs/perception.md explains them.
 /**:
   ros__parameters:
-    detector: relcls            # relcls (ground truth, RelCls), learned (SGGen SegNet), torchvision, onnx (docs/sggen.md)
-    detector_weights: ''        # learned: '' = share/essg_perception/models/sggen_segnet.pt; torchvision/onnx: model file
+    detector: relcls            # relcls (ground truth, RelCls), learned (the shipped SGGen detector: segments), segments, segnet, torchvision, onnx (docs/sggen.md)
+    detector_weights: ''        # learned/segments: '' = share/essg_perception/models/sggen_segments.npz; segnet: '' = sggen_segnet.pt; torchvision/onnx: model file
     detector_class_map: ''      # torchvision/onnx: YAML/JSON model class index -> our label (config/coco_class_map.yaml)
-    detector_runtime: auto      # learned: auto (onnxruntime, else torch), onnxruntime or torch
+    detector_runtime: auto      # segnet: auto (onnxruntime, else torch), onnxruntime or torch
     score_threshold: 0.15       # learned/torchvision/onnx: detections scoring below are dropped (Mask R-CNN: ~0.5)
     device: cpu                 # cpu (torchvision: also cuda[:N])
-    instance_grouping: objectness  # learned: objectness or class (docs/sggen.md)
-    detector_threads: 1         # learned/onnx: network threads (0 = runtime default; 1 is fastest for SegNet)
+    instance_grouping: objectness  # segnet: objectness or class (docs/sggen.md)
+    detector_threads: 1         # segnet/onnx: network threads (0 = runtime default; 1 is fastest for SegNet)
     min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none
     gcn_checkpoint: ''          # '' = share/essg_perception/models/lssg_gcn.pt

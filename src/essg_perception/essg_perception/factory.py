@@ -130,19 +130,20 @@ class PerceptionParams(Config):
                           'detector, today segments), segments, segnet, '
                           'torchvision (a Mask R-CNN state dict) or onnx (an ONNX instance model); see docs/sggen.md',
                           choices=DETECTORS)
-    detector_weights: str = param('', 'learned: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: '
+    detector_weights: str = param('', 'learned / segments: a weights file of essg detector train-segments, '
+                                  'segnet: a SegNet checkpoint (empty: the shipped one); torchvision / onnx: '
                                   'the model file')
     detector_class_map: str = param('', "torchvision / onnx: YAML or JSON file from the model's class indices to "
                                     'our labels')
-    detector_runtime: str = param('auto', 'learned: auto (onnxruntime, else torch), onnxruntime or torch',
+    detector_runtime: str = param('auto', 'segnet: auto (onnxruntime, else torch), onnxruntime or torch',
                                   choices=('auto', 'onnxruntime', 'torch'))
     score_threshold: float = param(0.15, 'learned / torchvision / onnx: detections scoring below are dropped',
                                    low=0.0, high=1.0)
     device: str = param('cpu', 'where the detector runs: cpu (torchvision also cuda[:N] where torch sees a GPU)')
-    instance_grouping: str = param('objectness', 'learned: objectness (object regions labelled by their mean '
+    instance_grouping: str = param('objectness', 'segnet: objectness (object regions labelled by their mean '
                                    'class distribution) or class (regions of one predicted class)',
                                    choices=('objectness', 'class'))
-    detector_threads: int = param(1, "learned / onnx: CPU threads of the network (0 = the runtime's default; 1 is "
+    detector_threads: int = param(1, "segnet / onnx: CPU threads of the network (0 = the runtime's default; 1 is "
                                   'fastest for the small SegNet)', low=0)
     min_pixels: int = param(50, 'smallest instance (pixels) that becomes an object (every detector)', low=1)
     predictor: str = param('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none',
