@@ -193,9 +193,9 @@ def test_bad_local_graphs_are_rejected_without_changes():
     fusion = GlobalGraphFusion()
     fusion.fuse(lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))]), step=0)
     before = fusion.graph.to_node_link()
-    bad_label = lssg([('Unicorn', (0, 0, 0), (1, 1, 1))], step=1)
-    with pytest.raises(FusionError, match='Unicorn'):
-        fusion.fuse(bad_label, step=1)
+    nan_score = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8), {'Sofa': float('nan')})], step=1)
+    with pytest.raises(FusionError, match='not finite'):   # (an unknown label costs its node only: test/faults)
+        fusion.fuse(nan_score, step=1)
     nan_points = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8))], step=1)
     nan_points.points[1][3] = np.nan
     with pytest.raises(FusionError, match='NaN'):

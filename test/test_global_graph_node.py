@@ -145,6 +145,7 @@ def test_services_and_new_episode(graph_node, probe, tmp_path):
 
 def test_bad_messages_are_logged_and_dropped(graph_node, probe):
     updates = subscribe_matched(probe, '/essg/graph_update', SceneGraphUpdate)
+    graphs = subscribe_matched(probe, '/essg/global_graph', SceneGraphMsg)
     pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
     pub.publish(lssg_msg([SOFA], step=0))
     wait_until(lambda: updates, 20, 'the first update')
@@ -161,17 +162,23 @@ def test_bad_messages_are_logged_and_dropped(graph_node, probe):
     foreign = lssg_msg([SOFA], step=14, frame='odom')
     mismatch = lssg_msg([SOFA], step=15)
     mismatch.nodes[0].class_labels = ['Sofa', 'Chair']
-    cases = [(nan_points, 'NaN'), (stray, 'not in the graph: [1]'), (nan_box, 'invalid box'),
-             (unicorn, "unknown label 'Unicorn'"), (foreign, "frame 'odom'"), (mismatch, '2 class labels')]
+    cases = [(nan_points, 'NaN', 'ERROR'), (stray, 'not in the graph: [1]', 'ERROR'),
+             (nan_box, 'invalid box', 'ERROR'), (foreign, "frame 'odom'", 'ERROR'),
+             (mismatch, '2 class labels', 'ERROR'),
+             (unicorn, "left out: unknown label 'Unicorn'", 'WARN')]   # that node only (issue 18, item 7)
     # one at a time: the subscription keeps the last 5 messages, as docs/topics.md says
-    for msg, needle in cases:
+    for msg, needle, level in cases:
         pub.publish(msg)
-        wait_until(lambda msg=msg, needle=needle: any(f'step {msg.step})' in line and needle in line and 'ERROR' in line
-                                                    for line in graph_node.output().splitlines()), 20,
-                   f'an error about step {msg.step} mentioning {needle!r}')
+        wait_until(lambda msg=msg, needle=needle, level=level: any(
+            f'step {msg.step})' in line and needle in line and level in line
+            for line in graph_node.output().splitlines()), 20, f'a {level} about step {msg.step} mentioning {needle!r}')
+        # every step is answered (lock-step goes on): the unchanged graph, under that step's number
+        got = wait_until(lambda msg=msg: next((g for g in graphs if g.step == msg.step), None), 20,
+                         f'the global graph of step {msg.step}')
+        assert [n.label for n in got.nodes] == ['Sofa'] and got.episode == 1
     pub.publish(lssg_msg([SOFA], step=1))
     wait_until(lambda: any(u.step == 1 for u in updates), 20, 'the update of the good step 1')
-    assert [u.step for u in updates] == [0, 1]
+    assert [u.step for u in updates] == [0, 13, 1]   # the rejected ones were not fused; 13 without its Unicorn
     assert graph_node.alive()
 
 

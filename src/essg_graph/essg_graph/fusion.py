@@ -454,7 +454,10 @@ class GlobalGraphFusion:
 
     # input --------------------------------------------------------------------------------------
     def _prepare(self, local: LocalSceneGraph) -> tuple[_Frame, dict[int, str]]:
-        """Validate the whole local graph first (so a bad one changes nothing); flatten its objects."""
+        """Validate the whole local graph first (so a bad one changes nothing); flatten its objects.
+
+        A node of an unknown label is left out (``skipped``, with its edges); the rest of the graph is fused.
+        """
         p = self.params
         graph = local.graph
         if len(tuple(local.viewpoint)) != 3:
@@ -464,15 +467,22 @@ class GlobalGraphFusion:
             raise FusionError(f'points given for nodes that are not in the local graph: {unknown[:5]}')
         if len(graph.nodes) > _MAX_OBJECTS:
             raise FusionError(f'a local graph of {len(graph.nodes)} objects; at most {_MAX_OBJECTS} are fused')
-        for node in graph.nodes.values():
-            self._check_scores(node)
+        dropped: dict[int, str] = {}   # nodes of an unknown label: left out with their edges, the rest is fused
+        for node_id, node in graph.nodes.items():
+            reason = self._check_scores(node)
+            if reason is not None:
+                dropped[node_id] = reason
         for rel in graph.edges.values():
+            if rel.subject in dropped or rel.object in dropped:
+                continue
             if p.validate_labels and rel.predicate not in PREDICATE_INDEX:
                 raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
             if not (math.isfinite(rel.score) and rel.score >= 0):
                 raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
-        ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], {}
+        ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], dict(dropped)
         for node_id in sorted(graph.nodes):
+            if node_id in dropped:
+                continue
             node = graph.nodes[node_id]
             pts = np.asarray(local.points.get(node_id, np.zeros((0, 3))), float)
             if pts.ndim != 2 or pts.shape[1] != 3:
@@ -507,15 +517,17 @@ class GlobalGraphFusion:
         return _Frame(ids, labels, scores, counts, votes, points, starts, probe, probe_starts, box_lo,
                       box_hi), skipped
 
-    def _check_scores(self, node: ObjectNode) -> None:
+    def _check_scores(self, node: ObjectNode) -> str | None:
+        """Why the node is left out (an unknown label, ``validate_labels``), else None; FusionError for bad scores."""
         labels = [node.label, *node.class_scores]
         if self.params.validate_labels:
             bad = [lab for lab in labels if lab not in CLASS_INDEX]
             if bad:
-                raise FusionError(f'node {node.id}: unknown label {bad[0]!r}')
+                return f'unknown label {bad[0]!r}'
         for label, value in node.class_scores.items():
             if not (math.isfinite(value) and value >= 0):
                 raise FusionError(f'node {node.id}: class score {label}={value} is not finite and >= 0')
+        return None
 
     # alignment ----------------------------------------------------------------------------------
     def _align(self, frame: _Frame) -> dict[int, int]:

@@ -9,9 +9,13 @@ Services: essg/get_graph (GetGraph, optional label filter), essg/save_graph (Sav
 
 A local graph of a new episode number starts a new global graph (one of an older episode is
 stale and dropped, unless it is a step 0: its source restarted); one of an (episode, step)
-already fused is not fused again (the graph is re-published instead). Bad input (points of
-unknown nodes, NaN, unknown labels, a foreign frame) is logged and dropped. The fusion
-itself is essg_graph.fusion; its parameters are ROS parameters ``fusion.<name>``.
+already fused is not fused again (the graph is re-published instead). A local graph that is
+rejected (points of unknown nodes, NaN, a malformed message, a foreign frame) is logged (once
+per reason, throttled), counted as dropped and answered with the unchanged global graph stamped
+with its (episode, step), so that a lock-step loop goes on (a rejected first graph of a new
+episode answers with the new episode's empty graph); a node of an unknown label is left out of
+the fusion alone (logged and counted the same way). The fusion itself is essg_graph.fusion; its
+parameters are ROS parameters ``fusion.<name>``.
 
 Persistence (docs/fusion.md): with a state directory (``state_dir``, or ``$ESSG_STATE_DIR/<node>``
 that `essg launch` sets) the whole fusion state is written after every ``state_every`` fused
@@ -21,6 +25,7 @@ that starts and finds a snapshot continues its graph, so a respawn after a crash
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -38,6 +43,7 @@ from essg_common.errors import EssgError
 from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
+from essg_common.throttle import ReasonThrottle
 from essg_graph.conversions import fusion_step_to_msg, graph_to_msg, msg_to_local_graph
 from essg_graph.drawing import draw_graph
 from essg_graph.errors import EssgGraphError
@@ -127,6 +133,8 @@ class GlobalGraphNode(Node):
         self._unsaved = 0                         # fused local graphs not yet in the snapshot
         self._resumed: Snapshot | None = None     # until the first local graph after a resume
         self.fused = self.dropped = 0
+        self.skipped_nodes = 0                    # local nodes left out for bad input (unknown labels)
+        self._throttle = ReasonThrottle(10.0)
         if self.state_file is not None:
             self._resume()
 
@@ -153,10 +161,6 @@ class GlobalGraphNode(Node):
         """Handle an essg/local_graph message: fuse it into the global graph, publish the update and graph."""
         log = self.get_logger()
         where = f'local graph (episode {msg.episode}, step {msg.step})'
-        if msg.header.frame_id and msg.header.frame_id != self.frame_id:
-            log.error(f'{where}: frame {msg.header.frame_id!r} is not {self.frame_id!r}; dropped')
-            self.dropped += 1
-            return
         new_episode = self._episode is None or msg.episode != self._episode
         resumed, self._resumed = self._resumed, None
         if resumed is not None and not new_episode and msg.step == 0 and resumed.last_step > 0:
@@ -168,6 +172,9 @@ class GlobalGraphNode(Node):
             log.warning(f'{where} is stale (the current episode is {self._episode}); dropped')
             self.dropped += 1
             return
+        if msg.header.frame_id and msg.header.frame_id != self.frame_id:
+            self._reject(msg, new_episode, f'frame {msg.header.frame_id!r} is not {self.frame_id!r}')
+            return
         if not new_episode and msg.step in self._fused_steps:
             log.info(f'{where} was fused already; re-publishing the global graph')
             self._publish_graph(self._last_msg)
@@ -175,8 +182,7 @@ class GlobalGraphNode(Node):
         try:
             local = msg_to_local_graph(msg)
         except EssgError as exc:
-            log.error(f'{where} dropped: {exc}')
-            self.dropped += 1
+            self._reject(msg, new_episode, str(exc))
             return
         # a new episode fuses into a fresh graph, swapped in only when the message was good
         fusion = GlobalGraphFusion(self.params) if new_episode else self.fusion
@@ -186,10 +192,10 @@ class GlobalGraphNode(Node):
         try:
             result = fusion.fuse(local, msg.step)
         except EssgError as exc:
-            log.error(f'{where} dropped: {exc}')
-            self.dropped += 1
+            self._reject(msg, new_episode, str(exc), fusion if new_episode else None)
             return
         elapsed = (time.perf_counter() - start) * 1e3
+        self._log_skipped(where, result.skipped)
         if new_episode:
             if self._episode is not None:
                 log.info(f'episode {msg.episode} began: new global graph (episode {self._episode} had '
@@ -211,6 +217,52 @@ class GlobalGraphNode(Node):
             fusion_ms=float(elapsed), local_graphs_fused=self.fused, local_graphs_dropped=self.dropped))
         log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
 
+    def _reject(self, msg: SceneGraphMsg, new_episode: bool, reason: str,
+                fresh: GlobalGraphFusion | None = None) -> None:
+        """A local graph that cannot be fused: log it (once per reason), count it, and answer its (episode, step)
+        with the unchanged global graph, so that a lock-step loop (docs/topics.md) is not left waiting for it.
+
+        The first local graph of a new episode answers with that episode's empty graph (``fresh``, or a new one):
+        the graph of the old episode never goes out under the new episode's number.
+        """
+        self.dropped += 1
+        line = self._throttle(f'reject:{_reason_key(reason)}',
+                              f'local graph (episode {msg.episode}, step {msg.step}) dropped: {reason}; the unchanged '
+                              'global graph answers its step')
+        if line is not None:
+            self.get_logger().error(line)
+        if new_episode:
+            if fresh is None:
+                fresh = GlobalGraphFusion(self.params)
+                fresh.reset(scene=msg.scene, episode=msg.episode)
+            if self._episode is not None:
+                self.get_logger().info(f'episode {msg.episode} began: new global graph (episode {self._episode} '
+                                       f'had {len(self.fusion.graph.nodes)} nodes)')
+            self.fusion, self._episode, self._fused_steps = fresh, msg.episode, set()
+            self._last_msg, self._pending = None, None
+        # the step's stamp and number; the camera pose of the last fused local graph (the rejected one's may be bad)
+        source = SceneGraphMsg(header=self._header(msg), episode=msg.episode, step=msg.step, scene=msg.scene)
+        if self._last_msg is not None:
+            source.camera_pose = self._last_msg.camera_pose
+        self._pending = source
+        self._publish_pending()
+        g = self.fusion.graph
+        self.pub_stats.publish(GraphStats(
+            header=self._header(msg), episode=msg.episode, step=msg.step, nodes=len(g.nodes), edges=len(g.edges),
+            candidates=len(self.fusion.candidates.nodes) - len(g.nodes), removed=0, fusion_ms=0.0,
+            local_graphs_fused=self.fused, local_graphs_dropped=self.dropped))
+
+    def _log_skipped(self, where: str, skipped: dict[int, str]) -> None:
+        """Count the local nodes the fusion left out for bad input (an unknown label); WARN once per reason."""
+        for node_id, reason in sorted(skipped.items()):
+            if reason == 'no points' or 'min_points_new_node' in reason:
+                continue   # ordinary: too small or too far to become a node
+            self.skipped_nodes += 1
+            line = self._throttle(f'skip:{_reason_key(reason)}', f'{where}: node {node_id} left out: {reason} '
+                                  f'({self.skipped_nodes} local nodes left out so far); the rest is fused')
+            if line is not None:
+                self.get_logger().warning(line)
+
     def _header(self, msg: SceneGraphMsg | None) -> Header:
         """The frame id, and the stamp of the local graph the state comes from (else the node clock's now)."""
         header = Header(frame_id=self.frame_id)
@@ -218,9 +270,11 @@ class GlobalGraphNode(Node):
         return header
 
     def _graph_msg(self, source: SceneGraphMsg | None) -> SceneGraphMsg:
+        """The global graph as a message; with ``source``, stamped with its time, (episode, step) and camera pose."""
         out = graph_to_msg(self.fusion.graph, header=self._header(source))
         if source is not None:
             out.camera_pose = source.camera_pose
+            out.episode, out.step = source.episode, source.step   # a rejected step is answered under its number
         return out
 
     def _publish_pending(self) -> None:
@@ -343,6 +397,11 @@ class GlobalGraphNode(Node):
         response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
         self.get_logger().info(response.message)
         return response
+
+
+def _reason_key(reason: str) -> str:
+    """A reason without its numbers (node ids, values): one log line per kind of reason, not per node."""
+    return re.sub(r'[-+]?\d[\d.eE+-]*', '#', reason)
 
 
 def main(args=None) -> int:
