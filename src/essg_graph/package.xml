@@ -10,6 +10,7 @@
   <exec_depend>essg_interfaces</exec_depend>
   <exec_depend>essg_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
