@@ -37,7 +37,10 @@ from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode
 
 
 class FusionError(EssgGraphError, ValueError):
-    """A local scene graph cannot be fused (unknown label, bad points, bad scores); nothing changed."""
+    """A local scene graph cannot be fused (unknown predicate, bad points, bad scores); nothing changed.
+
+    A node of an unknown label does not raise: it is left out alone (``FusionStep.skipped``).
+    """
 
 
 class Op(IntEnum):
@@ -96,7 +99,8 @@ class FusionParams(Config):
     index_cell: float = param(1.0, 'metres; cell edge of the spatial index over node boxes', low=0.0,
                               low_exclusive=True)
     validate_labels: bool = param(
-        True, 'reject local graphs with labels or predicates outside essg_graph.labels')
+        True, 'check labels and predicates against essg_graph.labels: a node of an unknown label is left out '
+        '(with its edges), an edge of an unknown predicate rejects the local graph')
     existence_confirm: float = param(
         1.0, "a node is published once its existence evidence reaches this (each aligned detection adds "
         "existence_hit x its score; 1.0 with the defaults: one RelCls detection, two or more of a learned "
