@@ -305,6 +305,34 @@ def test_nodes_outside_the_view_or_too_small_are_not_missed():
     assert set(fusion.graph.nodes) == {1, 2} and fusion.existence(1) == fusion.existence(2) == 1.0
 
 
+def test_a_detection_in_front_hides_a_node_within_the_depth_tolerance():
+    """A pan 10 cm in front of a burner: the view's depth there is within visibility_tolerance of the
+    burner, so only the pan's own detection says the burner is hidden (RelCls lost burners this way)."""
+    burner = ('StoveBurner', (3.0, -0.15, -0.15), (3.01, 0.15, 0.15))     # 15 x 15 px at 3 m
+    pan = ('Pan', (2.9, -0.2, -0.2), (2.905, 0.2, 0.2))
+    for with_pan, removed in ((True, False), (False, True)):
+        fusion = GlobalGraphFusion()
+        fusion.fuse(lssg([burner]), step=0)
+        for t in range(1, 6):
+            local = lssg([pan] if with_pan else [], step=t)
+            local.view = camera_view(2.9 if with_pan else 3.0)
+            fusion.fuse(local, step=t)
+        labels = {n.label for n in fusion.candidates.nodes.values()}
+        assert ('StoveBurner' not in labels) == removed, (with_pan, labels)
+
+
+def test_a_small_node_is_measured_in_full_resolution_pixels():
+    """12 cm at 3 m is 6 x 6 = 36 px, below visibility_min_pixels (100), though it touches 2 x 2 binned
+    cells (144 px at binning 6): not missed."""
+    fusion = GlobalGraphFusion()
+    fusion.fuse(lssg([('Apple', (3.0, -0.06, -0.06), (3.01, 0.06, 0.06))]), step=0)
+    for t in range(1, 6):
+        empty = lssg([], step=t)
+        empty.view = camera_view(3.0)
+        fusion.fuse(empty, step=t)
+    assert fusion.existence(1) == 1.0
+
+
 def test_edges_appear_with_their_confirmed_ends():
     fusion = GlobalGraphFusion()
     objs = [('DiningTable', (2, -1, -0.8), (3, 1, 0)), ('Cup', (2.4, 0, 0), (2.6, 0.2, 0.2))]

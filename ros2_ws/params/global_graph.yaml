@@ -64,4 +64,5 @@
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08
+      visibility_detected_tolerance: 0.02   # m: a nearer point of an object detected in the frame occludes
       visibility_max_depth: 6.0

@@ -125,6 +125,9 @@ class FusionParams(Config):
     visibility_tolerance: float = param(
         0.08, "metres (plus 3 % of the depth): a point is occluded only when the view's depth at its pixel "
         'is nearer than its own by more than this', low=0.0)
+    visibility_detected_tolerance: float = param(
+        0.02, "metres: a point is also occluded where an object detected in the same frame lies nearer than "
+        'it by more than this (a pan hides the burner under it, within visibility_tolerance)', low=0.0)
     visibility_max_depth: float = param(
         6.0, 'metres: points farther from the camera are not expected to be detected', low=0.0,
         low_exclusive=True)
@@ -274,6 +277,16 @@ class _PointStore:
 def _stride(n: int, limit: int) -> int:
     """The step of an every-k-th subsample leaving at most ``limit`` of ``n`` items (0: all)."""
     return math.ceil(n / limit) if limit and n > limit else 1
+
+
+def _nearest_depth(view: DepthView, points: np.ndarray) -> np.ndarray:
+    """The nearest depth of (3, S) map ``points`` in each pixel of ``view`` (inf where none falls)."""
+    nearest = np.full(view.depth.shape, np.inf, np.float64)
+    if points.shape[1]:
+        row, col, z = view.project(points.T)
+        hit = row >= 0
+        np.minimum.at(nearest, (row[hit], col[hit]), z[hit])
+    return nearest
 
 
 def _sample(points: np.ndarray, limit: int) -> np.ndarray:
@@ -442,7 +455,7 @@ class GlobalGraphFusion:
         if local.view is not None and self.params.existence_miss > 0:
             aligned = set(alignment.values())
             known = [n for n in self._graph.nodes if n not in aligned and self._node_before.get(n, True) is not None]
-            for node_id in self._missed(local.view, known):
+            for node_id in self._missed(local.view, known, frame.points):
                 self._touch_node(node_id)
                 self._evidence[node_id] -= self.params.existence_miss
         self._settle_existence()
@@ -723,12 +736,14 @@ class GlobalGraphFusion:
         p = self.params
         self._evidence[node_id] = min(self._evidence[node_id] + p.existence_hit * score, p.existence_max)
 
-    def _missed(self, view: DepthView, node_ids: list[int]) -> list[int]:
+    def _missed(self, view: DepthView, node_ids: list[int], detected: np.ndarray) -> list[int]:
         """The nodes the camera of ``view`` should have detected.
 
         Enough of their (sampled) points lie in the image, in front of the camera within
-        visibility_max_depth and are not occluded by a nearer surface of the view, and the visible
-        part covers at least visibility_min_pixels of the frame. One vectorised pass over all nodes.
+        visibility_max_depth and are not occluded, and the visible part covers at least
+        visibility_min_pixels of the frame. Occluded: a nearer surface of the view, or a nearer point
+        of an object detected in this frame (``detected``, (3, S) map points): a detection in front
+        explains the pixels even when its surface is within the depth tolerance. One vectorised pass.
         """
         p = self.params
         samples = [_sample(self._stores[n].points, _VISIBILITY_SAMPLES) for n in node_ids]
@@ -737,21 +752,26 @@ class GlobalGraphFusion:
             return []
         node_ids, samples = [n for n, _ in pairs], [s for _, s in pairs]
         counts = np.fromiter((s.shape[1] for s in samples), np.int64, len(samples))
-        row, col, z = view.project(np.concatenate(samples, axis=1).T)
+        points = np.concatenate(samples, axis=1).T
+        row, col, z = view.project(points)
+        u, v, _ = view.pixels(points)
         inside = (row >= 0) & (z > _NEAR) & (z < p.visibility_max_depth)
         seen = np.full(len(z), np.nan, np.float32)
         seen[inside] = view.depth[row[inside], col[inside]]
         # occluded: the view saw a surface nearer than the point, beyond the tolerance (no return: free)
         occluded = np.isfinite(seen) & (seen < z - (p.visibility_tolerance + 0.03 * z))
+        front = _nearest_depth(view, detected)
+        occluded |= front[np.maximum(row, 0), np.maximum(col, 0)] < z - p.visibility_detected_tolerance
         visible = inside & ~occluded
         starts = np.concatenate([[0], np.cumsum(counts[:-1])])
         fraction = np.add.reduceat(visible.astype(np.int64), starts) / counts
-        far = 1 << 30
-        r0 = np.minimum.reduceat(np.where(visible, row, far), starts)
-        c0 = np.minimum.reduceat(np.where(visible, col, far), starts)
-        r1 = np.maximum.reduceat(np.where(visible, row, -1), starts)
-        c1 = np.maximum.reduceat(np.where(visible, col, -1), starts)
-        area = np.where(r1 >= 0, (r1 - r0 + 1) * (c1 - c0 + 1), 0) * view.pixel_area
+        # the visible part's extent in full-resolution pixels (binned cells would round a 40 px burner up to 144)
+        u0 = np.minimum.reduceat(np.where(visible, u, np.inf), starts)
+        v0 = np.minimum.reduceat(np.where(visible, v, np.inf), starts)
+        u1 = np.maximum.reduceat(np.where(visible, u, -np.inf), starts)
+        v1 = np.maximum.reduceat(np.where(visible, v, -np.inf), starts)
+        with np.errstate(invalid='ignore'):
+            area = np.where(np.isfinite(u0), (u1 - u0) * (v1 - v0), 0.0)
         expected = (fraction >= p.visibility_min_fraction) & (area >= p.visibility_min_pixels)
         return [n for n, e in zip(node_ids, expected.tolist()) if e]
 

@@ -282,13 +282,18 @@ class DepthView:
         """Full-frame pixels per pixel of ``depth``."""
         return self.binning * self.binning
 
-    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(row, col) of (N, 3) map points in ``depth`` (-1 outside the image or behind) and their depth."""
+    def pixels(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v) full-resolution pixel coordinates of (N, 3) map points and their depth z (NaN / inf behind)."""
         cam = (np.asarray(points, float) - self.position) @ self.rotation   # map -> optical frame
         z = cam[:, 2]
         with np.errstate(divide='ignore', invalid='ignore'):
             u = self.K[0, 0] * cam[:, 0] / z + self.K[0, 2]
             v = self.K[1, 1] * cam[:, 1] / z + self.K[1, 2]
+        return u, v, z
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row, col) of (N, 3) map points in ``depth`` (-1 outside the image or behind) and their depth."""
+        u, v, z = self.pixels(points)
         h, w = self.depth.shape
         ok = (z > 0) & np.isfinite(u) & np.isfinite(v) & (np.abs(u) < 1e7) & (np.abs(v) < 1e7)
         col = np.floor((np.where(ok, u, -1.0) + 0.5) / self.binning).astype(np.int64)
