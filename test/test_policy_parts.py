@@ -7,7 +7,7 @@ import torch
 
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
-from essg_policy.frontier import FREE, OCCUPIED, FrontierExplorer
+from essg_policy.frontier import FREE, OCCUPIED, UNKNOWN, FrontierExplorer, FrontierParams
 from essg_policy.models import PolicyConfig, PolicyNet
 from essg_policy.observation import PolicyObservation
 from essg_policy.policies import PLAIN, STOP, ActingRules
@@ -130,6 +130,25 @@ def test_frontier_marks_free_and_occupied_and_stops_when_known():
     assert explorer.grid[cell[0], cell[1]] == FREE and explorer.grid[wall[0], wall[1]] == OCCUPIED
     action = explorer.act((0.0, 0.0, 1.5), 0.0, scan, K, 300)
     assert action != 1                       # unknown all around: it looks or moves, it does not stop
+
+
+def test_frontier_plans_across_unseen_gaps_between_scan_rays():
+    """Free space seen with a gap between rays in every agent footprint: the 'all_free' rule (the first
+    version) finds no standing cell and stops at once; 'no_obstacle' walks on (seen obstacles still bar)."""
+    plans = {}
+    for rule in ('all_free', 'no_obstacle'):
+        explorer = FrontierExplorer(FrontierParams(traversable=rule))
+        ix, iy = explorer._cells(np.array([0.0, 0.0]))
+        explorer.grid[ix - 4:ix + 20, iy - 6:iy + 7] = FREE            # a corridor 3 m long ahead (+x)
+        explorer.grid[ix - 4:ix + 20:3, iy - 6:iy + 7:3] = UNKNOWN      # cells no ray crossed
+        explorer.grid[ix - 4:ix + 20, iy + 7] = OCCUPIED                # its walls
+        explorer.grid[ix - 4:ix + 20, iy - 7] = OCCUPIED
+        explorer._update_frontier_cells()
+        plans[rule] = explorer.plan((0, 0))
+        assert all(not (explorer._window(c, 0.2) == OCCUPIED).any() for c in plans[rule] or [])
+    assert plans['all_free'] is None and plans['no_obstacle'] is not None
+    with pytest.raises(ValueError):
+        FrontierParams(traversable='anywhere')
 
 
 def _obs(step: int, last_action: int, blocked: bool) -> PolicyObservation:

@@ -36,6 +36,14 @@ class FrontierParams:
     size: float = 24.0              # occupancy grid side (m), centred on the start
     agent_radius: float = 0.2       # m
     frontier_radius: float = 0.5    # unknown space within this of a cell makes it a frontier (m)
+    # where the agent may stand: 'no_obstacle' (its centre seen free and no obstacle seen within
+    # agent_radius) or 'all_free' (every cell within agent_radius seen free: the first version, which
+    # stopped early where the scan's rays leave unseen cells between them, e.g. FloorPlan229 seed 3)
+    traversable: str = 'no_obstacle'
+
+    def __post_init__(self):
+        if self.traversable not in ('no_obstacle', 'all_free'):
+            raise ValueError(f"traversable must be 'no_obstacle' or 'all_free', got {self.traversable!r}")
 
 
 class FrontierExplorer:
@@ -96,9 +104,22 @@ class FrontierExplorer:
         return self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
 
     def traversable(self, cell: tuple[int, int]) -> bool:
-        """Whether the agent can stand on agent grid ``cell``: not seen blocked, every cell within the
-        agent radius known free."""
-        return cell not in self.blocked and bool((self._window(cell, self.p.agent_radius) == FREE).all())
+        """Whether the agent can stand on agent grid ``cell``: not seen blocked, and (params.traversable)
+        its centre seen free with no obstacle seen within the agent radius, or every cell there seen free.
+
+        A move onto a cell that turns out blocked is remembered (``blocked``), so the lenient rule
+        costs at most a step per wrong guess.
+        """
+        if cell in self.blocked:
+            return False
+        window = self._window(cell, self.p.agent_radius)
+        if self.p.traversable == 'all_free':
+            return bool((window == FREE).all())
+        centre = self._cells(np.array(cell, float) * self.p.cell)
+        n = self.grid.shape[0]
+        if not ((centre >= 0).all() and (centre < n).all()) or self.grid[centre[0], centre[1]] != FREE:
+            return False
+        return not bool((window == OCCUPIED).any())
 
     def _update_frontier_cells(self) -> None:
         """Occupancy cells that are unknown and touch a known-free cell: the true frontier.
