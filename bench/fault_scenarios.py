@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from essg_bringup.testing import HarnessError, NodeProcesses, RosProbe, isolated_domain, wait_until
-from essg_graph.conversions import array_to_image, pose_from_xyz_yaw
+from essg_bringup.testing import HarnessError, NodeProcesses, RosProbe, frame_msg, isolated_domain, wait_until
+from essg_graph.conversions import array_to_image
 from essg_interfaces.msg import NavAction, RGBDFrame, SceneGraph
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.actions import FORWARD, action_index, decode_action
@@ -33,22 +33,6 @@ REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / 'ros2_ws' / 'params'
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def frame_msg(obs, episode=1, step=0) -> RGBDFrame:
-    msg = RGBDFrame(episode=episode, step=step, scene=obs.scene)
-    msg.header.frame_id = 'map'
-    msg.rgb = array_to_image(obs.rgb, 'rgb8')
-    msg.depth = array_to_image(obs.depth, '32FC1')
-    msg.instances = array_to_image(obs.instances, '16UC1')
-    ids = sorted(obs.instance_labels)
-    msg.instance_ids = ids
-    msg.instance_labels = [obs.instance_labels[i] for i in ids]
-    msg.instance_object_ids = [obs.instance_object_ids[i] for i in ids]
-    msg.camera_info.k = np.asarray(obs.K, float).ravel().tolist()
-    msg.camera_info.width, msg.camera_info.height = obs.rgb.shape[1], obs.rgb.shape[0]
-    msg.camera_pose = pose_from_xyz_yaw(obs.camera_position, obs.camera_yaw)
-    return msg
 
 
 def observation(size: int):

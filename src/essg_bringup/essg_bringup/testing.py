@@ -23,6 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -31,7 +32,8 @@ from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import NodeSpec
 from essg_bringup.launcher import node_command
 from essg_bringup.process import ManagedProcess, stop_all
-from essg_interfaces.msg import NavAction
+from essg_graph.conversions import array_to_image, pose_from_xyz_yaw
+from essg_interfaces.msg import NavAction, RGBDFrame
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.actions import decode_action
 
@@ -253,3 +255,20 @@ def drive_fixed_path(probe: RosProbe, actions_pub, graphs: list, scene: str, sta
                       'the last graph')
     return last
 
+
+def frame_msg(obs, episode: int = 1, step: int = 0) -> RGBDFrame:
+    """The RGBDFrame of a simulator observation (level camera, map frame, RelCls instances): what a test
+    or bench publishes in place of sim_bridge."""
+    msg = RGBDFrame(episode=episode, step=step, scene=obs.scene)
+    msg.header.frame_id = 'map'
+    msg.rgb = array_to_image(obs.rgb, 'rgb8')
+    msg.depth = array_to_image(obs.depth, '32FC1')
+    msg.instances = array_to_image(obs.instances, '16UC1')
+    ids = sorted(obs.instance_labels)
+    msg.instance_ids = ids
+    msg.instance_labels = [obs.instance_labels[i] for i in ids]
+    msg.instance_object_ids = [obs.instance_object_ids[i] for i in ids]
+    msg.camera_info.k = np.asarray(obs.K, float).ravel().tolist()
+    msg.camera_info.width, msg.camera_info.height = obs.rgb.shape[1], obs.rgb.shape[0]
+    msg.camera_pose = pose_from_xyz_yaw(obs.camera_position, obs.camera_yaw)
+    return msg
