@@ -26,14 +26,13 @@ import threading
 import time
 from pathlib import Path
 
-import psutil
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from essg_bringup.bags import BagError, read_messages, recover_bag
 from essg_bringup.launch_config import load, resolve_launch_file
 from essg_bringup.launcher import node_command
 from essg_bringup.process import ManagedProcess, stop_all
-from essg_bringup.testing import HarnessError, RosProbe, isolated_domain, wait_until
+from essg_bringup.testing import HarnessError, RosProbe, isolated_domain, node_pid, wait_until
 from essg_interfaces.msg import EpisodeStatus, RGBDFrame, SceneGraph
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -45,21 +44,6 @@ ENDED = (EpisodeStatus.STOPPED, EpisodeStatus.MAX_STEPS)
 def launch_args(args, bag_dir: Path) -> list[str]:
     return ['auto_reset:=true', f'max_steps:={args.steps}', f'width:={args.size}', f'height:={args.size}',
             f'bag_dir:={bag_dir}', 'bag_name:=bag', 'resend_timeout:=1.0']
-
-
-def node_pid(root: int, name: str) -> int | None:
-    """The pid of the live child of ``root`` that runs node ``name`` (its command has __node:=name)."""
-    try:
-        children = psutil.Process(root).children(recursive=True)
-    except psutil.Error:
-        return None
-    for child in children:
-        try:
-            if f'__node:={name}' in child.cmdline() and child.status() != psutil.STATUS_ZOMBIE:
-                return child.pid
-        except psutil.Error:
-            continue
-    return None
 
 
 class Watch:

@@ -26,8 +26,9 @@ SOFA = ('Sofa', (0, 0, 0), (2.0, 0.9, 0.8))
 PILLOW = ('Pillow', (0.2, 0.2, 0.5), (0.6, 0.6, 0.7))
 
 
-def lssg_msg(objects, edges=(), *, episode=1, step=0, position=(1.0, -1.0, 1.5), yaw=0.0, frame='map'):
-    rng = np.random.default_rng(step)
+def local_graph(objects, edges=(), *, episode=1, step=0, seed=None, position=(1.0, -1.0, 1.5), yaw=0.0):
+    """A LocalSceneGraph of (label, lo, hi) objects (ids from 1), 300 points each."""
+    rng = np.random.default_rng(step if seed is None else seed)
     graph = SceneGraph(scene='TestRoom', episode=episode, step=step)
     points = {}
     for i, (label, lo, hi) in enumerate(objects, 1):
@@ -35,8 +36,12 @@ def lssg_msg(objects, edges=(), *, episode=1, step=0, position=(1.0, -1.0, 1.5),
         graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=1.0))   # sure: confirmed at once
     for s, o, p in edges:
         graph.add_edge(Relation(s, o, p, 0.8))
-    local = LocalSceneGraph(graph, points, viewpoint=(0, 0, 0), camera_position=position, camera_yaw=yaw)
-    return graph_to_msg(graph, header=Header(frame_id=frame), local=local)
+    return LocalSceneGraph(graph, points, viewpoint=(0, 0, 0), camera_position=position, camera_yaw=yaw)
+
+
+def lssg_msg(objects, edges=(), *, episode=1, step=0, position=(1.0, -1.0, 1.5), yaw=0.0, frame='map'):
+    local = local_graph(objects, edges, episode=episode, step=step, position=position, yaw=yaw)
+    return graph_to_msg(local.graph, header=Header(frame_id=frame), local=local)
 
 
 def subscribe_matched(probe, topic, msg_type, qos=ALL):

@@ -14,11 +14,11 @@ import pytest
 from conftest import REPO
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
+from test_global_graph_node import local_graph
 
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion, Op
-from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import GraphStats, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
@@ -28,19 +28,6 @@ PARAMS = REPO / 'ros2_ws' / 'params' / 'global_graph.yaml'
 SOFA = ('Sofa', (0, 0, 0), (2.0, 0.9, 0.8))
 PILLOW = ('Pillow', (0.2, 0.2, 0.5), (0.6, 0.6, 0.7))
 TABLE = ('DiningTable', (3, 0, 0), (4.2, 1.0, 0.75))
-
-
-def local_graph(objects, edges=(), *, episode=1, step=0, seed=None):
-    """A LocalSceneGraph of (label, lo, hi) objects (ids from 1), 300 points each."""
-    rng = np.random.default_rng(step if seed is None else seed)
-    graph = SceneGraph(scene='TestRoom', episode=episode, step=step)
-    points = {}
-    for i, (label, lo, hi) in enumerate(objects, 1):
-        points[i] = rng.uniform(lo, hi, size=(300, 3))
-        graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=1.0))   # sure: confirmed at once
-    for s, o, p in edges:
-        graph.add_edge(Relation(s, o, p, 0.8))
-    return LocalSceneGraph(graph, points, viewpoint=(0, 0, 0), camera_position=(1.0, -1.0, 1.5), camera_yaw=0.0)
 
 
 def lssg_msg(objects, edges=(), **kw):

@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import psutil
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -24,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from essg_bringup.bags import deserialize_rclpy, read_raw_messages, recover_bag, summarize
 from essg_bringup.process import ManagedProcess
-from essg_bringup.testing import wait_until
+from essg_bringup.testing import node_pid, wait_until
 from essg_graph.conversions import graph_to_msg, msg_to_local_graph
 from essg_graph.fusion import GlobalGraphFusion
 from essg_graph.persistence import SNAPSHOT_FILE
@@ -45,23 +44,8 @@ def launch(env, name, *args):
     return ManagedProcess('launch', cmd, env=env).start()
 
 
-def node_pid(launcher, name):
-    """The pid of the live process of node ``name`` under the launcher (None when there is none)."""
-    try:
-        children = psutil.Process(launcher.pid).children(recursive=True)
-    except psutil.NoSuchProcess:
-        return None
-    for child in children:
-        try:
-            if f'__node:={name}' in child.cmdline() and child.status() != psutil.STATUS_ZOMBIE:
-                return child.pid
-        except psutil.Error:
-            continue
-    return None
-
-
 def kill9(launcher, name, not_pid=None):
-    pid = wait_until(lambda: (p := node_pid(launcher, name)) and p != not_pid and p, 30, f'the process of {name}')
+    pid = wait_until(lambda: (p := node_pid(launcher.pid, name)) and p != not_pid and p, 30, f'the process of {name}')
     os.kill(pid, signal.SIGKILL)
     return pid
 

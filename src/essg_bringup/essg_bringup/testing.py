@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import psutil
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -272,3 +273,19 @@ def frame_msg(obs, episode: int = 1, step: int = 0) -> RGBDFrame:
     msg.camera_info.width, msg.camera_info.height = obs.rgb.shape[1], obs.rgb.shape[0]
     msg.camera_pose = pose_from_xyz_yaw(obs.camera_position, obs.camera_yaw)
     return msg
+
+
+def node_pid(root: int, name: str) -> int | None:
+    """The pid of the live descendant of process ``root`` that runs node ``name`` (its command has
+    ``__node:=name``); None when there is none (not started yet, or respawning)."""
+    try:
+        children = psutil.Process(root).children(recursive=True)
+    except psutil.Error:
+        return None
+    for child in children:
+        try:
+            if f'__node:={name}' in child.cmdline() and child.status() != psutil.STATUS_ZOMBIE:
+                return child.pid
+        except psutil.Error:
+            continue
+    return None
