@@ -1,4 +1,5 @@
-"""The policy node in a real process: one action per lock-step (episode, step), stop at the budget, goals."""
+"""The policy node in a real process: one action per lock-step (episode, step), stop at the budget, goals;
+a malformed graph costs the step its graph, never the lock-step."""
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from essg_bringup.testing import wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, SceneGraph
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame
+from essg_interfaces.msg import Relation as RelationMsg
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_sim_bridge.backend import SimConfig
 from essg_sim_bridge.simulator import EmbeddedSimulator
@@ -59,6 +61,15 @@ def test_policy_acts_once_per_step_and_stops_at_the_budget(nodes, probe):
     globals_.publish(graph(2, 0))
     wait_until(lambda: 'cannot act on step 0 of episode 2' in proc.output(), 30, 'the error about the bad frame')
     assert proc.alive() and not any(a.episode == 2 for a in actions)
+
+    malformed = graph(3, 0)
+    malformed.edges.append(RelationMsg(subject_id=1, object_id=99, predicate='on', score=0.5))   # no node 99
+    frames.publish(frame_msg(obs, episode=3, step=0))
+    locals_.publish(malformed)
+    globals_.publish(graph(3, 0))
+    wait_until(lambda: any(a.episode == 3 and a.step == 0 for a in list(actions)), 30,
+               'an action on the step whose local graph is malformed')
+    assert 'malformed essg/local_graph at step 0 of episode 3' in proc.output() and proc.alive()
 
 
 def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes, probe):

@@ -28,6 +28,7 @@ from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
 from essg_common.share import package_root, share_dir
 from essg_common.throttle import ReasonThrottle
 from essg_graph.conversions import msg_to_graph
+from essg_graph.scene_graph import SceneGraph as GraphData
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_perception.frame import frame_from_msg
 from essg_policy.encoder import encode, load_encoder
@@ -248,8 +249,22 @@ class PolicyNode(Node):
         if self.encoder is not None:
             feature = encode(self.encoder, thumbnail(frame.rgb)[None])[0].astype(np.float32)
         status = self.statuses.get((int(global_msg.episode), step))
-        return frame_observation(frame, msg_to_graph(local_msg), msg_to_graph(global_msg), step, feature=feature,
+        local = self._graph_or_empty(local_msg, 'essg/local_graph', step)
+        global_graph = self._graph_or_empty(global_msg, 'essg/global_graph', step)
+        return frame_observation(frame, local, global_graph, step, feature=feature,
                                  last_action=self.last_action, blocked=bool(status and status.last_move_blocked))
+
+    def _graph_or_empty(self, msg: SceneGraph, topic: str, step: int) -> GraphData:
+        """The graph of a message, or an empty one when it is malformed (logged once per reason): the step
+        is still acted on, so a bad graph costs the policy one step's view, never the lock-step."""
+        try:
+            return msg_to_graph(msg)
+        except EssgError as exc:
+            line = self._throttle(f'malformed:{topic}', f'malformed {topic} at step {step} of episode '
+                                  f'{msg.episode}, acting on an empty graph instead: {exc}')
+            if line is not None:
+                self.get_logger().error(line)
+            return GraphData(scene=msg.scene, episode=int(msg.episode), step=int(msg.step))
 
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""
