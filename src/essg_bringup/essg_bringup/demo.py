@@ -356,9 +356,12 @@ class DemoGraph:
 
     def finish(self) -> dict[str, int]:
         """Stop the graph, then the recorder (it finishes the bag); DemoError when the bag is not finished."""
+        recorder = next((p for p in self.launch.processes if p.name == 'recorder'), None) if self.launch else None
         codes = self.close()
         if codes.get('recorder') not in (0, None) or not (self.bag / 'metadata.yaml').is_file():
-            raise DemoError(f'the recorder did not finish the bag {self.bag} (exit {codes.get("recorder")})')
+            tail = '\n'.join(list(recorder.lines)[-15:]) if recorder is not None else ''
+            raise DemoError(f'the recorder did not finish the bag {self.bag} (exit {codes.get("recorder")})'
+                            + (f'; its last lines:\n{tail}' if tail else ''))
         return codes
 
 
