@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -211,7 +210,8 @@ def test_a_killed_recorder_is_reported_and_its_bag_reads_to_the_last_flushed_chu
     steps = []
     for raw in read_raw_messages(bag, topics=['/essg/frame']):
         msg = deserialize_rclpy(raw.data, raw.msgtype)
-        assert serialize_message(msg) == serialize_message(make_frame(msg.step))   # each one exactly as published
+        # each one exactly as published (field by field: serialize_message leaves CDR padding bytes uninitialised)
+        assert msg == make_frame(msg.step)
         steps.append(msg.step)
     assert len(steps) >= 10 and steps == list(range(steps[0], steps[0] + len(steps)))   # no gap
     assert summary.topics['/essg/frame'].count == len(steps)
