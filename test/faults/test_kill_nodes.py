@@ -53,7 +53,9 @@ def kill9(launcher, name, not_pid=None):
 def test_every_death_is_reported_respawned_and_a_required_one_ends_with_128_plus_signal(ros_env):
     proc = launch(ros_env, 'respawn.yaml')
     try:
-        wait_until(lambda: proc.output().count('PARAMS') == 2, 60, 'both nodes to run')
+        # the graph must be up first: a node that dies before it ends the launch instead (docs/launch.md)
+        wait_until(lambda: proc.output().count('PARAMS') == 2 and 'all 2 nodes are up' in proc.output(), 60,
+                   'both nodes to run and the graph to be up')
         first = kill9(proc, 'steady')
         wait_until(lambda: proc.output().count('PARAMS name=steady') == 2, 60, 'steady to be respawned and run')
         out = proc.output()
