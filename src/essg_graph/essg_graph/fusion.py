@@ -753,8 +753,8 @@ class GlobalGraphFusion:
         node_ids, samples = [n for n, _ in pairs], [s for _, s in pairs]
         counts = np.fromiter((s.shape[1] for s in samples), np.int64, len(samples))
         points = np.concatenate(samples, axis=1).T
-        row, col, z = view.project(points)
-        u, v, _ = view.pixels(points)
+        u, v, z = view.pixels(points)
+        row, col = view.cells(u, v, z)
         inside = (row >= 0) & (z > _NEAR) & (z < p.visibility_max_depth)
         seen = np.full(len(z), np.nan, np.float32)
         seen[inside] = view.depth[row[inside], col[inside]]

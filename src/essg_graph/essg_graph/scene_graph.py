@@ -294,12 +294,16 @@ class DepthView:
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(row, col) of (N, 3) map points in ``depth`` (-1 outside the image or behind) and their depth."""
         u, v, z = self.pixels(points)
+        return (*self.cells(u, v, z), z)
+
+    def cells(self, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(row, col) in ``depth`` of full-resolution pixel coordinates ``pixels`` gave (-1 outside or behind)."""
         h, w = self.depth.shape
         ok = (z > 0) & np.isfinite(u) & np.isfinite(v) & (np.abs(u) < 1e7) & (np.abs(v) < 1e7)
         col = np.floor((np.where(ok, u, -1.0) + 0.5) / self.binning).astype(np.int64)
         row = np.floor((np.where(ok, v, -1.0) + 0.5) / self.binning).astype(np.int64)
         inside = ok & (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        return np.where(inside, row, -1), np.where(inside, col, -1), z
+        return np.where(inside, row, -1), np.where(inside, col, -1)
 
 
 @dataclass

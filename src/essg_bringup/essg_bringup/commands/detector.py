@@ -126,35 +126,34 @@ def _dataset(args) -> int:
 
 
 def _train(args) -> int:
-    import shutil
-
     from essg_perception.segnet import SegNetConfig
     from essg_perception.train_detector import TrainConfig, train
     mc = SegNetConfig(widths=tuple(int(w) for w in args.widths.split(',')), input_size=args.input_size)
     tc = TrainConfig(epochs=args.epochs, batch=args.batch, lr=args.lr, threads=args.threads, seed=args.seed)
     best = train(args.data, args.run, tc, mc, init=args.init)
     print(f'best weights: {best}; loss curves: {args.run / "loss.png"}')
-    if args.install:
-        args.install.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(best, args.install)
-        print(f'installed {args.install}')
+    _install(best, args.install)
     return 0
 
 
 def _train_segments(args) -> int:
-    import shutil
-
     from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
     config = SegmentTrainConfig(frame_stride=args.frame_stride, hidden=args.hidden, epochs_merge=args.epochs_merge,
                                 epochs_class=args.epochs_class, min_purity=args.min_purity, min_iou=args.min_iou,
                                 threads=args.threads, seed=args.seed)
     out = train_segment_detector(args.data, args.run, config)
     print(f'segment detector: {out} ({out.stat().st_size / 1e6:.1f} MB); report: {args.run / "report.json"}')
-    if args.install:
-        args.install.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(out, args.install)
-        print(f'installed {args.install}')
+    _install(out, args.install)
     return 0
+
+
+def _install(weights, target) -> None:
+    """Copy trained weights to ``target`` (--install), when given."""
+    import shutil
+    if target:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(weights, target)
+        print(f'installed {target}')
 
 
 def _evaluate(args) -> int:
