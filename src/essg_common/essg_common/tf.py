@@ -12,15 +12,13 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from essg_common.errors import EssgError
+from essg_common.qos import LATCHED, keep_last
 from tf2_msgs.msg import TFMessage
 
-TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
-TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_QOS = keep_last(100)        # tf2_ros: reliable, volatile, depth 100
+TF_STATIC_QOS = LATCHED        # tf2_ros: reliable, transient local, depth 1
 
 
 class TransformError(EssgError, LookupError):

@@ -3,6 +3,8 @@
 rclpy's ``throttle_duration_sec`` keys on the call site, so a node that warns from one helper
 would let a flood of one reason ('late' frames) swallow every other ('no_depth'). This keys on
 the reason, logs the first of each at once, and says how many were held back since.
+It returns the line instead of logging it: rclpy ties a logging call site to one severity (a
+second severity from the same line raises), so each node logs at its own call sites.
 """
 from __future__ import annotations
 
