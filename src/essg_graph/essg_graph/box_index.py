@@ -56,9 +56,9 @@ class BoxIndex:
 
     def insert(self, key: int, lo, hi) -> None:
         """Store (or move) the box ``lo``..``hi`` under ``key``."""
-        lo, hi = tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+        lo, hi = tuple(map(float, lo)), tuple(map(float, hi))
         if len(lo) != 3 or len(hi) != 3 or not all(map(math.isfinite, lo + hi)) \
-                or any(a > b for a, b in zip(lo, hi)):
+                or lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
             raise BoxIndexError(f'box {key}: invalid corners {lo} .. {hi}')
         span = self._cell_span(lo, hi)
         if key in self._boxes:
@@ -97,8 +97,9 @@ class BoxIndex:
 
     def query(self, lo, hi) -> list[int]:
         """Keys of the stored boxes that overlap (or touch) the box ``lo``..``hi``, ascending."""
-        (a0, a1, a2), (b0, b1, b2) = (float(v) for v in lo), (float(v) for v in hi)
-        x0, x1, y0, y1 = self._cell_span((a0, a1, a2), (b0, b1, b2))
+        (a0, a1, a2), (b0, b1, b2) = map(float, lo), map(float, hi)
+        cell = self.cell
+        x0, x1, y0, y1 = math.floor(a0 / cell), math.floor(b0 / cell), math.floor(a1 / cell), math.floor(b1 / cell)
         found: set[int] = set(self._oversize)
         if (x1 - x0 + 1) * (y1 - y0 + 1) > len(self._cells):
             # a query larger than the occupied area: walking the occupied cells is cheaper

@@ -217,6 +217,8 @@ _MAX_OBJECTS = (1 << (63 - _VOXEL_BITS)) - 1   # 4095 objects per frame
 _BOX_SAMPLE = 256                              # robust boxes are computed on this many points per set
 _VISIBILITY_SAMPLES = 48                       # points per node tested against a frame's depth view
 _NEAR = 0.1                                    # m: points nearer to the camera than this are not tested
+_NO_POINTS = np.zeros((0, 3))
+_NO_POINTS.flags.writeable = False
 
 
 def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
@@ -244,34 +246,53 @@ class _PointStore:
 
     def add_points(self, points: np.ndarray, max_points: int) -> bool:
         keys, first = np.unique(_voxel_keys(points, 1.0 / self.voxel), return_index=True)
-        return self.add(keys, points[:, first], max_points)
+        return _merge_points([self], keys, points, first, max_points)[0]
 
-    def add(self, keys: np.ndarray, points: np.ndarray, max_points: int) -> bool:
-        """Add points with their sorted, unique voxel keys (at this store's voxel); False if none was new."""
-        if not len(keys):
-            return False
-        if len(self.keys):
-            pos = np.searchsorted(self.keys, keys)
-            fresh = self.keys[np.minimum(pos, len(self.keys) - 1)] != keys
-            if not fresh.any():
-                return False
-            # both key lists are sorted: merge by scattering into the final positions (no sort)
-            keys, points = keys[fresh], points[:, fresh]
-            at = pos[fresh] + np.arange(len(keys))
-            old = np.ones(len(self.keys) + len(keys), bool)
-            old[at] = False
-            merged_keys = np.empty(len(old), np.int64)
-            merged_keys[at], merged_keys[old] = keys, self.keys
-            merged = np.empty((3, len(old)))
-            merged[:, at], merged[:, old] = points, self.points
-            self.keys, self.points = merged_keys, merged
-        else:
-            self.keys, self.points = keys, points
+    def bound(self, max_points: int) -> None:
+        """Coarsen the voxel by 1.5x until at most ``max_points`` points remain."""
         while self.points.shape[1] > max_points:
             self.voxel *= 1.5
             self.keys, first = np.unique(_voxel_keys(self.points, 1.0 / self.voxel), return_index=True)
-            self.points = self.points[:, first]
-        return True
+            self.points = np.take(self.points, first, axis=1)
+
+
+def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarray, index: np.ndarray,
+                  max_points: int) -> list[bool]:
+    """Add points to several stores at once; per store, whether any of its points was new.
+
+    ``keys``: sorted, unique int64 voxel keys (each at its store's voxel) with the store's index
+    in ``stores`` above _VOXEL_BITS; the point of ``keys[j]`` is ``source[:, index[j]]``. A store
+    keeps its own point of a voxel it has already. Each store's keys are sorted and its index is
+    above them, so the stores' keys laid end to end are sorted too: one searchsorted merges them
+    all, and each store gathers its merged columns with one np.take (no sort, no fancy indexing).
+    """
+    sizes = np.fromiter((len(s.keys) for s in stores), np.int64, len(stores))
+    m = int(sizes.sum())
+    if m:
+        old_keys = np.concatenate([s.keys for s in stores])
+        old_keys |= np.repeat(np.arange(len(stores), dtype=np.int64) << _VOXEL_BITS, sizes)
+        pos = np.searchsorted(old_keys, keys)
+        new = np.flatnonzero(old_keys[np.minimum(pos, m - 1)] != keys)
+        at = pos[new] + np.arange(len(new))          # the new keys' places among the merged ones
+    else:
+        old_keys, new = np.zeros(0, np.int64), np.arange(len(keys))
+        at = new
+    old = np.ones(m + len(new), bool)
+    old[at] = False
+    merged_keys = np.empty(len(old), np.int64)
+    merged_keys[at], merged_keys[old] = keys[new], old_keys
+    order = np.empty(len(old), np.int64)                # merged column -> column of ``points`` below
+    order[at], order[old] = index[new] + m, np.arange(m)
+    points = np.concatenate([*(s.points for s in stores), source], axis=1)
+    added = np.bincount(keys[new] >> _VOXEL_BITS, minlength=len(stores))
+    ends = np.cumsum(sizes + added).tolist()
+    out = (added > 0).tolist()
+    for i, store in enumerate(stores):
+        if out[i]:
+            a, b = ends[i] - int(sizes[i] + added[i]), ends[i]
+            store.keys, store.points = merged_keys[a:b] & _VOXEL_MASK, np.take(points, order[a:b], axis=1)
+            store.bound(max_points)
+    return out
 
 
 def _stride(n: int, limit: int) -> int:
@@ -309,8 +330,12 @@ def _robust_bounds_many(point_sets: list[np.ndarray], percentile: float) -> tupl
     if k <= 0:  # exact extremes: no resampling
         return np.minimum.reduceat(points, starts, axis=1).T, np.maximum.reduceat(points, starts, axis=1).T
     idx = starts[:, None] + (np.arange(n)[None, :] * counts[:, None]) // n
-    part = np.partition(points[:, idx], (k, n - 1 - k), axis=2)  # (3, K, n)
-    return part[:, :, k].T.copy(), part[:, :, n - 1 - k].T.copy()
+    sample = np.take(points, idx, axis=1)  # (3, K, n); np.take: a third of the time of points[:, idx]
+    # in place, one kth at a time: together a half of the time of one partition with both kths
+    sample.partition(k, axis=2)
+    lo = sample[:, :, k].T.copy()
+    sample.partition(n - 1 - k, axis=2)
+    return lo, sample[:, :, n - 1 - k].T.copy()
 
 
 def _fraction_inside(points: np.ndarray, lo, hi) -> float:
@@ -346,10 +371,13 @@ def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
 
 
 def _copy_node(node: ObjectNode) -> ObjectNode:
-    return ObjectNode(id=node.id, label=node.label, box=node.box, score=node.score,
-                      class_scores=dict(node.class_scores), num_points=node.num_points,
-                      viewpoints=set(node.viewpoints), observed_steps=list(node.observed_steps),
-                      object_id=node.object_id)
+    """A copy of the node that shares nothing mutable with it (the box is frozen)."""
+    state = node.__dict__.copy()   # without the dataclass __init__: a third of the time
+    state['class_scores'] = dict(node.class_scores) or {node.label: float(node.score)}
+    state['viewpoints'], state['observed_steps'] = set(node.viewpoints), list(node.observed_steps)
+    copy = object.__new__(ObjectNode)
+    copy.__dict__ = state
+    return copy
 
 
 @dataclass
@@ -501,7 +529,7 @@ class GlobalGraphFusion:
             if node_id in dropped:
                 continue
             node = graph.nodes[node_id]
-            pts = np.asarray(local.points.get(node_id, np.zeros((0, 3))), float)
+            pts = np.asarray(local.points.get(node_id, _NO_POINTS), float)
             if pts.ndim != 2 or pts.shape[1] != 3:
                 raise FusionError(f'node {node_id}: points must be (N, 3), got shape {pts.shape}')
             if not math.isfinite(float(pts.sum())):  # a NaN or infinity anywhere makes the sum one
@@ -601,7 +629,7 @@ class GlobalGraphFusion:
         grown_lo, grown_hi = (los - p.box_margin).tolist(), (his + p.box_margin).tolist()
         for i, node_id in enumerate(node_ids):
             node = self._graph.nodes[node_id]
-            node.box = Box3D(tuple(centers[i]), tuple(sizes[i]))
+            node.box = Box3D.trusted(tuple(centers[i]), tuple(sizes[i]))   # finite; size >= 0: hi >= lo
             node.num_points = self._stores[node_id].points.shape[1]
             self._index.insert(node_id, grown_lo[i], grown_hi[i])
 
@@ -611,25 +639,25 @@ class GlobalGraphFusion:
         node.score = node.class_scores[node.label] / sum(node.class_scores.values())
 
     def _add_points(self, frame: _Frame, targets: dict[int, int]) -> list[int]:
-        """Every target node takes its object's points (voxel keys of all objects in one pass); nodes changed."""
+        """Every target node takes its object's points (voxel keys and merge of all objects in one pass);
+        the nodes whose point sets changed."""
         if not targets:
             return []
         objs = sorted(targets)
+        stores = [self._stores[targets[k]] for k in objs]
         lengths = np.diff(frame.starts)
         inv_voxel = np.zeros(len(frame.ids))
-        inv_voxel[objs] = [1.0 / self._stores[targets[k]].voxel for k in objs]
+        inv_voxel[objs] = [1.0 / s.voxel for s in stores]
         keys = _voxel_keys(frame.points, np.repeat(inv_voxel, lengths))
-        keys |= np.repeat(np.arange(len(frame.ids), dtype=np.int64), lengths) << _VOXEL_BITS
+        slot = np.full(len(frame.ids), -1, np.int64)   # object index -> its store's index in ``stores``
+        slot[objs] = np.arange(len(objs))
+        keys |= np.repeat(slot, lengths) << _VOXEL_BITS
         keys, first = np.unique(keys, return_index=True)
-        seg = np.searchsorted(keys >> _VOXEL_BITS, np.arange(len(frame.ids) + 1))
-        changed = []
-        for k in objs:
-            a, b = seg[k], seg[k + 1]
-            node_id = targets[k]
-            if self._stores[node_id].add(keys[a:b] & _VOXEL_MASK, frame.points[:, first[a:b]],
-                                         self.params.max_points_per_node):
-                changed.append(node_id)
-        return changed
+        if len(objs) < len(frame.ids):   # objects without a target (too few points) sort first (slot -1)
+            keep = keys >= 0
+            keys, first = keys[keep], first[keep]
+        added = _merge_points(stores, keys, frame.points, first, self.params.max_points_per_node)
+        return [targets[k] for k, new in zip(objs, added) if new]
 
     def _observe(self, node_id: int, votes: dict[str, float], step: int, viewpoint) -> None:
         node = self._touch_node(node_id)
@@ -665,7 +693,10 @@ class GlobalGraphFusion:
         grow, changed = self.params.voxel_size, set(changed)
 
         def grew(before: ObjectNode, node: ObjectNode) -> bool:
-            return bool(np.any(before.box.min - node.box.min > grow) or np.any(node.box.max - before.box.max > grow))
+            # Box3D.min / .max in plain floats (the same IEEE arithmetic; numpy's per-call cost is 40x this)
+            (bc, bs), (nc, ns) = (before.box.center, before.box.size), (node.box.center, node.box.size)
+            return any((bc[i] - bs[i] / 2) - (nc[i] - ns[i] / 2) > grow or
+                       (nc[i] + ns[i] / 2) - (bc[i] + bs[i] / 2) > grow for i in range(3))
 
         return sorted(node_id for node_id, before in self._node_before.items()
                       if before is None or before.label != self._graph.nodes[node_id].label
@@ -802,7 +833,8 @@ class GlobalGraphFusion:
             dist[predicate] = dist.get(predicate, 0.0) + vote
         current = self._graph.edges.get(key)
         predicate = _argmax_label(dist, keep=current.predicate if current else '')
-        score = dist[predicate] / sum(dist.values()) if sum(dist.values()) > 0 else 1.0
+        total = sum(dist.values())
+        score = dist[predicate] / total if total > 0 else 1.0
         self._graph.edges[key] = Relation(key[0], key[1], predicate, float(score))
 
     def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
