@@ -1,28 +1,42 @@
 """Time of one fusion step (essg_graph.fusion) vs the size of the global graph and the points of the frame.
 
-    source env.sh && python bench/bench_fusion.py [--trials 30] [--quick]
+    source env.sh && python bench/bench_fusion.py [--trials 30] [--quick] [--baseline REV]
 
 A synthetic room holds G global nodes (boxes 0.2-0.6 m on a 0.8 m grid, so the density is
 that of a furnished room whatever G is). Each timed step fuses one local graph seen from a
 random place: 20 objects, 15 of them re-observations of nodes in view (shifted a little,
 partial) and 5 new ones, with 30 edges. The state is copied before every timed step so G
-stays fixed. Printed: median and best time per step; the per-point cost when the points
-per frame grow; and what the global_graph node adds around the fusion (message conversions).
+stays fixed. Printed: median and best time per step; the issue-16 row (100 nodes, 20k points
+per frame; target <= 1.5 ms); the per-point cost when the points per frame grow; what the
+global_graph node adds around the fusion (message conversions); and the markers of a run of
+steps, the full array every step (as before issue 16) beside the update from the step's
+operations (what graph_markers carries now), both built and serialised.
+
+``--baseline REV`` also loads essg_graph/fusion.py as it was at git revision REV and times it
+on the same frames, interleaved with the current one (one run: the ratio is what counts on
+these noisy machines), and checks that both give bit-identical results (operations, graph,
+every stored point).
 """
 from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
+import importlib.util
 import math
+import pickle
 import statistics
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
+REPO = Path(__file__).resolve().parents[1]
 LABELS = ('Chair', 'Book', 'Mug', 'Pillow', 'Vase', 'Box', 'Laptop', 'Bowl', 'Plate', 'Cup')
 
 
@@ -61,9 +75,9 @@ def local_graph(boxes, rng, *, step: int, objects: int = 20, new: int = 5, point
     return LocalSceneGraph(graph, points, viewpoint=(step, 0, 0))
 
 
-def build(num_nodes: int, params: FusionParams) -> tuple[GlobalGraphFusion, list]:
+def build(num_nodes: int, params: FusionParams, fusion_cls=GlobalGraphFusion) -> tuple[GlobalGraphFusion, list]:
     boxes = scene_boxes(num_nodes)
-    fusion = GlobalGraphFusion(params)
+    fusion = fusion_cls(params)
     rng = np.random.default_rng(1)
     for start in range(0, num_nodes, 25):  # create the nodes, 25 per frame
         graph, points = SceneGraph(episode=1, step=start), {}
@@ -91,10 +105,96 @@ def fmt(times: list[float]) -> str:
     return f'median {statistics.median(times) * 1e3:7.2f} ms   best {min(times) * 1e3:7.2f} ms'
 
 
+def load_baseline(rev: str):
+    """essg_graph.fusion as it was at git revision ``rev``, as a module of its own."""
+    path = 'src/essg_graph/essg_graph/fusion.py'
+    source = subprocess.run(['git', 'show', f'{rev}:{path}'], cwd=REPO, capture_output=True, text=True,
+                            check=True).stdout
+    spec = importlib.util.spec_from_loader('fusion_baseline', loader=None)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module   # dataclasses look their module up
+    exec(compile(source, f'{rev}:{path}', 'exec'), module.__dict__)
+    return module
+
+
+def digest(fusion, step) -> str:
+    """A hash of a step's operations and the whole fusion state after it."""
+    h = hashlib.sha256()
+    h.update(pickle.dumps(([(int(o.op), o.node_id, repr(o.before), repr(o.after)) for o in step.node_ops],
+                           [(int(o.op), o.key, repr(o.before), repr(o.after)) for o in step.edge_ops],
+                           sorted(step.alignment.items()), sorted(step.skipped.items()))))
+    meta, arrays = fusion.state()
+    h.update(repr(meta).encode())
+    for k in sorted(arrays):
+        h.update(arrays[k].tobytes())
+    return h.hexdigest()
+
+
+def versus_baseline(baseline, trials: int) -> None:
+    """The current fusion beside the baseline's on the same frames (G = 100, 20k points), interleaved."""
+    params = FusionParams()
+    current, boxes = build(100, params)
+    old, _ = build(100, baseline.FusionParams(), baseline.GlobalGraphFusion)
+    rng = np.random.default_rng(7)
+    times = {'baseline': [], 'current': []}
+    same = True
+    for t in range(trials * 3):
+        local = local_graph(boxes, rng, step=1000 + t)
+        results = {}
+        for name, fusion in (('baseline', old), ('current', current))[::1 if t % 2 else -1]:
+            state = copy.deepcopy(fusion)
+            start = time.perf_counter()
+            step = state.fuse(local, step=1000 + t)
+            times[name].append(time.perf_counter() - start)
+            results[name] = digest(state, step)
+        same &= results['baseline'] == results['current']
+    # and a run of steps on one growing state, each compared
+    a, b = copy.deepcopy(old), copy.deepcopy(current)
+    for t in range(40):
+        local = local_graph(boxes, rng, step=2000 + t, points_per_object=(100, 1000, 3000)[t % 3])
+        same &= digest(a, a.fuse(local, step=2000 + t)) == digest(b, b.fuse(local, step=2000 + t))
+    old_ms, new_ms = (statistics.median(times[k]) * 1e3 for k in ('baseline', 'current'))
+    print(f'  baseline {old_ms:6.2f} ms   current {new_ms:6.2f} ms   current / baseline x{new_ms / old_ms:.2f}   '
+          f'results bit-identical: {same}')
+
+
+def markers_per_step(steps: int) -> None:
+    """The markers of ``steps`` fusion steps at G = 100: the full array every step vs the update from the ops."""
+    from rclpy.serialization import serialize_message
+
+    from essg_graph.markers import MarkerBuilder
+    fusion, boxes = build(100, FusionParams())
+    rng = np.random.default_rng(11)
+    graphs, changes = [], []
+    for t in range(steps):
+        step = fusion.fuse(local_graph(boxes, rng, step=3000 + t), step=3000 + t)
+        graphs.append(fusion.snapshot())
+        changes.append(({o.node_id for o in step.node_ops}, {o.key for o in step.edge_ops}))
+    full_builder, update_builder = MarkerBuilder(), MarkerBuilder()
+    first = MarkerBuilder().full(graphs[0])
+    full_builder.full(graphs[0])
+    update_builder.full(graphs[0])
+    before, now = 'full array every step (before)', "update from the step's ops (now)"
+    rows, sizes = {before: [], now: []}, {before: [], now: []}
+    for graph, (nodes, edges) in zip(graphs[1:], changes[1:]):
+        for name, builder, args in ((before, full_builder.full, (graph,)),
+                                    (now, update_builder.update, (graph, nodes, edges))):
+            start = time.perf_counter()
+            data = serialize_message(builder(*args))
+            rows[name].append(time.perf_counter() - start)
+            sizes[name].append(len(data))
+    print(f'markers of {steps - 1} fusion steps at G = 100 ({len(first.markers) - 1} markers), built + serialised:')
+    base = statistics.median(rows[before])
+    for name, times in rows.items():
+        print(f'  {name:34s} {fmt(times)}   {statistics.median(sizes[name]) / 1e3:6.1f} kB   '
+              f'x{statistics.median(times) / base:.2f}')
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--trials', type=int, default=30)
     parser.add_argument('--quick', action='store_true', help='fewer trials and sizes (a smoke run)')
+    parser.add_argument('--baseline', metavar='REV', help='also time essg_graph/fusion.py of this git revision')
     args = parser.parse_args(argv)
     trials = 5 if args.quick else args.trials
     params = FusionParams()
@@ -105,8 +205,13 @@ def main(argv=None) -> int:
         fusion, boxes = build(g, params)
         times = time_steps(fusion, boxes, trials)
         base[g] = statistics.median(times)
-        print(f'  G = {g:3d} global nodes: {fmt(times)}')
+        target = '   <- issue 16: 100 nodes, 20k points per frame, target <= 1.5 ms' if g == 100 else ''
+        print(f'  G = {g:3d} global nodes: {fmt(times)}{target}')
     print(f'  growth: 10 -> 100 nodes x{base[100] / base[10]:.2f}, 100 -> 300 nodes x{base[300] / base[100]:.2f}')
+    if args.baseline:
+        print(f'G = 100, 20k points: essg_graph/fusion.py of {args.baseline} beside the current one, '
+              f'{trials * 3} frames interleaved:')
+        versus_baseline(load_baseline(args.baseline), trials)
 
     fusion, boxes = build(100, params)
     for cap in (params.max_points_per_object, 0):
@@ -126,17 +231,18 @@ def main(argv=None) -> int:
     local = local_graph(boxes, np.random.default_rng(3), step=5)
     msg = graph_to_msg(local.graph, local=local)
     builder = MarkerBuilder()
-    builder.build(fusion.graph)
+    builder.full(fusion.graph)
     for name, fn in (('LSSG message -> LocalSceneGraph', lambda: msg_to_local_graph(msg)),
                      ('GSSG -> SceneGraph message', lambda: graph_to_msg(fusion.graph)),
-                     ('GSSG -> MarkerArray, all new', lambda: MarkerBuilder().build(fusion.graph)),
-                     ('GSSG -> MarkerArray, none changed', lambda: builder.build(fusion.graph))):
+                     ('GSSG -> full MarkerArray, all new', lambda: MarkerBuilder().full(fusion.graph)),
+                     ('GSSG -> full MarkerArray, none new', lambda: builder.full(fusion.graph))):
         times = []
         for _ in range(max(3, trials // 3)):
             start = time.perf_counter()
             fn()
             times.append(time.perf_counter() - start)
         print(f'  {name:36s} {fmt(times)}')
+    markers_per_step(10 if args.quick else 40)
     return 0
 
 

@@ -46,19 +46,21 @@ def test_draw_graph_on_map_draws_a_box_per_node():
 def test_markers_show_the_graph_and_reuse_unchanged_ones():
     g = room(3)
     builder = MarkerBuilder()
-    first = builder.build(g)
+    first = builder.full(g)
     kinds = [(m.ns, m.id) for m in first.markers[1:]]
     assert first.markers[0].action == 3
     assert kinds.count(('boxes', 1)) == 1 and ('labels', 3) in kinds
     assert sum(ns == 'edges' for ns, _ in kinds) == 2 and sum(ns == 'predicates' for ns, _ in kinds) == 2
-    again = builder.build(g)
+    again = builder.full(g)
     assert all(a is b for a, b in zip(first.markers[1:], again.markers[1:]))
     g.nodes[2].box = Box3D((9, 9, 9), (1, 1, 1))  # node 2 moved: its markers and its edges' are new
-    moved = builder.build(g)
+    moved = builder.full(g)
     fresh = {(m.ns, m.id) for a, m in zip(first.markers[1:], moved.markers[1:]) if a is not m}
-    assert fresh == {('boxes', 2), ('labels', 2), ('edges', 0), ('edges', 1), ('predicates', 0), ('predicates', 1)}
+    e12, e23 = 1 << 16 | 2, 2 << 16 | 3
+    assert fresh == {('boxes', 2), ('labels', 2), ('edges', e12), ('edges', e23), ('predicates', e12),
+                     ('predicates', e23)}
     del g.nodes[3], g.edges[(2, 3)]
-    assert len(builder.build(g).markers) == 1 + 2 * 2 + 2
+    assert len(builder.full(g).markers) == 1 + 2 * 2 + 2
 
 
 def test_essg_graph_command(tmp_path):

@@ -9,10 +9,11 @@ from conftest import REPO
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import graph_to_msg
+from essg_graph.markers import edge_marker
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
@@ -87,7 +88,9 @@ def test_fuses_publishes_and_skips_repeats(graph_node, probe):
     # late joiners get the latched graph and markers
     latched = probe.wait_for_message('/essg/global_graph', SceneGraphMsg, qos=LATCHED)
     assert latched.step == 2 and len(latched.nodes) == 2
-    markers = probe.wait_for_message('/essg/graph_markers', MarkerArray, qos=LATCHED)
+    # (the latched array may be the last update; the full one, DELETEALL first, follows when we join)
+    markers = probe.wait_for_message('/essg/graph_markers', MarkerArray, qos=LATCHED,
+                                     predicate=lambda m: m.markers and m.markers[0].action == Marker.DELETEALL)
     by_ns = {}
     for m in markers.markers[1:]:
         by_ns.setdefault(m.ns, []).append(m)
@@ -95,6 +98,54 @@ def test_fuses_publishes_and_skips_repeats(graph_node, probe):
     assert len(by_ns['boxes']) == 2 and len(by_ns['boxes'][0].points) == 24
     assert sorted(m.text.split()[0] for m in by_ns['labels']) == ['Pillow', 'Sofa']
     assert len(by_ns['edges']) == 1 and by_ns['predicates'][0].text == 'on'
+
+
+def _on_screen(arrays) -> dict:
+    """What RViz shows after the arrays, in order: markers by (ns, id); DELETEALL clears, DELETE removes."""
+    screen = {}
+    for array in arrays:
+        for m in array.markers:
+            if m.action == Marker.DELETEALL:
+                screen.clear()
+            elif m.action == Marker.DELETE:
+                screen.pop((m.ns, m.id), None)
+            else:
+                screen[(m.ns, m.id)] = (m.type, [(p.x, p.y, p.z) for p in m.points], m.text)
+    return screen
+
+
+def test_markers_are_sent_incrementally_and_a_late_joiner_gets_the_whole_graph(graph_node, probe):
+    early = subscribe_matched(probe, '/essg/graph_markers', MarkerArray)
+    updates = subscribe_matched(probe, '/essg/graph_update', SceneGraphUpdate)
+    pub = probe.publisher('/essg/local_graph', SceneGraphMsg)
+    counter, other_end = ('CounterTop', (0, 0, 0), (0.5, 0.6, 0.9)), ('CounterTop', (2.5, 0, 0), (3.0, 0.6, 0.9))
+    kettle = ('Kettle', (2.6, 0.1, 0.9), (2.8, 0.3, 1.1))
+    pub.publish(lssg_msg([counter], step=0))
+    # (a new episode's first graph goes out as a full array)
+    wait_until(lambda: any(len(a.markers) == 3 for a in early), 20, 'the markers of step 0')
+    pub.publish(lssg_msg([other_end, kettle], [(2, 1, 'on')], step=1))
+    step1 = wait_until(lambda: next((a for a in early if any(m.ns == 'boxes' and m.id == 2 for m in a.markers)),
+                                    None), 20, 'the markers of step 1')
+    assert step1.markers[0].action != Marker.DELETEALL
+    assert {(m.ns, m.id) for m in step1.markers} == {('boxes', 2), ('labels', 2), ('boxes', 3), ('labels', 3),
+                                                    ('edges', 3 << 16 | 2), ('predicates', 3 << 16 | 2)}
+    # the whole counter: node 1 absorbs node 2, whose markers are deleted by their ids
+    pub.publish(lssg_msg([('CounterTop', (0, 0, 0), (3.0, 0.6, 0.9))], step=2))
+    update = wait_until(lambda: next((u for u in updates if u.step == 2), None), 20, 'the update of step 2')
+    assert (NodeOperation.REMOVE, 2) in [(o.op, o.node.id) for o in update.node_operations]
+    step2 = wait_until(lambda: next((a for a in early if any(m.action == Marker.DELETE for m in a.markers)), None),
+                       20, 'the markers of step 2')
+    assert {(m.ns, m.id) for m in step2.markers if m.action == Marker.DELETE} == {
+        ('boxes', 2), ('labels', 2), ('edges', 3 << 16 | 2), ('predicates', 3 << 16 | 2)}
+    expected = {('boxes', 1), ('labels', 1), ('boxes', 3), ('labels', 3), ('edges', 3 << 16 | 1),
+                ('predicates', 3 << 16 | 1)}
+    assert set(_on_screen(early)) == expected
+    # a late joiner (transient local, as RViz with Durability 'Transient Local') ends up with the same picture
+    late = probe.subscribe('/essg/graph_markers', MarkerArray, LATCHED)
+    wait_until(lambda: any(a.markers and a.markers[0].action == Marker.DELETEALL for a in late), 20,
+               'the full array for the late joiner')
+    assert _on_screen(late) == _on_screen(early) and set(_on_screen(late)) == expected
+    assert edge_marker((3, 1)) == ('', 3 << 16 | 1)
 
 
 def test_services_and_new_episode(graph_node, probe, tmp_path):

@@ -3,7 +3,9 @@
 In:  essg/local_graph (essg_interfaces/SceneGraph with points; reliable, depth 5).
 Out: essg/global_graph (SceneGraph, reliable + transient local, depth 1), essg/graph_update
      (SceneGraphUpdate of each step, reliable, depth 10), essg/graph_markers (MarkerArray,
-     reliable + transient local, depth 1).
+     reliable + transient local, depth 1: what changed since the last array, from the fusion
+     step's operations; the full array, DELETEALL first, when a subscriber joins, when the graph
+     starts again and every ``markers.full_every`` arrays; docs/visualisation.md).
 Services: essg/get_graph (GetGraph, optional label filter), essg/save_graph (SaveGraph, node-link
      JSON or PNG), essg/reset_graph (std_srvs/Trigger).
 
@@ -33,6 +35,7 @@ from pathlib import Path
 
 from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
 from rclpy.node import Node
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -84,6 +87,11 @@ class MarkerParams(Config):
     edges: bool = param(True, 'draw an arrow per edge in graph_markers')
     edge_labels: bool = param(True, 'write predicates at the arrows')
     text_size: float = param(0.1, 'metres; height of marker texts', low=0.0, low_exclusive=True)
+    full_every: int = param(
+        20, 'graph_markers carries what changed since the last array; every this many arrays it carries the '
+        'full graph instead (DELETEALL first), so that a bag player or a late joiner that missed the '
+        'subscriber-joined full array is whole again within it; 0 = only when a subscriber joins and when the '
+        'graph starts again', low=0)
 
 
 class SaveError(EssgGraphError):
@@ -122,6 +130,11 @@ class GlobalGraphNode(Node):
                                Path(os.environ.get('ESSG_ROOT', '.')) / 'out' / 'graphs')
         self.markers = MarkerBuilder(frame_id=self.frame_id, edges=markers.edges, edge_labels=markers.edge_labels,
                                      text_size=markers.text_size)
+        self.markers_full_every = markers.full_every
+        self._markers_full = True                  # the next array is a full one (nothing sent yet)
+        self._marker_arrays = 0                    # arrays since the last full one
+        self._marker_nodes: set[int] = set()       # node ids and edge keys changed since the last array
+        self._marker_edges: set[tuple[int, int]] = set()
         self.publish_period = p.publish_period
         self.queue_depth = p.queue_depth
         self.fusion = GlobalGraphFusion(self.params)
@@ -140,7 +153,12 @@ class GlobalGraphNode(Node):
 
         self.pub_graph = self.create_publisher(SceneGraphMsg, 'essg/global_graph', LATCHED)
         self.pub_update = self.create_publisher(SceneGraphUpdate, 'essg/graph_update', UPDATES)
-        self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
+        try:   # a subscriber that joins gets the full array (the latched last array may be an update)
+            self.pub_markers = self.create_publisher(
+                MarkerArray, 'essg/graph_markers', LATCHED,
+                event_callbacks=PublisherEventCallbacks(matched=self._on_markers_matched))
+        except UnsupportedEventTypeError:   # an RMW without matched events: full_every alone heals late joiners
+            self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
         self.pub_stats = self.create_publisher(GraphStats, 'essg/graph_stats', UPDATES)
         self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth))
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
@@ -201,6 +219,9 @@ class GlobalGraphNode(Node):
                 log.info(f'episode {msg.episode} began: new global graph (episode {self._episode} had '
                          f'{len(self.fusion.graph.nodes)} nodes)')
             self.fusion, self._episode, self._fused_steps = fusion, msg.episode, set()
+            self._markers_full = True
+        self._marker_nodes.update(op.node_id for op in result.node_ops)
+        self._marker_edges.update(op.key for op in result.edge_ops)
         self._fused_steps.add(msg.step)
         self._last_msg = msg
         self.fused += 1
@@ -240,6 +261,7 @@ class GlobalGraphNode(Node):
                                        f'had {len(self.fusion.graph.nodes)} nodes)')
             self.fusion, self._episode, self._fused_steps = fresh, msg.episode, set()
             self._last_msg, self._pending = None, None
+            self._markers_full = True
         # the step's stamp and number; the camera pose of the last fused local graph (the rejected one's may be bad)
         source = SceneGraphMsg(header=self._header(msg), episode=msg.episode, step=msg.step, scene=msg.scene)
         if self._last_msg is not None:
@@ -287,7 +309,27 @@ class GlobalGraphNode(Node):
     def _publish_graph(self, source: SceneGraphMsg | None) -> None:
         self._published_at = time.monotonic()
         self.pub_graph.publish(self._graph_msg(source))
-        self.pub_markers.publish(self.markers.build(self.fusion.graph, stamp=self._header(source).stamp))
+        self._publish_markers(self._header(source).stamp)
+
+    def _publish_markers(self, stamp) -> None:
+        """What changed since the last array (nothing: no array), or the full array when one is due."""
+        due = self.markers_full_every and self._marker_arrays + 1 >= self.markers_full_every
+        if self._markers_full or due:
+            array = self.markers.full(self.fusion.graph, stamp=stamp)
+            self._markers_full, self._marker_arrays = False, 0
+        else:
+            array = self.markers.update(self.fusion.graph, self._marker_nodes, self._marker_edges, stamp=stamp)
+            if not array.markers:
+                return
+            self._marker_arrays += 1
+        self._marker_nodes, self._marker_edges = set(), set()
+        self.pub_markers.publish(array)
+
+    def _on_markers_matched(self, info) -> None:
+        """A subscriber joined essg/graph_markers: send it (and the others) the full array now."""
+        if info.total_count_change > 0:
+            self._markers_full = True
+            self._publish_markers(self._header(self._last_msg).stamp)
 
     # persistence ----------------------------------------------------------------------------------
     def _state_file(self, state_dir: str) -> Path | None:
@@ -391,6 +433,7 @@ class GlobalGraphNode(Node):
         self.fusion.reset()
         self._episode, self._fused_steps, self._last_msg, self._pending = None, set(), None, None
         self._resumed, self._unsaved = None, 0
+        self._markers_full = True
         if self.state_file is not None:
             self.state_file.unlink(missing_ok=True)   # a respawn must not bring the old graph back
         self._publish_graph(None)
