@@ -245,14 +245,14 @@ class _PointStore:
         self.voxel = voxel
 
     def add_points(self, points: np.ndarray, max_points: int) -> bool:
-        keys, first = np.unique(_voxel_keys(points, 1.0 / self.voxel), return_index=True)
+        keys, first = _unique_first(_voxel_keys(points, 1.0 / self.voxel))
         return _merge_points([self], keys, points, first, max_points)[0]
 
     def bound(self, max_points: int) -> None:
         """Coarsen the voxel by 1.5x until at most ``max_points`` points remain."""
         while self.points.shape[1] > max_points:
             self.voxel *= 1.5
-            self.keys, first = np.unique(_voxel_keys(self.points, 1.0 / self.voxel), return_index=True)
+            self.keys, first = _unique_first(_voxel_keys(self.points, 1.0 / self.voxel))
             self.points = np.take(self.points, first, axis=1)
 
 
@@ -295,6 +295,17 @@ def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarra
     return out
 
 
+def _unique_first(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, return_index=True)`` (sorted unique keys, the index of each one's first occurrence)
+    without its stable sort: an unstable argsort, then the smallest index in each run of equal keys."""
+    if not len(keys):
+        return keys, np.zeros(0, np.intp)
+    order = np.argsort(keys)
+    ordered = keys[order]
+    starts = np.flatnonzero(np.concatenate(([True], ordered[1:] != ordered[:-1])))
+    return ordered[starts], np.minimum.reduceat(order, starts)
+
+
 def _stride(n: int, limit: int) -> int:
     """The step of an every-k-th subsample leaving at most ``limit`` of ``n`` items (0: all)."""
     return math.ceil(n / limit) if limit and n > limit else 1
@@ -316,15 +327,21 @@ def _sample(points: np.ndarray, limit: int) -> np.ndarray:
 
 
 def _robust_bounds_many(point_sets: list[np.ndarray], percentile: float) -> tuple[np.ndarray, np.ndarray]:
-    """(K, 3) robust min and max corners of K non-empty (3, n_i) point sets, in one pass.
-
-    Each set is resampled to _BOX_SAMPLE evenly spaced points (repeating points of smaller
-    sets), so one np.partition finds the same k-th smallest / largest in every row.
-    """
+    """(K, 3) robust min and max corners of K non-empty (3, n_i) point sets, in one pass."""
     counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
     points = np.concatenate(point_sets, axis=1) if len(point_sets) > 1 else point_sets[0]
     starts = np.zeros(len(counts), np.int64)
     np.cumsum(counts[:-1], out=starts[1:])
+    return _robust_bounds(points, starts, counts, percentile)
+
+
+def _robust_bounds(points: np.ndarray, starts: np.ndarray, counts: np.ndarray,
+                   percentile: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K, 3) robust min and max corners of the K non-empty sets ``points[:, starts[i]:starts[i] + counts[i]]``.
+
+    Each set is resampled to _BOX_SAMPLE evenly spaced points (repeating points of smaller
+    sets), so one np.partition finds the same k-th smallest / largest in every row.
+    """
     n = _BOX_SAMPLE
     k = int(percentile / 100.0 * (n - 1))
     if k <= 0:  # exact extremes: no resampling
@@ -555,8 +572,7 @@ class GlobalGraphFusion:
         probe = np.ascontiguousarray(np.concatenate(probes).T)
         starts = np.concatenate([[0], np.cumsum([len(s) for s in samples])])
         probe_starts = np.concatenate([[0], np.cumsum([len(s) for s in probes])])
-        box_lo, box_hi = _robust_bounds_many([probe[:, a:b] for a, b in zip(probe_starts, probe_starts[1:])],
-                                             p.box_percentile)
+        box_lo, box_hi = _robust_bounds(probe, probe_starts[:-1], np.diff(probe_starts), p.box_percentile)
         box_lo -= p.box_margin
         box_hi += p.box_margin
         return _Frame(ids, labels, scores, counts, votes, points, starts, probe, probe_starts, box_lo,
@@ -652,7 +668,7 @@ class GlobalGraphFusion:
         slot = np.full(len(frame.ids), -1, np.int64)   # object index -> its store's index in ``stores``
         slot[objs] = np.arange(len(objs))
         keys |= np.repeat(slot, lengths) << _VOXEL_BITS
-        keys, first = np.unique(keys, return_index=True)
+        keys, first = _unique_first(keys)
         if len(objs) < len(frame.ids):   # objects without a target (too few points) sort first (slot -1)
             keep = keys >= 0
             keys, first = keys[keep], first[keep]
