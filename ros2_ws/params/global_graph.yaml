@@ -14,6 +14,8 @@
       edges: true                 # an arrow per edge in essg/graph_markers
       edge_labels: true           # the predicate at each arrow
       text_size: 0.1              # metres
+      full_every: 20              # every N-th array is the whole graph (the others: what changed that step);
+                                  # a joining subscriber and a new graph get one at once; 1: always whole, 0: only then
     fusion:                       # essg_graph.fusion.FusionParams
       # an object aligns with a node when at least this fraction of its points lies inside the node's
       # box grown by box_margin (symmetric mode: or this fraction of the node's points inside the
