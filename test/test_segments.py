@@ -9,15 +9,18 @@ from essg_perception.detection_dataset import render_scene, save_scene, scene_pa
 from essg_perception.detectors import DetectorError
 from essg_perception.factory import PerceptionConfigError, make_detector
 from essg_perception.frame import Frame
-from essg_perception.segment_detector import Mlp, SegmentDetector, SegmentDetectorConfig, class_features
+from essg_perception.segment_detector import CLASS_FEATURES, Mlp, SegmentDetector, SegmentDetectorConfig, class_features
 from essg_perception.segments import (
     PAIR_FEATURES,
     REGION_FEATURES,
+    SHAPE_FEATURES,
     Patches,
     PatchStats,
+    context_features,
     merge_regions,
     pair_features,
     region_features,
+    shape_features,
 )
 from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
 from essg_sim_bridge.backend import SimConfig
@@ -60,9 +63,29 @@ def test_merging_follows_the_probability_and_keeps_every_pixel():
     assert n == 1 and (labels[patches.labels > 0] == 1).all() and list(mapping) == [0, 1, 1]
     labels, n, _ = merge_regions(patches, stats, lambda f: np.zeros(len(f)), threshold=0.5)
     assert n == 2 and np.array_equal(labels, patches.labels)
-    merged = class_features(stats, np.array([0, 1, 1]), 1)
-    assert merged.shape == (1, REGION_FEATURES + 1) and merged[0, -1] == 2
+    merged = class_features(patches, stats, np.array([0, 1, 1]), 1)
+    assert merged.shape == (1, CLASS_FEATURES) and merged[0, REGION_FEATURES] == 2
     assert merged[0, 0] == (patches.labels > 0).sum()
+
+
+def test_shape_and_context_features_describe_the_wall_the_box_and_their_boundary():
+    """The wall is a vertical plane, the red box is saturated red and grey has no hue; each sees the other."""
+    patches = Patches(two_boxes_frame())
+    stats = PatchStats(patches)
+    n = patches.n
+    shape = shape_features(stats, np.arange(n + 1), n)
+    assert shape.shape == (n, SHAPE_FEATURES)
+    box = patches.labels[30, 20] - 1
+    wall = 1 - box
+    # the wall: spread in y and z, none in x (planar, its smallest axis horizontal)
+    assert shape[wall, 2] < 1e-3 and shape[wall, 4] > 0.5 and shape[wall, 7] < 0.1
+    # the red box's hue bin 0 carries its saturation; the grey wall has none
+    assert shape[box, 8] > 0.5 and shape[wall, 8:16].sum() < 1e-6
+    base = region_features(stats, np.arange(n + 1), n)
+    context = context_features(patches, np.arange(n + 1), base)
+    assert context[box, -5] == 1 and context[wall, -5] == 1                  # one boundary each
+    assert context[box, 1] == pytest.approx(base[wall, 5], abs=1e-5)        # the box sees the wall's bottom
+    assert context[box, -1] == 0 and context[box, -3] == 0                  # nothing above it, nothing under it
 
 
 def tiny_detector(tmp_path: Path) -> SegmentDetector:
@@ -72,8 +95,8 @@ def tiny_detector(tmp_path: Path) -> SegmentDetector:
         return Mlp([rng.normal(size=(n_in, 8)).astype(np.float32), rng.normal(size=(8, n_out)).astype(np.float32)],
                    [np.zeros(8, np.float32), np.zeros(n_out, np.float32)], np.zeros(n_in, np.float32),
                    np.ones(n_in, np.float32))
-    return SegmentDetector(mlp(PAIR_FEATURES, 2), mlp(REGION_FEATURES + 1, 3), np.array([0, 10, 20]),
-                           SegmentDetectorConfig(score_threshold=0.0, min_pixels=1))
+    return SegmentDetector(mlp(PAIR_FEATURES, 2), [mlp(CLASS_FEATURES, 3), mlp(CLASS_FEATURES, 3)],
+                           np.array([0, 10, 20]), SegmentDetectorConfig(score_threshold=0.0, min_pixels=1))
 
 
 def test_the_weights_file_round_trips_and_foreign_files_are_refused(tmp_path):
@@ -83,7 +106,12 @@ def test_the_weights_file_round_trips_and_foreign_files_are_refused(tmp_path):
     frame = two_boxes_frame()
     a, b = det.detect(frame), again.detect(frame)
     assert [(i.label, round(i.score, 6)) for i in a] == [(i.label, round(i.score, 6)) for i in b]
-    assert all(np.array_equal(x.mask, y.mask) for x, y in zip(a, b))
+    assert all(np.array_equal(x.mask, y.mask) for x, y in zip(a, b)) and len(again.members) == 2
+    old = det.members[0]
+    narrow = Mlp([old.weights[0][:REGION_FEATURES + 1], *old.weights[1:]], old.biases, old.mean[:REGION_FEATURES + 1],
+                 old.scale[:REGION_FEATURES + 1])   # a class model of format 1: region features only
+    with pytest.raises(DetectorError, match='retrain'):
+        SegmentDetector(det.merge, narrow, det.classes, det.config)
     np.savez(tmp_path / 'other.npz', weights=np.zeros(3))
     with pytest.raises(DetectorError, match='not a segment detector'):
         SegmentDetector.load(tmp_path / 'other.npz')
@@ -103,7 +131,7 @@ def test_a_tiny_training_gives_a_detector_the_factory_loads(tmp_path):
     for split, scene in (('train', 'FloorPlan1'), ('train', 'FloorPlan201'), ('val', 'FloorPlan21')):
         save_scene(render_scene(sim, scene, 4, 0), scene_path(data, split, scene))
     (data / 'config.json').write_text('{}')
-    config = SegmentTrainConfig(frame_stride=1, hidden=16, epochs_merge=2, epochs_class=2)
+    config = SegmentTrainConfig(frame_stride=1, hidden=16, epochs_merge=2, epochs_class=2, class_models=2)
     out = train_segment_detector(data, tmp_path / 'run', config)
     assert out.is_file() and {p.name for p in (tmp_path / 'run').iterdir()} >= {'pairs0.npz', 'pairs.npz',
                                                                                'segments.npz', 'report.json'}

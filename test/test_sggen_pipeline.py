@@ -100,6 +100,7 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     from essg_policy.detector_nodes import (
         detector_local_graph,
         read_detector_nodes,
+        stored_fingerprint,
         write_detector_edges,
         write_detector_nodes,
     )
@@ -124,6 +125,15 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
         assert all(g == -1 or g in cache.ground_truth().nodes for g in gt_ids)
         total += len(nodes)
     assert total >= 4
+    assert stored_fingerprint(path) == learned.detector.fingerprint != ''
+    stamp = path.stat().st_mtime_ns
+    write_detector_nodes(cache, learned, sim=sim)                 # the same detector: the file is kept
+    assert path.stat().st_mtime_ns == stamp
+    stricter = LocalGraphBuilder(make_detector('learned', min_pixels=20, score_threshold=0.99), NoRelations())
+    write_detector_nodes(cache, stricter, sim=sim)                # another detector: recomputed, not reused
+    assert stored_fingerprint(path) == stricter.detector.fingerprint != learned.detector.fingerprint
+    assert sum(len(read_detector_nodes(cache, v)[0]) for v in range(cache.num_viewpoints)) < total
+    write_detector_nodes(cache, learned, sim=sim)
     edges = write_detector_edges(cache, GeometricPredictor(), 'geometric')
     assert edges.name == 'edges_sggen_geometric.npz' and cache.edges('sggen_geometric') is not None
     local = detector_local_graph(cache, 0, 'geometric', step=3)

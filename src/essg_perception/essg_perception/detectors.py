@@ -51,6 +51,9 @@ class Detector(ABC):
     """Finds object instances in a frame."""
 
     name: str = 'detector'
+    # what makes its output (weights file and thresholds) in a few hex digits, '' when unknown: files of
+    # detections made by another detector (essg_policy.detector_nodes) are recomputed, not reused
+    fingerprint: str = ''
 
     @abstractmethod
     def detect(self, frame: Frame) -> list[Instance]:

@@ -11,10 +11,13 @@ trained on the simulator's frames by ``essg detector train-segments``
 
 The weights file is a ``.npz`` of plain arrays (read with ``allow_pickle=False``: loading a
 model never runs code): ``merge_*`` and ``class_*`` layer weights and input normalisation,
-``classes`` (class index + 1 of each output; 0 = no object) and ``config`` (JSON).
+``class0_*`` .. ``class{k-1}_*`` for an ensemble of ``class_models`` = k class models (their
+probabilities are averaged), ``classes`` (class index + 1 of each output; 0 = no object) and
+``config`` (JSON).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,9 +27,21 @@ import numpy as np
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.detectors import Detector, DetectorError, Instance
 from essg_perception.frame import Frame
-from essg_perception.segments import Patches, PatchStats, SegmentParams, merge_regions, region_features
+from essg_perception.segments import (
+    CONTEXT_FEATURES,
+    REGION_FEATURES,
+    SHAPE_FEATURES,
+    Patches,
+    PatchStats,
+    SegmentParams,
+    context_features,
+    merge_regions,
+    region_features,
+    shape_features,
+)
 
-FORMAT = 'essg-segment-detector-1'
+FORMAT = 'essg-segment-detector-2'   # 2: the class model also sees shape, appearance and context features
+CLASS_FEATURES = REGION_FEATURES + 1 + SHAPE_FEATURES + CONTEXT_FEATURES
 
 
 def signed_log(x: np.ndarray) -> np.ndarray:
@@ -100,10 +115,13 @@ class SegmentDetectorConfig:
         return cls(**{**values, **overrides})
 
 
-def class_features(stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarray:
-    """(n, REGION_FEATURES + 1) class-model features of merged regions: their statistics and patch count."""
+def class_features(patches: Patches, stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarray:
+    """(n, CLASS_FEATURES) class-model features of merged regions: their statistics, patch count, point
+    spread and appearance, and their surroundings (essg_perception.segments)."""
     patches_per_region = np.bincount(mapping[1:], minlength=n + 1)[1:].astype(np.float32)
-    return np.concatenate([region_features(stats, mapping, n), patches_per_region[:, None]], axis=1)
+    base = region_features(stats, mapping, n)
+    return np.concatenate([base, patches_per_region[:, None], shape_features(stats, mapping, n),
+                           context_features(patches, mapping, base)], axis=1)
 
 
 class SegmentDetector(Detector):
@@ -111,12 +129,24 @@ class SegmentDetector(Detector):
 
     name = 'segments'
 
-    def __init__(self, merge: Mlp, classify: Mlp, classes: np.ndarray, config: SegmentDetectorConfig):
-        self.merge, self.classify, self.classes, self.config = merge, classify, np.asarray(classes), config
-        if classify.weights[-1].shape[1] != len(self.classes):
-            raise DetectorError(f'class model has {classify.weights[-1].shape[1]} outputs for {len(self.classes)} '
-                                'classes')
+    def __init__(self, merge: Mlp, classify: Mlp | list[Mlp], classes: np.ndarray, config: SegmentDetectorConfig):
+        members = classify if isinstance(classify, list) else [classify]
+        self.merge, self.members, self.classes, self.config = merge, members, np.asarray(classes), config
+        for m in members:
+            if m.weights[0].shape[0] != CLASS_FEATURES:
+                raise DetectorError(f'class model takes {m.weights[0].shape[0]} features, not {CLASS_FEATURES}: '
+                                    'retrain it (essg detector train-segments)')
+            if m.weights[-1].shape[1] != len(self.classes):
+                raise DetectorError(f'class model has {m.weights[-1].shape[1]} outputs for {len(self.classes)} '
+                                    'classes')
         self.object_columns = np.flatnonzero(self.classes > 0)
+
+    def class_probabilities(self, features: np.ndarray) -> np.ndarray:
+        """(n, classes) mean of the class models' probabilities (an ensemble of seeds ranks better)."""
+        prob = self.members[0].probabilities(features)
+        for m in self.members[1:]:
+            prob += m.probabilities(features)
+        return prob / len(self.members)
 
     @classmethod
     def load(cls, path: str | Path, **overrides) -> SegmentDetector:
@@ -125,19 +155,26 @@ class SegmentDetector(Detector):
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
+            digest = hashlib.sha256(path.read_bytes())
         except (OSError, ValueError) as exc:
             raise DetectorError(f'cannot read segment detector weights {path}: {exc}') from None
         if str(arrays.get('format', '')) != FORMAT:
             raise DetectorError(f'{path} is not a segment detector weights file (format {FORMAT})')
         config = SegmentDetectorConfig.from_json(str(arrays['config']), **overrides)
-        return cls(Mlp.from_arrays(arrays, 'merge'), Mlp.from_arrays(arrays, 'class'), arrays['classes'], config)
+        members = [Mlp.from_arrays(arrays, f'class{k}') for k in range(int(arrays.get('class_models', 1)))]
+        detector = cls(Mlp.from_arrays(arrays, 'merge'), members, arrays['classes'], config)
+        digest.update(config.to_json().encode())
+        detector.fingerprint = digest.hexdigest()[:16]
+        return detector
 
     def save(self, path: str | Path) -> Path:
         """Write the weights file (plain arrays)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        members = {k: v for i, m in enumerate(self.members) for k, v in m.arrays(f'class{i}').items()}
         np.savez_compressed(path, format=np.array(FORMAT), config=np.array(self.config.to_json()),
-                            classes=self.classes, **self.merge.arrays('merge'), **self.classify.arrays('class'))
+                            classes=self.classes, class_models=np.array(len(self.members)),
+                            **self.merge.arrays('merge'), **members)
         return path
 
     def regions(self, frame: Frame) -> tuple[Patches, PatchStats, np.ndarray, int, np.ndarray]:
@@ -152,10 +189,10 @@ class SegmentDetector(Detector):
     def detect(self, frame: Frame) -> list[Instance]:
         """The instances of a frame: merged regions whose best object class passes the thresholds."""
         c = self.config
-        _, stats, labels, n, mapping = self.regions(frame)
+        patches, stats, labels, n, mapping = self.regions(frame)
         if n == 0:
             return []
-        prob = self.classify.probabilities(class_features(stats, mapping, n))
+        prob = self.class_probabilities(class_features(patches, stats, mapping, n))
         objects = prob[:, self.object_columns]
         best = objects.argmax(axis=1)
         score = objects[np.arange(n), best]

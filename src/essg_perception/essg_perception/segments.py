@@ -10,6 +10,10 @@ probability of adjacent regions (``merge_regions``), and each merged region is c
   a patch under ``min_patch`` pixels), the adjacency of patches with boundary statistics;
 - ``region_features(patches, labels, n)``: (n, REGION_FEATURES) shape, height, normal, colour and
   image statistics of regions 1..n of a label image in the map frame (z up, metres);
+- ``shape_features(stats, mapping, n)``: (n, SHAPE_FEATURES) point-spread (covariance eigenvalues,
+  linearity, planarity, scattering, axis verticality), hue, texture and brightness of regions;
+- ``context_features(patches, mapping, base)``: (n, CONTEXT_FEATURES) what surrounds each region
+  (its adjacent regions' heights, sizes, normals and colours, and a supporting surface below it);
 - ``pair_features(...)``: features of adjacent regions for the merge model;
 - ``merge_regions(patches, probability, threshold, levels)``: union-find agglomeration.
 """
@@ -20,10 +24,15 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import scipy.sparse
 
 from essg_perception.frame import Frame
 
 REGION_FEATURES = 28
+SHAPE_FEATURES = 21
+HUE_BINS = 8
+CONTEXT_COLUMNS = (1, 5, 6, 7, 8, 9, 13, 15, 16, 17, 18, 23)   # region_features seen around a region
+CONTEXT_FEATURES = 2 * len(CONTEXT_COLUMNS) + 5
 PAIR_FEATURES = 22   # pair_features' columns, the merge level included
 
 
@@ -104,6 +113,7 @@ class Patches:
         self.normals = np.nan_to_num(rotation @ normals.reshape(3, -1))
         self.colour = colour.reshape(3, -1)
         self.depth = depth.ravel()
+        self.appearance = appearance_planes(frame.rgb)
         idx = np.arange(h * w).reshape(h, w)
         cos_crease = np.float32(np.cos(np.radians(p.crease_deg)))
         kept, cut_a, cut_b, cut_f = [], [], [], []
@@ -139,6 +149,26 @@ class Patches:
         m = (la != lb) & (la > 0) & (lb > 0)
         self.pairs, self.pair_links, self.pair_link_means = _group_pairs(la[m], lb[m], feats[m],
                                                                          np.ones(int(m.sum())), self.n)
+
+
+def appearance_planes(rgb: np.ndarray) -> np.ndarray:
+    """(HUE_BINS + 5, H * W) per-pixel appearance of the raw RGB image, to be summed per patch.
+
+    Saturation in each of ``HUE_BINS`` hue bins (a hue histogram that ignores greys), the grey
+    gradient magnitude (texture), an edge flag (gradient > 40), a low-saturation flag, and the
+    HSV value and its square (brightness and its spread).
+    """
+    rgb = np.ascontiguousarray(rgb, np.uint8)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3).astype(np.float64)
+    hue, sat, value = hsv[:, 0] / 180.0, hsv[:, 1] / 255.0, hsv[:, 2] / 255.0
+    bins = np.minimum((hue * HUE_BINS).astype(np.int64), HUE_BINS - 1)
+    grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+    gradient = np.sqrt(gx * gx + gy * gy).ravel().astype(np.float64)
+    planes = np.zeros((HUE_BINS + 5, hue.size))
+    planes[bins, np.arange(hue.size)] = sat
+    planes[HUE_BINS:] = gradient, gradient > 40, sat < 0.15, value, value * value
+    return planes
 
 
 def _components(valid: np.ndarray, kept: list[np.ndarray]) -> np.ndarray:
@@ -182,6 +212,12 @@ class PatchStats:
                       patches.depth)
         # per-patch sums by weighted counting (raster order, float64: the sums of one sorted pass)
         self.sums = np.stack([np.bincount(lab, weights=q, minlength=n + 1)[1:] for q in quantities], axis=1)
+        # second moments of the points and the appearance planes: one sparse product (half the time of
+        # 19 bincounts; equal to them within 1e-12 relative)
+        x64 = xyz.astype(np.float64)
+        planes = np.concatenate([[x64[a] * x64[b] for a in range(3) for b in range(a, 3)], patches.appearance])
+        member = scipy.sparse.csc_matrix((np.ones(lab.size), (lab, np.arange(lab.size))), shape=(n + 1, lab.size))
+        self.moments = np.asarray(member @ planes.T)[1:]
         order = np.argsort(lab, kind='stable')
         order = order[lab[order] > 0]
         starts = np.searchsorted(lab[order], np.arange(1, n + 1))
@@ -226,6 +262,74 @@ def region_features(stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarra
                *colour_spread.T, depth_mean, sums[:, 0] * depth_mean ** 2 / 150.0 ** 2, r1 - r0 + 1, c1 - c0 + 1,
                border, sums[:, 0] / np.maximum(box, 1)]
     return np.stack(columns, axis=1).astype(np.float32)
+
+
+def _region_sums(values: np.ndarray, mapping: np.ndarray, n: int) -> np.ndarray:
+    """(n, k) sums over the patches of each region 1..n of per-patch rows ``values`` (patch 1..N)."""
+    sums = np.zeros((n, values.shape[1]))
+    np.add.at(sums, mapping[1:] - 1, values)
+    return sums
+
+
+def shape_features(stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarray:
+    """(n, SHAPE_FEATURES) float32 point spread and appearance of regions 1..n (patch p in region mapping[p]).
+
+    The square roots of the map-frame point covariance's eigenvalues (largest first), linearity,
+    planarity and scattering (as in 3D point-cloud descriptors), the verticality of the largest
+    and the smallest axis; the mean of the appearance planes (``appearance_planes``) but the
+    last, which gives the spread of brightness instead.
+    """
+    count = np.maximum(_region_sums(stats.sums[:, :1], mapping, n)[:, 0], 1)
+    mean_xyz = _region_sums(stats.sums[:, 1:4], mapping, n) / count[:, None]
+    moments = _region_sums(stats.moments, mapping, n) / count[:, None]
+    cov = np.zeros((n, 3, 3))
+    k = 0
+    for a in range(3):
+        for b in range(a, 3):
+            cov[:, a, b] = cov[:, b, a] = moments[:, k] - mean_xyz[:, a] * mean_xyz[:, b]
+            k += 1
+    eigenvalues, axes = np.linalg.eigh(cov)
+    spread = np.sqrt(np.maximum(eigenvalues, 0.0))[:, ::-1]
+    largest = np.maximum(spread[:, 0], 1e-6)
+    appearance = moments[:, 6:]
+    value_spread = np.sqrt(np.maximum(appearance[:, -1] - appearance[:, -2] ** 2, 0.0))
+    columns = [*spread.T, (spread[:, 0] - spread[:, 1]) / largest, (spread[:, 1] - spread[:, 2]) / largest,
+               spread[:, 2] / largest, np.abs(axes[:, 2, 2]), np.abs(axes[:, 2, 0]), *appearance[:, :-1].T,
+               value_spread]
+    return np.stack(columns, axis=1).astype(np.float32)
+
+
+def context_features(patches: Patches, mapping: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """(n, CONTEXT_FEATURES) float32 surroundings of regions 1..n, from the patch boundaries between regions.
+
+    Each boundary between two patches of different regions links the regions with weight
+    log(1 + its pixel links). Per region: the link-weighted mean of its neighbours'
+    ``CONTEXT_COLUMNS`` of ``base`` (region_features rows) and their difference from its own;
+    its number of boundaries and their total weight; whether a neighbour's top lies within
+    8 cm of its bottom with mostly upward normals (a supporting surface), the highest such
+    top; and how many neighbours lie above it.
+    """
+    n = len(base)
+    a, b = mapping[patches.pairs[:, 0]], mapping[patches.pairs[:, 1]]
+    keep = a != b
+    if not keep.any():
+        return np.zeros((n, CONTEXT_FEATURES), np.float32)
+    weight = np.log1p(patches.pair_links[keep])
+    i = np.concatenate([a[keep], b[keep]]) - 1
+    j = np.concatenate([b[keep], a[keep]]) - 1
+    w = np.concatenate([weight, weight])
+    total = np.bincount(i, weights=w, minlength=n)
+    degree = np.bincount(i, minlength=n).astype(np.float64)
+    around = np.stack([np.bincount(i, weights=w * base[j, c], minlength=n) for c in CONTEXT_COLUMNS], axis=1)
+    around /= np.maximum(total, 1e-6)[:, None]
+    relative = around - np.where(total[:, None] > 0, base[:, CONTEXT_COLUMNS], 0.0)
+    support = (np.abs(base[j, 6] - base[i, 5]) < 0.08) & (base[j, 13] > 0.3)
+    supported = np.bincount(i, weights=support.astype(np.float64), minlength=n) > 0
+    support_top = np.zeros(n)
+    np.maximum.at(support_top, i[support], base[j[support], 6])
+    above = np.bincount(i, weights=(base[j, 5] > base[i, 6] - 0.03).astype(np.float64), minlength=n)
+    columns = [around, relative, np.stack([degree, np.log1p(total), supported, support_top, above], axis=1)]
+    return np.concatenate(columns, axis=1).astype(np.float32)
 
 
 def pair_features(stats: np.ndarray, pairs: np.ndarray, links: np.ndarray, link_means: np.ndarray,

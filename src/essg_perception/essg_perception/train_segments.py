@@ -12,8 +12,9 @@ resumes at the first pass without its file):
    is trained on them, a region counting as its object's class when ``purity`` and ``iou`` reach
    the label rule's thresholds, else as "no object".
 
-Both models are MLPs trained with AdamW, a one-cycle schedule, on signed-log standardised
-features (torch; inference is numpy). ``detector.npz`` in the run directory is the result.
+The class model is an ensemble of ``class_models`` MLPs of consecutive seeds (their
+probabilities averaged). All are MLPs trained with AdamW, a one-cycle schedule, on signed-log
+standardised features (torch; inference is numpy). ``detector.npz`` in the run directory is the result.
 """
 from __future__ import annotations
 
@@ -29,7 +30,14 @@ from tqdm import tqdm
 from essg_common.files import atomic_path, atomic_write
 from essg_perception.detection_dataset import SceneFrames, iter_split
 from essg_perception.errors import EssgPerceptionError
-from essg_perception.segment_detector import Mlp, SegmentDetector, SegmentDetectorConfig, class_features, signed_log
+from essg_perception.segment_detector import (
+    CLASS_FEATURES,
+    Mlp,
+    SegmentDetector,
+    SegmentDetectorConfig,
+    class_features,
+    signed_log,
+)
 from essg_perception.segments import MergeLevel, Patches, PatchStats, merge_regions
 
 
@@ -41,10 +49,12 @@ class SegmentTrainingError(EssgPerceptionError, RuntimeError):
 class SegmentTrainConfig:
     """What the segment detector is trained on and how."""
 
-    frame_stride: int = 2          # every n-th frame of each training scene
+    frame_stride: int = 2          # every n-th frame of each training scene (merge pairs)
+    segment_stride: int = 1        # every n-th frame for the class model's regions
     hidden: int = 256              # MLP hidden width (two hidden layers)
     epochs_merge: int = 15
-    epochs_class: int = 30
+    epochs_class: int = 8          # more overfits: validation AP@0.5 0.29 at 8 epochs, 0.28 at 15, 0.26 at 30
+    class_models: int = 3          # class models of seeds seed, seed + 1, ...: their mean ranks better
     lr: float = 2e-3
     batch: int = 512
     min_purity: float = 0.6        # label rule: a region counts as its object's class when it is at least this pure
@@ -106,10 +116,10 @@ def segment_data(data: Path, detector: SegmentDetector, stride: int) -> dict[str
     xs, targets = [], []
     for frames, i in tqdm(_frames(data, 'train', stride), total=_count(data, 'train', stride), desc='segments',
                           unit='frame'):
-        _, stats, labels, n, mapping = detector.regions(frames.frame(i))
+        patches, stats, labels, n, mapping = detector.regions(frames.frame(i))
         if n == 0:
             continue
-        xs.append(class_features(stats, mapping, n))
+        xs.append(class_features(patches, stats, mapping, n))
         targets.append(region_targets(frames, i, labels, n))
     return {'x': np.concatenate(xs), 't': np.concatenate(targets)}
 
@@ -193,10 +203,11 @@ def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | N
     pairs = _cached(run / 'pairs.npz', lambda: pair_data(data, first, dc, tc.frame_stride, dc.levels, 'pairs'))
     merge = fit_mlp(pairs['x'], pairs['y'], 2, weights=pairs['w'], epochs=tc.epochs_merge, desc='merge model', **mlp)
     merged = SegmentDetector(merge, _placeholder(), np.array([0]), dc)
-    seg = _cached(run / 'segments.npz', lambda: segment_data(data, merged, tc.frame_stride))
+    seg = _cached(run / 'segments.npz', lambda: segment_data(data, merged, tc.segment_stride))
     classes, target = class_targets(seg['t'], tc)
-    classify = fit_mlp(seg['x'], target, len(classes), epochs=tc.epochs_class, desc='class model', **mlp)
-    detector = SegmentDetector(merge, classify, classes, dc)
+    members = [fit_mlp(seg['x'], target, len(classes), epochs=tc.epochs_class, desc=f'class model {k + 1}',
+                       **{**mlp, 'seed': tc.seed + k}) for k in range(tc.class_models)]
+    detector = SegmentDetector(merge, members, classes, dc)
     with atomic_path(out) as tmp:
         detector.save(tmp)
     report = {'train': asdict(tc), 'detector': json.loads(dc.to_json()), 'pairs0': len(p0['y']),
@@ -208,5 +219,5 @@ def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | N
 
 def _placeholder() -> Mlp:
     """A class model that says "no object" (the merge passes do not classify)."""
-    return Mlp([np.zeros((1, 1), np.float32)], [np.zeros(1, np.float32)], np.zeros(1, np.float32),
-               np.ones(1, np.float32))
+    return Mlp([np.zeros((CLASS_FEATURES, 1), np.float32)], [np.zeros(1, np.float32)],
+               np.zeros(CLASS_FEATURES, np.float32), np.ones(CLASS_FEATURES, np.float32))

@@ -53,9 +53,14 @@ def _majority_gt(mask: np.ndarray, instances: np.ndarray, object_ids: dict[int, 
 
 def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim=None, progress=None,
                          overwrite: bool = False) -> Path:
-    """Run ``builder`` (a LocalGraphBuilder with a learned detector) on every viewpoint of ``cache``."""
+    """Run ``builder`` (a LocalGraphBuilder with a learned detector) on every viewpoint of ``cache``.
+
+    An existing file is kept when it was made by the same detector (its ``fingerprint``: weights and
+    thresholds), else it is recomputed: a retrained detector never reuses stale detections.
+    """
     path = nodes_path(cache, name)
-    if path.is_file() and not overwrite:
+    fingerprint = getattr(builder.detector, 'fingerprint', '')
+    if path.is_file() and not overwrite and stored_fingerprint(path) == fingerprint:
         return path
     meta = cache.meta
     if sim is None:
@@ -94,8 +99,19 @@ def write_detector_nodes(cache: SceneCache, builder, *, name: str = 'sggen', sim
     with atomic_path(path) as tmp:   # complete or absent
         np.savez(tmp, ptr=nptr, data=nodes.astype(np.float32).reshape(-1, 11), point_ptr=node_point_ptr,
                  points=points.reshape(-1, 3), class_ids=cls[:, :, 0].astype(np.int16),
-                 class_probs=cls[:, :, 1].astype(np.float32), views=np.stack(views), view_binning=binning)
+                 class_probs=cls[:, :, 1].astype(np.float32), views=np.stack(views), view_binning=binning,
+                 detector=np.array(fingerprint))
+    _LOADED.pop((str(cache.root), name), None)
     return path
+
+
+def stored_fingerprint(path: Path) -> str:
+    """The fingerprint of the detector that wrote a nodes file ('' in files written before it was stored)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return str(z['detector']) if 'detector' in z.files else ''
+    except (OSError, ValueError):
+        return '\0unreadable'   # never equal to a detector's: the file is rewritten
 
 
 _LOADED: dict[tuple[str, str], dict] = {}

@@ -37,9 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         'class models) on the dataset; resumes pass by pass')
     ts.add_argument('--data', type=Path, default=Path('data/detector'), help='dataset directory')
     ts.add_argument('--run', type=Path, default=Path('runs/sggen_segments'), help='run directory (passes, report)')
-    ts.add_argument('--frame-stride', type=int, default=2, help='every n-th frame of each training scene')
+    ts.add_argument('--frame-stride', type=int, default=2,
+                    help='every n-th frame of each training scene for the merge pairs')
+    ts.add_argument('--segment-stride', type=int, default=1,
+                    help="every n-th frame of each training scene for the class model's regions")
     ts.add_argument('--epochs-merge', type=int, default=15)
-    ts.add_argument('--epochs-class', type=int, default=30)
+    ts.add_argument('--epochs-class', type=int, default=8)
+    ts.add_argument('--class-models', type=int, default=3, help='class models of consecutive seeds, averaged')
     ts.add_argument('--hidden', type=int, default=256)
     ts.add_argument('--min-purity', type=float, default=0.6,
                     help='a region counts as its object when at least this fraction of it lies on the object')
@@ -138,8 +142,9 @@ def _train(args) -> int:
 
 def _train_segments(args) -> int:
     from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
-    config = SegmentTrainConfig(frame_stride=args.frame_stride, hidden=args.hidden, epochs_merge=args.epochs_merge,
-                                epochs_class=args.epochs_class, min_purity=args.min_purity, min_iou=args.min_iou,
+    config = SegmentTrainConfig(frame_stride=args.frame_stride, segment_stride=args.segment_stride,
+                                hidden=args.hidden, epochs_merge=args.epochs_merge, epochs_class=args.epochs_class,
+                                class_models=args.class_models, min_purity=args.min_purity, min_iou=args.min_iou,
                                 threads=args.threads, seed=args.seed)
     out = train_segment_detector(args.data, args.run, config)
     print(f'segment detector: {out} ({out.stat().st_size / 1e6:.1f} MB); report: {args.run / "report.json"}')
