@@ -1,19 +1,28 @@
 """Speed of the embedded simulator: renderer frames/s and the sim_bridge node's lock-step episode.
 
-    source env.sh && python bench/bench_sim.py [--frames 40] [--episodes 4] [--skip-node]
+    source env.sh && python bench/bench_sim.py [--frames 40] [--episodes 4] [--skip-node] [--baseline REV]
 
 Prints (1) scene set-up time (mesh + navigation grid + ray-casting scene), (2) frames/s of the
 renderer alone and of a full observation (render + instance bookkeeping) at 300x300 and
 640x480, with all cores and with one thread, over random reachable viewpoints of one test
 floorplan per room type, and (3) the node: reset + 40 actions in lock-step from another process
-(frame -> action -> next frame), frames/s and per-step latency. Target: >= 20 frames/s at 300x300
-on 2 cores. These machines are shared: compare figures of one run, not across runs.
+(frame -> action -> next frame), frames/s and per-step latency. Target (issue 16): renderer
+>= 100 frames/s at 300x300 on 2 cores. These machines are shared: compare figures of one run,
+not across runs.
+
+``--baseline REV`` also loads the renderer (essg_sim_bridge/render.py and appearance.py) as it
+was at git revision REV and renders the same poses with both, interleaved: frames/s of each, and
+whether every RGB, depth and instance image is bit-identical (with a sha256 of all of them).
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
+import importlib.util
+import math
 import os
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -23,6 +32,8 @@ import numpy as np
 
 SCENES = ('FloorPlan26', 'FloorPlan226', 'FloorPlan326', 'FloorPlan426')
 SIZES = ((300, 300), (640, 480))
+REPO = Path(__file__).resolve().parents[1]
+PKG = 'src/essg_sim_bridge/essg_sim_bridge'
 
 
 def bench_setup() -> None:
@@ -79,6 +90,92 @@ def bench_renderer(frames: int) -> None:
                 n += len(picks)
             label = 'all' if threads == 0 else str(threads)
             print(f'{width}x{height:<5} {label:>8} {n / render_t:>11.1f} {n / obs_t:>16.1f} {1000 * obs_t / n:>9.1f}')
+
+
+def load_baseline(rev: str):
+    """essg_sim_bridge.render as it was at git revision ``rev`` (with that revision's appearance.py)."""
+    def load(name: str, path: str):
+        source = subprocess.run(['git', 'show', f'{rev}:{path}'], cwd=REPO, capture_output=True, text=True,
+                                check=True).stdout
+        module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
+        sys.modules[name] = module   # dataclasses look their module up
+        exec(compile(source, f'{rev}:{path}', 'exec'), module.__dict__)
+        return module
+    import essg_sim_bridge.appearance  # noqa: F401  the current one, put back below
+    current = sys.modules['essg_sim_bridge.appearance']
+    sys.modules['essg_sim_bridge.appearance'] = load('appearance_baseline', f'{PKG}/appearance.py')
+    try:
+        return load('render_baseline', f'{PKG}/render.py')   # binds the baseline's texture functions
+    finally:
+        sys.modules['essg_sim_bridge.appearance'] = current
+
+
+def poses(sim, frames: int) -> list[tuple]:
+    """``frames`` random reachable viewpoints, then frames // 4 off the grid (any yaw, pitch, height), then
+    2 from outside the room (rays that hit nothing)."""
+    vps = sim.viewpoints()
+    rng = np.random.default_rng(0)
+    z = sim.scene.floor_z + 1.5
+    out = [(x, y, z, yaw, 0.0) for x, y, yaw in (sim.viewpoint_pose(vps[int(i)])
+                                                  for i in rng.integers(len(vps), size=frames))]
+    xmin, ymin, xmax, ymax = sim.scene.extent
+    for _ in range(frames // 4):
+        out.append((rng.uniform(xmin, xmax), rng.uniform(ymin, ymax), sim.scene.floor_z + rng.uniform(0.3, 2.0),
+                    rng.uniform(-math.pi, math.pi), rng.uniform(-0.8, 0.8)))
+    out.append((xmax + 3.0, (ymin + ymax) / 2, sim.scene.ceiling_z + 2.0, math.pi, 0.6))
+    out.append((xmax + 3.0, (ymin + ymax) / 2, z, 0.0, 0.0))
+    return out
+
+
+def versus_baseline(baseline, rev: str, frames: int) -> bool:
+    """The baseline renderer beside the current one on the same poses, interleaved; True if bit-identical."""
+    from essg_sim_bridge.backend import SimConfig
+    from essg_sim_bridge.render import CameraConfig, Renderer, build_scene_mesh
+    from essg_sim_bridge.simulator import EmbeddedSimulator
+    sim = EmbeddedSimulator(SimConfig())
+    jobs = []
+    for name in SCENES:
+        sim.load(name)
+        mesh = build_scene_mesh(sim.scene)
+        old_mesh = baseline.build_scene_mesh(sim.scene)
+        assert all(np.array_equal(getattr(mesh, k), getattr(old_mesh, k)) for k in vars(mesh)), 'scene mesh'
+        jobs.append((mesh, poses(sim, frames)))
+    n = sum(len(p) for _, p in jobs)
+    print(f'\nrenderer of {rev} beside the current one: {n} poses ({frames} reachable viewpoints, '
+          f'{frames // 4} off the grid and 2 from outside per scene x {len(SCENES)} scenes), interleaved')
+    print(f'{"image":>9} {"threads":>8} {"baseline fps":>13} {"current fps":>12} {"speed-up":>9} '
+          f'{"identical":>10}  sha256 of all images (baseline / current)')
+    same_all = True
+    for width, height in SIZES:
+        camera = CameraConfig(width=width, height=height)
+        for threads in (0, 1):
+            times = {'baseline': 0.0, 'current': 0.0}
+            digests = {'baseline': hashlib.sha256(), 'current': hashlib.sha256()}
+            same = 0
+            for mesh, pose_list in jobs:
+                renderers = {'baseline': baseline.Renderer(mesh, baseline.CameraConfig(width=width, height=height),
+                                                           threads=threads),
+                             'current': Renderer(mesh, camera, threads=threads)}
+                for r in renderers.values():   # warm-up
+                    r.render(pose_list[0][:3], pose_list[0][3], pose_list[0][4])
+                for k, (x, y, z, yaw, pitch) in enumerate(pose_list):
+                    got = {}
+                    for key in ('baseline', 'current')[::1 if k % 2 else -1]:
+                        t0 = time.perf_counter()
+                        got[key] = renderers[key].render((x, y, z), yaw, pitch)
+                        times[key] += time.perf_counter() - t0
+                    for key, f in got.items():
+                        for a in (f.rgb, f.depth, f.instances):
+                            digests[key].update(a.tobytes())
+                    a, b = got['baseline'], got['current']
+                    same += bool(np.array_equal(a.rgb, b.rgb) and np.array_equal(a.instances, b.instances)
+                                 and a.depth.tobytes() == b.depth.tobytes())
+            same_all &= same == n
+            label = 'all' if threads == 0 else str(threads)
+            print(f'{width}x{height:<5} {label:>8} {n / times["baseline"]:>13.1f} {n / times["current"]:>12.1f} '
+                  f'{times["baseline"] / times["current"]:>8.2f}x {f"{same}/{n}":>10}  '
+                  f'{digests["baseline"].hexdigest()[:16]} / {digests["current"].hexdigest()[:16]}')
+    return same_all
 
 
 def bench_node(episodes: int) -> None:
@@ -141,12 +238,17 @@ def main() -> int:
     parser.add_argument('--frames', type=int, default=40, help='viewpoints per scene for the renderer')
     parser.add_argument('--episodes', type=int, default=4, help='node episodes (one scene each)')
     parser.add_argument('--skip-node', action='store_true')
+    parser.add_argument('--baseline', metavar='REV', help='also render with essg_sim_bridge/render.py of this '
+                        'git revision, beside the current one (e.g. 3314dda)')
     args = parser.parse_args()
     bench_setup()
     bench_renderer(args.frames)
+    same = True
+    if args.baseline:
+        same = versus_baseline(load_baseline(args.baseline), args.baseline, args.frames)
     if not args.skip_node:
         bench_node(args.episodes)
-    return 0
+    return 0 if same else 1
 
 
 if __name__ == '__main__':

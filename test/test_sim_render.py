@@ -1,5 +1,7 @@
 """Rendering: depth against known geometry, instance ids, intrinsics, determinism; the simulator API."""
 
+import hashlib
+
 import numpy as np
 import pytest
 from test_sim_navigation import room, unity_meta
@@ -113,3 +115,37 @@ def test_simulator_episode_api():
     assert set(seen) == {obs.instance_object_ids[i] for i in ids}
     assert sum(seen.values()) == int((obs.instances > 0).sum())
     assert visible_objects(obs, min_pixels=10 ** 9) == {}
+
+
+# sha256 of the RGB, depth and instance images of PIN_POSES at 96x72, rendered by the renderer of
+# 3314dda (before the issue-16 speed-up): the cached data sets on disk were rendered by it, so
+# the renderer must keep giving these exact bits (pinned Open3D / numpy of requirements/lock-*.txt)
+PINNED = {
+    'FloorPlan1': '655287ddf81fa57eb091e0a47af1ea31a03e50c04e903e8610d0cadad3cc78ea',
+    'FloorPlan201': '1df743ca6ddbed92f1c9da284a92ac62a23a13aebb4f5928bc0448fa78436024',
+    'FloorPlan301': 'd4744db0206f09aac8f2aed23e36a2d7fb3528db01b4e9cfe856ffb03d973196',
+    'FloorPlan401': 'df6ceada97e3ab021ff000aca7c2011c3eb5af1b2b9ed552e23512cf6e49f8b5',
+}
+
+
+def pin_poses(scene):
+    """Two headings at the room's centre, a pitched and a lowered view, and one from outside (rays that miss)."""
+    xmin, ymin, xmax, ymax = scene.extent
+    cx, cy, z = (xmin + xmax) / 2, (ymin + ymax) / 2, scene.floor_z + 1.5
+    return [(cx, cy, z, 0.0, 0.0), (cx, cy, z, np.pi / 2, 0.0), (cx - 0.3, cy + 0.2, z - 0.4, 2.5, 0.5),
+            (xmax - 0.4, ymin + 0.4, z, 2.3, -0.3), (xmax + 3.0, cy, scene.ceiling_z + 2.0, np.pi, 0.6)]
+
+
+@pytest.mark.parametrize('name', sorted(PINNED))
+def test_renders_are_bit_identical_to_the_pinned_images(name):
+    sim = EmbeddedSimulator(SimConfig())
+    sim.load(name)
+    renderer = Renderer(build_scene_mesh(sim.scene), CameraConfig(width=96, height=72), threads=1)
+    digest, misses = hashlib.sha256(), 0
+    for x, y, z, yaw, pitch in pin_poses(sim.scene):
+        frame = renderer.render((x, y, z), yaw, pitch)
+        misses += int(np.isnan(frame.depth).sum())
+        for a in (frame.rgb, frame.depth, frame.instances):
+            digest.update(a.tobytes())
+    assert 0 < misses < 96 * 72   # the view from outside hits the room only in part
+    assert digest.hexdigest() == PINNED[name]

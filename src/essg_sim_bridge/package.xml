@@ -19,6 +19,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
   <!-- the rosdep rule installs open3d with pip; docker/Dockerfile skips it for the pinned open3d-cpu -->
   <exec_depend>python3-open3d-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

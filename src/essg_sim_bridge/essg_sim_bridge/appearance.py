@@ -187,15 +187,33 @@ def pattern_factor(pattern: np.ndarray, scale: np.ndarray, points: np.ndarray, n
     The two texture coordinates are the map axes across the surface's dominant normal axis
     (a cheap tri-planar mapping), so patterns follow surfaces without UVs.
     """
-    out = np.ones(len(points), np.float32)
-    if not len(points):
+    points, normals = np.asarray(points), np.asarray(normals)
+    return planar_pattern_factor(pattern, scale, tuple(points[:, k] for k in range(3)),
+                                 tuple(normals[:, k] for k in range(3)))
+
+
+def planar_pattern_factor(pattern: np.ndarray, scale: np.ndarray, xyz, normal_xyz) -> np.ndarray:
+    """``pattern_factor`` of points and normals given as their 3 coordinate arrays (N,) each.
+
+    The renderer calls this on its textured pixels only, in planar layout (contiguous columns
+    are several times faster than (N, 3) rows). Every value is computed per element with the
+    same float32 operations, whatever the subset: a pixel's factor does not depend on the others.
+    """
+    out = np.ones(len(pattern), np.float32)
+    if not len(out):
         return out
-    dominant = np.argmax(np.abs(normals), axis=1)
-    u = np.where(dominant == 0, points[:, 1], points[:, 0]).astype(np.float32)
-    v = np.where(dominant == 2, points[:, 1], points[:, 2]).astype(np.float32)
+    x, y, z = xyz
+    ax, ay, az = (np.abs(c) for c in normal_xyz)
+    # the dominant axis as np.argmax(|n|) picks it (the first of equal maxima), without the (N, 3) argmax
+    dom_x = (ax >= ay) & (ax >= az)
+    dom_z = ~dom_x & (az > ay)
+    u = np.where(dom_x, y, x).astype(np.float32, copy=False)
+    v = np.where(dom_z, y, z).astype(np.float32, copy=False)
     for name, idx in PATTERN_INDEX.items():
+        if name == 'plain':
+            continue
         sel = pattern == idx
-        if name == 'plain' or not sel.any():
+        if not sel.any():
             continue
         uu, vv, s = u[sel], v[sel], scale[sel].astype(np.float32)
         if name == 'grain':
@@ -204,23 +222,27 @@ def pattern_factor(pattern: np.ndarray, scale: np.ndarray, points: np.ndarray, n
         elif name == 'weave':
             f = 1.0 + 0.07 * np.sign(np.sin(uu * 260.0 / s) * np.sin(vv * 260.0 / s))
         elif name == 'speckle':
-            q = np.floor(points[sel] * (60.0 / s)[:, None]).astype(np.int64)
-            f = 0.88 + 0.24 * _hash01(q[:, 0], q[:, 1], q[:, 2])
+            k = 60.0 / s
+            f = 0.88 + 0.24 * _hash01(*(np.floor(c[sel] * k).astype(np.int64) for c in (x, y, z)))
         elif name == 'print':
-            q = np.floor(np.stack([uu, vv], 1) * (9.0 / s)[:, None]).astype(np.int64)
-            f = 0.72 + 0.5 * _hash01(q[:, 0], q[:, 1], np.zeros_like(q[:, 0]))
+            k = 9.0 / s
+            qu, qv = np.floor(uu * k).astype(np.int64), np.floor(vv * k).astype(np.int64)
+            f = 0.72 + 0.5 * _hash01(qu, qv, np.zeros_like(qu))
         elif name == 'planks':
-            row = np.floor(vv / s).astype(np.int64)
+            vs = vv / s
+            row = np.floor(vs).astype(np.int64)
             col = np.floor((uu + 0.37 * row) / (6 * s)).astype(np.int64)
             f = 0.82 + 0.3 * _hash01(row, col, np.ones_like(row)) + 0.05 * np.sin(uu * 45.0)
-            f = np.where((np.abs((vv / s) % 1.0) < 0.04), 0.55, f)
+            # a - floor(a) is exactly a % 1.0 (both the one rounding of the same real), ~20x faster
+            f = np.where(np.abs(vs - np.floor(vs)) < 0.04, 0.55, f)
         elif name == 'tiles':
-            gu, gv = (uu / s) % 1.0, (vv / s) % 1.0
-            tile = _hash01(np.floor(uu / s).astype(np.int64), np.floor(vv / s).astype(np.int64),
-                           np.full(len(uu), 2, np.int64))
+            us, vs = uu / s, vv / s
+            fu, fv = np.floor(us), np.floor(vs)
+            gu, gv = us - fu, vs - fv
+            tile = _hash01(fu.astype(np.int64), fv.astype(np.int64), np.full(len(uu), 2, np.int64))
             f = np.where((gu < 0.03) | (gv < 0.03), 0.6, 0.93 + 0.12 * tile)
         else:  # carpet
-            q = np.floor(np.stack([uu, vv], 1) * 120.0).astype(np.int64)
-            f = 0.9 + 0.2 * _hash01(q[:, 0], q[:, 1], 3 + np.zeros(len(uu), np.int64))
+            qu, qv = np.floor(uu * 120.0).astype(np.int64), np.floor(vv * 120.0).astype(np.int64)
+            f = 0.9 + 0.2 * _hash01(qu, qv, 3 + np.zeros(len(uu), np.int64))
         out[sel] = f
     return out

@@ -17,12 +17,15 @@ Same scene, pose and settings give bit-identical images.
 from __future__ import annotations
 
 import math
+import struct
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from essg_graph.conversions import optical_rotation
-from essg_sim_bridge.appearance import instance_appearance, pattern_factor, seeded_rng, structure_appearance
+from essg_sim_bridge.appearance import instance_appearance, planar_pattern_factor, seeded_rng, structure_appearance
 from essg_sim_bridge.errors import EssgSimBridgeError
 from essg_sim_bridge.layout import counter_bodies, stove_bodies
 from essg_sim_bridge.scenes import Scene
@@ -163,25 +166,84 @@ class Frame:
     instances: np.ndarray    # (H, W) uint16, 0 = structure or nothing
 
 
+_VIEW_CACHE = 8                  # camera orientations kept (all renderers together)
+_views: OrderedDict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+_views_lock = threading.Lock()
+_local = threading.local()       # per thread: the work buffers of the last image size
+
+
+class _Workspace:
+    """Preallocated per-pixel buffers of one image size (fresh arrays are mostly page faults)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.rays = np.empty((n, 6), np.float32)     # origin, direction: what cast_rays reads
+        self.rays_dirs: tuple | None = None          # the view whose directions ``rays`` holds
+        self.tri = np.empty(n, np.int64)
+        self.normals = np.empty((3, n), np.float32)  # planar
+        self.f = np.empty((5, n), np.float32)        # float scratch rows
+        self.mask = np.empty((2, n), bool)
+        self.rgb = np.empty((3, n), np.float32)
+        self.rgb8 = np.empty((3, n), np.uint8)
+
+
+def _workspace(n: int) -> _Workspace:
+    ws = getattr(_local, 'workspace', None)
+    if ws is None or ws.n != n:
+        ws = _local.workspace = _Workspace(n)
+    return ws
+
+
 class Renderer:
-    """Ray-casts one scene mesh from any camera pose (thread count 0: Open3D's default, all cores)."""
+    """Ray-casts one scene mesh from any camera pose (thread count 0: Open3D's default, all cores).
+
+    Per camera it keeps the optical ray table; per orientation (yaw, pitch) the map-frame ray
+    directions (a small LRU shared by the renderers of one camera: the simulator's viewpoints
+    have 4 headings), so a render mostly just sets the camera position before casting. Shading
+    works on planar (N,) arrays in preallocated buffers. Every pixel gets the same float32
+    operations, in the same order, as the plain (N, 3) formulation; images are bit-identical to it.
+    """
 
     def __init__(self, mesh: SceneMesh, camera: CameraConfig = CameraConfig(), *, threads: int = 0):
+        import cv2  # noqa: PLC0415  heavy: OpenCV (its merge is an exact interleaving copy)
         import open3d as o3d  # noqa: PLC0415  heavy: open3d
         self.mesh, self.camera, self.threads = mesh, camera, int(threads)
-        self._o3d = o3d
+        self._o3d, self._cv2 = o3d, cv2
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         self._scene.add_triangles(o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.triangles))
-        rays = camera.optical_rays().reshape(-1, 3)
-        self._u = rays[:, 0:1].astype(np.float32)
-        self._v = rays[:, 1:2].astype(np.float32)
-        self._inv_norm = (1.0 / np.linalg.norm(rays, axis=1)).astype(np.float32)[:, None]
-        self._rays = np.empty((len(rays), 6), np.float32)
-        # per-triangle material attributes: one gather per pixel instead of two
-        self._tri_colour = mesh.colours.astype(np.float32)[mesh.material]
+        self._n = camera.width * camera.height
+        self._inv_norm = (1.0 / np.linalg.norm(camera.optical_rays().reshape(-1, 3), axis=1)).astype(np.float32)
+        # per-triangle material attributes, gathered once per pixel (colour planar: (3, M))
+        self._tri_colour = np.ascontiguousarray(mesh.colours.astype(np.float32)[mesh.material].T)
         self._tri_pattern = mesh.patterns[mesh.material]
         self._tri_scale = mesh.scales.astype(np.float32)[mesh.material]
-        self._sun = SUN.astype(np.float32)
+        self._sun = tuple(np.float32(c) for c in SUN)
+
+    def _view(self, yaw: float, pitch: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The unit-free map directions (N,) x 3 of every pixel's ray at this orientation."""
+        cam = self.camera
+        key = (cam.width, cam.height, struct.pack('<ddd', cam.fov_deg, yaw, pitch))  # exact bits: -0.0 != 0.0
+        with _views_lock:
+            dirs = _views.get(key)
+            if dirs is not None:
+                _views.move_to_end(key)
+                return dirs
+        rays = cam.optical_rays().reshape(-1, 3)
+        u, v = rays[:, 0].astype(np.float32), rays[:, 1].astype(np.float32)
+        rot = optical_rotation(yaw, pitch).astype(np.float32)
+        out = []
+        for k in range(3):       # optical (u, v, 1) -> map: u * right + v * down + forward
+            d = u * rot[k, 0]
+            d += v * rot[k, 1]
+            d += rot[k, 2]
+            d.flags.writeable = False
+            out.append(d)
+        dirs = tuple(out)
+        with _views_lock:
+            _views[key] = dirs
+            while len(_views) > _VIEW_CACHE:
+                _views.popitem(last=False)
+        return dirs
 
     def render(self, position, yaw: float, pitch: float | None = None) -> Frame:
         """The frame of a camera at ``position`` (map) with heading ``yaw`` and downward ``pitch`` (radians)."""
@@ -189,39 +251,87 @@ class Renderer:
         pitch = math.radians(self.camera.pitch_deg) if pitch is None else float(pitch)
         if position.shape != (3,) or not np.all(np.isfinite(position)) or not math.isfinite(yaw):
             raise RenderError(f'invalid camera pose: position {position.tolist()}, yaw {yaw}')
-        rot = optical_rotation(yaw, pitch).astype(np.float32)
-        # optical (u, v, 1) -> map: u * right + v * down + forward (numpy's float32 (N, 3) @ (3, 3)
-        # is several times slower than these three broadcasts)
-        dirs = self._u * rot[:, 0]
-        dirs += self._v * rot[:, 1]
-        dirs += rot[:, 2]
-        self._rays[:, :3] = position
-        self._rays[:, 3:] = dirs
+        dirs = self._view(float(yaw), pitch)
+        ws = _workspace(self._n)
+        if ws.rays_dirs is not dirs:
+            for k in range(3):
+                ws.rays[:, 3 + k] = dirs[k]
+            ws.rays_dirs = dirs
+        origin = position.astype(np.float32)
+        # the origin columns: x and y as one 8-byte word per row (a bit copy), then z
+        ws.rays.view(np.uint64)[:, 0] = origin[:2].view(np.uint64)[0]
+        ws.rays[:, 2] = origin[2]
         # from_numpy shares the buffer: no copy of the rays
-        hits = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(self._rays), nthreads=self.threads)
-        return self._shade(position.astype(np.float32), dirs, hits['t_hit'].numpy(),
-                           hits['primitive_ids'].numpy(), hits['primitive_normals'].numpy())
+        hits = self._scene.cast_rays(self._o3d.core.Tensor.from_numpy(ws.rays), nthreads=self.threads)
+        return self._shade(ws, origin, dirs, hits['t_hit'].numpy(), hits['primitive_ids'].numpy(),
+                           hits['primitive_normals'].numpy())
 
-    def _shade(self, position, dirs, t, prim, normals) -> Frame:
+    def _shade(self, ws: _Workspace, origin, dirs, t, prim, normals) -> Frame:
         h, w = self.camera.height, self.camera.width
-        hit = np.isfinite(t)
+        hit = np.isfinite(t, out=ws.mask[0])
         all_hit = bool(hit.all())
-        tri = prim.astype(np.int64) if all_hit else np.where(hit, prim, 0).astype(np.int64)
-        tt = t if all_hit else np.where(hit, t, 0.0).astype(np.float32)
-        instances = self.mesh.instance[tri]
-        dn = dirs * self._inv_norm
-        cos_view = np.einsum('ij,ij->i', normals, dn)
-        facing_sun = np.einsum('ij,j->i', normals, self._sun)
+        tri = ws.tri
+        if all_hit:
+            tri[:] = prim
+            tt = t
+        else:
+            np.copyto(tri, np.where(hit, prim, 0))
+            tt = np.where(hit, t, 0.0)
+        instances = self.mesh.instance.take(tri)
+        nx, ny, nz = ws.normals
+        np.copyto(ws.normals, normals.T)
+        inv = self._inv_norm
+        dx, dy, dz = dirs
+        f = ws.f
+        # cos_view = normals . unit direction, facing_sun = normals . SUN, summed as np.einsum sums:
+        # ((0 + x) + y) + z in float32 (the 0 + makes a -0 +0, as einsum's zeroed accumulator does)
+        cos_view, facing_sun, light, tmp, unit = f[0], f[1], f[2], f[3], f[4]
+        np.multiply(dx, inv, out=unit)
+        np.multiply(nx, unit, out=cos_view)
+        cos_view += 0.0
+        np.multiply(dy, inv, out=unit)
+        cos_view += np.multiply(ny, unit, out=tmp)
+        np.multiply(dz, inv, out=unit)
+        cos_view += np.multiply(nz, unit, out=tmp)
+        sx, sy, sz = self._sun
+        np.multiply(nx, sx, out=facing_sun)
+        facing_sun += 0.0
+        facing_sun += np.multiply(ny, sy, out=tmp)
+        facing_sun += np.multiply(nz, sz, out=tmp)
         # the normal that faces the camera is -sign(cos_view) * normal
-        light = AMBIENT + SUN_WEIGHT * np.clip(np.where(cos_view > 0, -facing_sun, facing_sun), 0, None) \
-            + HEAD_WEIGHT * np.abs(cos_view)
-        light *= 1.0 - 0.035 * np.minimum(tt, 8.0)
-        points = position + dirs * tt[:, None]
-        tex = pattern_factor(self._tri_pattern[tri], self._tri_scale[tri], points, normals)
-        rgb = self._tri_colour[tri] * (light * tex * 255.0)[:, None] + 0.5
+        np.copyto(light, facing_sun)
+        np.negative(facing_sun, out=light, where=np.greater(cos_view, 0, out=ws.mask[1]))
+        np.clip(light, 0, None, out=light)
+        light *= SUN_WEIGHT
+        light += AMBIENT
+        np.abs(cos_view, out=tmp)
+        tmp *= HEAD_WEIGHT
+        light += tmp
+        np.minimum(tt, 8.0, out=tmp)
+        tmp *= 0.035
+        np.subtract(1.0, tmp, out=tmp)
+        light *= tmp
+        # textures, on the textured pixels only (a sixth of them, typically; plain is pattern 0)
+        pattern = self._tri_pattern.take(tri)
         if not all_hit:
-            rgb[~hit] = 0.0
-            instances = np.where(hit, instances, 0).astype(np.uint16)
-        depth = np.where(hit, t, np.nan).astype(np.float32).reshape(h, w)
-        rgb = np.clip(rgb, 0, 255).astype(np.uint8).reshape(h, w, 3)
-        return Frame(rgb=rgb, depth=depth, instances=instances.reshape(h, w))
+            pattern[~hit] = 0
+        idx = np.flatnonzero(pattern)
+        if len(idx):
+            t_tex = tt.take(idx)
+            xyz = tuple(o + d.take(idx) * t_tex for o, d in zip(origin, dirs))   # hit points: origin + dir * t
+            light[idx] *= planar_pattern_factor(pattern.take(idx), self._tri_scale.take(tri.take(idx)), xyz,
+                                                tuple(ws.normals.take(idx, axis=1)))
+        light *= 255.0
+        rgb = ws.rgb
+        np.take(self._tri_colour, tri, axis=1, out=rgb, mode='clip')     # (3, N); tri is in range
+        rgb *= light
+        rgb += 0.5
+        if not all_hit:
+            rgb[:, ~hit] = 0.0
+            instances[~hit] = 0
+        np.clip(rgb, 0, 255, out=rgb)
+        np.copyto(ws.rgb8, rgb, casting='unsafe')                        # = rgb.astype(np.uint8)
+        r, g, b = (c.reshape(h, w) for c in ws.rgb8)
+        depth = t if all_hit else np.where(hit, t, np.nan)
+        return Frame(rgb=self._cv2.merge((r, g, b)), depth=depth.astype(np.float32, copy=False).reshape(h, w),
+                     instances=instances.reshape(h, w))
