@@ -148,12 +148,29 @@ def test_duplicate_nodes_merge_when_one_contains_the_other_and_edges_move():
     assert fusion.graph.nodes[1].observed_steps == [0, 1, 2] and s2.alignment == {1: 1}
 
 
-def test_nodes_seen_in_one_frame_never_merge():
-    fusion = GlobalGraphFusion()
+def test_nodes_seen_in_one_frame_never_merge_without_merge_co_observed():
+    fusion = GlobalGraphFusion(FusionParams(merge_co_observed=0.0))
     # two pillows, one lying inside the other's box, both detected in one frame
     step = fusion.fuse(lssg([('Pillow', (0, 0, 0.5), (0.6, 0.4, 0.7)), ('Pillow', (0.1, 0.1, 0.55), (0.3, 0.3, 0.65))]),
                        step=0)
     assert len(fusion.graph.nodes) == 2 and ops(step) == [(Op.ADD, 1), (Op.ADD, 2)]
+
+
+def test_fragments_seen_in_one_frame_merge_when_merge_co_observed_allows():
+    # a learned detector splits one counter into a large and a small fragment of the same label
+    frame = [('CounterTop', (0, 0, 0.8), (2.0, 0.6, 0.9)),
+             ('CounterTop', (1.5, 0.1, 0.82), (1.9, 0.5, 0.88), {'CounterTop': 1.0}, 100)]
+    apart = GlobalGraphFusion(FusionParams(merge_co_observed=0.0))
+    apart.fuse(lssg(frame), step=0)
+    merged = GlobalGraphFusion(FusionParams(merge_co_observed=0.9))
+    step = merged.fuse(lssg(frame), step=0)
+    assert len(apart.graph.nodes) == 2 and list(merged.graph.nodes) == [1]
+    assert (Op.ADD, 1) in ops(step) and merged.graph.nodes[1].num_points >= apart.graph.nodes[1].num_points
+    # a fragment that only half lies inside stays a node of its own
+    half = [frame[0], ('CounterTop', (1.8, 0.1, 0.82), (2.2, 0.5, 0.88), {'CounterTop': 1.0}, 100)]
+    other = GlobalGraphFusion(FusionParams(merge_co_observed=0.9))
+    other.fuse(lssg(half), step=0)
+    assert len(other.graph.nodes) == 2
 
 
 def test_objects_with_too_few_points_are_skipped_with_their_edges():

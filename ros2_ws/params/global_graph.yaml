@@ -50,6 +50,9 @@
       # a node absorbs another node of the same label when this fraction of either one's points lies
       # inside the other's box and they were never observed in the same frame; 0 = never
       merge_containment: 0.8
+      # ... and when they were observed in the same frame, at this fraction (a learned detector's fragments
+      # of one object are seen together; 0 = never, as before; 0.8 chosen on validation, docs/fusion.md)
+      merge_co_observed: 0.8
       # metres; cell edge of the spatial index over node boxes
       index_cell: 1.0
       # reject local graphs with labels or predicates outside essg_graph.labels
@@ -58,7 +61,7 @@
       # each aligned detection adds existence_hit x its score (one RelCls detection confirms), each frame
       # whose depth view shows the node (in view, unoccluded, >= visibility_min_pixels) without a detection
       # of it removes existence_miss; at existence_remove the node is removed (REMOVE on the wire)
-      existence_confirm: 1.0
+      existence_confirm: 0.7               # chosen on validation with the segment detector v2 (docs/fusion.md)
       existence_hit: 1.0
       existence_miss: 0.5
       existence_remove: -1.0

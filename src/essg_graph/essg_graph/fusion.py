@@ -96,15 +96,20 @@ class FusionParams(Config):
         0.8, 'a node absorbs another node of the same label when this fraction of either one\'s '
         'points lies inside the other\'s box and they were never observed in the same frame; 0 = never',
         low=0.0, high=1.0)
+    merge_co_observed: float = param(
+        0.8, 'nodes of the same label that were observed in the same frame are merged too when this '
+        "fraction of either one's points lies inside the other's box (a learned detector splits one "
+        'object into fragments that are seen together; chosen on validation); 0 = never', low=0.0, high=1.0)
     index_cell: float = param(1.0, 'metres; cell edge of the spatial index over node boxes', low=0.0,
                               low_exclusive=True)
     validate_labels: bool = param(
         True, 'check labels and predicates against essg_graph.labels: a node of an unknown label is left out '
         '(with its edges), an edge of an unknown predicate rejects the local graph')
     existence_confirm: float = param(
-        1.0, "a node is published once its existence evidence reaches this (each aligned detection adds "
-        "existence_hit x its score; 1.0 with the defaults: one RelCls detection, two or more of a learned "
-        "detector's)", low=0.0, low_exclusive=True)
+        0.7, "a node is published once its existence evidence reaches this (each aligned detection adds "
+        "existence_hit x its score; 0.7 with the defaults: one RelCls detection, one learned detection of "
+        "score >= 0.7 or several weaker ones; chosen on validation, docs/fusion.md)", low=0.0,
+        low_exclusive=True)
     existence_hit: float = param(
         1.0, 'existence evidence an aligned detection adds, times its score', low=0.0, low_exclusive=True)
     existence_miss: float = param(
@@ -494,7 +499,7 @@ class GlobalGraphFusion:
             if k in matched:  # (the snapshot taken here still has the old box: boxes follow below)
                 self._observe(node_id, frame.votes[k], step, viewpoint)
         self._refresh_geometry(changed)
-        if self.params.merge_containment > 0:
+        if self.params.merge_containment > 0 or self.params.merge_co_observed > 0:
             self._merge_contained(self._merge_candidates(changed))
         alignment = {frame.ids[k]: self._resolve(node_id) for k, node_id in targets.items()}
         if local.view is not None and self.params.existence_miss > 0:
@@ -737,12 +742,15 @@ class GlobalGraphFusion:
         steps = set(node.observed_steps)
         for other in self._index.query(lo, hi):
             cand = nodes[other]
-            if other == node_id or cand.label != node.label or steps.intersection(cand.observed_steps):
+            if other == node_id or cand.label != node.label:
+                continue
+            threshold = p.merge_co_observed if steps.intersection(cand.observed_steps) else p.merge_containment
+            if threshold <= 0:
                 continue
             a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points),
                                       cand.box.min, cand.box.max)
             b_in_a = _fraction_inside(_sample(self._stores[other].points, p.alignment_points), lo, hi)
-            if max(a_in_b, b_in_a) >= p.merge_containment:
+            if max(a_in_b, b_in_a) >= threshold:
                 return other
         return None
 
