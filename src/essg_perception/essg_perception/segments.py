@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import scipy.sparse
 
 from essg_perception.frame import Frame
 
@@ -113,7 +112,7 @@ class Patches:
         self.normals = np.nan_to_num(rotation @ normals.reshape(3, -1))
         self.colour = colour.reshape(3, -1)
         self.depth = depth.ravel()
-        self.appearance = appearance_planes(frame.rgb)
+        self.rgb = frame.rgb
         idx = np.arange(h * w).reshape(h, w)
         cos_crease = np.float32(np.cos(np.radians(p.crease_deg)))
         kept, cut_a, cut_b, cut_f = [], [], [], []
@@ -151,24 +150,19 @@ class Patches:
                                                                          np.ones(int(m.sum())), self.n)
 
 
-def appearance_planes(rgb: np.ndarray) -> np.ndarray:
-    """(HUE_BINS + 5, H * W) per-pixel appearance of the raw RGB image, to be summed per patch.
-
-    Saturation in each of ``HUE_BINS`` hue bins (a hue histogram that ignores greys), the grey
-    gradient magnitude (texture), an edge flag (gradient > 40), a low-saturation flag, and the
-    HSV value and its square (brightness and its spread).
-    """
+def appearance_pixels(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel of the raw RGB image (each (H * W,)): hue bin (0..HUE_BINS - 1), saturation, and the
+    (4, H * W) float64 planes grey gradient magnitude (texture), edge flag (gradient > 40),
+    low-saturation flag and HSV value, to be summed per patch (``PatchStats``)."""
     rgb = np.ascontiguousarray(rgb, np.uint8)
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3).astype(np.float64)
-    hue, sat, value = hsv[:, 0] / 180.0, hsv[:, 1] / 255.0, hsv[:, 2] / 255.0
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV).reshape(-1, 3)
+    hue = hsv[:, 0].astype(np.float64) / 180.0
+    sat, value = hsv[:, 1].astype(np.float64) / 255.0, hsv[:, 2].astype(np.float64) / 255.0
     bins = np.minimum((hue * HUE_BINS).astype(np.int64), HUE_BINS - 1)
     grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
     gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
     gradient = np.sqrt(gx * gx + gy * gy).ravel().astype(np.float64)
-    planes = np.zeros((HUE_BINS + 5, hue.size))
-    planes[bins, np.arange(hue.size)] = sat
-    planes[HUE_BINS:] = gradient, gradient > 40, sat < 0.15, value, value * value
-    return planes
+    return bins, sat, np.stack([gradient, gradient > 40, sat < 0.15, value])
 
 
 def _components(valid: np.ndarray, kept: list[np.ndarray]) -> np.ndarray:
@@ -212,12 +206,15 @@ class PatchStats:
                       patches.depth)
         # per-patch sums by weighted counting (raster order, float64: the sums of one sorted pass)
         self.sums = np.stack([np.bincount(lab, weights=q, minlength=n + 1)[1:] for q in quantities], axis=1)
-        # second moments of the points and the appearance planes: one sparse product (half the time of
-        # 19 bincounts; equal to them within 1e-12 relative)
+        # for the class model: the points' second moments, the saturation per hue bin (one bincount over
+        # patch x bin), texture, greyness and brightness with its square
         x64 = xyz.astype(np.float64)
-        planes = np.concatenate([[x64[a] * x64[b] for a in range(3) for b in range(a, 3)], patches.appearance])
-        member = scipy.sparse.csc_matrix((np.ones(lab.size), (lab, np.arange(lab.size))), shape=(n + 1, lab.size))
-        self.moments = np.asarray(member @ planes.T)[1:]
+        bins, sat, planes = appearance_pixels(patches.rgb)
+        hues = np.bincount(lab * HUE_BINS + bins, weights=sat, minlength=(n + 1) * HUE_BINS)
+        sums = [np.bincount(lab, weights=x64[a] * x64[b], minlength=n + 1) for a in range(3) for b in range(a, 3)]
+        sums += [np.bincount(lab, weights=q, minlength=n + 1) for q in (*planes, planes[3] * planes[3])]
+        self.moments = np.concatenate([np.stack(sums[:6], axis=1), hues.reshape(n + 1, HUE_BINS),
+                                       np.stack(sums[6:], axis=1)], axis=1)[1:]
         order = np.argsort(lab, kind='stable')
         order = order[lab[order] > 0]
         starts = np.searchsorted(lab[order], np.arange(1, n + 1))
@@ -276,8 +273,8 @@ def shape_features(stats: PatchStats, mapping: np.ndarray, n: int) -> np.ndarray
 
     The square roots of the map-frame point covariance's eigenvalues (largest first), linearity,
     planarity and scattering (as in 3D point-cloud descriptors), the verticality of the largest
-    and the smallest axis; the mean of the appearance planes (``appearance_planes``) but the
-    last, which gives the spread of brightness instead.
+    and the smallest axis; the mean saturation per hue bin, gradient, edge and greyness fractions
+    and brightness (``appearance_pixels``), and the spread of brightness.
     """
     count = np.maximum(_region_sums(stats.sums[:, :1], mapping, n)[:, 0], 1)
     mean_xyz = _region_sums(stats.sums[:, 1:4], mapping, n) / count[:, None]
