@@ -13,7 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from essg_bringup.testing import wait_until
 from essg_graph.conversions import graph_to_msg
-from essg_graph.markers import edge_marker
+from essg_graph.markers import apply_markers, edge_marker
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
@@ -101,17 +101,11 @@ def test_fuses_publishes_and_skips_repeats(graph_node, probe):
 
 
 def _on_screen(arrays) -> dict:
-    """What RViz shows after the arrays, in order: markers by (ns, id); DELETEALL clears, DELETE removes."""
+    """What RViz shows after the arrays, in order: (type, points, text) by (ns, id), stamps left out."""
     screen = {}
     for array in arrays:
-        for m in array.markers:
-            if m.action == Marker.DELETEALL:
-                screen.clear()
-            elif m.action == Marker.DELETE:
-                screen.pop((m.ns, m.id), None)
-            else:
-                screen[(m.ns, m.id)] = (m.type, [(p.x, p.y, p.z) for p in m.points], m.text)
-    return screen
+        apply_markers(screen, array)
+    return {k: (m.type, [(p.x, p.y, p.z) for p in m.points], m.text) for k, m in screen.items()}
 
 
 def test_markers_are_sent_incrementally_and_a_late_joiner_gets_the_whole_graph(graph_node, probe):

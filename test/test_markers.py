@@ -3,7 +3,7 @@ import numpy as np
 from visualization_msgs.msg import Marker
 
 from essg_graph.fusion import GlobalGraphFusion, Op
-from essg_graph.markers import MarkerBuilder, edge_marker
+from essg_graph.markers import MarkerBuilder, apply_markers, edge_marker
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 COUNTER_1 = ('CounterTop', (0, 0, 0), (0.5, 0.6, 0.9))
@@ -23,18 +23,6 @@ def lssg(objects, edges=(), step=0):
     return LocalSceneGraph(graph, points, (step, 0, 0))
 
 
-def apply(screen: dict, array) -> dict:
-    """What RViz does with a MarkerArray: markers by (ns, id); DELETEALL clears, DELETE removes, ADD sets."""
-    for m in array.markers:
-        if m.action == Marker.DELETEALL:
-            screen.clear()
-        elif m.action == Marker.DELETE:
-            screen.pop((m.ns, m.id), None)
-        else:
-            screen[(m.ns, m.id)] = m
-    return screen
-
-
 def shown(screen: dict) -> dict:
     return {k: (m.type, [(p.x, p.y, p.z) for p in m.points], m.text, m.pose.position.z) for k, m in screen.items()}
 
@@ -45,7 +33,7 @@ def test_updates_carry_what_changed_and_a_delete_for_what_fusion_removed():
     first = builder.full(fusion.graph)
     assert first.markers[0].action == Marker.DELETEALL
     assert [(m.ns, m.id) for m in first.markers[1:]] == [('boxes', 1), ('labels', 1)]
-    screen = apply({}, first)
+    screen = apply_markers({}, first)
 
     s1 = fusion.fuse(lssg([COUNTER_2, KETTLE], [(2, 1, 'on')], step=1), step=1)
     assert [(o.op, o.node_id) for o in s1.node_ops] == [(Op.ADD, 2), (Op.ADD, 3)]
@@ -55,7 +43,7 @@ def test_updates_carry_what_changed_and_a_delete_for_what_fusion_removed():
     assert [(m.ns, m.id, m.action) for m in up1.markers] == [
         ('boxes', 2, Marker.ADD), ('labels', 2, Marker.ADD), ('boxes', 3, Marker.ADD), ('labels', 3, Marker.ADD),
         ('edges', kettle_on_counter, Marker.ADD), ('predicates', kettle_on_counter, Marker.ADD)]   # nothing of node 1
-    apply(screen, up1)
+    apply_markers(screen, up1)
 
     # the whole counter: node 1 grows and absorbs node 2 (REMOVE), the kettle's edge moves to node 1
     s2 = fusion.fuse(lssg([WHOLE_COUNTER], step=2), step=2)
@@ -66,9 +54,9 @@ def test_updates_carry_what_changed_and_a_delete_for_what_fusion_removed():
     added = {(m.ns, m.id) for m in up2.markers if m.action == Marker.ADD}
     assert added == {('boxes', 1), ('labels', 1), ('edges', 3 << 16 | 1), ('predicates', 3 << 16 | 1)}
     assert all(m.action != Marker.DELETEALL for m in up1.markers + up2.markers)
-    apply(screen, up2)
+    apply_markers(screen, up2)
     # the updates leave on screen exactly what a full array of the graph shows
-    assert shown(screen) == shown(apply({}, MarkerBuilder().full(fusion.graph)))
+    assert shown(screen) == shown(apply_markers({}, MarkerBuilder().full(fusion.graph)))
     assert not builder.update(fusion.graph, [1, 3], [(3, 1)]).markers   # nothing changed since: nothing to send
 
 

@@ -183,6 +183,20 @@ class MarkerBuilder:
         return shown, markers
 
 
+def apply_markers(screen: dict, array: MarkerArray) -> dict:
+    """What a viewer (RViz, Foxglove) shows after ``array``: ``screen`` maps (ns, id) to the marker on
+    screen; DELETEALL clears it, DELETE removes one, ADD / MODIFY sets one. Changed in place and
+    returned, so the per-step updates of a recording replay into the graph's picture."""
+    for m in array.markers:
+        if m.action == Marker.DELETEALL:
+            screen.clear()
+        elif m.action == Marker.DELETE:
+            screen.pop((m.ns, m.id), None)
+        else:
+            screen[(m.ns, m.id)] = m
+    return screen
+
+
 def graph_to_markers(graph: SceneGraph, *, frame_id: str = 'map', stamp=None, text_size: float = 0.1,
                      line_width: float = 0.015, edges: bool = True, edge_labels: bool = True) -> MarkerArray:
     """The full array of a graph: a DELETEALL, every node (box + label) and, optionally, every edge (arrow +
