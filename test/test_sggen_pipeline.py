@@ -99,6 +99,7 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     from essg_policy.cache import SceneCache, build_scene
     from essg_policy.detector_nodes import (
         detector_local_graph,
+        fingerprints,
         read_detector_nodes,
         stored_fingerprint,
         write_detector_edges,
@@ -134,6 +135,7 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     assert stored_fingerprint(path) == stricter.detector.fingerprint != learned.detector.fingerprint
     assert sum(len(read_detector_nodes(cache, v)[0]) for v in range(cache.num_viewpoints)) < total
     write_detector_nodes(cache, learned, sim=sim)
+    assert fingerprints(tmp_path, ['FloorPlan1', 'FloorPlan2']) == {learned.detector.fingerprint: ['FloorPlan1']}
     edges = write_detector_edges(cache, GeometricPredictor(), 'geometric')
     assert edges.name == 'edges_sggen_geometric.npz' and cache.edges('sggen_geometric') is not None
     local = detector_local_graph(cache, 0, 'geometric', step=3)

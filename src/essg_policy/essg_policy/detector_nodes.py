@@ -114,6 +114,17 @@ def stored_fingerprint(path: Path) -> str:
         return '\0unreadable'   # never equal to a detector's: the file is rewritten
 
 
+def fingerprints(root: str | Path, scenes, name: str = 'sggen') -> dict[str, list[str]]:
+    """The scenes of ``scenes`` with a nodes file of ``name`` under the cache ``root``, grouped by the
+    fingerprint of the detector that wrote them ('' for files older than fingerprints)."""
+    out: dict[str, list[str]] = {}
+    for scene in scenes:
+        path = Path(root) / scene / f'nodes_{name}.npz'
+        if path.is_file():
+            out.setdefault(stored_fingerprint(path), []).append(scene)
+    return out
+
+
 _LOADED: dict[tuple[str, str], dict] = {}
 
 

@@ -87,7 +87,7 @@ def _cache(args: argparse.Namespace) -> int:
     except (PolicyError, CacheError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
-    setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({args.detector} nodes)'
+    setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({_detectors(paths.cache, scenes, args.detector)})'
     title = args.title or f'{setting}, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
                           f'predicates: {args.predictor}, learned policies: {rules.describe()}'
     print(table.to_text(title))
@@ -100,3 +100,14 @@ def _cache(args: argparse.Namespace) -> int:
         table.to_csv(args.csv)
         print(f'CSV: {args.csv}')
     return 0
+
+
+def _detectors(cache, scenes: list[str], name: str) -> str:
+    """'<name> nodes of detector <fingerprint>'; warns when the scenes' nodes come from several detectors."""
+    from essg_policy.detector_nodes import fingerprints
+    groups = fingerprints(cache, scenes, name)
+    if len(groups) > 1:
+        detail = '; '.join(f'{fp or "unknown (no fingerprint)"}: {", ".join(s)}' for fp, s in groups.items())
+        print(f'essg evaluate: warning: the {name} nodes of these scenes come from {len(groups)} different '
+              f'detectors ({detail}); rerun essg detector nodes to make them one', file=sys.stderr)
+    return f'{name} nodes of detector ' + ' + '.join(fp or 'unknown' for fp in groups)
