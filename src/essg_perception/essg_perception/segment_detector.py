@@ -10,7 +10,7 @@ trained on the simulator's frames by ``essg detector train-segments``
 (essg_perception.train_segments); inference is numpy only (no torch at run time).
 
 The weights file is a ``.npz`` of plain arrays (read with ``allow_pickle=False``: loading a
-model never runs code): ``merge_*`` and ``class_*`` layer weights and input normalisation,
+model never runs code): ``merge_*`` layer weights and input normalisation, the same as
 ``class0_*`` .. ``class{k-1}_*`` for an ensemble of ``class_models`` = k class models (their
 probabilities are averaged), ``classes`` (class index + 1 of each output; 0 = no object) and
 ``config`` (JSON).
@@ -131,6 +131,8 @@ class SegmentDetector(Detector):
 
     def __init__(self, merge: Mlp, classify: Mlp | list[Mlp], classes: np.ndarray, config: SegmentDetectorConfig):
         members = classify if isinstance(classify, list) else [classify]
+        if not members:
+            raise DetectorError('no class model')
         self.merge, self.members, self.classes, self.config = merge, members, np.asarray(classes), config
         for m in members:
             if m.weights[0].shape[0] != CLASS_FEATURES:
