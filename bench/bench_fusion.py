@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import hashlib
 import importlib.util
 import math
@@ -118,23 +119,34 @@ def load_baseline(rev: str):
 
 
 def digest(fusion, step) -> str:
-    """A hash of a step's operations and the whole fusion state after it."""
+    """A hash of a step's operations and the whole fusion state after it (its parameters left out: a
+    newer version has more of them)."""
     h = hashlib.sha256()
     h.update(pickle.dumps(([(int(o.op), o.node_id, repr(o.before), repr(o.after)) for o in step.node_ops],
                            [(int(o.op), o.key, repr(o.before), repr(o.after)) for o in step.edge_ops],
                            sorted(step.alignment.items()), sorted(step.skipped.items()))))
     meta, arrays = fusion.state()
-    h.update(repr(meta).encode())
+    h.update(repr({k: v for k, v in meta.items() if k != 'params'}).encode())
     for k in sorted(arrays):
         h.update(arrays[k].tobytes())
     return h.hexdigest()
 
 
+def same_as(old_params) -> FusionParams:
+    """The current parameters set to a baseline's values: the comparison is of code, not of defaults
+    (``existence_confirm`` 1.0 before 93128b2); a field the baseline lacks (``merge_co_observed``) is 0,
+    its old rule."""
+    names = {f.name for f in dataclasses.fields(FusionParams)}
+    values = {f.name: getattr(old_params, f.name) for f in dataclasses.fields(old_params) if f.name in names}
+    values.setdefault('merge_co_observed', 0.0)
+    return FusionParams(**values)
+
+
 def versus_baseline(baseline, trials: int) -> None:
     """The current fusion beside the baseline's on the same frames (G = 100, 20k points), interleaved."""
-    params = FusionParams()
-    current, boxes = build(100, params)
-    old, _ = build(100, baseline.FusionParams(), baseline.GlobalGraphFusion)
+    old_params = baseline.FusionParams()
+    current, boxes = build(100, same_as(old_params))
+    old, _ = build(100, old_params, baseline.GlobalGraphFusion)
     rng = np.random.default_rng(7)
     times = {'baseline': [], 'current': []}
     same = True
