@@ -23,21 +23,18 @@ import argparse
 import copy
 import dataclasses
 import hashlib
-import importlib.util
 import math
 import pickle
 import statistics
-import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
+from revision import module_at
 
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
-REPO = Path(__file__).resolve().parents[1]
 LABELS = ('Chair', 'Book', 'Mug', 'Pillow', 'Vase', 'Box', 'Laptop', 'Bowl', 'Plate', 'Cup')
 
 
@@ -108,14 +105,7 @@ def fmt(times: list[float]) -> str:
 
 def load_baseline(rev: str):
     """essg_graph.fusion as it was at git revision ``rev``, as a module of its own."""
-    path = 'src/essg_graph/essg_graph/fusion.py'
-    source = subprocess.run(['git', 'show', f'{rev}:{path}'], cwd=REPO, capture_output=True, text=True,
-                            check=True).stdout
-    spec = importlib.util.spec_from_loader('fusion_baseline', loader=None)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module   # dataclasses look their module up
-    exec(compile(source, f'{rev}:{path}', 'exec'), module.__dict__)
-    return module
+    return module_at(rev, 'src/essg_graph/essg_graph/fusion.py', 'fusion_baseline')
 
 
 def digest(fusion, step) -> str:

@@ -18,21 +18,19 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import importlib.util
 import math
 import os
 import statistics
-import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+from revision import module_at
 
 SCENES = ('FloorPlan26', 'FloorPlan226', 'FloorPlan326', 'FloorPlan426')
 SIZES = ((300, 300), (640, 480))
-REPO = Path(__file__).resolve().parents[1]
 PKG = 'src/essg_sim_bridge/essg_sim_bridge'
 
 
@@ -94,18 +92,11 @@ def bench_renderer(frames: int) -> None:
 
 def load_baseline(rev: str):
     """essg_sim_bridge.render as it was at git revision ``rev`` (with that revision's appearance.py)."""
-    def load(name: str, path: str):
-        source = subprocess.run(['git', 'show', f'{rev}:{path}'], cwd=REPO, capture_output=True, text=True,
-                                check=True).stdout
-        module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
-        sys.modules[name] = module   # dataclasses look their module up
-        exec(compile(source, f'{rev}:{path}', 'exec'), module.__dict__)
-        return module
     import essg_sim_bridge.appearance  # noqa: F401  the current one, put back below
     current = sys.modules['essg_sim_bridge.appearance']
-    sys.modules['essg_sim_bridge.appearance'] = load('appearance_baseline', f'{PKG}/appearance.py')
+    sys.modules['essg_sim_bridge.appearance'] = module_at(rev, f'{PKG}/appearance.py', 'appearance_baseline')
     try:
-        return load('render_baseline', f'{PKG}/render.py')   # binds the baseline's texture functions
+        return module_at(rev, f'{PKG}/render.py', 'render_baseline')   # binds the baseline's texture functions
     finally:
         sys.modules['essg_sim_bridge.appearance'] = current
 

@@ -36,9 +36,10 @@ TOP_CLASSES = 5
 VIEW_BINNING = 6   # the perception node's default depth_view_binning
 
 
-def nodes_path(cache: SceneCache, name: str) -> Path:
-    """Where the nodes of detector ``name`` are stored: ``nodes_<name>.npz`` in the scene's cache."""
-    return cache.root / f'nodes_{name}.npz'
+def nodes_path(cache: SceneCache | str | Path, name: str) -> Path:
+    """Where the nodes of detector ``name`` are stored: ``nodes_<name>.npz`` in the scene's cache (a
+    SceneCache, or its directory)."""
+    return (Path(cache) if isinstance(cache, (str, Path)) else cache.root) / f'nodes_{name}.npz'
 
 
 def _majority_gt(mask: np.ndarray, instances: np.ndarray, object_ids: dict[int, str], gt_of: dict[str, int]) -> int:
@@ -119,7 +120,7 @@ def fingerprints(root: str | Path, scenes, name: str = 'sggen') -> dict[str, lis
     fingerprint of the detector that wrote them ('' for files older than fingerprints)."""
     out: dict[str, list[str]] = {}
     for scene in scenes:
-        path = Path(root) / scene / f'nodes_{name}.npz'
+        path = nodes_path(Path(root) / scene, name)
         if path.is_file():
             out.setdefault(stored_fingerprint(path), []).append(scene)
     return out
