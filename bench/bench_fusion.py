@@ -109,16 +109,37 @@ def load_baseline(rev: str):
 
 
 def digest(fusion, step) -> str:
-    """A hash of a step's operations and the whole fusion state after it (its parameters left out: a
-    newer version has more of them)."""
+    """A hash of a step's operations and the whole fusion state after it, read from the attributes that
+    every version has, not from ``state()`` (whose layout changed with the snapshot's version 2); its
+    parameters left out: a newer version has more of them. Floats go in as ``repr(float(x))``: bit for bit."""
     h = hashlib.sha256()
     h.update(pickle.dumps(([(int(o.op), o.node_id, repr(o.before), repr(o.after)) for o in step.node_ops],
                            [(int(o.op), o.key, repr(o.before), repr(o.after)) for o in step.edge_ops],
                            sorted(step.alignment.items()), sorted(step.skipped.items()))))
-    meta, arrays = fusion.state()
-    h.update(repr({k: v for k, v in meta.items() if k != 'params'}).encode())
-    for k in sorted(arrays):
-        h.update(arrays[k].tobytes())
+    g, public, index, stores = fusion._graph, fusion._public, fusion._index, fusion._stores
+
+    def floats(values) -> tuple:
+        return tuple(float(v) for v in values)
+
+    def node(n) -> tuple:
+        box = tuple(floats(c) for c in index.box(n.id)) if n.id in index else None
+        store, evidence = stores.get(n.id), fusion._evidence.get(n.id)
+        return (int(n.id), n.label, floats(n.box.center), floats(n.box.size), float(n.score),
+                [(k, float(v)) for k, v in n.class_scores.items()], int(n.num_points), sorted(n.viewpoints),
+                [int(s) for s in n.observed_steps], n.object_id, None if evidence is None else float(evidence),
+                None if store is None else (float(store.voxel), store.points.shape, store.keys.shape), box)
+
+    def edges(graph) -> list:
+        return [(key, r.subject, r.object, r.predicate, float(r.score)) for key, r in graph.edges.items()]
+
+    h.update(repr((g.scene, g.episode, g.step, [node(n) for n in g.nodes.values()], edges(g),
+                   [(key, [(p, float(v)) for p, v in votes.items()]) for key, votes in fusion._edge_votes.items()],
+                   [(i, float(e)) for i, e in fusion._evidence.items()], sorted(fusion._confirmed),
+                   (public.scene, public.episode, public.step, [node(n) for n in public.nodes.values()], edges(public)),
+                   list(stores), fusion._next_id, fusion.steps_fused)).encode())
+    for store in stores.values():
+        h.update(np.ascontiguousarray(store.points, np.float64).tobytes())
+        h.update(np.ascontiguousarray(store.keys, np.int64).tobytes())
     return h.hexdigest()
 
 
@@ -161,7 +182,9 @@ def versus_baseline(baseline, trials: int) -> None:
 
 
 def markers_per_step(steps: int) -> None:
-    """The markers of ``steps`` fusion steps at G = 100: the full array every step vs the update from the ops."""
+    """The markers of ``steps`` fusion steps at G = 100: the full array every step vs the update from the ops,
+    each as the node sends it (CDR bytes written by ``MarkerBatch.to_cdr``) and as rclpy messages serialised
+    by rclpy (how the node sent them before)."""
     from rclpy.serialization import serialize_message
 
     from essg_graph.markers import MarkerBuilder
@@ -172,23 +195,27 @@ def markers_per_step(steps: int) -> None:
         step = fusion.fuse(local_graph(boxes, rng, step=3000 + t), step=3000 + t)
         graphs.append(fusion.snapshot())
         changes.append(({o.node_id for o in step.node_ops}, {o.key for o in step.edge_ops}))
-    full_builder, update_builder = MarkerBuilder(), MarkerBuilder()
     first = MarkerBuilder().full(graphs[0])
-    full_builder.full(graphs[0])
-    update_builder.full(graphs[0])
-    before, now = 'full array every step (before)', "update from the step's ops (now)"
-    rows, sizes = {before: [], now: []}, {before: [], now: []}
+    ways = {'full array every step, rclpy': ('full', lambda b: serialize_message(b.to_msg())),
+            'full array every step, CDR': ('full', lambda b: b.to_cdr()),
+            "update from the step's ops, rclpy": ('update', lambda b: serialize_message(b.to_msg())),
+            "update from the step's ops, CDR (now)": ('update', lambda b: b.to_cdr())}
+    rows, sizes = {name: [] for name in ways}, {name: [] for name in ways}
+    builders = {name: MarkerBuilder() for name in ways}
+    for builder in builders.values():
+        builder.full(graphs[0])
     for graph, (nodes, edges) in zip(graphs[1:], changes[1:]):
-        for name, builder, args in ((before, full_builder.full, (graph,)),
-                                    (now, update_builder.update, (graph, nodes, edges))):
+        for name, (kind, send) in ways.items():
+            builder = builders[name]
             start = time.perf_counter()
-            data = serialize_message(builder(*args))
+            batch = builder.full(graph) if kind == 'full' else builder.update(graph, nodes, edges)
+            data = send(batch)
             rows[name].append(time.perf_counter() - start)
             sizes[name].append(len(data))
     print(f'markers of {steps - 1} fusion steps at G = 100 ({len(first.markers) - 1} markers), built + serialised:')
-    base = statistics.median(rows[before])
+    base = statistics.median(rows['full array every step, rclpy'])
     for name, times in rows.items():
-        print(f'  {name:34s} {fmt(times)}   {statistics.median(sizes[name]) / 1e3:6.1f} kB   '
+        print(f'  {name:40s} {fmt(times)}   {statistics.median(sizes[name]) / 1e3:6.1f} kB   '
               f'x{statistics.median(times) / base:.2f}')
 
 
@@ -236,8 +263,8 @@ def main(argv=None) -> int:
     builder.full(fusion.graph)
     for name, fn in (('LSSG message -> LocalSceneGraph', lambda: msg_to_local_graph(msg)),
                      ('GSSG -> SceneGraph message', lambda: graph_to_msg(fusion.graph)),
-                     ('GSSG -> full MarkerArray, all new', lambda: MarkerBuilder().full(fusion.graph)),
-                     ('GSSG -> full MarkerArray, none new', lambda: builder.full(fusion.graph))):
+                     ('GSSG -> full MarkerArray CDR, all new', lambda: MarkerBuilder().full(fusion.graph).to_cdr()),
+                     ('GSSG -> full MarkerArray CDR, none new', lambda: builder.full(fusion.graph).to_cdr())):
         times = []
         for _ in range(max(3, trials // 3)):
             start = time.perf_counter()

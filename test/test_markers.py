@@ -24,14 +24,14 @@ def lssg(objects, edges=(), step=0):
 
 
 def shown(screen: dict) -> dict:
-    return {k: (m.type, [(p.x, p.y, p.z) for p in m.points], m.text, m.pose.position.z) for k, m in screen.items()}
+    return {k: (m.type, list(m.points), m.text, m.position[2]) for k, m in screen.items()}
 
 
 def test_updates_carry_what_changed_and_a_delete_for_what_fusion_removed():
     fusion, builder = GlobalGraphFusion(), MarkerBuilder()
     fusion.fuse(lssg([COUNTER_1], step=0), step=0)
     first = builder.full(fusion.graph)
-    assert first.markers[0].action == Marker.DELETEALL
+    assert first.markers[0].action == Marker.DELETEALL and first.to_msg().markers[0].action == Marker.DELETEALL
     assert [(m.ns, m.id) for m in first.markers[1:]] == [('boxes', 1), ('labels', 1)]
     screen = apply_markers({}, first)
 
@@ -90,3 +90,29 @@ def test_edge_marker_ids_are_derived_from_the_key_and_never_collide():
     assert edge_marker((5, 7)) == ('', 5 << 16 | 7)
     assert all(0 <= i < 2 ** 31 for _, i in ids)   # Marker.id is an int32
     assert edge_marker((32768, 1)) == ('/1.0', 1)
+
+
+def test_the_cdr_bytes_are_the_message_rclpy_would_send():
+    """The node publishes ``to_cdr()``: a subscriber must read the MarkerArray ``to_msg()`` describes."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    fusion, builder = GlobalGraphFusion(), MarkerBuilder(frame_id='map_ü')   # multi-byte, 7 bytes with its NUL
+    fusion.fuse(lssg([COUNTER_1, COUNTER_2, KETTLE], [(3, 2, 'on'), (1, 2, 'next_to')], step=0), step=0)
+    fusion.fuse(lssg([WHOLE_COUNTER], step=1), step=1)
+    g = fusion.graph
+    batches = [builder.full(g, stamp=Time(sec=12, nanosec=345))]
+    g.nodes[1].label = 'CounterTop_x'          # odd string lengths move the alignment of what follows
+    batches += [builder.update(g, [1, 3], [(3, 1)]), MarkerBuilder(edge_labels=False).full(g)]
+    del g.nodes[3], g.edges[(3, 1)]
+    batches.append(builder.update(g, [3], [(3, 1)], stamp=Time(sec=1, nanosec=2)))   # DELETEs
+    assert [len(b) for b in batches] == [7, 2, 6, 4]
+    for batch in batches:
+        data, reference = batch.to_cdr(), serialize_message(batch.to_msg())
+        assert len(data) == len(reference)     # same layout; padding bytes are not compared (rclpy leaves them)
+        assert deserialize_message(data, MarkerArray) == deserialize_message(reference, MarkerArray)
+    text = deserialize_message(batches[0].to_cdr(), MarkerArray).markers[2]
+    assert (text.header.frame_id, text.header.stamp.sec, text.header.stamp.nanosec) == ('map_ü', 12, 345)
+    assert text.text.startswith('CounterTop #1')
+    assert deserialize_message(batches[1].to_cdr(), MarkerArray).markers[1].text.startswith('CounterTop_x #1')

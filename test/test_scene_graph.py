@@ -9,6 +9,10 @@ from essg_graph.conversions import (
     array_to_image,
     cloud_to_fields,
     fields_to_cloud,
+    fusion_step_to_cdr,
+    fusion_step_to_msg,
+    graph_key_from_cdr,
+    graph_to_cdr,
     graph_to_msg,
     image_to_array,
     matrix_from_quaternion,
@@ -146,6 +150,64 @@ def test_graph_message_round_trip_with_local_points():
                                   'z': np.zeros(2, np.float32), 'node_id': np.array([7, 7], np.uint32)})
     with pytest.raises(ConversionError, match='not in the graph'):
         msg_to_local_graph(msg)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'map', 'odom', 'map_ü1'])   # every alignment of what follows
+def test_episode_and_step_are_read_from_the_bytes_of_a_graph_message(frame_id):
+    from rclpy.serialization import serialize_message
+    g = small_graph()
+    g.episode, g.step = 7, 70000
+    msg = graph_to_msg(g)
+    msg.header.frame_id = frame_id
+    data = serialize_message(msg)
+    assert graph_key_from_cdr(data) == (7, 70000)
+    with pytest.raises(ConversionError):
+        graph_key_from_cdr(data[:14])
+    with pytest.raises(ConversionError):
+        graph_key_from_cdr(b'\x01' + data[1:])   # big-endian: not what rmw_fastrtps writes
+
+
+def _same_sample(data: bytes, msg) -> bool:
+    """``data`` is the message rclpy would send for ``msg``: the same length (layout) and content once read back
+    (rclpy leaves padding bytes uninitialised, so bytes are not compared)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    reference = serialize_message(msg)
+    return len(data) == len(reference) and deserialize_message(data, type(msg)) == deserialize_message(reference,
+                                                                                                     type(msg))
+
+
+@pytest.mark.parametrize('frame_id', ['map', 'odom_ü'])
+def test_the_graph_and_its_updates_written_as_cdr_are_the_messages_rclpy_would_send(frame_id):
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+
+    from essg_graph.fusion import GlobalGraphFusion
+    g = small_graph()
+    g.scene = 'FloorPlan_212'          # odd lengths move the alignment of everything after them
+    g.add_node(ObjectNode(7, 'Bed', Box3D((2.5, -1, 0.3), (2.0, 1.6, 0.6)), class_scores={'Bed': 1.5}, score=1.0,
+                          num_points=3, observed_steps=[5]))
+    g.add_edge(Relation(7, 2, 'next_to', 0.33))
+    stamp = Time(sec=12, nanosec=34)
+    pose = pose_from_xyz_yaw((1.0, 2.0, 1.5), 0.7)
+    msg = graph_to_msg(g, header=Header(stamp=stamp, frame_id=frame_id))
+    msg.camera_pose, msg.episode, msg.step = pose, 9, 99
+    assert _same_sample(graph_to_cdr(g, stamp=stamp, frame_id=frame_id, episode=9, step=99, camera_pose=pose), msg)
+    assert _same_sample(graph_to_cdr(SceneGraph()), graph_to_msg(SceneGraph()))   # empty; zero stamp
+
+    fusion = GlobalGraphFusion()
+    rng = np.random.default_rng(0)
+    for step, objects in enumerate([[('Apple', (0, 0, 1)), ('Bowl', (1, 0, 1))], [('Apple', (0, 0, 1.02))]]):
+        local = SceneGraph(scene='S', episode=1, step=step)
+        points = {}
+        for i, (label, center) in enumerate(objects, 1):
+            points[i] = rng.uniform(np.array(center) - 0.1, np.array(center) + 0.1, size=(300, 3))
+            local.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), class_scores={label: 1.0}))
+        if len(objects) > 1:
+            local.add_edge(Relation(1, 2, 'next_to', 0.8))
+        result = fusion.fuse(LocalSceneGraph(local, points, (step, 0, 0)), step=step)
+        assert result.node_ops
+        assert _same_sample(fusion_step_to_cdr(result, stamp=stamp, frame_id=frame_id),
+                            fusion_step_to_msg(result, header=Header(stamp=stamp, frame_id=frame_id)))
 
 
 def test_depth_view_bins_to_the_nearest_return_and_survives_the_message():

@@ -2,16 +2,18 @@
 
 A fusion restored from its snapshot continues bit for bit as the uninterrupted one (real frames
 of the simulator through the perception of the nodes, with existence beliefs and candidates);
-a file that is not a snapshot, holds pickles, is cut short or was made with other parameters is
-refused with a SnapshotError and never executed.
+a file that is not a snapshot, holds pickles, is cut short, is of format version 1, was made with
+other parameters or holds arrays that do not fit together is refused with a SnapshotError (a
+FusionError from ``GlobalGraphFusion.from_state``) and never executed.
 """
 import json
 
 import numpy as np
 import pytest
 
-from essg_graph.fusion import FusionParams, GlobalGraphFusion
-from essg_graph.persistence import Snapshot, SnapshotError, load_snapshot, save_snapshot
+from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
+from essg_graph.persistence import FORMAT, VERSION, Snapshot, SnapshotError, load_snapshot, save_snapshot
+from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_perception.factory import PerceptionParams, perception_from_params
 from essg_perception.frame import Frame
 from essg_perception.sggen_eval import walk
@@ -34,10 +36,50 @@ def local_graphs():
 
 
 def same_state(a, b):
+    """The two fusions' states are equal: the dict, and every array's name (in order), dtype, shape and bytes."""
     (meta_a, arrays_a), (meta_b, arrays_b) = a.state(), b.state()
     assert meta_a == meta_b
+    assert list(arrays_a) == list(arrays_b)
     for key, value in arrays_a.items():
-        assert value.dtype == arrays_b[key].dtype and np.array_equal(value, arrays_b[key]), key
+        other = arrays_b[key]
+        assert (value.dtype, value.shape) == (other.dtype, other.shape) and value.tobytes() == other.tobytes(), key
+
+
+def small_fusion():
+    """Three steps of three objects (two class votes each, a weak one left a candidate) and their edges,
+    one of them with two predicates' votes."""
+    fusion = GlobalGraphFusion()
+    fusion.reset(scene='Test', episode=1)
+    objects = [('Apple', (0.4, 0.4, 0.75), (0.5, 0.5, 0.85), {'Apple': 0.7, 'Tomato': 0.3}, 1.0),
+               ('DiningTable', (0, 0, 0), (1.2, 0.9, 0.75), {'DiningTable': 0.9, 'Bowl': 0.1}, 1.0),
+               ('Mug', (2.0, 2.0, 0.0), (2.1, 2.1, 0.1), {'Mug': 0.6, 'Cup': 0.4}, 0.2)]
+    for t in range(3):
+        graph, points = SceneGraph(scene='Test', episode=1, step=t), {}
+        for i, (label, lo, hi, scores, score) in enumerate(objects, 1):
+            points[i] = np.random.default_rng(10 * t + i).uniform(lo, hi, size=(300, 3))
+            graph.add_node(ObjectNode(i, label, Box3D.from_points(points[i]), score=score, class_scores=scores))
+        graph.add_edge(Relation(1, 2, 'next_to' if t == 2 else 'on', 0.6))
+        graph.add_edge(Relation(3, 2, 'close_by', 0.3))
+        fusion.fuse(LocalSceneGraph(graph, points, viewpoint=(t, t % 2, 0)), t)
+    assert fusion.graph.nodes and len(fusion.candidates.nodes) > len(fusion.graph.nodes)   # a candidate
+    assert len(fusion.predicate_scores(1, 2)) == 2
+    return fusion
+
+
+def write_snapshot(path, doc, **arrays):
+    """An .npz file as save_snapshot lays it out (``doc`` as the meta JSON), written by hand."""
+    with open(path, 'wb') as stream:
+        np.savez(stream, meta=np.frombuffer(json.dumps(doc).encode(), np.uint8), **arrays)
+    return path
+
+
+def rewritten(good, path, edit):
+    """The snapshot ``good`` with ``edit(doc, blocks)`` applied to its meta document and array blocks."""
+    with np.load(good) as data:
+        doc = json.loads(bytes(data['meta']).decode())
+        blocks = {k: data[k] for k in data.files if k != 'meta'}
+    edit(doc, blocks)
+    return write_snapshot(path, doc, **blocks)
 
 
 def test_a_restored_fusion_continues_exactly(local_graphs, tmp_path):
@@ -95,14 +137,98 @@ def test_bad_snapshots_are_refused(tmp_path):
                  points=np.zeros((3, 0)), keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64))
     with pytest.raises(SnapshotError, match='not a graph snapshot'):
         load_snapshot(other, FusionParams())
-    # a consistent header with inconsistent arrays
-    meta, _ = GlobalGraphFusion().state()
-    doc = {'format': 'essg-global-graph-state', 'version': 1, 'saved_at': 0, 'fusion': meta, 'episode': 1,
-           'fused_steps': [0], 'stamp': [0, 0], 'extra': {}}
-    doc['fusion']['nodes'] = [{'id': 1}]
-    broken = tmp_path / 'broken.npz'
-    with open(broken, 'wb') as stream:
-        np.savez(stream, meta=np.frombuffer(json.dumps(doc).encode(), np.uint8), points=np.zeros((3, 0)),
-                 keys=np.zeros(0, np.int64), counts=np.zeros(0, np.int64))
-    with pytest.raises(SnapshotError, match='not a fusion state'):
-        load_snapshot(broken, FusionParams())
+    # a consistent header whose layout does not fit its blocks
+    for name, edit in (('long', lambda doc, blocks: doc['arrays'][0][2].__setitem__(0, 10 ** 6)),
+                       ('short', lambda doc, blocks: blocks.__setitem__('int64', np.zeros(5, np.int64))),
+                       ('odd', lambda doc, blocks: doc['arrays'].append(['node_id', 'int64', [-1]]))):
+        with pytest.raises(SnapshotError, match='runs past the end|unused|malformed array entry'):
+            load_snapshot(rewritten(good, tmp_path / f'{name}.npz', edit), FusionParams())
+
+
+def test_a_version_1_snapshot_is_refused_naming_its_version(tmp_path):
+    """A file of the JSON layout before the arrays (version 1) is not resumed: the error says which version."""
+    assert VERSION == 2
+    fusion = {'params': FusionParams().as_dict(), 'scene': '', 'episode': 0, 'step': 0,
+              'public': {'scene': '', 'episode': 0, 'step': 0, 'nodes': [], 'edges': []}, 'nodes': [],
+              'confirmed': [], 'edges': [], 'edge_votes': [], 'next_id': 1, 'steps_fused': 0}
+    doc = {'format': FORMAT, 'version': 1, 'saved_at': 0.0, 'fusion': fusion, 'episode': 1, 'fused_steps': [0],
+           'stamp': [0, 0], 'extra': {}}
+    old = write_snapshot(tmp_path / 'v1.npz', doc, points=np.zeros((3, 0)), keys=np.zeros(0, np.int64),
+                         counts=np.zeros(0, np.int64))
+    with pytest.raises(SnapshotError, match='snapshot version 1, this node reads version 2'):
+        load_snapshot(old, FusionParams())
+
+
+def test_the_file_holds_a_short_document_and_one_block_per_dtype(tmp_path):
+    live = small_fusion()
+    path = save_snapshot(tmp_path / 'fusion_state.npz', Snapshot(live, 1, {0, 1, 2}))
+    with np.load(path, allow_pickle=False) as data:
+        assert set(data.files) == {'meta', 'int64', 'float64', 'bool'}
+        doc = json.loads(bytes(data['meta']).decode())
+    assert doc['version'] == 2 and [e[0] for e in doc['arrays']] == list(live.state()[1])
+    assert 'nodes' not in doc['fusion'] and doc['fusion']['classes'][:2] == ['Apple', 'DiningTable']
+    restored = load_snapshot(path, FusionParams()).fusion
+    same_state(live, restored)
+    for a, b in ((live, restored), (restored, live)):   # every dict in the same order
+        assert list(a.candidates.nodes) == list(b.candidates.nodes) and list(a._evidence) == list(b._evidence)
+        assert [list(n.class_scores) for n in a.candidates.nodes.values()] == \
+            [list(n.class_scores) for n in b.candidates.nodes.values()]
+        assert list(a.candidates.edges) == list(b.candidates.edges) and list(a.graph.edges) == list(b.graph.edges)
+        assert [list(v) for v in a._edge_votes.values()] == [list(v) for v in b._edge_votes.values()]
+        assert list(a._edge_votes) == list(b._edge_votes) and list(a.graph.nodes) == list(b.graph.nodes)
+    assert restored.candidates == live.candidates and restored.snapshot() == live.snapshot()
+
+
+def _set(name, index, value):
+    def edit(meta, arrays):
+        arrays[name] = arrays[name].copy()
+        arrays[name][index] = value
+    return edit
+
+
+MALFORMED = {   # what is changed in a real state -> what the FusionError says
+    'a node array one short': (lambda m, a: a.__setitem__('node_score', a['node_score'][:-1]),
+                               'disagree in length'),
+    'edge arrays of two lengths': (lambda m, a: a.__setitem__('edge_score', np.append(a['edge_score'], 1.0)),
+                                   'disagree in length'),
+    'a missing array': (lambda m, a: a.pop('vote_value'), "no array 'vote_value'"),
+    'ints for floats': (lambda m, a: a.__setitem__('node_voxel', a['node_voxel'].astype(np.int64)),
+                        'not 1-dimensional floats'),
+    'points of 2 rows': (lambda m, a: a.__setitem__('points', a['points'][:2]), 'axis 0 must be 3'),
+    'a negative label index': (_set('node_label', 0, -1), 'outside the'),
+    'a class name index past the table': (_set('class_name', 0, 99), 'outside the'),
+    'class rows out of order': (lambda m, a: a.__setitem__('class_row', a['class_row'][::-1].copy()), 'ascend'),
+    'a vote row past the edges': (_set('vote_row', -1, 99), 'ascend'),
+    'viewpoint counts off by one': (_set('viewpoint_counts', 0, 99), 'add up'),
+    'point counts off': (_set('counts', 0, 0), 'point counts'),
+    'a repeated node id': (_set('node_id', 1, 1), 'node id appears twice'),
+    'a repeated class name': (_set('class_name', 1, 0), 'appears twice'),
+    'an unknown published node': (_set('public_node', 0, 999), 'published node 999'),
+    'a NaN center': (_set('node_center', (0, 0), np.nan), 'not finite'),
+    'a zero voxel': (_set('node_voxel', 0, 0.0), 'voxel size'),
+    'an inverted index box': (_set('node_index_box', (0, 0, 0), 99.0), 'invalid corners'),
+    'object ids of another length': (lambda m, a: m.__setitem__('object_ids', []), 'object_ids'),
+    'a name table that is no list': (lambda m, a: m.__setitem__('predicates', 'on'), 'predicates'),
+    'next_id not above the ids': (lambda m, a: m.__setitem__('next_id', 1), 'next_id'),
+}
+
+
+@pytest.mark.parametrize('case', list(MALFORMED))
+def test_a_malformed_state_is_a_fusion_error(case):
+    """from_state refuses an inconsistent state with a FusionError that says what (never an IndexError)."""
+    edit, message = MALFORMED[case]
+    meta, arrays = small_fusion().state()
+    GlobalGraphFusion.from_state(meta, arrays)    # the state as it is: fine
+    edit(meta, arrays)
+    with pytest.raises(FusionError, match=message):
+        GlobalGraphFusion.from_state(meta, arrays)
+
+
+def test_a_snapshot_of_arrays_that_disagree_in_length_is_refused(tmp_path, monkeypatch):
+    live = small_fusion()
+    meta, arrays = live.state()
+    arrays['node_evidence'] = arrays['node_evidence'][:-1]
+    monkeypatch.setattr(live, 'state', lambda: (meta, arrays))
+    path = save_snapshot(tmp_path / 'fusion_state.npz', Snapshot(live, 1, {0, 1, 2}))
+    with pytest.raises(SnapshotError, match="not a fusion state.*'node_evidence'.*disagree in length"):
+        load_snapshot(path, FusionParams())

@@ -44,6 +44,7 @@ from essg_bringup.report import ReportInputs, write_report
 from essg_bringup.testing import HarnessError, RosProbe, wait_until
 from essg_common.qos import LATCHED, keep_last
 from essg_common.share import package_root, share_dir
+from essg_graph.conversions import graph_key_from_cdr
 from essg_interfaces.msg import EpisodeStatus, SceneGraph
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.scenes import SceneError, load_scene
@@ -248,8 +249,9 @@ class DemoGraph:
         try:
             self.status = self.probe.subscribe('/essg/episode', EpisodeStatus, latched, wait_for_publishers=1,
                                                timeout=left)
+            # raw: the loop needs only (episode, step), not the ~10 ms of building a room's graph message
             self.graphs = self.probe.subscribe('/essg/global_graph', SceneGraph, latched, wait_for_publishers=1,
-                                               timeout=left, callback=lambda m: (m.episode, m.step))
+                                               timeout=left, callback=graph_key_from_cdr, raw=True)
             self.deltas = self.probe.subscribe('/essg/caption_delta', String, reliable, wait_for_publishers=1,
                                                timeout=left)
         except HarnessError as exc:

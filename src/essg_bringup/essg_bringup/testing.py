@@ -197,16 +197,17 @@ class RosProbe:
         wait_until(lambda: self.node.count_subscribers(topic) > 0, timeout, f'a subscriber on {topic}')
 
     def subscribe(self, topic: str, msg_type: type, qos: Any = 10, *, callback: Callable[[Any], Any] | None = None,
-                  wait_for_publishers: int = 0, timeout: float = 30.0) -> list:
+                  wait_for_publishers: int = 0, timeout: float = 30.0, raw: bool = False) -> list:
         """Collect every message of ``topic`` (or ``callback(message)``) into the returned list.
 
         With ``wait_for_publishers``, return only once that many publishers are matched, so
-        nothing published from then on is missed.
+        nothing published from then on is missed. ``raw``: the serialised bytes instead of
+        messages (rclpy does not build the message: a large one costs ms to take).
         """
         received: list = []
         convert = callback or (lambda m: m)
         with self._lock:
-            sub = self.node.create_subscription(msg_type, topic, lambda m: received.append(convert(m)), qos)
+            sub = self.node.create_subscription(msg_type, topic, lambda m: received.append(convert(m)), qos, raw=raw)
         if wait_for_publishers:
             wait_until(lambda: sub.get_publisher_count() >= wait_for_publishers, timeout,
                        f'{wait_for_publishers} publisher(s) matching our subscription on {topic}')

@@ -6,10 +6,14 @@ input and raises ConversionError with what was wrong, so nodes can log it and dr
 """
 from __future__ import annotations
 
+import functools
+import struct
+
 import numpy as np
 from geometry_msgs.msg import Point, Pose, Vector3
 from sensor_msgs.msg import Image, PointCloud2, PointField
 
+from essg_common import cdr
 from essg_graph.errors import EssgGraphError
 from essg_graph.scene_graph import (
     Box3D,
@@ -228,6 +232,19 @@ def msg_to_graph(msg) -> SceneGraph:
     return graph
 
 
+def graph_key_from_cdr(data: bytes) -> tuple[int, int]:
+    """(episode, step) of a serialised SceneGraph message, read from its first bytes (a raw subscription):
+    after the CDR encapsulation, the header's stamp and frame id. ConversionError when they are not there."""
+    if len(data) < 16 or data[:2] != b'\x00\x01':
+        raise ConversionError(f'{len(data)} bytes are not a little-endian CDR SceneGraph')
+    (frame_len,) = struct.unpack_from('<I', data, 12)
+    at = 16 + frame_len + (-(12 + frame_len) % 4)     # episode: 4-byte aligned after the frame id
+    if at + 8 > len(data):
+        raise ConversionError(f'a SceneGraph frame id of {frame_len} bytes runs past its {len(data)} bytes')
+    episode, step = struct.unpack_from('<II', data, at)
+    return int(episode), int(step)
+
+
 def msg_to_local_graph(msg) -> LocalSceneGraph:
     """A LocalSceneGraph from an LSSG message (with its points and camera pose)."""
     graph = msg_to_graph(msg)
@@ -310,6 +327,109 @@ def matrix_from_quaternion(q) -> np.ndarray:
         [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
         [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
     ])
+
+
+# the same messages as CDR bytes (essg_common.cdr): what global_graph publishes every step ---------
+_F32, _U8 = struct.Struct('<f'), struct.Struct('<B')
+_BOX, _TWO_U32 = struct.Struct('<6d'), struct.Struct('<2I')
+# a GSSG's empty DepthView, up to its first double: depth (Image: header 0 '', 0 x 0, encoding '', is_bigendian 0
+# + 2 bytes of padding, step 0, data []), camera_info up to its d [] (header, 0 x 0, distortion_model '');
+# all 4-byte aligned, so the same bytes wherever they start
+_EMPTY_VIEW = (cdr.header(None, '') + bytes(3) + _TWO_U32.pack(0, 0) + cdr.string('') + bytes(3) + _TWO_U32.pack(0, 0)
+               + cdr.header(None, '') + bytes(3) + _TWO_U32.pack(0, 0) + cdr.string('') + bytes(3) + cdr.U32.pack(0))
+
+
+def _write_node(buf: bytearray, node: ObjectNode) -> None:
+    """An ObjectNode as ``node_to_msg`` makes it."""
+    cdr.write_u32(buf, int(node.id))
+    cdr.write_string(buf, node.label)
+    cdr.pad(buf, 4)
+    buf += _F32.pack(float(node.score))
+    labels = sorted(node.class_scores)
+    cdr.write_u32(buf, len(labels))
+    for label in labels:
+        cdr.write_string(buf, label)
+    cdr.write_u32(buf, len(labels))
+    buf += struct.pack(f'<{len(labels)}f', *(float(node.class_scores[k]) for k in labels))
+    cdr.pad(buf, 8)
+    buf += _BOX.pack(*node.box.center, *node.box.size)
+    buf += _TWO_U32.pack(int(node.num_points), len(node.viewpoints))
+    buf += cdr.U32.pack(len(node.observed_steps))
+    buf += struct.pack(f'<{len(node.observed_steps)}I', *(int(t) for t in node.observed_steps))
+
+
+@functools.cache
+def _padded_string(text: str) -> bytes:
+    data = cdr.string(text)
+    return data + bytes(-len(data) % 4)
+
+
+def _relation_bytes(r: Relation) -> bytes:
+    """A Relation: 4-byte aligned throughout, so the same bytes wherever it starts (a 4-byte boundary)."""
+    return _TWO_U32.pack(int(r.subject), int(r.object)) + _padded_string(r.predicate) + _F32.pack(float(r.score))
+
+
+def _write_relation(buf: bytearray, r: Relation) -> None:
+    cdr.pad(buf, 4)
+    buf += _relation_bytes(r)
+
+
+def graph_to_cdr(graph: SceneGraph, *, stamp=None, frame_id: str = '', episode: int | None = None,
+                 step: int | None = None, camera_pose: Pose | None = None) -> bytes:
+    """The serialised SceneGraph message of a global graph: what ``graph_to_msg(graph, header)`` with
+    that stamp and frame, the episode and step (default the graph's) and camera pose gives rclpy to
+    send, written directly (~5x faster for a room's graph)."""
+    header = cdr.header(stamp, frame_id)
+    buf = cdr.cdr_buffer()
+    buf += header
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(int(graph.episode if episode is None else episode), int(graph.step if step is None else step))
+    cdr.write_string(buf, graph.scene)
+    cdr.write_u32(buf, len(graph.nodes))
+    for node in graph.nodes.values():
+        _write_node(buf, node)
+    cdr.write_u32(buf, len(graph.edges))
+    buf += b''.join(map(_relation_bytes, graph.edges.values()))
+    cdr.pad(buf, 8)
+    buf += cdr.POSE.pack(*_pose_values(camera_pose))
+    # points: an empty PointCloud2 with the graph's header (0 x 0, no fields, little endian, no data, not dense)
+    buf += header
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + bytes(4) + _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + b'\0'
+    cdr.pad(buf, 4)
+    buf += _EMPTY_VIEW
+    cdr.pad(buf, 8)
+    buf += bytes(8 * 30)                                 # k, r, p
+    buf += _TWO_U32.pack(0, 0) + bytes(16) + b'\0'       # binning, roi (do_rectify false)
+    cdr.pad(buf, 8)
+    buf += cdr.POSE.pack(*cdr.IDENTITY_POSE)
+    return bytes(buf)
+
+
+def _pose_values(pose: Pose | None) -> tuple[float, ...]:
+    if pose is None:
+        return cdr.IDENTITY_POSE
+    p, q = pose.position, pose.orientation
+    return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+
+
+def fusion_step_to_cdr(step, *, stamp=None, frame_id: str = '') -> bytes:
+    """The serialised SceneGraphUpdate of ``fusion_step_to_msg(step, header)``, written directly."""
+    buf = cdr.cdr_buffer()
+    buf += cdr.header(stamp, frame_id)
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(int(step.episode), int(step.step))
+    buf += cdr.U32.pack(len(step.node_ops))
+    for o in step.node_ops:
+        buf += _U8.pack(int(o.op))
+        _write_node(buf, o.node)
+        cdr.write_string(buf, o.previous_label)
+    cdr.write_u32(buf, len(step.edge_ops))
+    for o in step.edge_ops:
+        buf += _U8.pack(int(o.op))
+        _write_relation(buf, o.relation)
+        cdr.write_string(buf, o.previous_predicate)
+    return bytes(buf)
 
 
 # fusion updates ----------------------------------------------------------------------------------

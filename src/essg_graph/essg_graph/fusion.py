@@ -933,83 +933,293 @@ class GlobalGraphFusion:
 
     # persistence (essg_graph.persistence writes and reads it) -------------------------------------
     def state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """The whole fusion state: (JSON-able dict, arrays); ``from_state`` rebuilds an identical fusion.
+        """The whole fusion state: (a small JSON-able dict, arrays); ``from_state`` rebuilds an identical fusion.
 
         Everything a later ``fuse`` reads is in it, in the same order: every node (confirmed or
         candidate) with its votes, box, index box and existence evidence, the published subset, the
         edges and their predicate votes, each node's stored points, voxel keys and voxel size.
+
+        The values per node and per edge are arrays (``_STATE_ARRAYS`` lists them; floats are
+        float64, so every one is kept bit for bit, and none is formatted as text: JSON floats were
+        what a snapshot cost). Row k of the ``node_*`` arrays is the k-th node of the graph (its
+        insertion order); a part of variable length (class scores, viewpoints, observed steps,
+        points, predicate votes) is one flat array in that order, with a count or a row index per
+        entry, and every dict's entries keep their insertion order. Strings are indices into the
+        name tables ``meta['classes']`` (labels and class names) and ``meta['predicates']``; the
+        dict holds those, the nodes' object ids and the scalars.
         """
         g, nodes = self._graph, list(self._graph.nodes.values())
-        order = [n.id for n in nodes]
-        empty = np.zeros((3, 0))
-        stores = [self._stores[i] for i in order]
+        ids = [n.id for n in nodes]
+        stores = [self._stores[i] for i in ids]
+        classes: dict[str, int] = {}      # name -> its index in meta['classes'], first seen first
+        predicates: dict[str, int] = {}
+        scores = [n.class_scores for n in nodes]
+        votes = list(self._edge_votes.values())
+        viewpoints = [sorted(n.viewpoints) for n in nodes]
+        boxes = [self._index.box(i) if i in self._index else None for i in ids]
+        arrays = {
+            'node_id': np.array(ids, np.int64),
+            'node_label': _name_indices([n.label for n in nodes], classes),
+            'node_center': np.array([n.box.center for n in nodes], np.float64).reshape(-1, 3),
+            'node_size': np.array([n.box.size for n in nodes], np.float64).reshape(-1, 3),
+            'node_score': np.array([n.score for n in nodes], np.float64),
+            'node_num_points': np.array([n.num_points for n in nodes], np.int64),
+            'node_evidence': np.array([self._evidence[i] for i in ids], np.float64),
+            'node_voxel': np.array([s.voxel for s in stores], np.float64),
+            'node_index_box': np.array([b or _NO_BOX for b in boxes], np.float64).reshape(-1, 2, 3),
+            'node_has_index_box': np.array([b is not None for b in boxes], bool),
+            'class_row': np.repeat(np.arange(len(nodes), dtype=np.int64), [len(s) for s in scores]),
+            'class_name': _name_indices([k for s in scores for k in s], classes),
+            'class_value': np.array([v for s in scores for v in s.values()], np.float64),
+            'viewpoint_counts': np.array([len(v) for v in viewpoints], np.int64),
+            'viewpoints': np.array([v for vs in viewpoints for v in vs], np.int64).reshape(-1, 3),
+            'step_counts': np.array([len(n.observed_steps) for n in nodes], np.int64),
+            'observed_steps': np.array([s for n in nodes for s in n.observed_steps], np.int64),
+            'confirmed': np.array(sorted(self._confirmed), np.int64),
+            **_edge_arrays('edge', list(g.edges.values()), predicates),
+            'vote_subject': np.fromiter([k[0] for k in self._edge_votes], np.int64, len(votes)),
+            'vote_object': np.fromiter([k[1] for k in self._edge_votes], np.int64, len(votes)),
+            'vote_row': np.repeat(np.arange(len(votes), dtype=np.int64), [len(v) for v in votes]),
+            'vote_predicate': _name_indices([p for v in votes for p in v], predicates),
+            'vote_value': np.array([x for v in votes for x in v.values()], np.float64),
+            'public_node': np.array(list(self._public.nodes), np.int64),
+            **_edge_arrays('public_edge', list(self._public.edges.values()), predicates),
+            'points': np.concatenate([s.points for s in stores], axis=1) if stores else np.zeros((3, 0)),
+            'keys': np.concatenate([s.keys for s in stores]) if stores else np.zeros(0, np.int64),
+            'counts': np.array([s.points.shape[1] for s in stores], np.int64),
+        }
         meta = {
             'params': self.params.as_dict(), 'scene': g.scene, 'episode': g.episode, 'step': g.step,
-            'public': {'scene': self._public.scene, 'episode': self._public.episode, 'step': self._public.step,
-                       'nodes': list(self._public.nodes),
-                       'edges': [[r.subject, r.object, r.predicate, r.score] for r in self._public.edges.values()]},
-            'nodes': [{'id': n.id, 'label': n.label, 'center': list(n.box.center), 'size': list(n.box.size),
-                       'score': n.score, 'class_scores': dict(n.class_scores), 'num_points': n.num_points,
-                       'viewpoints': sorted(list(v) for v in n.viewpoints), 'observed_steps': list(n.observed_steps),
-                       'object_id': n.object_id, 'evidence': self._evidence[n.id],
-                       'voxel': self._stores[n.id].voxel,
-                       'index_box': [list(c) for c in self._index.box(n.id)] if n.id in self._index else None}
-                      for n in nodes],
-            'confirmed': sorted(self._confirmed),
-            'edges': [[r.subject, r.object, r.predicate, r.score] for r in g.edges.values()],
-            'edge_votes': [[s, o, dict(v)] for (s, o), v in self._edge_votes.items()],
+            'public': {'scene': self._public.scene, 'episode': self._public.episode, 'step': self._public.step},
+            'classes': list(classes), 'predicates': list(predicates), 'object_ids': [n.object_id for n in nodes],
             'next_id': self._next_id, 'steps_fused': self.steps_fused,
         }
-        arrays = {'points': np.concatenate([s.points for s in stores], axis=1) if stores else empty,
-                  'keys': np.concatenate([s.keys for s in stores]) if stores else np.zeros(0, np.int64),
-                  'counts': np.array([s.points.shape[1] for s in stores], np.int64)}
         return meta, arrays
 
     @classmethod
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray],
                    params: FusionParams | None = None) -> GlobalGraphFusion:
-        """The fusion ``state()`` described; FusionError when the state is malformed or inconsistent."""
+        """The fusion ``state()`` described; FusionError when the state is malformed or inconsistent.
+
+        Refused: a missing array or one of another kind or number of dimensions, arrays whose
+        lengths disagree, counts that do not add up to their flat array, an index outside its name
+        table or rows, repeated node ids or dict keys, values that are not finite, an unknown
+        published node, and what ``reset`` and the spatial index refuse.
+        """
         fusion = cls(params)
         try:
-            fusion.reset(scene=str(meta['scene']), episode=int(meta['episode']))
-            g = fusion._graph
-            g.step = int(meta['step'])
-            counts = np.asarray(arrays['counts'], np.int64)
-            points = np.asarray(arrays['points'], float)
-            keys = np.asarray(arrays['keys'], np.int64)
-            if len(counts) != len(meta['nodes']) or points.shape != (3, int(counts.sum())) \
-                    or keys.shape != (points.shape[1],):
-                raise ValueError('the point arrays do not match the nodes')
-            starts = np.concatenate([[0], np.cumsum(counts)])
-            for k, d in enumerate(meta['nodes']):
-                node_id = int(d['id'])
-                g.add_node(ObjectNode(
-                    id=node_id, label=str(d['label']), box=Box3D(tuple(d['center']), tuple(d['size'])),
-                    score=float(d['score']), class_scores={str(a): float(b) for a, b in d['class_scores'].items()},
-                    num_points=int(d['num_points']), viewpoints={tuple(int(x) for x in v) for v in d['viewpoints']},
-                    observed_steps=[int(s) for s in d['observed_steps']], object_id=str(d['object_id'])))
-                store = _PointStore(float(d['voxel']))
-                store.points = np.ascontiguousarray(points[:, starts[k]:starts[k + 1]])
-                store.keys = keys[starts[k]:starts[k + 1]].copy()
-                fusion._stores[node_id] = store
-                fusion._evidence[node_id] = float(d['evidence'])
-                if d['index_box'] is not None:
-                    fusion._index.insert(node_id, d['index_box'][0], d['index_box'][1])
-            for s, o, predicate, score in meta['edges']:
-                g.edges[(int(s), int(o))] = Relation(int(s), int(o), str(predicate), float(score))
-            fusion._edge_votes = {(int(s), int(o)): {str(a): float(b) for a, b in v.items()}
-                                  for s, o, v in meta['edge_votes']}
-            fusion._confirmed = {int(i) for i in meta['confirmed']} & set(g.nodes)
-            public = meta['public']
-            fusion._public = SceneGraph(nodes={int(i): g.nodes[int(i)] for i in public['nodes']},
-                                        scene=str(public['scene']), episode=int(public['episode']),
-                                        step=int(public['step']))
-            for s, o, predicate, score in public['edges']:
-                fusion._public.edges[(int(s), int(o))] = Relation(int(s), int(o), str(predicate), float(score))
-            fusion._next_id = int(meta['next_id'])
-            fusion.steps_fused = int(meta['steps_fused'])
-            if fusion._next_id <= max(g.nodes, default=0):
-                raise ValueError(f'next_id {fusion._next_id} is not above every node id')
-        except (KeyError, TypeError, ValueError, IndexError, EssgGraphError) as exc:
+            fusion._restore(meta, arrays)
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError, EssgGraphError) as exc:
             raise FusionError(f'not a fusion state: {exc!r}') from exc
         return fusion
+
+    def _restore(self, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+        a = _state_arrays(arrays)
+        self.reset(scene=str(meta['scene']), episode=int(meta['episode']))
+        g = self._graph
+        g.step = int(meta['step'])
+        classes, predicates = _name_table(meta, 'classes'), _name_table(meta, 'predicates')
+        ids = a['node_id'].tolist()
+        n = len(ids)
+        if len(set(ids)) != n:
+            raise ValueError('a node id appears twice')
+        object_ids = meta['object_ids']
+        if not isinstance(object_ids, list) or len(object_ids) != n:
+            raise ValueError(f'object_ids must be a list of {n} strings, one per node')
+        for name in ('node_center', 'node_size', 'node_score', 'node_evidence', 'class_value', 'edge_score',
+                     'vote_value', 'public_edge_score', 'points'):
+            if not np.isfinite(a[name]).all():
+                raise ValueError(f'array {name!r} holds a value that is not finite')
+        if (a['node_size'] < 0).any() or not (np.isfinite(a['node_voxel']) & (a['node_voxel'] > 0)).all():
+            raise ValueError('a node box of negative size or a voxel size that is not positive')
+        labels = _names_at(a['node_label'], classes, 'node_label')
+        class_scores = _grouped(a['class_row'], n, _names_at(a['class_name'], classes, 'class_name'),
+                                a['class_value'].tolist(), 'class scores')
+        viewpoints = _split(a['viewpoints'].tolist(), a['viewpoint_counts'], 'viewpoints')
+        steps = _split(a['observed_steps'].tolist(), a['step_counts'], 'observed_steps')
+        counts = a['counts']
+        if (counts < 0).any() or int(counts.sum()) != a['points'].shape[1]:
+            raise ValueError(f"the point counts add up to {int(counts.sum())}, not the {a['points'].shape[1]} points")
+        starts = np.concatenate([[0], np.cumsum(counts)]).tolist()
+        centers, sizes, scores = a['node_center'].tolist(), a['node_size'].tolist(), a['node_score'].tolist()
+        num_points, evidence = a['node_num_points'].tolist(), a['node_evidence'].tolist()
+        voxels = a['node_voxel'].tolist()
+        has_box, index_boxes = a['node_has_index_box'].tolist(), a['node_index_box'].tolist()
+        points, keys = a['points'], a['keys']
+        for k, node_id in enumerate(ids):
+            g.add_node(ObjectNode(
+                id=node_id, label=labels[k], box=Box3D.trusted(tuple(centers[k]), tuple(sizes[k])), score=scores[k],
+                class_scores=class_scores[k], num_points=num_points[k], viewpoints=set(map(tuple, viewpoints[k])),
+                observed_steps=steps[k], object_id=str(object_ids[k])))
+            store = _PointStore(voxels[k])
+            store.points = np.ascontiguousarray(points[:, starts[k]:starts[k + 1]])
+            store.keys = keys[starts[k]:starts[k + 1]].copy()
+            self._stores[node_id] = store
+            self._evidence[node_id] = evidence[k]
+            if has_box[k]:
+                self._index.insert(node_id, index_boxes[k][0], index_boxes[k][1])
+        g.edges = _relations(a, 'edge', predicates)
+        pairs = list(zip(a['vote_subject'].tolist(), a['vote_object'].tolist()))
+        votes = _grouped(a['vote_row'], len(pairs), _names_at(a['vote_predicate'], predicates, 'vote_predicate'),
+                         a['vote_value'].tolist(), 'predicate votes')
+        self._edge_votes = dict(zip(pairs, votes))
+        if len(self._edge_votes) != len(pairs):
+            raise ValueError('an edge appears twice in the predicate votes')
+        self._confirmed = set(a['confirmed'].tolist()) & set(g.nodes)
+        public = meta['public']
+        self._public = SceneGraph(scene=str(public['scene']), episode=int(public['episode']), step=int(public['step']))
+        for node_id in a['public_node'].tolist():
+            if node_id not in g.nodes or node_id in self._public.nodes:
+                raise ValueError(f'published node {node_id} is not a node, or is published twice')
+            self._public.nodes[node_id] = g.nodes[node_id]
+        self._public.edges = _relations(a, 'public_edge', predicates, same=g.edges)
+        self._next_id = int(meta['next_id'])
+        self.steps_fused = int(meta['steps_fused'])
+        if self._next_id <= max(g.nodes, default=0):
+            raise ValueError(f'next_id {self._next_id} is not above every node id')
+
+
+# ---------------------------------------------------------------------------------------------
+# The arrays of ``GlobalGraphFusion.state()``: name -> (kind, shape). Kinds: 'i' int64, 'f' float64,
+# 'b' bool. A letter in a shape is a length that every array naming it shares: N nodes, C class
+# scores, V viewpoints, S observed steps, K confirmed nodes, E edges, W edges with predicate votes,
+# M predicate votes, P published nodes, Q published edges, T stored points.
+_STATE_ARRAYS: dict[str, tuple[str, tuple[int | str, ...]]] = {
+    'node_id': ('i', ('N',)),                  # in the graph's order
+    'node_label': ('i', ('N',)),               # index into meta['classes']
+    'node_center': ('f', ('N', 3)),
+    'node_size': ('f', ('N', 3)),
+    'node_score': ('f', ('N',)),
+    'node_num_points': ('i', ('N',)),
+    'node_evidence': ('f', ('N',)),            # existence evidence
+    'node_voxel': ('f', ('N',)),               # voxel size of the node's point set
+    'node_index_box': ('f', ('N', 2, 3)),      # (min, max) corners in the spatial index ...
+    'node_has_index_box': ('b', ('N',)),       # ... where the node is in it
+    'class_row': ('i', ('C',)),                # the node (row) of each class score, ascending
+    'class_name': ('i', ('C',)),               # index into meta['classes']
+    'class_value': ('f', ('C',)),
+    'viewpoint_counts': ('i', ('N',)),
+    'viewpoints': ('i', ('V', 3)),             # per node, sorted
+    'step_counts': ('i', ('N',)),
+    'observed_steps': ('i', ('S',)),
+    'confirmed': ('i', ('K',)),                # ascending
+    'edge_subject': ('i', ('E',)),             # in the graph's order
+    'edge_object': ('i', ('E',)),
+    'edge_predicate': ('i', ('E',)),           # index into meta['predicates']
+    'edge_score': ('f', ('E',)),
+    'vote_subject': ('i', ('W',)),             # the edges with predicate votes, in their order
+    'vote_object': ('i', ('W',)),
+    'vote_row': ('i', ('M',)),                 # the edge (row of vote_subject) of each vote, ascending
+    'vote_predicate': ('i', ('M',)),
+    'vote_value': ('f', ('M',)),
+    'public_node': ('i', ('P',)),              # the published nodes, in their order
+    'public_edge_subject': ('i', ('Q',)),
+    'public_edge_object': ('i', ('Q',)),
+    'public_edge_predicate': ('i', ('Q',)),
+    'public_edge_score': ('f', ('Q',)),
+    'points': ('f', (3, 'T')),                 # every node's stored points, node after node ...
+    'keys': ('i', ('T',)),                     # ... their voxel keys ...
+    'counts': ('i', ('N',)),                   # ... and how many are each node's
+}
+_KINDS = {'i': ('i', np.int64, 'integers'), 'f': ('f', np.float64, 'floats'), 'b': ('b', bool, 'booleans')}
+_NO_BOX = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def _name_indices(names: list[str], table: dict[str, int]) -> np.ndarray:
+    """The index of each name in ``table`` (a name not in it yet is appended, first seen first), as int64."""
+    for name in dict.fromkeys(names):   # the few distinct names, in order
+        if name not in table:
+            table[name] = len(table)
+    return np.fromiter(map(table.__getitem__, names), np.int64, len(names))
+
+
+def _edge_arrays(prefix: str, relations: list[Relation], predicates: dict[str, int]) -> dict[str, np.ndarray]:
+    return {f'{prefix}_subject': np.fromiter([r.subject for r in relations], np.int64, len(relations)),
+            f'{prefix}_object': np.fromiter([r.object for r in relations], np.int64, len(relations)),
+            f'{prefix}_predicate': _name_indices([r.predicate for r in relations], predicates),
+            f'{prefix}_score': np.array([r.score for r in relations], np.float64)}
+
+
+def _state_arrays(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays of a state checked against ``_STATE_ARRAYS`` (kind, dimensions, shared lengths) and
+    converted to int64 / float64 / bool; ValueError for the first that does not fit."""
+    lengths: dict[str, tuple[int, str]] = {}   # letter -> (length, the array that set it)
+    out = {}
+    for name, (kind, shape) in _STATE_ARRAYS.items():
+        if name not in arrays:
+            raise ValueError(f'no array {name!r}')
+        value = np.asarray(arrays[name])
+        dtype_kind, dtype, what = _KINDS[kind]
+        if value.dtype.kind != dtype_kind or value.ndim != len(shape):
+            raise ValueError(f'array {name!r} is {value.dtype} of shape {value.shape}, not {len(shape)}-dimensional '
+                             f'{what}')
+        for axis, (size, want) in enumerate(zip(value.shape, shape)):
+            if isinstance(want, int):
+                if size != want:
+                    raise ValueError(f'array {name!r} has shape {value.shape}: axis {axis} must be {want} long')
+            elif want in lengths and lengths[want][0] != size:
+                raise ValueError(f'array {name!r} has shape {value.shape}: axis {axis} must be as long as '
+                                 f'{lengths[want][1]!r}\'s ({lengths[want][0]}); the arrays disagree in length')
+            else:
+                lengths[want] = (size, name)
+        out[name] = value.astype(dtype, copy=False)
+    return out
+
+
+def _name_table(meta: dict, key: str) -> list[str]:
+    names = meta[key]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f'{key} must be a list of strings')
+    return names
+
+
+def _names_at(indices: np.ndarray, table: list[str], what: str) -> list[str]:
+    """The names at int64 ``indices`` of ``table``; ValueError for an index outside it (no negative wrap-around)."""
+    if len(indices) and (indices.min() < 0 or indices.max() >= len(table)):
+        raise ValueError(f'array {what!r}: an index outside the {len(table)} names')
+    return [table[i] for i in indices.tolist()]
+
+
+def _split(flat: list, counts: np.ndarray, what: str) -> list[list]:
+    """``flat`` cut into consecutive runs of ``counts`` items (>= 0, adding up to its length)."""
+    if (counts < 0).any() or int(counts.sum()) != len(flat):
+        raise ValueError(f'the counts of {what} add up to {int(counts.sum())}, not its {len(flat)} items')
+    ends = np.cumsum(counts).tolist()
+    return [flat[end - c:end] for end, c in zip(ends, counts.tolist())]
+
+
+def _grouped(rows: np.ndarray, groups: int, names: list[str], values: list[float], what: str) -> list[dict]:
+    """One dict per group: the (name, value) entries whose row (ascending, in 0..groups-1) is its index."""
+    if len(rows) and (rows[0] < 0 or rows[-1] >= groups or (np.diff(rows) < 0).any()):
+        raise ValueError(f'the rows of the {what} must ascend within 0..{groups - 1}')
+    out: list[dict] = [{} for _ in range(groups)]
+    for row, name, value in zip(rows.tolist(), names, values):   # ascending rows: each dict in flat order
+        out[row][name] = value
+    if sum(map(len, out)) != len(rows):
+        raise ValueError(f'a name appears twice in a row of the {what}')
+    return out
+
+
+def _relations(a: dict[str, np.ndarray], prefix: str, predicates: list[str],
+               same: dict[tuple[int, int], Relation] | None = None) -> dict[tuple[int, int], Relation]:
+    """The edges of arrays ``<prefix>_subject / _object / _predicate / _score`` by (subject, object), in order.
+
+    An edge equal to the one of its key in ``same`` is that object (a published edge is the graph's
+    edge, as in the live fusion). The others are made without the frozen dataclass's ``__init__`` (a
+    third of the time; a state has thousands): their fields go into the instance dict in field order,
+    as ``__init__`` puts them.
+    """
+    subjects, objects = a[f'{prefix}_subject'].tolist(), a[f'{prefix}_object'].tolist()
+    names = _names_at(a[f'{prefix}_predicate'], predicates, f'{prefix}_predicate')
+    same, new = same or {}, object.__new__
+    edges = {}
+    for s, o, p, score in zip(subjects, objects, names, a[f'{prefix}_score'].tolist()):
+        rel = same.get((s, o))
+        if rel is None or rel.predicate != p or rel.score != score:
+            rel = new(Relation)
+            fields = rel.__dict__
+            fields['subject'], fields['object'], fields['predicate'], fields['score'] = s, o, p, score
+        edges[(s, o)] = rel
+    if len(edges) != len(subjects):
+        raise ValueError(f'an edge appears twice in {prefix}_subject / _object')
+    return edges

@@ -47,7 +47,7 @@ from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import fusion_step_to_msg, graph_to_msg, msg_to_local_graph
+from essg_graph.conversions import fusion_step_to_cdr, graph_to_cdr, graph_to_msg, msg_to_local_graph
 from essg_graph.drawing import draw_graph
 from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
@@ -228,7 +228,7 @@ class GlobalGraphNode(Node):
         self._unsaved += 1
         if self.state_every and self._unsaved >= self.state_every:
             self.save_state()     # before the graph goes out: what others act on is on disk
-        self.pub_update.publish(fusion_step_to_msg(result, header=self._header(msg)))
+        self.pub_update.publish(fusion_step_to_cdr(result, stamp=msg.header.stamp, frame_id=self.frame_id))
         self._pending = msg
         self._publish_pending()
         g = fusion.graph
@@ -291,13 +291,14 @@ class GlobalGraphNode(Node):
         header.stamp = msg.header.stamp if msg is not None else self.get_clock().now().to_msg()
         return header
 
-    def _graph_msg(self, source: SceneGraphMsg | None) -> SceneGraphMsg:
-        """The global graph as a message; with ``source``, stamped with its time, (episode, step) and camera pose."""
-        out = graph_to_msg(self.fusion.graph, header=self._header(source))
-        if source is not None:
-            out.camera_pose = source.camera_pose
-            out.episode, out.step = source.episode, source.step   # a rejected step is answered under its number
-        return out
+    def _graph_cdr(self, source: SceneGraphMsg | None) -> bytes:
+        """The global graph's serialised message (conversions.graph_to_cdr: a fifth of rclpy's cost); with
+        ``source``, stamped with its time, (episode, step) and camera pose."""
+        if source is None:
+            return graph_to_cdr(self.fusion.graph, stamp=self._header(None).stamp, frame_id=self.frame_id)
+        # a rejected step is answered under its number
+        return graph_to_cdr(self.fusion.graph, stamp=source.header.stamp, frame_id=self.frame_id,
+                            episode=source.episode, step=source.step, camera_pose=source.camera_pose)
 
     def _publish_pending(self) -> None:
         """Publish the graph of the latest fused step now, or when publish_period has passed."""
@@ -308,7 +309,7 @@ class GlobalGraphNode(Node):
 
     def _publish_graph(self, source: SceneGraphMsg | None) -> None:
         self._published_at = time.monotonic()
-        self.pub_graph.publish(self._graph_msg(source))
+        self.pub_graph.publish(self._graph_cdr(source))
         self._publish_markers(self._header(source).stamp)
 
     def _publish_markers(self, stamp) -> None:
@@ -323,7 +324,7 @@ class GlobalGraphNode(Node):
                 return
             self._marker_arrays += 1
         self._marker_nodes, self._marker_edges = set(), set()
-        self.pub_markers.publish(array)
+        self.pub_markers.publish(array.to_cdr())   # the CDR bytes: a tenth of rclpy's cost (markers.py)
 
     def _on_markers_matched(self, info) -> None:
         """A subscriber joined essg/graph_markers: send it (and the others) the full array now."""

@@ -17,23 +17,115 @@ One set of markers, two kinds of arrays (docs/visualisation.md):
   2 decimals, predicate, an end that moved) and DELETE for those of nodes and edges that are gone.
 
 The builder remembers the markers it last sent; a node or edge whose markers would look the same
-keeps its Marker objects (building one costs ~70 us in rclpy), so an update costs what changed.
+keeps its markers, so an update costs what changed. A marker is a small ``MarkerSpec`` (what it
+shows), not an rclpy Marker: building a Marker costs ~70 us and rclpy's conversion of it on
+publish ~200 us (its 12 nested messages), while ``MarkerBatch.to_cdr`` writes the CDR bytes of
+the whole MarkerArray (``essg_common.cdr``) in ~15 us a marker, and the node publishes those bytes
+(``Publisher.publish`` takes serialised messages). ``MarkerBatch.to_msg`` gives the rclpy MarkerArray of the same bytes
+(a test holds them equal to rclpy's own serialisation).
 """
 from __future__ import annotations
 
 import itertools
+import struct
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from essg_common import cdr
 from essg_graph.drawing import label_color
 from essg_graph.scene_graph import SceneGraph
 
 # the 12 edges of a box as pairs of corner indices (corner bits: x, y, z)
 _BOX_EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if (a ^ b).bit_count() == 1]
 _WHITE = (1.0, 1.0, 1.0)
+_ADD, _DELETE, _DELETEALL = Marker.ADD, Marker.DELETE, Marker.DELETEALL
+
+
+@dataclass(frozen=True, slots=True)
+class MarkerSpec:
+    """One visualization_msgs/Marker as this package draws it (orientation identity, no lifetime,
+    colours, texture or mesh): what ``MarkerBatch`` turns into a message or its CDR bytes."""
+
+    ns: str
+    id: int
+    type: int = Marker.ARROW
+    action: int = _ADD
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    points: tuple[tuple[float, float, float], ...] = ()
+    text: str = ''
+
+    def to_msg(self, frame_id: str, stamp=None) -> Marker:
+        """The rclpy Marker (frame ``frame_id``, stamp ``stamp`` or 0)."""
+        m = Marker(ns=self.ns, id=self.id, type=self.type, action=self.action, text=self.text)
+        m.header.frame_id = frame_id
+        if stamp is not None:
+            m.header.stamp = stamp
+        m.pose.position = Point(x=self.position[0], y=self.position[1], z=self.position[2])
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = self.scale
+        m.color = ColorRGBA(r=self.rgba[0], g=self.rgba[1], b=self.rgba[2], a=self.rgba[3])
+        m.points = [Point(x=x, y=y, z=z) for x, y, z in self.points]
+        return m
+
+
+class MarkerBatch:
+    """A MarkerArray to send: its markers (``MarkerSpec``), frame and stamp; ``to_msg`` gives the rclpy
+    message, ``to_cdr`` its serialised bytes (what ``Publisher.publish`` sends as they are)."""
+
+    def __init__(self, markers: list[MarkerSpec], frame_id: str = 'map', stamp=None):
+        self.markers, self.frame_id, self.stamp = markers, frame_id, stamp
+
+    def __len__(self) -> int:
+        return len(self.markers)
+
+    def to_msg(self) -> MarkerArray:
+        """The rclpy MarkerArray (what ``to_cdr`` writes the bytes of)."""
+        return MarkerArray(markers=[m.to_msg(self.frame_id, self.stamp) for m in self.markers])
+
+    def to_cdr(self) -> bytes:
+        """The CDR (little endian, XCDR1 as rmw_fastrtps writes it) of ``to_msg()``, written directly."""
+        header = cdr.header(self.stamp, self.frame_id)
+        buf = cdr.cdr_buffer()
+        cdr.write_u32(buf, len(self.markers))
+        for m in self.markers:
+            _write_marker(buf, m, header)
+        return bytes(buf)
+
+
+_INT3 = struct.Struct('<3i')
+_POSE_SCALE_COLOR = struct.Struct('<10d4f2iB')   # pose (orientation identity), scale, colour, lifetime 0, not locked
+# the fields after a marker's points, before and after its text: all 4-byte aligned (no doubles), so the
+# same bytes wherever they start: colors [], texture_resource '', texture (header 0 '', format '', data []),
+# uv_coordinates []; then mesh_resource '', mesh_file (filename '', data []), mesh_use_embedded_materials false
+_EMPTY = cdr.string('') + bytes(3)
+_BEFORE_TEXT = cdr.U32.pack(0) + _EMPTY + cdr.header(None, '') + bytes(3) + _EMPTY + cdr.U32.pack(0) * 2
+_AFTER_TEXT = _EMPTY + _EMPTY + cdr.U32.pack(0) + b'\0'
+
+
+def _write_marker(buf: bytearray, m: MarkerSpec, header: bytes) -> None:
+    """One Marker in CDR; ``header`` = its std_msgs/Header."""
+    cdr.pad(buf, 4)
+    buf += header
+    cdr.write_string(buf, m.ns)
+    cdr.pad(buf, 4)
+    buf += _INT3.pack(m.id, m.type, m.action)
+    cdr.pad(buf, 8)
+    buf += _POSE_SCALE_COLOR.pack(*m.position, 0.0, 0.0, 0.0, 1.0, *m.scale, *m.rgba, 0, 0, 0)
+    cdr.write_u32(buf, len(m.points))
+    if m.points:
+        cdr.pad(buf, 8)
+        buf += struct.pack(f'<{3 * len(m.points)}d', *itertools.chain.from_iterable(m.points))
+    cdr.pad(buf, 4)
+    buf += _BEFORE_TEXT
+    buf += cdr.string(m.text)
+    cdr.pad(buf, 4)
+    buf += _AFTER_TEXT
 
 
 def edge_marker(key: tuple[int, int]) -> tuple[str, int]:
@@ -55,23 +147,20 @@ class MarkerBuilder:
         self._links: dict[tuple[int, int], tuple[tuple, list[Marker]]] = {}
         self._incident: dict[int, set[tuple[int, int]]] = {}   # node id -> keys in _links touching it
 
-    def full(self, graph: SceneGraph, stamp=None) -> MarkerArray:
+    def full(self, graph: SceneGraph, stamp=None) -> MarkerBatch:
         """Every marker of ``graph`` after a DELETEALL, each stamped with ``stamp`` when given."""
-        clear = Marker(action=Marker.DELETEALL)
-        clear.header.frame_id = self.frame_id
         nodes = {i: self._node_entry(graph, i) for i in sorted(graph.nodes)}
         links = {k: self._edge_entry(graph, k) for k in sorted(graph.edges)} if self.edges else {}
         self._nodes, self._links, self._incident = nodes, links, {}
         for key in links:
             self._link(key)
-        out = [clear]
+        out = [MarkerSpec('', 0, action=_DELETEALL)]
         for _, markers in itertools.chain(nodes.values(), links.values()):
             out += markers
-        self._stamp(out[1:], stamp)
-        return MarkerArray(markers=out)
+        return MarkerBatch(out, self.frame_id, stamp)
 
     def update(self, graph: SceneGraph, nodes: Iterable[int], edges: Iterable[tuple[int, int]] = (),
-               stamp=None) -> MarkerArray:
+               stamp=None) -> MarkerBatch:
         """The markers that changed since the last array: ADD for nodes and edges that are new or look
         different, DELETE for those gone; empty when nothing shows differently.
 
@@ -92,7 +181,7 @@ class MarkerBuilder:
                     out += entry[1]
             elif old is not None:
                 del self._nodes[node_id]
-                out += self._deletes(old[1])
+                out += _deletes(old[1])
         if self.edges:
             for key in sorted(edges):
                 old = self._links.get(key)
@@ -104,9 +193,8 @@ class MarkerBuilder:
                         out += entry[1]
                 elif old is not None:
                     self._unlink(key)
-                    out += self._deletes(old[1])
-        self._stamp(out, stamp)
-        return MarkerArray(markers=out)
+                    out += _deletes(old[1])
+        return MarkerBatch(out, self.frame_id, stamp)
 
     def _link(self, key: tuple[int, int]) -> None:
         for node_id in key:
@@ -121,28 +209,7 @@ class MarkerBuilder:
                 if not keys:
                     del self._incident[node_id]
 
-    def _deletes(self, markers: list[Marker]) -> list[Marker]:
-        out = []
-        for m in markers:
-            gone = Marker(ns=m.ns, id=m.id, action=Marker.DELETE)
-            gone.header.frame_id = self.frame_id
-            out.append(gone)
-        return out
-
-    @staticmethod
-    def _stamp(markers: list[Marker], stamp) -> None:
-        if stamp is not None:
-            for marker in markers:
-                marker.header.stamp = stamp
-
-    def _new(self, ns: str, marker_id: int, kind: int, rgb, alpha: float = 1.0) -> Marker:
-        m = Marker(ns=ns, id=int(marker_id), type=kind, action=Marker.ADD)
-        m.header.frame_id = self.frame_id
-        m.pose.orientation.w = 1.0
-        m.color = ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=float(alpha))
-        return m
-
-    def _node_entry(self, graph: SceneGraph, node_id: int) -> tuple[tuple, list[Marker]]:
+    def _node_entry(self, graph: SceneGraph, node_id: int) -> tuple[tuple, list[MarkerSpec]]:
         """(what the node's markers show, its box and label markers): the cached entry when it shows the same."""
         node = graph.nodes[node_id]
         shown = (node.box, node.label, round(node.score, 2))
@@ -150,18 +217,19 @@ class MarkerBuilder:
         if cached is not None and cached[0] == shown:
             return cached
         lo, hi = node.box.min, node.box.max
-        corners = [Point(x=float((hi if i & 1 else lo)[0]), y=float((hi if i & 2 else lo)[1]),
-                         z=float((hi if i & 4 else lo)[2])) for i in range(8)]
-        box = self._new('boxes', node_id, Marker.LINE_LIST, label_color(node.label))
-        box.scale.x = self.line_width
-        box.points = [corners[i] for edge in _BOX_EDGES for i in edge]
-        text = self._new('labels', node_id, Marker.TEXT_VIEW_FACING, _WHITE)
-        text.pose.position = Point(x=node.box.center[0], y=node.box.center[1], z=float(hi[2]) + self.text_size)
-        text.scale.z = self.text_size
-        text.text = f'{node.label} #{node.id} ({node.score:.2f})'
+        corners = [(float((hi if i & 1 else lo)[0]), float((hi if i & 2 else lo)[1]), float((hi if i & 4 else lo)[2]))
+                   for i in range(8)]
+        box = MarkerSpec('boxes', node_id, Marker.LINE_LIST, scale=(self.line_width, 0.0, 0.0),
+                         rgba=(*label_color(node.label), 1.0),
+                         points=tuple(corners[i] for edge in _BOX_EDGES for i in edge))
+        center = node.box.center
+        text = MarkerSpec('labels', node_id, Marker.TEXT_VIEW_FACING,
+                          position=(float(center[0]), float(center[1]), float(hi[2]) + self.text_size),
+                          scale=(0.0, 0.0, self.text_size), rgba=(*_WHITE, 1.0),
+                          text=f'{node.label} #{node.id} ({node.score:.2f})')
         return shown, [box, text]
 
-    def _edge_entry(self, graph: SceneGraph, key: tuple[int, int]) -> tuple[tuple, list[Marker]]:
+    def _edge_entry(self, graph: SceneGraph, key: tuple[int, int]) -> tuple[tuple, list[MarkerSpec]]:
         """(what the edge's markers show, its arrow and predicate markers): the cached entry when it shows the same."""
         rel = graph.edges[key]
         a, b = graph.nodes[key[0]].box.center, graph.nodes[key[1]].box.center
@@ -170,27 +238,30 @@ class MarkerBuilder:
         if cached is not None and cached[0] == shown:
             return cached
         suffix, marker_id = edge_marker(key)
-        arrow = self._new('edges' + suffix, marker_id, Marker.ARROW, (0.8, 0.8, 0.8), 0.8)
-        arrow.points = [Point(x=a[0], y=a[1], z=a[2]), Point(x=b[0], y=b[1], z=b[2])]
-        arrow.scale.x, arrow.scale.y, arrow.scale.z = self.line_width * 0.7, self.line_width * 2.5, self.line_width * 4
-        markers = [arrow]
+        a, b = tuple(float(v) for v in a), tuple(float(v) for v in b)
+        w = self.line_width
+        markers = [MarkerSpec('edges' + suffix, marker_id, Marker.ARROW, scale=(w * 0.7, w * 2.5, w * 4),
+                              rgba=(0.8, 0.8, 0.8, 0.8), points=(a, b))]
         if self.edge_labels:
-            text = self._new('predicates' + suffix, marker_id, Marker.TEXT_VIEW_FACING, (1.0, 0.9, 0.4))
-            text.pose.position = Point(x=(a[0] + b[0]) / 2, y=(a[1] + b[1]) / 2, z=(a[2] + b[2]) / 2)
-            text.scale.z = self.text_size * 0.7
-            text.text = rel.predicate
-            markers.append(text)
+            markers.append(MarkerSpec('predicates' + suffix, marker_id, Marker.TEXT_VIEW_FACING,
+                                      position=((a[0] + b[0]) / 2, (a[1] + b[1]) / 2, (a[2] + b[2]) / 2),
+                                      scale=(0.0, 0.0, self.text_size * 0.7), rgba=(1.0, 0.9, 0.4, 1.0),
+                                      text=rel.predicate))
         return shown, markers
 
 
-def apply_markers(screen: dict, array: MarkerArray) -> dict:
+def _deletes(markers: list[MarkerSpec]) -> list[MarkerSpec]:
+    return [MarkerSpec(m.ns, m.id, action=_DELETE) for m in markers]
+
+
+def apply_markers(screen: dict, array: MarkerArray | MarkerBatch) -> dict:
     """What a viewer (RViz, Foxglove) shows after ``array``: ``screen`` maps (ns, id) to the marker on
-    screen; DELETEALL clears it, DELETE removes one, ADD / MODIFY sets one. Changed in place and
-    returned, so the per-step updates of a recording replay into the graph's picture."""
+    screen (a Marker or a MarkerSpec); DELETEALL clears it, DELETE removes one, ADD / MODIFY sets one.
+    Changed in place and returned, so the per-step updates of a recording replay into the graph's picture."""
     for m in array.markers:
-        if m.action == Marker.DELETEALL:
+        if m.action == _DELETEALL:
             screen.clear()
-        elif m.action == Marker.DELETE:
+        elif m.action == _DELETE:
             screen.pop((m.ns, m.id), None)
         else:
             screen[(m.ns, m.id)] = m
@@ -202,4 +273,4 @@ def graph_to_markers(graph: SceneGraph, *, frame_id: str = 'map', stamp=None, te
     """The full array of a graph: a DELETEALL, every node (box + label) and, optionally, every edge (arrow +
     predicate)."""
     return MarkerBuilder(frame_id=frame_id, text_size=text_size, line_width=line_width, edges=edges,
-                         edge_labels=edge_labels).full(graph, stamp)
+                         edge_labels=edge_labels).full(graph, stamp).to_msg()

@@ -3,16 +3,27 @@
 The global_graph node writes one after every ``state_every`` fused local graphs and at shutdown
 (``save_snapshot``), and reads it back when it starts (``load_snapshot``), so a node that is
 killed and respawned continues the same graph (docs/fusion.md, "Persistence"). A snapshot is
-one ``.npz`` file with no pickles: the fusion's state as JSON (``GlobalGraphFusion.state``: nodes
-with their votes, boxes and existence evidence, edges and predicate votes, the published subset)
-plus three arrays (the nodes' stored points, their voxel keys, the count per node), and the
-node's own bookkeeping (episode, fused steps, the last local graph's stamp). It is written with
-``essg_common.files.atomic_path``: a kill mid-write leaves the previous snapshot, never half a
-file. No ROS here.
+one uncompressed ``.npz`` file with no pickles, format version 2:
+
+- member ``meta``: a short JSON document as bytes: the format name and version, the node's own
+  bookkeeping (episode, fused steps, the last local graph's stamp, ``extra``), the small dict of
+  ``GlobalGraphFusion.state`` (parameters, scene / episode / step, the name tables of classes and
+  predicates, the nodes' object ids, the next node id) and ``arrays``, the layout of the rest;
+- members ``int64``, ``float64``, ``bool``: the arrays of ``GlobalGraphFusion.state`` (its
+  ``_STATE_ARRAYS``: the nodes' ids, labels, boxes, scores, existence evidence, voxel sizes and
+  index boxes; their class votes, viewpoints and observed steps as flat arrays; the edges and their
+  predicate votes; the published subset; the stored points, voxel keys and counts) laid end to end,
+  one member per dtype, in the order and with the (name, dtype, shape) of ``arrays``. Floats stay
+  float64 (bit for bit); version 1 held all but the points as JSON, whose float text was most of a
+  write, and is refused.
+
+It is written with ``essg_common.files.atomic_path``: a kill mid-write leaves the previous
+snapshot, never half a file. No ROS here.
 """
 from __future__ import annotations
 
 import json
+import math
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -26,7 +37,7 @@ from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
 
 FORMAT = 'essg-global-graph-state'
-VERSION = 1
+VERSION = 2                      # 2: the fusion's values as arrays (1: as JSON)
 SNAPSHOT_FILE = 'fusion_state.npz'
 
 
@@ -54,14 +65,15 @@ class Snapshot:
 def save_snapshot(path: str | Path, snapshot: Snapshot) -> Path:
     """Write ``snapshot`` to ``path`` atomically (parents created); return the path. SnapshotError on an OS error."""
     meta, arrays = snapshot.fusion.state()
-    doc = {'format': FORMAT, 'version': VERSION, 'saved_at': time.time(), 'fusion': meta,
+    path = Path(path)
+    layout, blocks = _pack(arrays, path)
+    doc = {'format': FORMAT, 'version': VERSION, 'saved_at': time.time(), 'fusion': meta, 'arrays': layout,
            'episode': snapshot.episode, 'fused_steps': sorted(snapshot.fused_steps),
            'stamp': list(snapshot.stamp), 'extra': snapshot.extra}
-    path = Path(path)
     try:
         with atomic_path(path) as tmp, open(tmp, 'wb') as stream:
-            # json keeps every float exactly (repr round trip); NaN cannot appear in a valid fusion
-            np.savez(stream, meta=np.frombuffer(json.dumps(doc).encode(), np.uint8), **arrays)
+            # uncompressed, as np.savez writes it: no deflate on every write; no array needs a pickle
+            np.savez(stream, meta=np.frombuffer(json.dumps(doc).encode(), np.uint8), **blocks)
     except OSError as exc:
         raise SnapshotError(f'cannot write the graph snapshot {path}: {exc}') from exc
     return path
@@ -77,27 +89,72 @@ def load_snapshot(path: str | Path, params: FusionParams) -> Snapshot:
     try:
         with np.load(path, allow_pickle=False) as data:
             doc = json.loads(bytes(data['meta']).decode())
-            arrays = {k: data[k] for k in ('points', 'keys', 'counts')}
+            blocks = {k: data[k] for k in data.files if k != 'meta'}
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
         raise SnapshotError(f'{path} is not a readable graph snapshot: {exc}') from exc
     if not isinstance(doc, dict) or doc.get('format') != FORMAT:
         raise SnapshotError(f'{path} is not a graph snapshot (no {FORMAT!r} header)')
     if doc.get('version') != VERSION:
-        raise SnapshotError(f'{path}: snapshot version {doc.get("version")!r}, this node reads {VERSION}')
+        raise SnapshotError(f'{path}: snapshot version {doc.get("version")!r}, this node reads version {VERSION} '
+                            f'only')
     saved = doc['fusion'].get('params', {}) if isinstance(doc.get('fusion'), dict) else {}
     differ = sorted(k for k, v in params.as_dict().items() if not _same(saved.get(k), v))
     if differ:
         raise SnapshotError(f'{path} was made with other fusion parameters ({", ".join(differ[:5])}); '
                             f'not resuming a graph these parameters would not build')
     try:
-        fusion = GlobalGraphFusion.from_state(doc['fusion'], arrays, params)
+        fusion = GlobalGraphFusion.from_state(doc['fusion'], _unpack(doc['arrays'], blocks), params)
         episode = doc['episode']
         return Snapshot(fusion=fusion, episode=None if episode is None else int(episode),
                         fused_steps={int(s) for s in doc['fused_steps']},
                         stamp=(int(doc['stamp'][0]), int(doc['stamp'][1])), saved_at=float(doc['saved_at']),
                         extra=dict(doc.get('extra') or {}))
-    except (FusionError, KeyError, TypeError, ValueError, IndexError) as exc:
+    except (FusionError, KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
         raise SnapshotError(f'{path}: {exc}') from exc
+
+
+# A member of an .npz file costs ~0.15 ms to write and ~0.4 ms to read whatever its size: the ~35
+# arrays of a fusion state as members were most of a snapshot's time. They go end to end instead, one
+# flat block per dtype ('int64', 'float64', 'bool'), and the document lists (name, dtype, shape) in order.
+_BLOCK_DTYPES = ('int64', 'float64', 'bool')
+
+
+def _pack(arrays: dict[str, np.ndarray], path: Path) -> tuple[list, dict[str, np.ndarray]]:
+    """The arrays as one flat block per dtype and the layout that ``_unpack`` cuts them back with."""
+    layout, parts = [], {}
+    for name, value in arrays.items():
+        value = np.asarray(value)
+        if value.dtype.name not in _BLOCK_DTYPES:
+            raise SnapshotError(f'cannot write the graph snapshot {path}: array {name!r} is {value.dtype}')
+        layout.append([name, value.dtype.name, list(value.shape)])
+        parts.setdefault(value.dtype.name, []).append(value.ravel())
+    return layout, {dtype: np.concatenate(p) for dtype, p in parts.items()}
+
+
+def _unpack(layout: Any, blocks: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The named arrays of ``_pack``'s layout and blocks (views); ValueError where they do not fit together."""
+    if not isinstance(layout, list):
+        raise ValueError('the array layout is not a list')
+    for dtype, block in blocks.items():
+        if dtype not in _BLOCK_DTYPES or block.dtype.name != dtype or block.ndim != 1:
+            raise ValueError(f'member {dtype!r} is not a flat block of one of {", ".join(_BLOCK_DTYPES)}')
+    used = dict.fromkeys(blocks, 0)
+    arrays = {}
+    for entry in layout:
+        if not (isinstance(entry, list) and len(entry) == 3 and isinstance(entry[0], str) and entry[0] not in arrays
+                and entry[1] in blocks and isinstance(entry[2], list)
+                and all(type(n) is int and n >= 0 for n in entry[2])):
+            raise ValueError(f'malformed array entry {str(entry)[:80]} in the layout')
+        name, dtype, shape = entry
+        start, size = used[dtype], math.prod(shape)
+        if start + size > len(blocks[dtype]):
+            raise ValueError(f'array {name!r} {tuple(shape)} runs past the end of the {dtype} block')
+        arrays[name] = blocks[dtype][start:start + size].reshape(shape)
+        used[dtype] = start + size
+    left = [dtype for dtype, n in used.items() if n != len(blocks[dtype])]
+    if left:
+        raise ValueError(f'the layout leaves values of the {", ".join(left)} block unused')
+    return arrays
 
 
 def _same(a: Any, b: Any) -> bool:

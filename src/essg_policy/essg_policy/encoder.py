@@ -76,7 +76,8 @@ class VisualEncoder(nn.Module):
 @torch.no_grad()
 def encode(model: VisualEncoder, thumbs: np.ndarray, batch: int = 128) -> np.ndarray:
     """(V, 128) float16 features of (V, S, S, 3) thumbnails."""
-    model.eval()
+    if model.training:   # eval() walks every submodule: ~2.5 ms, once per policy step otherwise
+        model.eval()
     out = [model.features(thumbs[i:i + batch]).numpy().astype(np.float16) for i in range(0, len(thumbs), batch)]
     return np.concatenate(out) if out else np.zeros((0, FEATURE_DIM), np.float16)
 

@@ -1,0 +1,56 @@
+"""Writing serialised ROS 2 messages (CDR) directly, for the large messages sent every step.
+
+rclpy converts a Python message to C field by field before it serialises it, ~200 us for each
+nested message: a room's MarkerArray (1500 markers) or global graph (700 edges) costs tens of
+ms per step that way. ``Publisher.publish`` also takes the serialised bytes as they are, so the
+hot messages are written here instead, from plain values (``essg_graph.markers``,
+``essg_graph.conversions.graph_to_cdr``). Their tests hold the bytes to what rclpy writes for
+the same message (deserialised, so the padding bytes rclpy leaves uninitialised do not count).
+
+Little-endian XCDR1 with its 4-byte encapsulation header, as rmw_fastrtps writes it: a value
+of n bytes (n = 2, 4, 8) starts at a multiple of n counted from the end of that header.
+"""
+from __future__ import annotations
+
+import struct
+
+U32 = struct.Struct('<I')
+STAMP = struct.Struct('<iI')          # builtin_interfaces/Time
+POSE = struct.Struct('<7d')           # geometry_msgs/Pose: position, orientation (x, y, z, w)
+IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def cdr_buffer() -> bytearray:
+    """An empty sample: the encapsulation header (CDR, little endian)."""
+    return bytearray(b'\x00\x01\x00\x00')
+
+
+def pad(buf: bytearray, n: int) -> None:
+    """Zero bytes up to a multiple of ``n``, counted from the end of the encapsulation header."""
+    gap = -(len(buf) - 4) % n
+    if gap:
+        buf += bytes(gap)
+
+
+def string(text: str) -> bytes:
+    """A string's bytes: its length with the NUL, UTF-8, the NUL (start it 4-byte aligned)."""
+    data = text.encode()
+    return U32.pack(len(data) + 1) + data + b'\0'
+
+
+def write_string(buf: bytearray, text: str) -> None:
+    """Append a string at the next 4-byte boundary."""
+    pad(buf, 4)
+    buf += string(text)
+
+
+def write_u32(buf: bytearray, value: int) -> None:
+    """Append a uint32 (a count, an id) at the next 4-byte boundary."""
+    pad(buf, 4)
+    buf += U32.pack(value)
+
+
+def header(stamp, frame_id: str) -> bytes:
+    """A std_msgs/Header (stamp: a builtin_interfaces Time or None for 0; start it 4-byte aligned)."""
+    sec, nanosec = (0, 0) if stamp is None else (stamp.sec, stamp.nanosec)
+    return STAMP.pack(sec, nanosec) + string(frame_id)
