@@ -19,17 +19,17 @@ from __future__ import annotations
 
 import argparse
 import functools
-import io
 import json
 import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
+
+from revision import packages_at
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -152,27 +152,17 @@ def worker(args) -> int:
     return 0
 
 
-def run_worker(args, code_root: Path | None) -> dict:
-    """One worker process (``repeat`` episodes) on the current code, or on the code under ``code_root``."""
+def run_worker(args, old_path: str | None) -> dict:
+    """One worker process (one episode) on the current code, or with ``old_path`` first on its path."""
     env = dict(os.environ)
-    if code_root is not None:
-        old = [str(code_root / 'src' / pkg) for pkg in ('essg_graph', 'essg_common')]
-        env['PYTHONPATH'] = os.pathsep.join(old + [env.get('PYTHONPATH', '')])
+    if old_path is not None:
+        env['PYTHONPATH'] = os.pathsep.join([old_path, env.get('PYTHONPATH', '')])
     cmd = [sys.executable, __file__, '--worker', '--bag', str(args.bag), '--repeat', '1']
     cmd += [a for p in args.param for a in ('--param', p)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if out.returncode:
-        sys.exit(f'worker failed ({"baseline" if code_root else "current"}):\n{out.stderr[-3000:]}')
+        sys.exit(f'worker failed ({"baseline" if old_path else "current"}):\n{out.stderr[-3000:]}')
     return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-def checkout(rev: str, into: Path) -> Path:
-    """essg_graph and essg_common of git revision ``rev`` under ``into``."""
-    archive = subprocess.run(['git', 'archive', rev, 'src/essg_graph', 'src/essg_common'], cwd=ROOT,
-                             capture_output=True, check=True).stdout
-    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-        tar.extractall(into, filter='data')
-    return into
 
 
 def merge(results: list[dict]) -> dict:
@@ -216,11 +206,11 @@ def main(argv=None) -> int:
     print(f'{args.bag}: {len(msgs)} local graphs, {sum(len(m.nodes) for m in msgs)} local nodes; params '
           f'{args.param or "defaults"}; {args.repeat} episode(s) per code, alternating')
     with tempfile.TemporaryDirectory(prefix='essg-bench-gg-code-') as tmp:
-        root = checkout(args.baseline, Path(tmp)) if args.baseline else None
+        old = packages_at(args.baseline, Path(tmp), ['essg_graph', 'essg_common']) if args.baseline else None
         runs: dict[str, list[dict]] = defaultdict(list)
         for _ in range(args.repeat):
-            if root is not None:
-                runs[f'baseline {args.baseline}'].append(run_worker(args, root))
+            if old is not None:
+                runs[f'baseline {args.baseline}'].append(run_worker(args, old))
             runs['current'].append(run_worker(args, None))
     report({name: merge(results) for name, results in runs.items()}, len(msgs))
     return 0

@@ -1,13 +1,16 @@
-"""A source file of this repository as it was at a git revision, loaded as a module of its own.
-
-For the benches that time old code beside the current one on the same inputs (``--baseline REV``
-of bench_fusion.py and bench_sim.py).
+"""Code of this repository as it was at a git revision, for the benches that time old code beside the
+current one on the same inputs (``--baseline REV``): one file loaded as a module of its own
+(bench_fusion.py, bench_sim.py), or the Python packages extracted to put first on a process's path
+(bench_global_graph.py, bench_demo.py: node processes that import the old packages).
 """
 from __future__ import annotations
 
 import importlib.util
+import io
+import os
 import subprocess
 import sys
+import tarfile
 from pathlib import Path
 from types import ModuleType
 
@@ -22,3 +25,13 @@ def module_at(rev: str, path: str, name: str) -> ModuleType:
     sys.modules[name] = module   # dataclasses look their module up
     exec(compile(source, f'{rev}:{path}', 'exec'), module.__dict__)
     return module
+
+
+def packages_at(rev: str, into: Path, packages: list[str]) -> str:
+    """Extract ``src/<package>`` of git revision ``rev`` under ``into``; return a PYTHONPATH putting them
+    first (each package's Python code is src/<package>/<package>)."""
+    archive = subprocess.run(['git', 'archive', rev] + [f'src/{p}' for p in packages], cwd=REPO,
+                             capture_output=True, check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(into, filter='data')
+    return os.pathsep.join(str(into / 'src' / p) for p in packages)

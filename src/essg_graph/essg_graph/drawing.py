@@ -53,6 +53,9 @@ def graph_layout(graph: SceneGraph, layout: str = 'spring', seed: int = 0) -> di
     return {i: (float(x), float(y)) for i, (x, y) in zip(ids, pos)}
 
 
+MAX_EDGE_LABELS = 150   # more predicates than this cover the picture: draw_graph leaves them out (and says so)
+
+
 def _node_text(node) -> str:
     return f'{node.label}\n#{node.id}'
 
@@ -72,15 +75,19 @@ def draw_graph(graph: SceneGraph, path: str | Path, *, title: str = '', layout: 
     ax.set_title(title or f'scene graph {graph.scene} step {graph.step}: {n} nodes, {len(graph.edges)} edges')
     pos = graph_layout(graph, layout)
     font = float(np.clip(10 - n / 20, 6, 10))
-    for (s, o), rel in sorted(graph.edges.items()):
-        (x0, y0), (x1, y1) = pos[s], pos[o]
-        ax.annotate('', xy=(x1, y1), xytext=(x0, y0), zorder=1,
-                    arrowprops=dict(arrowstyle='-|>', color='0.45', lw=0.8, shrinkA=9, shrinkB=9,
-                                    connectionstyle='arc3,rad=0.08'))
-        if edge_labels:
+    edges = sorted(graph.edges.items())
+    span = _span(list(pos.values()))
+    _draw_arrows(ax, [(pos[s], pos[o]) for (s, o), _ in edges], span, color='0.45', lw=0.8, alpha=1.0,
+                 zorder=1, shrink=0.025, side=0.006)
+    if edge_labels and len(edges) <= MAX_EDGE_LABELS:
+        for (s, o), rel in edges:
+            (x0, y0), (x1, y1) = pos[s], pos[o]
             ax.text((x0 + x1) / 2, (y0 + y1) / 2, rel.predicate, fontsize=font * 0.8, color='0.2',
                     ha='center', va='center', zorder=2,
                     bbox=dict(boxstyle='round,pad=0.1', fc='white', ec='none', alpha=0.75))
+    elif edge_labels:
+        ax.text(0.5, 0.0, f'predicates not written: {len(edges)} edges (more than {MAX_EDGE_LABELS})',
+                transform=ax.transAxes, ha='center', va='bottom', fontsize=8, color='0.3')
     for node_id in sorted(graph.nodes):
         node = graph.nodes[node_id]
         x, y = pos[node_id]
@@ -111,15 +118,50 @@ def draw_graph_on_map(ax, graph: SceneGraph, *, labels: bool = True, edges: bool
             ax.text(node.box.center[0], node.box.center[1], node.label, fontsize=fontsize, ha='center',
                     va='center', zorder=6, color='0.1')
     if edges:
-        for (s, o), rel in sorted(graph.edges.items()):
-            (xs, ys, _), (xo, yo, _) = graph.nodes[s].box.center, graph.nodes[o].box.center
-            ax.annotate('', xy=(xo, yo), xytext=(xs, ys), zorder=5,
-                        arrowprops=dict(arrowstyle='-|>', color='0.3', lw=0.6, alpha=0.7, shrinkA=2, shrinkB=2))
-            if edge_labels:
+        ends = [(graph.nodes[s].box.center[:2], graph.nodes[o].box.center[:2]) for s, o in sorted(graph.edges)]
+        centers = [n.box.center[:2] for n in graph.nodes.values()]
+        _draw_arrows(ax, ends, _span(centers), color='0.3', lw=0.6, alpha=0.7, zorder=5, shrink=0.006, side=0.0)
+        if edge_labels:
+            for ((xs, ys), (xo, yo)), rel in zip(ends, (graph.edges[k] for k in sorted(graph.edges))):
                 ax.text((xs + xo) / 2, (ys + yo) / 2, rel.predicate, fontsize=fontsize * 0.8, color='0.25',
                         ha='center', va='center', zorder=6)
     ax.set_aspect('equal')
     ax.autoscale_view()
+
+
+def _span(points) -> float:
+    """The larger side of the points' bounding box (1 when there is none): the scale of arrow heads."""
+    if not points:
+        return 1.0
+    xy = np.asarray(points, float)
+    return float(max(np.ptp(xy[:, 0]), np.ptp(xy[:, 1]), 1e-3))
+
+
+def _draw_arrows(ax, ends, span: float, *, color, lw: float, alpha: float, zorder: int, shrink: float,
+                 side: float) -> None:
+    """One arrow per (start, end) pair, as two collections (shafts, heads): a patch per edge, as
+    ``annotate`` makes, took ~15 s to draw for the 700 edges of a room. ``shrink``, ``side``: fractions of
+    ``span``; both ends move inwards by ``shrink`` (clear of the node boxes), the arrow by ``side`` to its
+    left (the two edges of a pair a -> b, b -> a stay apart)."""
+    from matplotlib.collections import LineCollection, PolyCollection  # noqa: PLC0415  heavy: matplotlib
+
+    if not ends:
+        return
+    a, b = (np.asarray([e[k] for e in ends], float).reshape(-1, 2) for k in (0, 1))
+    d = b - a
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    keep = length[:, 0] > 1e-9
+    a, b, d, length = a[keep], b[keep], d[keep], length[keep]
+    u = d / length
+    left = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    cut = np.minimum(shrink * span, length / 3)
+    a, b = a + u * cut + left * side * span, b - u * cut + left * side * span
+    ax.add_collection(LineCollection(np.stack([a, b], axis=1), colors=color, linewidths=lw, alpha=alpha,
+                                     zorder=zorder))
+    head = np.minimum(0.009 * span, (length - 2 * cut) / 2)
+    base = b - u * head
+    triangles = np.stack([b, base + left * head * 0.45, base - left * head * 0.45], axis=1)
+    ax.add_collection(PolyCollection(triangles, facecolors=color, edgecolors='none', alpha=alpha, zorder=zorder))
 
 
 def draw_map_png(graph: SceneGraph, path: str | Path, *, title: str = '', dpi: int = 110) -> Path:

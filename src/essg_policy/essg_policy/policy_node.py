@@ -20,6 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
+from essg_common.compute import limit_compute_threads
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
 from essg_common.node_runner import run_node
@@ -59,6 +60,9 @@ class PolicyParams(Config):
     input_timeout: float = param(5.0, "s: warn (at most every 10 s per kind) when a step's inputs stay incomplete "
                                  'this long, naming the missing topics, or when no frame follows an action; '
                                  '0: never', low=0.0)
+    compute_threads: int = param(1, 'torch and OpenCV threads of this node (0: their default, one per core); 1: '
+                                 'the nodes share the cores, and a second thread spin-waits for more CPU than it '
+                                 'saves (essg_common.compute)', low=0)
 
 
 def default_models_dir() -> Path:
@@ -80,6 +84,7 @@ class PolicyNode(Node):
     def __init__(self):
         super().__init__('policy')
         p = self.params = declare_params(self, PolicyParams)
+        limit_compute_threads(p.compute_threads)
         models = Path(p.models_dir) if p.models_dir else default_models_dir()
         # a checkpoint is a user's file: whatever is wrong with it (torch's unpickler raises any of several
         # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
