@@ -1,7 +1,7 @@
 """Wall time of a 40-step demo episode, split by node: the lock-step loop across separate processes.
 
     source env.sh && python bench/bench_demo.py [--episodes 1] [--steps 40] [--width 300] [--policy frontier]
-                                                [--baseline REV]
+                                                [--detector learned] [--baseline REV]
 
 Runs ``essg demo``'s orchestration (essg_bringup.demo.run_demo: six node processes, the recorder,
 its own ROS domain) for each seed and prints, per episode: the phases (start-up and wiring, the
@@ -41,6 +41,7 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument('--height', type=int, default=300)
     parser.add_argument('--policy', default='frontier', help='frontier (default), random, auto, ours, ...')
     parser.add_argument('--predictor', default='auto', help='auto, gcn, geometric, none')
+    parser.add_argument('--detector', default='relcls', help='relcls (ground-truth masks) or learned (SGGen)')
     parser.add_argument('--out', type=Path, default=Path(tempfile.gettempdir()) / f'essg-bench-demo-{os.getpid()}')
     parser.add_argument('--baseline', metavar='REV', help="also each seed on the nodes' code of this git revision")
     return parser.parse_args()
@@ -58,6 +59,7 @@ def ms(values: list[float]) -> str:
 def run_episode(args, seed: int, label: str, python_path: str | None) -> float:
     """One demo episode (a fresh node set); prints its phases and per-node table; returns its steps/s."""
     config = DemoConfig(scene=args.scene, seed=seed, policy=args.policy, predictor=args.predictor,
+                        detector=args.detector,
                         out=args.out / label.replace(' ', '_') / f'seed{seed}', max_steps=args.steps,
                         width=args.width, height=args.height, progress=False)
     t0 = time.monotonic()
@@ -92,7 +94,8 @@ def main() -> None:
     args = parse_args()
     load = os.getloadavg()
     print(f'bench_demo: {args.scene}, {args.width}x{args.height}, policy {args.policy}, predictor {args.predictor}, '
-          f'{args.steps} steps; {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
+          f'detector {args.detector}, {args.steps} steps; {os.cpu_count()} CPUs, load average '
+          f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
     rates: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory(prefix='essg-bench-demo-code-') as tmp:
         old = packages_at(args.baseline, Path(tmp), PACKAGES) if args.baseline else None

@@ -173,6 +173,36 @@ def test_fragments_seen_in_one_frame_merge_when_merge_co_observed_allows():
     assert len(other.graph.nodes) == 2
 
 
+def test_fragments_of_two_labels_merge_when_their_class_scores_overlap_enough():
+    # a cabinet split into a door the detector half believes is a drawer, and a bowl in the cabinet
+    cabinet = ('Cabinet', (0, 0, 0), (0.6, 0.5, 0.8), {'Cabinet': 0.7, 'Drawer': 0.3})
+    door = ('Drawer', (0.05, 0.0, 0.1), (0.3, 0.1, 0.7), {'Drawer': 0.55, 'Cabinet': 0.45}, 150)
+    bowl = ('Bowl', (0.2, 0.2, 0.3), (0.4, 0.4, 0.4), {'Bowl': 0.9, 'Cup': 0.1}, 150)
+    same_label_only = GlobalGraphFusion(FusionParams(merge_label_overlap=0.0))
+    same_label_only.fuse(lssg([cabinet, door, bowl]), step=0)
+    assert sorted(n.label for n in same_label_only.graph.nodes.values()) == ['Bowl', 'Cabinet', 'Drawer']
+    overlap = GlobalGraphFusion(FusionParams(merge_label_overlap=0.3))   # cabinet / door overlap 0.75
+    overlap.fuse(lssg([cabinet, door, bowl]), step=0)
+    assert sorted(n.label for n in overlap.graph.nodes.values()) == ['Bowl', 'Cabinet']   # the bowl stays
+    strict = GlobalGraphFusion(FusionParams(merge_label_overlap=0.8))
+    strict.fuse(lssg([cabinet, door, bowl]), step=0)
+    assert len(strict.graph.nodes) == 3
+
+
+def test_a_node_whose_label_stays_uncertain_is_withheld_with_label_confirm():
+    unsure = ('Cabinet', (0, 0, 0), (0.6, 0.5, 0.8), {'Cabinet': 0.4, 'Drawer': 0.35, 'Shelf': 0.25})
+    sure = ('Bowl', (2, 0, 0.3), (2.2, 0.2, 0.4), {'Bowl': 0.9, 'Cup': 0.1})
+    fusion = GlobalGraphFusion(FusionParams(label_confirm=0.5))
+    step = fusion.fuse(lssg([unsure, sure]), step=0)
+    assert [n.label for n in fusion.graph.nodes.values()] == ['Bowl'] and ops(step) == [(Op.ADD, 2)]
+    # the next view agrees that it is a cabinet: published once the label's share reaches 0.5
+    later = fusion.fuse(lssg([('Cabinet', (0, 0, 0), (0.6, 0.5, 0.8), {'Cabinet': 0.9, 'Drawer': 0.1})], step=1),
+                        step=1)
+    assert sorted(fusion.graph.nodes) == [1, 2] and ops(later) == [(Op.ADD, 1)]
+    assert fusion.graph.nodes[1].score >= 0.5
+    assert GlobalGraphFusion().fuse(lssg([unsure]), step=0).node_ops   # 0 (the default): published at once
+
+
 def test_objects_with_too_few_points_are_skipped_with_their_edges():
     fusion = GlobalGraphFusion(FusionParams(min_points_new_node=10))
     local = lssg([('Pen', (0, 0, 0.8), (0.1, 0.01, 0.81), {'Pen': 1.0}, 5), ('Desk', (0, 0, 0), (1, 0.6, 0.8))],

@@ -53,6 +53,10 @@
       # ... and when they were observed in the same frame, at this fraction (a learned detector's fragments
       # of one object are seen together; 0 = never, as before; 0.8 chosen on validation, docs/fusion.md)
       merge_co_observed: 0.8
+      # ... and a node of another label when their class distributions overlap this much (sum of the
+      # smaller normalised score per class; a learned detector's fragments of one object carry two labels);
+      # 0 = the same label only; 0.3 chosen on validation (docs/fusion.md)
+      merge_label_overlap: 0.3
       # metres; cell edge of the spatial index over node boxes
       index_cell: 1.0
       # reject local graphs with labels or predicates outside essg_graph.labels
@@ -66,6 +70,9 @@
       existence_miss: 0.5
       existence_remove: -1.0
       existence_max: 4.0
+      # a confirmed node is published only while its label's share of its class scores is at least this
+      # (0 = always; 0.4 on validation: precision 0.57 -> 0.63 for ours, F1 about the same; docs/fusion.md)
+      label_confirm: 0.0
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08

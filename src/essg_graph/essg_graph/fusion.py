@@ -100,6 +100,10 @@ class FusionParams(Config):
         0.8, 'nodes of the same label that were observed in the same frame are merged too when this '
         "fraction of either one's points lies inside the other's box (a learned detector splits one "
         'object into fragments that are seen together; chosen on validation); 0 = never', low=0.0, high=1.0)
+    merge_label_overlap: float = param(
+        0.3, 'the merge rules take two nodes of different labels as the same object too when their class '
+        'distributions overlap this much (sum over classes of the smaller normalised score: a cabinet door the '
+        'detector half calls a drawer); 0 = same label only; 0.3 chosen on validation', low=0.0, high=1.0)
     index_cell: float = param(1.0, 'metres; cell edge of the spatial index over node boxes', low=0.0,
                               low_exclusive=True)
     validate_labels: bool = param(
@@ -115,6 +119,9 @@ class FusionParams(Config):
     existence_miss: float = param(
         0.5, "existence evidence removed by a frame in which the node is in view, not occluded (the frame's "
         'depth view) and large enough, and yet not detected; 0 = no negative evidence', low=0.0)
+    label_confirm: float = param(
+        0.0, "a confirmed node is published only while its label's share of its class scores is at least this "
+        '(a node the detector keeps calling different things is withheld); 0 = always', low=0.0, high=1.0)
     existence_remove: float = param(
         -1.0, 'a node whose evidence falls to this is removed (REMOVE on the wire when it was published)',
         high=0.0)
@@ -237,6 +244,14 @@ def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
     idx = scaled.astype(np.int64)
     idx &= _AXIS_MASK
     return (idx[0] << (2 * _KEY_BITS)) | (idx[1] << _KEY_BITS) | idx[2]
+
+
+def _overlap(a: dict[str, float], b: dict[str, float]) -> float:
+    """Overlap of two class-score distributions, each normalised: the sum of the smaller share per class."""
+    ta, tb = sum(a.values()), sum(b.values())
+    if ta <= 0 or tb <= 0:
+        return 0.0
+    return sum(min(v / ta, b[k] / tb) for k, v in a.items() if k in b)
 
 
 class _PointStore:
@@ -742,7 +757,7 @@ class GlobalGraphFusion:
         steps = set(node.observed_steps)
         for other in self._index.query(lo, hi):
             cand = nodes[other]
-            if other == node_id or cand.label != node.label:
+            if other == node_id or not self._may_be_one_object(node, cand):
                 continue
             threshold = p.merge_co_observed if steps.intersection(cand.observed_steps) else p.merge_containment
             if threshold <= 0:
@@ -753,6 +768,11 @@ class GlobalGraphFusion:
             if max(a_in_b, b_in_a) >= threshold:
                 return other
         return None
+
+    def _may_be_one_object(self, a: ObjectNode, b: ObjectNode) -> bool:
+        """The labels of two nodes allow a merge: the same, or class distributions that overlap enough."""
+        limit = self.params.merge_label_overlap
+        return a.label == b.label or (limit > 0 and _overlap(a.class_scores, b.class_scores) >= limit)
 
     def _absorb(self, keep: int, gone: int) -> None:
         """Merge node ``gone`` into node ``keep``: votes, points, viewpoints, steps and edges."""
@@ -882,7 +902,7 @@ class GlobalGraphFusion:
         ops = []
         for node_id in sorted(self._node_before):
             node = self._graph.nodes.get(node_id)
-            now = node is not None and node_id in self._confirmed
+            now = node is not None and node_id in self._confirmed and node.score >= self.params.label_confirm
             before = self._node_before[node_id] if node_id in public else None
             if before is None and not now:
                 continue  # not published before nor now (a candidate, or added and gone within the step)
