@@ -11,6 +11,7 @@ from essg_graph.conversions import (
     fields_to_cloud,
     fusion_step_to_cdr,
     fusion_step_to_msg,
+    graph_from_cdr,
     graph_key_from_cdr,
     graph_to_cdr,
     graph_to_msg,
@@ -208,6 +209,30 @@ def test_the_graph_and_its_updates_written_as_cdr_are_the_messages_rclpy_would_s
         assert result.node_ops
         assert _same_sample(fusion_step_to_cdr(result, stamp=stamp, frame_id=frame_id),
                             fusion_step_to_msg(result, header=Header(stamp=stamp, frame_id=frame_id)))
+
+
+def test_a_graph_is_read_from_its_bytes_as_from_the_message():
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+    g = small_graph()
+    g.add_node(ObjectNode(3, 'Mug_ü', Box3D((1, 1, 1), (0.1, 0.1, 0.1)), class_scores={'Mug': 2.0, 'Cup': 0.5},
+                          score=0.8, num_points=12, viewpoints={(0, 0, 0), (1, 1, 1), (2, 2, 2)}))
+    g.add_edge(Relation(3, 2, 'on', 0.25))
+    local = LocalSceneGraph(g, {1: np.ones((4, 3)), 2: np.zeros((0, 3)), 3: np.zeros((2, 3))}, viewpoint=(0, 0, 1),
+                            camera_position=(0.0, 0.0, 1.5), camera_yaw=0.3)
+    for data in (graph_to_cdr(g, frame_id='map'), serialize_message(graph_to_msg(g, local=local))):
+        back, reference = graph_from_cdr(data), msg_to_graph(deserialize_message(data, SceneGraphMsg))
+        assert (back.scene, back.episode, back.step) == (g.scene, g.episode, g.step)
+        assert back.nodes == reference.nodes and list(back.edges.items()) == list(reference.edges.items())
+    assert graph_from_cdr(graph_to_cdr(SceneGraph())).nodes == {}
+    data = graph_to_cdr(g)
+    for bad in (data[:60], b'\x00\x01\x00\x00' + b'\xff' * 40, b'\x01' + data[1:]):
+        with pytest.raises(ConversionError):
+            graph_from_cdr(bad)
+    del g.nodes[2]                                   # an edge that names a node the message lacks
+    with pytest.raises(ConversionError, match='not in the graph'):
+        graph_from_cdr(graph_to_cdr(g))
 
 
 def test_depth_view_bins_to_the_nearest_return_and_survives_the_message():

@@ -22,4 +22,4 @@
     status_period: 1.0          # s between frame counts on /diagnostics (also at once on a drop or step gap); 0: only those
     no_objects_warning: 10      # warn after this many frames in a row without any object; 0: never
     known_labels_only: true     # leave out instances with a label outside essg_graph.labels (that object only)
-    compute_threads: 1          # torch / OpenCV threads (0: one per core; the detector's own: detector_threads)
+    compute_threads: 1          # torch / OpenCV / BLAS threads (0: one per core; onnxruntime's: detector_threads)

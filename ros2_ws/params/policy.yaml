@@ -12,4 +12,4 @@
     min_steps: 35             # learned policies: a stop before this step is not taken (0 = the paper's plain argmax)
     avoid_blocked: true       # learned policies: after a move that left the camera in place, not the same action again
     input_timeout: 5.0        # s: warn (naming the missing topics) when a step's inputs stay incomplete this long; 0: never
-    compute_threads: 1        # torch / OpenCV threads (0: one per core); the nodes share 2 cores: a 2nd thread spin-waits
+    compute_threads: 1        # torch / OpenCV / BLAS threads (0: one per core); nodes share 2 cores: a 2nd thread spin-waits

@@ -25,7 +25,7 @@ from essg_common.node_runner import run_node
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES
 from essg_graph.captioning import Captioner, CaptionError, validate_graph
-from essg_graph.conversions import ConversionError, msg_to_graph, msg_to_node
+from essg_graph.conversions import ConversionError, graph_from_cdr, graph_key_from_cdr, msg_to_node
 from essg_graph.scene_graph import GraphError, Relation, SceneGraph
 from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
@@ -88,18 +88,24 @@ class CaptionerNode(Node):
         self.graph = SceneGraph()      # the graph of that step (the base the next update applies to)
         self.delta_pub = self.create_publisher(String, 'essg/caption_delta', UPDATES)
         self.caption_pub = self.create_publisher(String, 'essg/caption', LATCHED)
-        self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED)
+        # raw: read from its bytes (graph_from_cdr), not built as ~750 rclpy messages per step
+        self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED, raw=True)
         self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, UPDATES)
         self.get_logger().info('captioning essg/global_graph and essg/graph_update')
 
     # inputs --------------------------------------------------------------------------------------
-    def on_graph(self, msg) -> None:
-        """Handle an essg/global_graph message: caption the graph (a malformed or stale one is logged, dropped)."""
+    def on_graph(self, msg: bytes) -> None:
+        """Handle an essg/global_graph message (its bytes, read by graph_from_cdr): caption the graph (a
+        malformed or stale one is logged, dropped)."""
         try:
-            graph = msg_to_graph(msg)
+            graph = graph_from_cdr(msg)
             validate_graph(graph)
         except EssgError as exc:
-            self.get_logger().error(f'dropped global graph (episode {msg.episode}, step {msg.step}): {exc}')
+            try:
+                where = 'episode {}, step {}'.format(*graph_key_from_cdr(msg))
+            except EssgError:
+                where = 'unreadable'
+            self.get_logger().error(f'dropped global graph ({where}): {exc}')
             return
         if not self._accept(graph.episode, graph.step, 'global graph'):
             return

@@ -413,6 +413,125 @@ def _pose_values(pose: Pose | None) -> tuple[float, ...]:
     return (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
 
 
+class _CdrReader:
+    """Reads little-endian CDR (alignment from the end of the encapsulation header); IndexError / struct.error /
+    UnicodeDecodeError past the end or on garbage (graph_from_cdr turns them into ConversionError)."""
+
+    __slots__ = ('data', 'pos')
+
+    def __init__(self, data: bytes):
+        self.data, self.pos = data, 4
+
+    def align(self, n: int) -> None:
+        self.pos += -(self.pos - 4) % n
+
+    def unpack(self, fmt: struct.Struct, align: int = 4) -> tuple:
+        self.align(align)
+        values = fmt.unpack_from(self.data, self.pos)
+        self.pos += fmt.size
+        return values
+
+    def u32(self) -> int:
+        return self.unpack(cdr.U32)[0]
+
+    def count(self, item_bytes: int) -> int:
+        """A sequence's length, refused when its items cannot fit in what is left."""
+        n = self.u32()
+        if n * item_bytes > len(self.data) - self.pos:
+            raise IndexError(f'a sequence of {n} runs past the end')
+        return n
+
+    def string(self) -> str:
+        n = self.count(1)
+        start, self.pos = self.pos, self.pos + n
+        return _decode(self.data[start:start + max(n - 1, 0)])
+
+
+@functools.lru_cache(maxsize=4096)
+def _decode(raw: bytes) -> str:
+    return raw.decode()
+
+
+def graph_from_cdr(data: bytes) -> SceneGraph:
+    """The SceneGraph of a serialised SceneGraph message (a raw subscription's bytes), as ``msg_to_graph``
+    gives it for the deserialised message, without building the ~750 rclpy messages of a room's graph
+    (~11 ms). Only the header fields, nodes and edges are read (not points or view). ConversionError
+    when the bytes are not such a message or a node or an edge is malformed."""
+    if len(data) < 8 or data[:2] != b'\x00\x01':
+        raise ConversionError(f'{len(data)} bytes are not a little-endian CDR SceneGraph')
+    r = _CdrReader(data)
+    try:
+        r.unpack(cdr.STAMP)
+        r.string()                                   # frame id
+        episode, step = r.unpack(_TWO_U32)
+        graph = SceneGraph(scene=r.string(), episode=int(episode), step=int(step))
+        for _ in range(r.count(36)):
+            node = _read_node(r)
+            graph.nodes[node.id] = node
+        edges = r.count(16)
+        r.pos = _read_edges(graph, data, r.pos, edges)
+    except (IndexError, struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
+    except GraphError as exc:
+        raise ConversionError(str(exc)) from None
+    return graph
+
+
+_EDGE_HEAD = struct.Struct('<3I')   # subject, object, the predicate's length (NUL included)
+
+
+def _read_edges(graph: SceneGraph, data: bytes, pos: int, n: int) -> int:
+    """``n`` Relations from ``pos`` (4-byte aligned: a Relation is 4-byte aligned throughout) into ``graph``;
+    returns the position after them. The hot loop of a room's graph: 700 edges."""
+    unpack_head, unpack_score, nodes, edges = _EDGE_HEAD.unpack_from, _F32.unpack_from, graph.nodes, graph.edges
+    for _ in range(n):
+        subject, obj, length = unpack_head(data, pos)
+        predicate = _decode(data[pos + 12:pos + 11 + length])
+        pos += 12 + length
+        pos += -(pos - 4) % 4
+        (score,) = unpack_score(data, pos)
+        pos += 4
+        if subject not in nodes or obj not in nodes or subject == obj:
+            graph.add_edge(Relation(subject, obj, predicate, score))   # raises the GraphError that names it
+        edges[(subject, obj)] = Relation(subject, obj, predicate, score)
+    return pos
+
+
+def _read_strings(data: bytes, pos: int, n: int) -> tuple[list[str], int]:
+    """``n`` strings from ``pos`` (4-byte aligned), and the position after the last one."""
+    out, unpack = [], cdr.U32.unpack_from
+    for _ in range(n):
+        pos += -(pos - 4) % 4
+        (length,) = unpack(data, pos)
+        out.append(_decode(data[pos + 4:pos + 3 + length]))
+        pos += 4 + length
+    return out, pos
+
+
+def _read_node(r: _CdrReader) -> ObjectNode:
+    node_id = r.u32()
+    label = r.string()
+    (score,) = r.unpack(_F32)
+    n = r.count(5)
+    labels, r.pos = _read_strings(r.data, r.pos, n)
+    k = r.count(4)
+    scores = r.unpack(struct.Struct(f'<{k}f')) if k else ()
+    if k != n:
+        raise ConversionError(f'node {node_id}: {n} class labels but {k} scores')
+    cx, cy, cz, sx, sy, sz = r.unpack(_BOX, 8)
+    num_points, num_viewpoints = r.unpack(_TWO_U32)
+    m = r.count(4)
+    steps = list(r.unpack(struct.Struct(f'<{m}I'))) if m else []
+    try:
+        box = Box3D((cx, cy, cz), (sx, sy, sz))
+    except GraphError as exc:
+        raise ConversionError(f'node {node_id}: {exc}') from None
+    node = ObjectNode(id=node_id, label=label, box=box, score=score, class_scores=dict(zip(labels, scores)),
+                      num_points=num_points, observed_steps=steps)
+    node.viewpoints = {(-1, -1, i) for i in range(num_viewpoints)}   # as msg_to_node: a set of that size
+    return node
+
+
 def fusion_step_to_cdr(step, *, stamp=None, frame_id: str = '') -> bytes:
     """The serialised SceneGraphUpdate of ``fusion_step_to_msg(step, header)``, written directly."""
     buf = cdr.cdr_buffer()

@@ -48,7 +48,7 @@ class PerceptionNodeParams(Config):
     known_labels_only: bool = param(True, "leave out instances whose label is not one of essg_graph.labels' "
                                     'object classes (that object only; each label logged once and counted); '
                                     "false: pass them on (global_graph's fusion.validate_labels must be false too)")
-    compute_threads: int = param(1, 'torch and OpenCV threads of this node (0: their default, one per core): the '
+    compute_threads: int = param(1, 'torch, OpenCV and BLAS threads of this node (0: their default, one per core): the '
                                  'GCN, and a torch detector (over detector_threads; onnxruntime keeps '
                                  'detector_threads); 1: the nodes share the cores, and a second thread spin-waits '
                                  'for more CPU than it saves (essg_common.compute)', low=0)

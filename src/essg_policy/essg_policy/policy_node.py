@@ -28,7 +28,7 @@ from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
 from essg_common.share import package_root, share_dir
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import msg_to_graph
+from essg_graph.conversions import graph_from_cdr, graph_key_from_cdr, msg_to_graph
 from essg_graph.scene_graph import SceneGraph as GraphData
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_perception.frame import frame_from_msg
@@ -60,9 +60,18 @@ class PolicyParams(Config):
     input_timeout: float = param(5.0, "s: warn (at most every 10 s per kind) when a step's inputs stay incomplete "
                                  'this long, naming the missing topics, or when no frame follows an action; '
                                  '0: never', low=0.0)
-    compute_threads: int = param(1, 'torch and OpenCV threads of this node (0: their default, one per core); 1: '
+    compute_threads: int = param(1, 'torch, OpenCV and BLAS threads of this node (0: their default, one per core); 1: '
                                  'the nodes share the cores, and a second thread spin-waits for more CPU than it '
                                  'saves (essg_common.compute)', low=0)
+
+
+@dataclass(frozen=True)
+class RawGraph:
+    """A SceneGraph message as its serialised bytes, with the (episode, step) read from them."""
+
+    episode: int
+    step: int
+    data: bytes
 
 
 def default_models_dir() -> Path:
@@ -107,11 +116,12 @@ class PolicyNode(Node):
         self.stop_pub = self.create_publisher(Bool, 'essg/stop', LATCHED)
         self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, FRAMES)
         self.create_subscription(SceneGraph, 'essg/local_graph', self.on_local, UPDATES)
-        self.create_subscription(SceneGraph, 'essg/global_graph', self.on_global, LATCHED)
+        # raw: the graph is read from its bytes (graph_from_cdr), not built as ~750 rclpy messages (~11 ms)
+        self.create_subscription(SceneGraph, 'essg/global_graph', self.on_global, LATCHED, raw=True)
         self.create_subscription(EpisodeStatus, 'essg/episode', self.on_status, LATCHED)
         self.frames: dict[tuple[int, int], RGBDFrame] = {}
         self.locals: dict[tuple[int, int], SceneGraph] = {}
-        self.globals: dict[tuple[int, int], SceneGraph] = {}
+        self.globals: dict[tuple[int, int], RawGraph] = {}
         self.statuses: dict[tuple[int, int], EpisodeStatus] = {}
         self.episode: int | None = None
         self.acted: set[tuple[int, int]] = set()
@@ -136,9 +146,16 @@ class PolicyNode(Node):
         """Handle an essg/local_graph message: keep it and act when the step's inputs are complete."""
         self._keep(self.locals, msg, 'essg/local_graph')
 
-    def on_global(self, msg: SceneGraph) -> None:
-        """Handle an essg/global_graph message: keep it and act when the step's inputs are complete."""
-        self._keep(self.globals, msg, 'essg/global_graph')
+    def on_global(self, msg: bytes) -> None:
+        """Handle an essg/global_graph message (its bytes): keep it and act when the step's inputs are complete."""
+        try:
+            episode, step = graph_key_from_cdr(msg)
+        except EssgError as exc:
+            line = self._throttle('malformed:essg/global_graph:key', f'dropped an essg/global_graph message: {exc}')
+            if line is not None:
+                self.get_logger().error(line)
+            return
+        self._keep(self.globals, RawGraph(episode, step, msg), 'essg/global_graph')
 
     def on_status(self, msg: EpisodeStatus) -> None:
         """The simulator's status of a step: whether the move that led to it was blocked."""
@@ -246,7 +263,7 @@ class PolicyNode(Node):
             self._awaiting = ((episode, step + 1), time.monotonic())
         self.last_action = action
 
-    def observation(self, frame_msg: RGBDFrame, local_msg: SceneGraph, global_msg: SceneGraph,
+    def observation(self, frame_msg: RGBDFrame, local_msg: SceneGraph, global_msg: SceneGraph | RawGraph,
                     step: int) -> PolicyObservation:
         """The policy's observation of a step, from its three messages (and its status, when one came)."""
         frame = frame_from_msg(frame_msg)
@@ -259,17 +276,17 @@ class PolicyNode(Node):
         return frame_observation(frame, local, global_graph, step, feature=feature,
                                  last_action=self.last_action, blocked=bool(status and status.last_move_blocked))
 
-    def _graph_or_empty(self, msg: SceneGraph, topic: str, step: int) -> GraphData:
+    def _graph_or_empty(self, msg: SceneGraph | RawGraph, topic: str, step: int) -> GraphData:
         """The graph of a message, or an empty one when it is malformed (logged once per reason): the step
         is still acted on, so a bad graph costs the policy one step's view, never the lock-step."""
         try:
-            return msg_to_graph(msg)
+            return graph_from_cdr(msg.data) if isinstance(msg, RawGraph) else msg_to_graph(msg)
         except EssgError as exc:
             line = self._throttle(f'malformed:{topic}', f'malformed {topic} at step {step} of episode '
                                   f'{msg.episode}, acting on an empty graph instead: {exc}')
             if line is not None:
                 self.get_logger().error(line)
-            return GraphData(scene=msg.scene, episode=int(msg.episode), step=int(msg.step))
+            return GraphData(scene=getattr(msg, 'scene', ''), episode=int(msg.episode), step=int(msg.step))
 
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""
