@@ -9,6 +9,7 @@
     device: cpu                 # cpu (torchvision: also cuda[:N])
     instance_grouping: objectness  # segnet: objectness or class (docs/sggen.md)
     detector_threads: 1         # segnet/onnx: network threads (0 = runtime default; 1 is fastest for SegNet)
+    compute_threads: 1          # torch / OpenCV / BLAS threads (0: one per core); replay uses the recorded value
     min_pixels: 50              # smallest instance that becomes an object (px), every detector
     predictor: gcn              # gcn (learned, shipped checkpoint), geometric (rules) or none
     gcn_checkpoint: ''          # '' = share/essg_perception/models/lssg_gcn.pt
@@ -22,4 +23,3 @@
     status_period: 1.0          # s between frame counts on /diagnostics (also at once on a drop or step gap); 0: only those
     no_objects_warning: 10      # warn after this many frames in a row without any object; 0: never
     known_labels_only: true     # leave out instances with a label outside essg_graph.labels (that object only)
-    compute_threads: 1          # torch / OpenCV / BLAS threads (0: one per core; onnxruntime's: detector_threads)

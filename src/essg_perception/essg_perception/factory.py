@@ -11,6 +11,7 @@ import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
+from essg_common.compute import limit_compute_threads
 from essg_common.config import Config, param
 from essg_common.share import package_root, share_dir
 from essg_perception.backprojection import CloudParams
@@ -145,6 +146,12 @@ class PerceptionParams(Config):
                                    choices=('objectness', 'class'))
     detector_threads: int = param(1, "segnet / onnx: CPU threads of the network (0 = the runtime's default; 1 is "
                                   'fastest for the small SegNet)', low=0)
+    compute_threads: int = param(1, 'torch, OpenCV and BLAS threads of the process (0: their default, one per '
+                                 'core): the GCN, a torch detector (over detector_threads; onnxruntime keeps '
+                                 "detector_threads) and the segment detector's numpy. 1: the nodes share the cores, "
+                                 'and a second thread spin-waits for more CPU than it saves. It also decides the '
+                                 "last bits of BLAS sums, so replay uses the recorded value (essg_common.compute)",
+                                 low=0)
     min_pixels: int = param(50, 'smallest instance (pixels) that becomes an object (every detector)', low=1)
     predictor: str = param('gcn', 'predicate predictor: gcn (learned), geometric (rules on observed boxes) or none',
                            choices=PREDICTORS)
@@ -170,5 +177,7 @@ def perception_from_params(params: PerceptionParams) -> LocalGraphBuilder:
                              class_map=params.detector_class_map, score_threshold=params.score_threshold,
                              runtime=params.detector_runtime, device=params.device, threads=params.detector_threads,
                              grouping=params.instance_grouping)
-    return LocalGraphBuilder(detector, make_predictor(params.predictor, checkpoint=params.gcn_checkpoint),
-                             params.cloud(), view_binning=params.depth_view_binning)
+    builder = LocalGraphBuilder(detector, make_predictor(params.predictor, checkpoint=params.gcn_checkpoint),
+                                params.cloud(), view_binning=params.depth_view_binning)
+    limit_compute_threads(params.compute_threads)   # once the networks' libraries are loaded
+    return builder

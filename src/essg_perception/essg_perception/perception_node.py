@@ -21,7 +21,6 @@ from sensor_msgs.msg import PointCloud2, RegionOfInterest
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from essg_common.compute import limit_compute_threads
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
 from essg_common.node_runner import run_node
@@ -48,10 +47,6 @@ class PerceptionNodeParams(Config):
     known_labels_only: bool = param(True, "leave out instances whose label is not one of essg_graph.labels' "
                                     'object classes (that object only; each label logged once and counted); '
                                     "false: pass them on (global_graph's fusion.validate_labels must be false too)")
-    compute_threads: int = param(1, 'torch, OpenCV and BLAS threads of this node (0: their default, one per core): the '
-                                 'GCN, and a torch detector (over detector_threads; onnxruntime keeps '
-                                 'detector_threads); 1: the nodes share the cores, and a second thread spin-waits '
-                                 'for more CPU than it saves (essg_common.compute)', low=0)
 
 
 class PerceptionNode(Node):
@@ -67,7 +62,6 @@ class PerceptionNode(Node):
             raise ConfigError(f'cannot set up perception with detector={p.detector!r}, detector_weights='
                               f'{p.detector_weights!r}, predictor={p.predictor!r}, gcn_checkpoint='
                               f'{p.gcn_checkpoint!r}: {exc}') from None
-        limit_compute_threads(n.compute_threads)   # after the builder: it imports torch when a network runs
         detector = self.builder.detector
         self.publish_cloud = p.publish_cloud
         self.graph_pub = self.create_publisher(SceneGraph, 'essg/local_graph', 5)
