@@ -128,27 +128,17 @@ def run_episode(msgs: list, params: list[str], state_dir: str, timers: Timers) -
 
 
 def worker(args) -> int:
-    """Episodes through the node of the code on the path; prints one JSON line: per part, CPU ms per step."""
+    """One episode through the node of the code on the path; prints one JSON line: per part, CPU ms per step."""
     from essg_bringup.testing import isolated_domain
     msgs = local_graphs(args.bag)
-    module_timers = Timers()
-    instrument_modules(module_timers)
-    steps: dict[str, list[float]] = defaultdict(list)
-    episodes: dict[str, list[float]] = defaultdict(list)
-    markers: list[int] = []
-    with isolated_domain() as env:
+    timers = Timers()
+    instrument_modules(timers)
+    with isolated_domain() as env, tempfile.TemporaryDirectory(prefix='essg-bench-gg-') as state_dir:
         os.environ.update(env)
-        for _ in range(args.repeat):
-            with tempfile.TemporaryDirectory(prefix='essg-bench-gg-') as state_dir:
-                module_timers.__init__()
-                timers = run_episode(msgs, args.param, state_dir, module_timers)
-            parts = {k for s in timers.steps for k in s}
-            for part in parts:
-                values = [s.get(part, 0.0) * 1e3 for s in timers.steps]
-                steps[part] += values
-                episodes[part].append(sum(values))
-            markers = timers.markers
-    print(json.dumps({'steps': steps, 'episodes': episodes, 'markers': markers, 'local_graphs': len(msgs)}))
+        run_episode(msgs, args.param, state_dir, timers)
+    steps = {part: [s.get(part, 0.0) * 1e3 for s in timers.steps] for part in {k for s in timers.steps for k in s}}
+    print(json.dumps({'steps': steps, 'episodes': {part: [sum(v)] for part, v in steps.items()},
+                      'markers': timers.markers, 'local_graphs': len(msgs)}))
     return 0
 
 
@@ -157,7 +147,7 @@ def run_worker(args, old_path: str | None) -> dict:
     env = dict(os.environ)
     if old_path is not None:
         env['PYTHONPATH'] = os.pathsep.join([old_path, env.get('PYTHONPATH', '')])
-    cmd = [sys.executable, __file__, '--worker', '--bag', str(args.bag), '--repeat', '1']
+    cmd = [sys.executable, __file__, '--worker', '--bag', str(args.bag)]
     cmd += [a for p in args.param for a in ('--param', p)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if out.returncode:

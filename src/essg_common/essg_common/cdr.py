@@ -12,6 +12,7 @@ of n bytes (n = 2, 4, 8) starts at a multiple of n counted from the end of that 
 """
 from __future__ import annotations
 
+import functools
 import struct
 
 U32 = struct.Struct('<I')
@@ -38,6 +39,13 @@ def string(text: str) -> bytes:
     return U32.pack(len(data) + 1) + data + b'\0'
 
 
+@functools.cache
+def padded_string(text: str) -> bytes:
+    """``string(text)`` with the zero bytes that bring it to a multiple of 4 (what follows it 4-byte aligned)."""
+    data = string(text)
+    return data + bytes(-len(data) % 4)
+
+
 def write_string(buf: bytearray, text: str) -> None:
     """Append a string at the next 4-byte boundary."""
     pad(buf, 4)
@@ -54,3 +62,7 @@ def header(stamp, frame_id: str) -> bytes:
     """A std_msgs/Header (stamp: a builtin_interfaces Time or None for 0; start it 4-byte aligned)."""
     sec, nanosec = (0, 0) if stamp is None else (stamp.sec, stamp.nanosec)
     return STAMP.pack(sec, nanosec) + string(frame_id)
+
+
+EMPTY_STRING = padded_string('')                  # '' and the padding after it
+EMPTY_HEADER = STAMP.pack(0, 0) + EMPTY_STRING    # a zero stamp and frame id '', then the padding

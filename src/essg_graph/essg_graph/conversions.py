@@ -235,13 +235,13 @@ def msg_to_graph(msg) -> SceneGraph:
 def graph_key_from_cdr(data: bytes) -> tuple[int, int]:
     """(episode, step) of a serialised SceneGraph message, read from its first bytes (a raw subscription):
     after the CDR encapsulation, the header's stamp and frame id. ConversionError when they are not there."""
-    if len(data) < 16 or data[:2] != b'\x00\x01':
-        raise ConversionError(f'{len(data)} bytes are not a little-endian CDR SceneGraph')
-    (frame_len,) = struct.unpack_from('<I', data, 12)
-    at = 16 + frame_len + (-(12 + frame_len) % 4)     # episode: 4-byte aligned after the frame id
-    if at + 8 > len(data):
-        raise ConversionError(f'a SceneGraph frame id of {frame_len} bytes runs past its {len(data)} bytes')
-    episode, step = struct.unpack_from('<II', data, at)
+    r = _reader(data)
+    try:
+        r.unpack(cdr.STAMP)
+        r.string()                                   # frame id
+        episode, step = r.unpack(_TWO_U32)
+    except (IndexError, struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
     return int(episode), int(step)
 
 
@@ -335,8 +335,8 @@ _BOX, _TWO_U32 = struct.Struct('<6d'), struct.Struct('<2I')
 # a GSSG's empty DepthView, up to its first double: depth (Image: header 0 '', 0 x 0, encoding '', is_bigendian 0
 # + 2 bytes of padding, step 0, data []), camera_info up to its d [] (header, 0 x 0, distortion_model '');
 # all 4-byte aligned, so the same bytes wherever they start
-_EMPTY_VIEW = (cdr.header(None, '') + bytes(3) + _TWO_U32.pack(0, 0) + cdr.string('') + bytes(3) + _TWO_U32.pack(0, 0)
-               + cdr.header(None, '') + bytes(3) + _TWO_U32.pack(0, 0) + cdr.string('') + bytes(3) + cdr.U32.pack(0))
+_EMPTY_VIEW = (cdr.EMPTY_HEADER + _TWO_U32.pack(0, 0) + cdr.EMPTY_STRING + _TWO_U32.pack(0, 0)
+               + cdr.EMPTY_HEADER + _TWO_U32.pack(0, 0) + cdr.EMPTY_STRING + cdr.U32.pack(0))
 
 
 def _write_node(buf: bytearray, node: ObjectNode) -> None:
@@ -358,15 +358,9 @@ def _write_node(buf: bytearray, node: ObjectNode) -> None:
     buf += struct.pack(f'<{len(node.observed_steps)}I', *(int(t) for t in node.observed_steps))
 
 
-@functools.cache
-def _padded_string(text: str) -> bytes:
-    data = cdr.string(text)
-    return data + bytes(-len(data) % 4)
-
-
 def _relation_bytes(r: Relation) -> bytes:
     """A Relation: 4-byte aligned throughout, so the same bytes wherever it starts (a 4-byte boundary)."""
-    return _TWO_U32.pack(int(r.subject), int(r.object)) + _padded_string(r.predicate) + _F32.pack(float(r.score))
+    return _TWO_U32.pack(int(r.subject), int(r.object)) + cdr.padded_string(r.predicate) + _F32.pack(float(r.score))
 
 
 def _write_relation(buf: bytearray, r: Relation) -> None:
@@ -442,9 +436,15 @@ class _CdrReader:
         return n
 
     def string(self) -> str:
-        n = self.count(1)
-        start, self.pos = self.pos, self.pos + n
-        return _decode(self.data[start:start + max(n - 1, 0)])
+        (text,), self.pos = _read_strings(self.data, self.pos, 1)
+        return text
+
+
+def _reader(data: bytes) -> _CdrReader:
+    """A reader of ``data``, a serialised SceneGraph; ConversionError when it is not little-endian CDR."""
+    if len(data) < 8 or data[:2] != b'\x00\x01':
+        raise ConversionError(f'{len(data)} bytes are not a little-endian CDR SceneGraph')
+    return _CdrReader(data)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -457,9 +457,7 @@ def graph_from_cdr(data: bytes) -> SceneGraph:
     gives it for the deserialised message, without building the ~750 rclpy messages of a room's graph
     (~11 ms). Only the header fields, nodes and edges are read (not points or view). ConversionError
     when the bytes are not such a message or a node or an edge is malformed."""
-    if len(data) < 8 or data[:2] != b'\x00\x01':
-        raise ConversionError(f'{len(data)} bytes are not a little-endian CDR SceneGraph')
-    r = _CdrReader(data)
+    r = _reader(data)
     try:
         r.unpack(cdr.STAMP)
         r.string()                                   # frame id
@@ -498,11 +496,14 @@ def _read_edges(graph: SceneGraph, data: bytes, pos: int, n: int) -> int:
 
 
 def _read_strings(data: bytes, pos: int, n: int) -> tuple[list[str], int]:
-    """``n`` strings from ``pos`` (4-byte aligned), and the position after the last one."""
+    """``n`` strings from ``pos``, each 4-byte aligned, and the position after the last one; IndexError
+    for a string that runs past the end."""
     out, unpack = [], cdr.U32.unpack_from
     for _ in range(n):
         pos += -(pos - 4) % 4
         (length,) = unpack(data, pos)
+        if pos + 4 + length > len(data):
+            raise IndexError(f'a string of {length} bytes runs past the end')
         out.append(_decode(data[pos + 4:pos + 3 + length]))
         pos += 4 + length
     return out, pos

@@ -103,9 +103,8 @@ _POSE_SCALE_COLOR = struct.Struct('<10d4f2iB')   # pose (orientation identity), 
 # the fields after a marker's points, before and after its text: all 4-byte aligned (no doubles), so the
 # same bytes wherever they start: colors [], texture_resource '', texture (header 0 '', format '', data []),
 # uv_coordinates []; then mesh_resource '', mesh_file (filename '', data []), mesh_use_embedded_materials false
-_EMPTY = cdr.string('') + bytes(3)
-_BEFORE_TEXT = cdr.U32.pack(0) + _EMPTY + cdr.header(None, '') + bytes(3) + _EMPTY + cdr.U32.pack(0) * 2
-_AFTER_TEXT = _EMPTY + _EMPTY + cdr.U32.pack(0) + b'\0'
+_BEFORE_TEXT = cdr.U32.pack(0) + cdr.EMPTY_STRING + cdr.EMPTY_HEADER + cdr.EMPTY_STRING + cdr.U32.pack(0) * 2
+_AFTER_TEXT = cdr.EMPTY_STRING * 2 + cdr.U32.pack(0) + b'\0'
 
 
 def _write_marker(buf: bytearray, m: MarkerSpec, header: bytes) -> None:
