@@ -31,7 +31,7 @@ ROS_PACKAGES = {'rclpy', 'std_msgs', 'sensor_msgs', 'geometry_msgs', 'nav_msgs',
 PIP_ONLY = {'torch': 'torch', 'torchvision': 'torchvision', 'rosbags': 'rosbags', 'mcap': 'mcap',
             'mcap_ros2': 'mcap-ros2-support', 'sacrebleu': 'sacrebleu', 'onnx': 'onnx', 'procthor': 'procthor'}
 # modules used only when present (their absence is handled): never required
-OPTIONAL = {'ai2thor', 'threadpoolctl'}
+OPTIONAL = {'ai2thor', 'threadpoolctl', 'ray'}
 BUILD_ONLY = {'setuptools', 'catkin_pkg'}
 
 

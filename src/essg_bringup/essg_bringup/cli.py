@@ -22,6 +22,7 @@ COMMANDS = {
     'train': 'essg_bringup.commands.train',
     'evaluate': 'essg_bringup.commands.evaluate',
     'detector': 'essg_bringup.commands.detector',
+    'reproduce': 'essg_bringup.commands.reproduce',
 }
 
 

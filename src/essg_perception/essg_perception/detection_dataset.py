@@ -23,8 +23,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from essg_common.engine import Engine, LocalEngine
 from essg_common.files import atomic_path, is_temporary
 from essg_graph.conversions import optical_rotation
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
@@ -173,21 +173,27 @@ def read_config(root: Path) -> DatasetConfig:
     return DatasetConfig(**json.loads(path.read_text()))
 
 
+def render_scene_frames(scene: str, frames: int, config: DatasetConfig, render_threads: int) -> SceneFrames:
+    """The dataset frames of one scene, rendered by a simulator of its own (a task of build_dataset)."""
+    sim = EmbeddedSimulator(SimConfig(width=config.width, height=config.height, render_threads=render_threads,
+                                      scene_cache=1))
+    return render_scene(sim, scene, frames, config.seed)
+
+
 def build_dataset(root: Path, splits: dict[str, list[str]], config: DatasetConfig = DatasetConfig(),
-                  *, render_threads: int = 0, progress: bool = True) -> dict[str, int]:
-    """Render every missing scene of ``splits`` (split -> scene names); returns frames per split."""
+                  *, render_threads: int = 0, progress: bool = True, engine: Engine | None = None) -> dict[str, int]:
+    """Render every missing scene of ``splits`` (split -> scene names), one task per scene (``engine``: here by
+    default, or on Ray; the frames come back to this process, which writes them); returns frames per split."""
 
     check_config(root, config)
-    sim = EmbeddedSimulator(SimConfig(width=config.width, height=config.height,
-                                      render_threads=render_threads, scene_cache=1))
+    engine = engine or LocalEngine()
+    threads = render_threads or (0 if engine.name == 'local' else 1)
     todo = [(split, s) for split, scenes in splits.items() for s in scenes
             if not scene_path(root, split, s).is_file()]
-    total = sum(len(v) for v in splits.values())
-    bar = tqdm(todo, desc='dataset', unit='scene', initial=total - len(todo), total=total, disable=not progress)
-    for split, scene in bar:
-        bar.set_postfix_str(scene)
-        save_scene(render_scene(sim, scene, config.frames_for(split), config.seed),
-                   scene_path(root, split, scene))
+    tasks = [(scene, config.frames_for(split), config, threads) for split, scene in todo]
+    for (split, scene), frames in zip(todo, engine.map(render_scene_frames, tasks, desc='dataset', unit='scene',
+                                                        progress=progress)):
+        save_scene(frames, scene_path(root, split, scene))
     return {split: sum(len(load_scene_frames(scene_path(root, split, s)).viewpoints) for s in scenes)
             for split, scenes in splits.items()}
 

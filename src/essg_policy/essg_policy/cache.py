@@ -130,6 +130,20 @@ def build_scene(sim, scene: str, root: Path, builder, scan_params: ScanParams | 
     return out
 
 
+def read_scene_files(directory: Path) -> dict[str, bytes]:
+    """The files of one built scene directory, by name (a cache task's result, sent back to the writer)."""
+    return {p.name: p.read_bytes() for p in sorted(Path(directory).iterdir()) if p.is_file()}
+
+
+def write_scene_files(root: Path, scene: str, files: dict[str, bytes]) -> Path:
+    """Write the files of ``read_scene_files`` as ``<root>/<scene>/``, meta.json last (the scene's "complete" mark)."""
+    out = Path(root) / scene
+    out.mkdir(parents=True, exist_ok=True)
+    for name in sorted(files, key=lambda n: n == 'meta.json'):
+        atomic_write(out / name, files[name])
+    return out
+
+
 @dataclass
 class SceneCache:
     """Read access to one scene's cache (memory-mapped arrays, local graphs on demand)."""

@@ -17,18 +17,23 @@ instances' class distributions, which the global graph's voting needs:
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from essg_common.compute import limit_compute_threads
 from essg_common.files import atomic_path
 from essg_graph.conversions import optical_rotation
 from essg_graph.fusion import GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.metrics import evaluate
 from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, viewpoint_key
+from essg_perception.factory import make_predictor
 from essg_perception.frame import Frame
-from essg_policy.cache import CacheError, SceneCache, csr, pack_local_nodes, write_edges
+from essg_perception.local_graph import LocalGraphBuilder
+from essg_policy.cache import CacheError, SceneCache, complete_scenes, csr, pack_local_nodes, write_edges
 from essg_sim_bridge.backend import SimConfig
 from essg_sim_bridge.simulator import EmbeddedSimulator
 
@@ -205,3 +210,21 @@ def traverse_metrics(cache, predictor: str = 'geometric', name: str = 'sggen') -
         m = evaluate(fusion.graph, gt)
         out[label] = {**m.as_dict(), 'replaced': replaced, 'nodes': len(fusion.graph.nodes)}
     return out
+
+
+def write_scene_nodes(cache_root: Path, scenes, detector, *, name: str = 'sggen', predictors=('geometric',)) -> float:
+    """``write_detector_nodes`` and their local edges of each of ``predictors`` for every complete cache
+    scene of ``scenes``, with one compute thread as the perception node runs (BLAS's thread count decides
+    the last bits of the detector's sums); returns the milliseconds per viewpoint."""
+    limit_compute_threads(1)
+    caches = [SceneCache.open(cache_root, s) for s in complete_scenes(cache_root, scenes)]
+    builder = LocalGraphBuilder(detector, make_predictor('none'))
+    bar = tqdm(total=sum(c.num_viewpoints for c in caches), desc=f'nodes_{name}', unit='viewpoint')
+    t0 = time.perf_counter()
+    for cache in caches:
+        bar.set_postfix_str(cache.scene)
+        write_detector_nodes(cache, builder, name=name, progress=bar)
+        for predictor in predictors:
+            write_detector_edges(cache, make_predictor(predictor), predictor, name)
+    bar.close()
+    return 1000 * (time.perf_counter() - t0) / max(sum(c.num_viewpoints for c in caches), 1)

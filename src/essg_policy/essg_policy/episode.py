@@ -36,6 +36,7 @@ class Rollout:
     metrics: GraphMetrics | None = None
     stopped: bool = False
     caption: str = ''
+    budget_metrics: dict[int, GraphMetrics] = field(default_factory=dict)   # evaluate(budgets=...)
 
     @property
     def steps(self) -> int:
@@ -160,5 +161,10 @@ def traverse(env: CachedEpisode) -> Rollout:
 
 def start_viewpoints(cache: SceneCache, n: int, seed: int) -> list[int]:
     """``n`` seeded start viewpoints of a scene (the same for every policy)."""
+    return start_points(cache.num_viewpoints, n, seed)
+
+
+def start_points(num_viewpoints: int, n: int, seed: int) -> list[int]:
+    """``n`` seeded start viewpoints of a scene of ``num_viewpoints`` (start_viewpoints without the cache)."""
     rng = np.random.default_rng(seed)
-    return rng.choice(cache.num_viewpoints, size=min(n, cache.num_viewpoints), replace=False).tolist()
+    return rng.choice(num_viewpoints, size=min(n, num_viewpoints), replace=False).tolist()

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import json
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from essg_common.engine import Engine, LocalEngine
 from essg_graph.labels import CLASS_INDEX, NO_RELATION, PREDICATE_INDEX
 from essg_perception.detectors import RelClsDetector
 from essg_perception.factory import make_predictor
@@ -30,28 +32,33 @@ from essg_perception.gcn_predictor import load_gcn
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor, NoRelations, candidate_pairs
 from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_predictions, train_gcn
-from essg_policy.cache import SceneCache, build_scene, write_edges
+from essg_policy.cache import SceneCache, build_scene, read_scene_files, write_edges, write_scene_files
 from essg_policy.encoder import encode, load_encoder, save_encoder
-from essg_policy.episode import CachedEpisode, start_viewpoints
+from essg_policy.episode import CachedEpisode, start_points, start_viewpoints
 from essg_policy.evaluation import policy_checkpoint
 from essg_policy.expert import Demonstration, expert_demonstration
 from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
+from essg_policy.rollouts import (
+    MIN_PIXELS,
+    PolicyWeights,
+    dagger_episode,
+    episode_seed,
+    num_viewpoints,
+    policy_episode,
+    visible_sets,
+)
 from essg_policy.train_encoder import train_encoder
 from essg_policy.training import (
-    ExpertLabeler,
     RLConfig,
     TrainConfig,
     demo_sequence,
     imitation,
     load_sequences,
     reinforce,
-    rollout,
     save_sequences,
 )
 from essg_sim_bridge.backend import SimConfig
 from essg_sim_bridge.simulator import EmbeddedSimulator
-
-MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's notion of "seen"
 
 
 @dataclass
@@ -87,16 +94,31 @@ def timed(fn):
 
 
 # cache ------------------------------------------------------------------------------------------------
+def cache_scene_files(scene: str, width: int, height: int, render_threads: int) -> dict[str, bytes]:
+    """One scene's viewpoint cache (RelCls nodes, no edges) rendered in a scratch directory, as file bytes.
+
+    A task of stage_cache: the files come back to the process that writes the cache, so a Ray worker
+    needs no access to the data directory.
+    """
+    sim = EmbeddedSimulator(SimConfig(render_threads=render_threads, width=width, height=height, scene_cache=1))
+    builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
+    with tempfile.TemporaryDirectory(prefix='essg-cache-') as tmp:
+        return read_scene_files(build_scene(sim, scene, Path(tmp), builder))
+
+
 @timed
 def stage_cache(scenes: Sequence[str], paths: Paths, render_threads: int = 0, width: int = 300,
-                height: int = 300) -> None:
-    """Build the viewpoint cache of every scene of ``scenes`` that has none yet (RelCls nodes, no edges)."""
-    sim = EmbeddedSimulator(SimConfig(render_threads=render_threads, width=width, height=height))
-    builder = LocalGraphBuilder(RelClsDetector(MIN_PIXELS), NoRelations())
+                height: int = 300, engine: Engine | None = None) -> None:
+    """Build the viewpoint cache of every scene of ``scenes`` that has none yet, one task per scene.
+
+    ``render_threads`` 0: every core here, one per task on Ray (a worker is one CPU).
+    """
+    engine = engine or LocalEngine()
+    threads = render_threads or (0 if engine.name == 'local' else 1)
     todo = [s for s in scenes if not (paths.cache / s / 'meta.json').is_file()]
-    with tqdm(desc='viewpoint cache', unit='vp') as bar:
-        for scene in tqdm(todo, desc='scenes', unit='scene', position=1, leave=False):
-            build_scene(sim, scene, paths.cache, builder, progress=bar)
+    tasks = [(s, width, height, threads) for s in todo]
+    for scene, files in zip(todo, engine.map(cache_scene_files, tasks, desc='viewpoint cache', unit='scene')):
+        write_scene_files(paths.cache, scene, files)
 
 
 # encoder ----------------------------------------------------------------------------------------------
@@ -221,11 +243,6 @@ def stage_edges(scenes: Sequence[str], paths: Paths, predictors: Sequence[str] =
 
 
 # demonstrations ---------------------------------------------------------------------------------------
-def visible_sets(cache: SceneCache) -> list[frozenset]:
-    """What the expert counts as seen at each viewpoint (the RelCls detector's threshold)."""
-    return [frozenset(cache.visible(v, MIN_PIXELS)) for v in range(cache.num_viewpoints)]
-
-
 def scene_demos(cache: SceneCache, starts: Sequence[int], max_steps: int = 40) -> list[Demonstration]:
     """The expert's demonstrations of a cached scene, one per start viewpoint."""
     visible = visible_sets(cache)
@@ -278,40 +295,51 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
     return out
 
 
-def validation_fn(envs, starts_per_scene: int = 2, seed: int = 1):
+def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_per_scene: int = 2, seed: int = 1):
     """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end."""
-    plan = [(i, s) for i, e in enumerate(envs) for s in start_viewpoints(e.cache, starts_per_scene, seed)]
+    plan = [(paths.cache, scene, start, 0, True) for scene in scenes
+            for start in start_points(num_viewpoints(paths.cache, scene), starts_per_scene, seed)]
 
     def validate(model) -> dict:
-        scores, steps = [], []
-        g = torch.Generator().manual_seed(0)
-        for i, s in plan:
-            seq, _ = rollout(model, envs[i], s, g, greedy=True)
-            m = envs[i].metrics
-            scores.append((m.f1_node + m.f1_edge) / 2)
-            steps.append(len(seq.actions))
-        return {'val_score': float(np.mean(scores)), 'val_steps': float(np.mean(steps))}
+        results = list(engine.map(policy_episode, plan, shared=PolicyWeights.of(model), progress=False))
+        return {'val_score': float(np.mean([(r.f1_node + r.f1_edge) / 2 for r in results])),
+                'val_steps': float(np.mean([len(r.sequence.actions) for r in results]))}
     return validate
 
 
+def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig):
+    """REINFORCE's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode."""
+    counts = [num_viewpoints(paths.cache, s) for s in scenes]
+
+    def sample(model, update: int, pick) -> list:
+        tasks = []
+        for j in range(rc.episodes_per_update):
+            i = pick.randrange(len(scenes))
+            tasks.append((paths.cache, scenes[i], pick.randrange(counts[i]), episode_seed(rc.seed, update, j),
+                          False, rc.max_steps))
+        return [(r.sequence, r.rewards) for r in engine.map(policy_episode, tasks, shared=PolicyWeights.of(model),
+                                                             progress=False)]
+    return sample
+
+
 def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, starts_per_scene: int,
-                     beta: float, seed: int) -> list:
+                     beta: float, seed: int, engine: Engine | None = None) -> list:
     """One DAgger round's data: the model's own episodes on ``scenes``, every step labelled by the
-    expert (written once to ``out``, then read: a round is resumable)."""
+    expert (written once to ``out``, then read: a round is resumable). One task per episode."""
     if out.is_file():
         return load_sequences(out)
-    seqs, generator = [], torch.Generator().manual_seed(seed)
-    for scene in tqdm(scenes, desc=f'DAgger episodes (beta {beta:.2f})', unit='scene'):
-        env = environments([scene], paths)[0]
-        label = ExpertLabeler(env.cache.transitions, visible_sets(env.cache))
-        for start in start_viewpoints(env.cache, starts_per_scene, seed + hash_scene(scene)):
-            seqs.append(rollout(model, env, start, generator, expert=label, beta=beta)[0])
+    tasks = [(paths.cache, scene, start, beta, episode_seed(seed, hash_scene(scene), k))
+             for scene in scenes
+             for k, start in enumerate(start_points(num_viewpoints(paths.cache, scene), starts_per_scene,
+                                                    seed + hash_scene(scene)))]
+    seqs = list((engine or LocalEngine()).map(dagger_episode, tasks, shared=PolicyWeights.of(model),
+                                               desc=f'DAgger episodes (beta {beta:.2f})', unit='episode'))
     save_sequences(out, seqs)
     return seqs
 
 
 def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, model, *, rounds: int,
-           starts_per_scene: int = 5, epochs: int = 5, seed: int = 0):
+           starts_per_scene: int = 5, epochs: int = 5, seed: int = 0, engine: Engine | None = None):
     """Imitation with DAgger (Ross et al. 2011) after behaviour cloning: each round rolls the
     current model out on the training floorplans, labels every visited state with the expert's
     action (the expert is defined for any state, §5.2.1), adds those episodes to the
@@ -320,7 +348,7 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
     for r in range(rounds):
         out = paths.runs / f'policy_{variant}' / 'dagger' / f'round{r + 1}'
         extra += dagger_sequences(model, train, paths, out / 'sequences.npz', starts_per_scene=starts_per_scene,
-                                  beta=0.5 ** (r + 1), seed=seed * 1000 + r)
+                                  beta=0.5 ** (r + 1), seed=seed * 1000 + r, engine=engine)
         best = imitation(demos + extra, val_seqs, model.config, out, TrainConfig(epochs=epochs, seed=seed + r),
                          name=f'{variant}:dagger{r + 1}', init=model)
         model, _ = load_policy(best)
@@ -330,13 +358,17 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
 @timed
 def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
-                 seed: int = 0) -> Path:
+                 seed: int = 0, engine: Engine | None = None, tag: str = '') -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
     rounds, stage names 'dagger' and 'dagger_rl' (the plain 'il' checkpoint is kept as it is).
+    ``tag`` names the DAgger checkpoints instead ('dagger3': policy_<variant>_dagger3[_rl].pt; its rounds
+    are the first rounds of every run of the variant, kept once in runs/policy_<variant>/dagger/).
+    ``engine`` plays the DAgger and REINFORCE episodes (here by default, or on Ray).
     """
-    imitated = 'dagger' if dagger_rounds else 'il'
+    engine = engine or LocalEngine()
+    imitated = (tag or 'dagger') if dagger_rounds else 'il'
     stage = f'{imitated}_rl' if il and rl else (imitated if il else 'rl')
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
@@ -353,21 +385,16 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             save_policy(model, il_out, **{**meta, 'name': f'{variant}:il'})
         model, _ = load_policy(il_out)
         if dagger_rounds:
-            il_out = policy_checkpoint(paths.models, variant, 'dagger')
+            il_out = policy_checkpoint(paths.models, variant, imitated)
             if not il_out.is_file():
-                model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed)
-                save_policy(model, il_out, name=f'{variant}:dagger', stage='dagger', rounds=dagger_rounds)
+                model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed, engine=engine)
+                save_policy(model, il_out, name=f'{variant}:{imitated}', stage=imitated, rounds=dagger_rounds)
             model, _ = load_policy(il_out)
         if not rl:
             return il_out
-    train_envs, val_envs = environments(train, paths), environments(val, paths)
-
-    def starts(update, rng):
-        i = rng.randrange(len(train_envs))
-        return i, rng.randrange(train_envs[i].cache.num_viewpoints)
-
-    best = reinforce(model, train_envs, starts, run / stage, RLConfig(updates=rl_updates, seed=seed),
-                     name=f'{variant}:{stage}', validate=validation_fn(val_envs))
+    rc = RLConfig(updates=rl_updates, seed=seed)
+    best = reinforce(model, rl_sampler(train, paths, engine, rc), run / stage, rc, name=f'{variant}:{stage}',
+                     validate=validation_fn(val, paths, engine))
     model, meta = load_policy(best)
     save_policy(model, target, **{**meta, 'name': f'{variant}:{stage}'})
     return target

@@ -309,10 +309,17 @@ class ExpertLabeler:
         return expert_action(self.transitions, self.visible, env.v, self.seen)
 
 
-def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int, random.Random], tuple[int, int]],
-              out: Path, rc: RLConfig | None = None, name: str = '',
+Sampler = Callable[[PolicyNet, int, random.Random], list[tuple[Sequence_, list[float]]]]
+
+
+def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None = None, name: str = '',
               validate: Callable[[PolicyNet], dict] | None = None, validate_every: int = 25) -> Path:
-    """REINFORCE with the reward of eqs. 2-5 (normalised advantages, an entropy bonus)."""
+    """REINFORCE with the reward of eqs. 2-5 (normalised advantages, an entropy bonus).
+
+    ``sample(model, update, rng)`` plays the update's ``rc.episodes_per_update`` episodes with the
+    current model (their starts drawn from ``rng``, seeded per update so that a resumed run goes on
+    the same way) and returns each one's inputs, actions and rewards.
+    """
     rc = rc or RLConfig()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -321,14 +328,11 @@ def reinforce(model: PolicyNet, envs: list[CachedEpisode], starts: Callable[[int
     done_updates = _resume(out, model, optimizer)
     curves = Curves(out / 'rl_curves.csv')
     pick = random.Random(rc.seed * 7919 + done_updates)
-    generator = torch.Generator().manual_seed(rc.seed * 104729 + done_updates)
     best = max((r.get('val_score', -math.inf) for r in curves.rows), default=-math.inf)
     for update in tqdm(range(done_updates, rc.updates), desc=f'RL {name or model.config.variant}',
                        initial=done_updates, total=rc.updates, unit='update'):
         seqs, returns, totals, lengths = [], [], [], []
-        for _ in range(rc.episodes_per_update):
-            env_index, start = starts(update, pick)
-            seq, rewards = rollout(model, envs[env_index], start, generator)
+        for seq, rewards in sample(model, update, pick):
             seqs.append(seq)
             returns.append(discounted_returns(rewards, rc.gamma))
             totals.append(sum(rewards))

@@ -5,6 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from essg_common.engine import add_engine_arguments
+
 HELP = 'SGGen detector: render the dataset, train, evaluate (mask AP), export to ONNX, write SGGen cache nodes'
 
 
@@ -20,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ds.add_argument('--size', type=int, default=300, help='render resolution (square)')
     ds.add_argument('--seed', type=int, default=0)
     ds.add_argument('--render-threads', type=int, default=1)
+    add_engine_arguments(ds)
     tr = sub.add_parser('train', help='train SegNet on the dataset (resumes from RUN/last.pt)')
     tr.add_argument('--data', type=Path, default=Path('data/detector'), help='dataset directory')
     tr.add_argument('--run', type=Path, default=Path('runs/sggen_segnet'), help='run directory (checkpoints, loss.png)')
@@ -105,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     if args.detector_command not in handlers:
         print(f'essg detector: choose one of {", ".join(handlers)} (see essg detector --help)', file=sys.stderr)
         return 2
+    from essg_common.engine import EngineError
     from essg_perception.detection_dataset import DatasetError
     from essg_perception.detectors import DetectorError
     from essg_perception.learned_detector import LearnedDetectorError
@@ -112,18 +116,21 @@ def run(args: argparse.Namespace) -> int:
     from essg_policy.cache import CacheError
     try:
         return handlers[args.detector_command](args)
-    except (DatasetError, TrainingError, LearnedDetectorError, DetectorError, CacheError, ValueError) as exc:
+    except (DatasetError, TrainingError, LearnedDetectorError, DetectorError, CacheError, EngineError,
+            ValueError) as exc:
         print(f'essg detector: {exc}', file=sys.stderr)
         return 1
 
 
 def _dataset(args) -> int:
+    from essg_common.engine import make_engine
     from essg_perception.detection_dataset import DatasetConfig, build_dataset
     from essg_sim_bridge.scenes import scene_names
     config = DatasetConfig(frames_train=args.frames_train, frames_val=args.frames_val, width=args.size,
                            height=args.size, seed=args.seed)
     splits = {s: [n for n in scene_names(s) if not args.scenes or n in args.scenes] for s in args.splits}
-    counts = build_dataset(args.out, splits, config, render_threads=args.render_threads)
+    with make_engine(args.ray, args.ray_workers) as engine:
+        counts = build_dataset(args.out, splits, config, render_threads=args.render_threads, engine=engine)
     for split, n in counts.items():
         print(f'{split}: {len(splits[split])} scenes, {n} frames in {args.out / split}')
     return 0
@@ -238,30 +245,16 @@ def _walks(args) -> int:
 
 
 def _nodes(args) -> int:
-    import time
-
-    from tqdm import tqdm
-
-    from essg_perception.factory import make_predictor
     from essg_policy.cache import SceneCache, complete_scenes
-    from essg_policy.detector_nodes import write_detector_edges, write_detector_nodes
+    from essg_policy.detector_nodes import write_scene_nodes
     from essg_sim_bridge.scenes import scene_names
     scenes = complete_scenes(args.cache, args.scenes or scene_names('test'))
     if not scenes:
         print(f'essg detector nodes: no complete cache scenes under {args.cache}', file=sys.stderr)
         return 1
-    builder = _builder(_make(args), 'none')
+    ms = write_scene_nodes(args.cache, scenes, _make(args), name=args.name, predictors=args.predictors)
     caches = [SceneCache.open(args.cache, s) for s in scenes]
-    bar = tqdm(total=sum(c.num_viewpoints for c in caches), desc=f'nodes_{args.name}', unit='viewpoint')
-    t0 = time.perf_counter()
-    for cache in caches:
-        bar.set_postfix_str(cache.scene)
-        write_detector_nodes(cache, builder, name=args.name, progress=bar)
-        for predictor in args.predictors:
-            write_detector_edges(cache, make_predictor(predictor), predictor, args.name)
-    bar.close()
-    n = sum(c.num_viewpoints for c in caches)
-    print(f'{len(caches)} scenes, {n} viewpoints, {1000 * (time.perf_counter() - t0) / max(n, 1):.0f} ms/viewpoint')
+    print(f'{len(caches)} scenes, {sum(c.num_viewpoints for c in caches)} viewpoints, {ms:.0f} ms/viewpoint')
     if args.traverse:
         from essg_policy.detector_nodes import traverse_metrics
         predictor = args.predictors[0]

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from essg_common.engine import add_engine_arguments
+
 HELP = 'the paper\'s table (NoS, P/R/F1 of nodes and edges): policies on the viewpoint cache, or recorded bags'
 
 
@@ -36,8 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-traverse', action='store_true')
     parser.add_argument('--captions', action='store_true',
                         help='also caption every episode as it grows and score it against the reference (issue 9)')
+    parser.add_argument('--budgets', nargs='+', type=int, metavar='STEPS',
+                        help='also the table at these step budgets (e.g. 10 20 30 40; the episodes cut after that '
+                             'many steps) and its plot, F1 against the budget, beside --csv (or --plot)')
+    parser.add_argument('--plot', type=Path, help='--budgets: the PNG (default: beside --csv, or budgets.png)')
     parser.add_argument('--csv', type=Path, help='write the table as CSV here')
     parser.add_argument('--title', default='')
+    add_engine_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,6 +77,7 @@ def _bags(args: argparse.Namespace) -> int:
 
 
 def _cache(args: argparse.Namespace) -> int:
+    from essg_common.engine import EngineError, make_engine
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths
@@ -80,11 +88,12 @@ def _cache(args: argparse.Namespace) -> int:
     min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
     rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked)
     try:
-        table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
-                                   seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
-                                   captions=args.captions, detector=args.detector,
-                                   rules=rules)
-    except (PolicyError, CacheError) as exc:
+        with make_engine(args.ray, args.ray_workers) as engine:
+            table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
+                                       seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
+                                       captions=args.captions, detector=args.detector, rules=rules,
+                                       budgets=args.budgets or (), engine=engine)
+    except (PolicyError, CacheError, EngineError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({_detectors(paths.cache, scenes, args.detector)})'
@@ -99,7 +108,23 @@ def _cache(args: argparse.Namespace) -> int:
     if args.csv:
         table.to_csv(args.csv)
         print(f'CSV: {args.csv}')
+    if args.budgets:
+        _budgets(args, rollouts, table, title)
     return 0
+
+
+def _budgets(args, rollouts, table, title: str) -> None:
+    """Print the budget table, write its CSV beside --csv and the plot of F1 against the budget."""
+    from essg_graph.metrics import ResultsTable
+    from essg_policy.evaluation import budget_plot, budget_table
+    budgets = budget_table(rollouts)
+    print()
+    print(budgets.to_text(f'step budgets {", ".join(map(str, sorted(set(args.budgets))))}: ' + title))
+    ceilings = ResultsTable([r for r in table.results if r.method == 'traverse'])   # the expert: a curve
+    if args.csv:
+        budgets.to_csv(args.csv.with_name(args.csv.stem + '_budgets.csv'))
+    png = args.plot or (args.csv.with_name(args.csv.stem + '_budgets.png') if args.csv else Path('budgets.png'))
+    print(f'plot: {budget_plot(budgets, ceilings, png, title)}')
 
 
 def _detectors(cache, scenes: list[str], name: str) -> str:

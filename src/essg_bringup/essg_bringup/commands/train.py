@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from essg_common.engine import add_engine_arguments
+
 HELP = 'train: viewpoint cache, visual encoder, LSSG GCN, demonstrations, policies (IL / RL / IL+RL)'
 STAGES = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'all')
 VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose')
@@ -30,11 +32,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--demos-per-scene', type=int, default=10)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--render-threads', type=int, default=0,
-                        help='cache: ray-casting threads (0 = all cores; 1 when running two caches side by side)')
+                        help='cache: ray-casting threads (0 = all cores, or one per Ray worker; 1 when running two '
+                             'caches side by side)')
+    add_engine_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen training stage (or every stage in order); return 0."""
+    """Run the chosen training stage (or every stage in order); return 0 (1 when Ray cannot start)."""
+    import sys
+
+    from essg_common.engine import EngineError, make_engine
+    try:
+        with make_engine(args.ray, args.ray_workers) as engine:
+            _stages(args, engine)
+    except EngineError as exc:
+        print(f'essg train: {exc}', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _stages(args: argparse.Namespace, engine) -> None:
     from essg_policy import pipeline as p
     from essg_sim_bridge.scenes import scene_names
     paths = p.Paths(args.data)
@@ -43,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     stages = STAGES[:-1] if args.stage == 'all' else (args.stage,)
     for stage in stages:
         if stage == 'cache':
-            p.stage_cache(everything, paths, render_threads=args.render_threads)
+            p.stage_cache(everything, paths, render_threads=args.render_threads, engine=engine)
         elif stage == 'encoder':
             p.stage_encoder(train, val, paths, epochs=args.encoder_epochs, stride=args.encoder_stride, seed=args.seed)
         elif stage == 'features':
@@ -57,5 +74,4 @@ def run(args: argparse.Namespace) -> int:
         elif stage == 'policy':
             p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
                            il_epochs=args.il_epochs, rl_updates=args.rl_updates,
-                           dagger_rounds=args.dagger_rounds, seed=args.seed)
-    return 0
+                           dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine)

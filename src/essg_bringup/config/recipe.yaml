@@ -1,0 +1,129 @@
+# The recipe of what ships: every stage of `essg reproduce`, with the settings that made the
+# committed checkpoints and the README's tables (README "Results", docs/policy.md, docs/sggen.md).
+# `essg reproduce` runs the stages in this order, then the tables; each one is resumable (its
+# outputs are kept under --data and skipped when present), and `--only NAME` runs one of them.
+# `--quick` applies the `quick:` section: a few scenes and tiny budgets, to prove the chain runs.
+
+scenes:                 # a split of essg_sim_bridge.scenes, or a list of scene names
+  train: train
+  val: val
+  test: test
+
+stages:
+  # viewpoint cache, encoder, GCN, demonstrations (docs/policy.md, "Training on this machine")
+  - {name: cache, run: cache, splits: [train, val, test], render_threads: 0, size: 300}
+  - {name: encoder, run: encoder, epochs: 4, stride: 2}
+  - {name: features, run: features, splits: [train, val, test]}
+  - {name: gcn, run: gcn, epochs: 6, stride: 3}
+  - {name: edges, run: edges, splits: [train, val, test], predictors: [gcn, geometric]}
+  - {name: demos, run: demos, splits: [train, val], per_scene: 10}
+  # policies: ours, the baselines, the Table 2 inputs and the Table 3 training variants
+  - {name: ours, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
+  - {name: ours_dagger3, run: policy, variant: lssg_gssg, tag: dagger3, il: true, rl: true, il_epochs: 30, dagger_rounds: 3, rl_updates: 150}
+  - {name: ours_dagger5, run: policy, variant: lssg_gssg, tag: dagger5, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 150}
+  - {name: lssg_gssg_il_rl, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
+  - {name: lssg_gssg_rl, run: policy, variant: lssg_gssg, il: false, rl: true, rl_updates: 200}
+  - {name: lstm_act_pose, run: policy, variant: lstm_act_pose, il: true, rl: true, il_epochs: 30, rl_updates: 200}
+  - {name: lstm_act_pose_dagger, run: policy, variant: lstm_act_pose, il: true, rl: false, il_epochs: 30, dagger_rounds: 5}
+  - {name: baseline, run: policy, variant: baseline, il: true, rl: true, il_epochs: 30, rl_updates: 200}
+  - {name: baseline_dagger, run: policy, variant: baseline, il: true, rl: false, il_epochs: 30, dagger_rounds: 5}
+  - {name: gssg, run: policy, variant: gssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
+  - {name: lssg, run: policy, variant: lssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
+  # the SGGen detector and its cached nodes (docs/sggen.md)
+  - {name: detector_dataset, run: detector_dataset, splits: [train, val], frames_train: 80, frames_val: 30, size: 300}
+  - {name: detector, run: detector, frame_stride: 2, segment_stride: 1, epochs_merge: 15, epochs_class: 8, class_models: 3}
+  - {name: detector_nodes, run: detector_nodes, splits: [test], predictors: [gcn, geometric]}
+
+tables:
+  # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index
+  - name: table1_relcls
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: relcls}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      Random: random
+      Frontier-based: frontier
+      LSTM+Act+Pose: lstm_act_pose
+      ours (LSSG+GSSG, IL + DAgger + RL): ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
+      Traverse (oracle): traverse
+  - name: table1_relcls_plain
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 0, repeat_blocked: true, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      LSTM+Act+Pose, plain argmax: lstm_act_pose
+      ours, plain argmax: ours
+  - name: table1_sggen
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: sggen}
+    columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
+    rows:
+      Random: random
+      Frontier-based: frontier
+      fixed path (40 steps): fixed
+      ours (LSSG+GSSG, IL + DAgger + RL): ours
+      Traverse (oracle): traverse
+  - name: table1_sggen_plain
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 0, repeat_blocked: true, traverse: false}
+    columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
+    rows:
+      ours, plain argmax: ours
+  - name: table2
+    readme: Table 2
+    evaluate: {split: test, starts: 3, detector: relcls, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      baseline (RGB + action): baseline
+      + GSSG: gssg
+      + LSSG: lssg
+      + LSSG + GSSG: lssg_gssg
+      baseline (RGB + action), IL + 5 DAgger rounds: baseline:dagger
+      + LSSG + GSSG, IL + 5 DAgger rounds: lssg_gssg:dagger5
+  - name: table3
+    readme: Table 3
+    evaluate: {split: test, starts: 3, detector: relcls, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      IL (behaviour cloning): lssg_gssg:il
+      RL (200 updates from scratch): lssg_gssg:rl
+      IL + RL (200 updates): lssg_gssg:il_rl
+      IL + DAgger (3 rounds): lssg_gssg:dagger3
+      IL + DAgger (3 rounds) + RL (150 updates): lssg_gssg:dagger3_rl
+      IL + DAgger (5 rounds): lssg_gssg:dagger5
+      'IL + DAgger (5 rounds) + RL (best of 150 updates: 50)': lssg_gssg:dagger5_rl
+      IL + DAgger (8 rounds): lssg_gssg:dagger
+      'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours)': ours
+  - name: captions
+    readme: Captions
+    evaluate: {split: test, starts: 3, detector: relcls, captions: true, traverse: false}
+    columns: {BLEU: 1, object_recall: 2, relation_recall: 3}
+    rows:
+      Random: random
+      Frontier-based: frontier
+      LSTM+Act+Pose: lstm_act_pose
+      ours: ours
+  - name: budgets
+    readme: Budget curves
+    evaluate: {split: test, starts: 3, detector: relcls, budgets: [10, 20, 30, 40]}
+    columns: {F1_node: 1, F1_edge: 2, F1_node@10: 3, F1_edge@10: 4, F1_node@20: 5, F1_edge@20: 6, F1_node@30: 7, F1_edge@30: 8}
+    rows:
+      Random: random
+      Frontier-based: frontier
+      ours: ours
+      expert (privileged): expert
+      Traverse (oracle): traverse
+
+# --quick: the whole chain on a few small scenes with tiny budgets (a test of the suite runs it)
+quick:
+  scenes: {train: [FloorPlan25, FloorPlan26], val: [FloorPlan25], test: [FloorPlan26]}
+  stages:
+    cache: {size: 64}
+    encoder: {epochs: 1, stride: 8}
+    gcn: {epochs: 1, stride: 4}
+    demos: {per_scene: 2}
+    policy: {il_epochs: 1, rl_updates: 1, dagger_rounds: 1}
+    detector_dataset: {frames_train: 3, frames_val: 2, size: 64}
+    detector: {epochs_merge: 1, epochs_class: 1, class_models: 1, hidden: 16}
+  tables: {starts: 1}

@@ -1,0 +1,134 @@
+"""Episodes as tasks: what training (DAgger, REINFORCE) and evaluation map over (essg_common.engine).
+
+A task names its scene and start and carries its own seed, and its worker opens the scene's cached
+episode itself (kept per process), so the same task gives the same episode here or on any Ray
+worker. Models travel as ``PolicyWeights`` (configuration and weights), sent once per map.
+"""
+from __future__ import annotations
+
+import json
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from essg_graph.fusion import FusionParams
+from essg_policy.cache import SceneCache
+from essg_policy.episode import CachedEpisode
+from essg_policy.models import PolicyConfig, PolicyNet
+from essg_policy.training import ExpertLabeler, Sequence_, rollout
+
+MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's notion of "seen"
+MAX_OPEN_SCENES = 128
+
+
+@dataclass
+class PolicyWeights:
+    """A policy network as a task receives it: its configuration and its weights."""
+
+    config: PolicyConfig
+    state: dict
+
+    @classmethod
+    def of(cls, model: PolicyNet) -> PolicyWeights:
+        """The weights of ``model`` (copied to plain CPU tensors)."""
+        return cls(model.config, {k: v.detach().cpu().clone() for k, v in model.state_dict().items()})
+
+    def model(self) -> PolicyNet:
+        """A network with these weights, in eval mode."""
+        net = PolicyNet(self.config)
+        net.load_state_dict(self.state)
+        return net.eval()
+
+
+@dataclass
+class EpisodeResult:
+    """What a training rollout task returns: the episode's inputs and actions, rewards and final F1s."""
+
+    sequence: Sequence_
+    rewards: list[float]
+    f1_node: float
+    f1_edge: float
+
+
+_OPEN: OrderedDict[tuple, tuple[CachedEpisode, list[frozenset]]] = OrderedDict()
+
+
+def _stamp(directory: Path, names: Sequence[str]) -> tuple:
+    """The modification times of a cache scene's files: an episode opened before they changed is stale."""
+    return tuple((directory / n).stat().st_mtime_ns if (directory / n).exists() else 0 for n in names)
+
+
+def scene_env(cache_root: Path, scene: str, *, predictor: str = 'gcn', detector: str = 'relcls',
+              max_steps: int = 40, fusion: FusionParams | None = None) -> CachedEpisode:
+    """The cached episode of ``scene`` (opened once per process, reopened when its files change)."""
+    return _open(cache_root, scene, predictor, detector, max_steps, fusion)[0]
+
+
+def scene_visible(cache_root: Path, scene: str) -> list[frozenset]:
+    """What the expert counts as seen at each viewpoint of ``scene`` (kept with its episode)."""
+    return _open(cache_root, scene, 'gcn', 'relcls', 40, None)[1]
+
+
+def _open(cache_root, scene, predictor, detector, max_steps, fusion):
+    root = Path(cache_root) / scene
+    files = ('meta.json', 'features.npy', f'edges_{predictor}.npz', f'nodes_{detector}.npz',
+             f'edges_{detector}_{predictor}.npz')
+    key = (str(root), predictor, detector, max_steps, repr(fusion), _stamp(root, files))
+    if key not in _OPEN:
+        cache = SceneCache.open(cache_root, scene)
+        _OPEN[key] = (CachedEpisode(cache, predictor=predictor, detector=detector, max_steps=max_steps,
+                                    fusion=fusion), visible_sets(cache))
+        while len(_OPEN) > MAX_OPEN_SCENES:
+            _OPEN.popitem(last=False)
+    _OPEN.move_to_end(key)
+    return _OPEN[key]
+
+
+def visible_sets(cache: SceneCache) -> list[frozenset]:
+    """What the expert counts as seen at each viewpoint (the RelCls detector's threshold)."""
+    return [frozenset(cache.visible(v, MIN_PIXELS)) for v in range(cache.num_viewpoints)]
+
+
+def num_viewpoints(cache_root: Path, scene: str) -> int:
+    """The number of cached viewpoints of ``scene``, from its meta.json alone."""
+    return len(json.loads((Path(cache_root) / scene / 'meta.json').read_text())['viewpoints'])
+
+
+def episode_seed(*parts: int) -> int:
+    """A seed for one episode from integers that name it (run seed, round or update, scene, start)."""
+    return int(np.random.SeedSequence([int(p) % (2 ** 32) for p in parts]).generate_state(1)[0])
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """torch with one thread inside: a batch-1 rollout gains nothing from more, and one thread makes its
+    sums the same in this process and in a one-CPU Ray worker."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def dagger_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, beta: float,
+                   seed: int) -> Sequence_:
+    """One DAgger episode: the model acts (the expert with probability ``beta``), the expert labels every step."""
+    env = scene_env(cache_root, scene)
+    label = ExpertLabeler(env.cache.transitions, scene_visible(cache_root, scene))
+    with one_thread():
+        return rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), expert=label, beta=beta)[0]
+
+
+def policy_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, seed: int,
+                   greedy: bool = False, max_steps: int = 40) -> EpisodeResult:
+    """One episode of the model (sampled, or greedy for validation): inputs, actions, rewards, final F1s."""
+    env = scene_env(cache_root, scene, max_steps=max_steps)
+    with one_thread():
+        seq, rewards = rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), greedy=greedy)
+    return EpisodeResult(seq, rewards, env.metrics.f1_node, env.metrics.f1_edge)
