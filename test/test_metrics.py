@@ -153,3 +153,27 @@ def test_bad_rules_are_named():
         MatchRule('nearest')
     with pytest.raises(MetricsError, match='margin'):
         MatchRule(margin=-1)
+
+
+def _f1(value: float) -> GraphMetrics:
+    return GraphMetrics(value, value, value, value, value, value, 0, 0, 0, 0, 0, 0)
+
+
+def test_bootstrap_intervals_resample_scenes_and_pair_the_episodes_of_two_methods():
+    table = ResultsTable()
+    for s, level in enumerate([0.3, 0.5, 0.7, 0.9]):      # scenes differ a lot, the two methods by 0.05 everywhere
+        for k in range(3):
+            table.add('a', 10, _f1(level + 0.01 * k), f'scene{s}')
+            table.add('b', 12, _f1(level + 0.01 * k + 0.05), f'scene{s}')
+    table.add('c', 10, _f1(0.5), 'scene0')
+    low, high = table.intervals('a')['F1_node']
+    assert low < table.summary()['a']['F1_node'] < high and high - low > 0.2      # the scenes' spread
+    mean, dlow, dhigh = table.difference('b', 'a')['F1_edge']
+    assert mean == pytest.approx(0.05) and dlow == pytest.approx(0.05) and dhigh == pytest.approx(0.05)
+    assert table.difference('b', 'a')['NoS'][0] == pytest.approx(2.0)
+    assert table.intervals('c')['F1_node'] == (0.5, 0.5)
+    with pytest.raises(MetricsError, match='not paired'):
+        table.difference('c', 'a')
+    text = table.intervals_text(versus='a')
+    assert '0.050 ±0.000' in next(line for line in text.splitlines() if line.startswith('b - a'))
+    assert 'not paired' in next(line for line in text.splitlines() if line.startswith('c - a'))

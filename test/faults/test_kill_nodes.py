@@ -258,7 +258,9 @@ def test_the_demo_respawns_its_nodes_and_keeps_the_graph(tmp_path):
                                              env=env) as graph:
         graph.wait_ready()
         graph.reset()
-        plan = {2: 'perception', 4: 'global_graph', 6: 'captioner'}
+        # global_graph last: the harness sees its respawned process's graphs only once discovery has matched
+        # them, later than the policy may; a kill planned after it could miss the episode's end
+        plan = {2: 'captioner', 4: 'perception', 6: 'global_graph'}
 
         def on_step(step):
             for at, name in plan.items():

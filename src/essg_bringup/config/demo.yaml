@@ -69,6 +69,7 @@ nodes:
       - {publish_empty_deltas: true}
   - package: essg_bringup
     executable: recorder
+    compose: false              # --compose: the bag keeps its own process (a crash elsewhere cannot lose it)
     # the bag is the demo's record of the whole episode: when the recorder dies the launch ends
     # (exit 128 + signal); its bag reads up to the last flushed chunk (docs/recording.md)
     required: true

@@ -76,6 +76,7 @@ nodes:
       - ../../../ros2_ws/params/captioner.yaml
   - package: essg_bringup
     executable: recorder
+    compose: false              # --compose: the bag keeps its own process (a crash elsewhere cannot lose it)
     required: false                 # the graph goes on if the recorder stops (disk full, ...)
     # respawned into a new bag (the default bag_name '' is essg_<date>_<time>); with a fixed
     # bag_name the new recorder refuses to overwrite the old bag and stays stopped (reported)

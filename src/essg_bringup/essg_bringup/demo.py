@@ -88,6 +88,7 @@ class DemoConfig:
     up_timeout: float = 120.0        # s for the nodes to come up and wire
     step_timeout: float = 60.0       # s without a new step before the episode counts as stalled
     progress: bool = True            # a progress bar on stderr
+    compose: bool = False            # the graph's nodes in one component container (the recorder apart)
 
 
 @dataclass
@@ -190,7 +191,8 @@ class DemoGraph:
 
     # lifecycle -------------------------------------------------------------------------------
     def __enter__(self) -> DemoGraph:
-        self.launch = Launcher(self.launch_config, sink=self.sink, env=self.env, up_timeout=self.config.up_timeout)
+        self.launch = Launcher(self.launch_config, sink=self.sink, env=self.env, up_timeout=self.config.up_timeout,
+                               compose=self.config.compose)
         self.launch.start()
         return self
 

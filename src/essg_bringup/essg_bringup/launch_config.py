@@ -71,6 +71,7 @@ class NodeSpec:
     respawn: bool = False
     respawn_delay: float = 0.0
     respawn_max_retries: int = 3
+    compose: bool = True    # with --compose: in the container (False: its own process all the same)
 
     @property
     def fqn(self) -> str:
@@ -177,7 +178,7 @@ def _node(path: Path, raw: Any, common: list, index: int) -> NodeSpec:
         raise LaunchConfigError(f'{where}: must be a mapping')
     unknown = set(raw) - {'package', 'executable', 'cmd', 'name', 'namespace', 'parameters',
                           'remappings', 'arguments', 'env', 'required', 'respawn', 'respawn_delay',
-                          'respawn_max_retries'}
+                          'respawn_max_retries', 'compose'}
     if unknown:
         raise LaunchConfigError(f'{where}: unknown keys {sorted(unknown)}')
     cmd = [str(c) for c in raw.get('cmd') or []]
@@ -197,7 +198,8 @@ def _node(path: Path, raw: Any, common: list, index: int) -> NodeSpec:
                     respawn=_flag(raw.get('respawn', False), f'{where}: respawn'),
                     respawn_delay=_number(raw.get('respawn_delay', 0.0), f'{where}: respawn_delay', float, 0),
                     respawn_max_retries=_number(raw.get('respawn_max_retries', 3), f'{where}: respawn_max_retries',
-                                                int, -1))
+                                                int, -1),
+                    compose=_flag(raw.get('compose', True), f'{where}: compose'))
     for entry in list(common) + list(raw.get('parameters') or []):
         if isinstance(entry, dict):
             spec.inline_params.update(entry)

@@ -18,6 +18,7 @@ graph there, so a respawned global_graph continues with it (docs/fusion.md).
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -48,6 +49,9 @@ class LaunchError(EssgBringupError):
     def __init__(self, message: str, exit_code: int = 0):
         super().__init__(message)
         self.exit_code = exit_code
+
+
+CONTAINER = 'container'   # the process name of the composed nodes (--compose)
 
 
 def find_executable(package: str, executable: str) -> Path:
@@ -133,8 +137,10 @@ class Launcher:
     """
 
     def __init__(self, config: LaunchConfig, *, sink: TextIO | None = sys.stdout,
-                 env: Mapping[str, str] | None = None, up_timeout: float = 60.0):
+                 env: Mapping[str, str] | None = None, up_timeout: float = 60.0, compose: bool = False):
         self.config = config
+        self.compose = compose
+        self._container: NodeSpec | None = None
         self.sink = sink
         self.env = dict(os.environ if env is None else env)
         self.up_timeout = up_timeout
@@ -169,27 +175,61 @@ class Launcher:
                 pass
 
     def spec(self, name: str) -> NodeSpec:
-        """The launch file's entry of node ``name``."""
+        """The launch file's entry of node ``name`` (or of the container, with --compose)."""
+        if self._container is not None and name == self._container.name:
+            return self._container
         return next(s for s in self.config.nodes if s.name == name)
 
+    def composed(self) -> list[NodeSpec]:
+        """The nodes that run in the container: with ``compose``, every node but those marked ``compose:
+        false`` and those started by a command line or with arguments of their own."""
+        if not self.compose:
+            return []
+        return [s for s in self.config.nodes if s.compose and not s.cmd and not s.arguments]
+
     def start(self) -> None:
-        """Start every node of the launch file as its own process (does not wait for them to come up)."""
+        """Start every node of the launch file as its own process, or the composed ones in one container
+        process (does not wait for them to come up)."""
         param_dir = Path(self._tmp.name)
         self.state_dir.mkdir(parents=True, exist_ok=True)
         for spec in self.config.nodes:
             env = dict(self.env)
             env.update(spec.env)
             self._commands[spec.name] = (node_command(spec, param_dir), env)
-        for spec in self.config.nodes:
+        inside = self.composed()
+        specs = [s for s in self.config.nodes if s not in inside]
+        if inside:
+            self._container = self._container_spec(inside)
+            specs.insert(0, self._container)
+        for spec in specs:
             cmd, env = self._commands[spec.name]
             proc = ManagedProcess(spec.name, cmd, env=env, sink=self.sink).start()
             self.processes.append(proc)
             what = f'{spec.package}/{spec.executable}' if not spec.cmd else ' '.join(spec.cmd)
+            if spec is self._container:
+                what = 'component container: ' + ', '.join(s.name for s in inside)
             extra = f', respawn after {spec.respawn_delay:g} s, at most {_times(spec.respawn_max_retries)}' \
                 if spec.respawn else ''
             self.log(f'started {spec.fqn} ({what}) pid {proc.pid}{extra}')
         if any(s.respawn for s in self.config.nodes):
             self.log(f'node state ({STATE_ENV}, kept across respawns): {self.state_dir}')
+
+    def _container_spec(self, inside: list[NodeSpec]) -> NodeSpec:
+        """The container process of the composed nodes: each node's own --ros-args, as node-local arguments.
+
+        It is one process: when it dies every node in it dies, so it is never respawned, and it is
+        required when one of its nodes is.
+        """
+        entries, env = [], dict(self.env)
+        for spec in inside:
+            cmd, node_env = self._commands[spec.name]
+            entries.append({'name': spec.name, 'package': spec.package, 'executable': spec.executable,
+                            'ros_args': cmd[cmd.index('--ros-args'):]})
+            env.update(node_env)
+        name = CONTAINER
+        self._commands[name] = ([sys.executable, '-m', 'essg_bringup.container', json.dumps(entries)], env)
+        return NodeSpec(package='essg_bringup', executable='container', name=name,
+                        required=any(s.required for s in inside))
 
     def wait_until_up(self) -> None:
         """Block until every node appears in the ROS graph; raise if one dies or times out."""

@@ -9,6 +9,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from essg_common.components import Component
 from essg_common.errors import ConfigError
 
 N = TypeVar('N', bound=Node)
@@ -40,3 +41,9 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def run_component(component: Component, args: list[str] | None = None) -> int:
+    """``run_node`` of a node module's ``COMPONENT``: the node alone in this process."""
+    return run_node(component.make, component.name, config_errors=component.config_errors,
+                    on_exit=component.on_exit, args=args)

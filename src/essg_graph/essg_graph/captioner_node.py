@@ -19,9 +19,10 @@ from dataclasses import dataclass
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES
 from essg_graph.captioning import Captioner, CaptionError, validate_graph
@@ -78,8 +79,8 @@ def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
 class CaptionerNode(Node):
     """essg/global_graph + essg/graph_update -> essg/caption_delta + essg/caption."""
 
-    def __init__(self) -> None:
-        super().__init__('captioner')
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('captioner', **node_kwargs)
         p = declare_params(self, CaptionerParams)
         self.publish_empty = p.publish_empty_deltas
         self.captioner = Captioner(comparisons=p.comparisons, max_relation_sentences=p.max_relation_sentences or None)
@@ -162,9 +163,12 @@ class CaptionerNode(Node):
             self.get_logger().info(f'episode {self.episode} step {graph.step}: {" ".join(sentences)}')
 
 
+COMPONENT = Component(CaptionerNode, 'captioner', config_errors=(EssgError,))
+
+
 def main(args=None) -> int:
     """Run the captioner node until shutdown; return the process exit status."""
-    return run_node(CaptionerNode, 'captioner', config_errors=(EssgError,), args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

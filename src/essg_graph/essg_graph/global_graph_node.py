@@ -41,9 +41,10 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
 from essg_common.throttle import ReasonThrottle
@@ -120,8 +121,8 @@ def save_target(output_dir: Path, requested: str, format_: str, episode: int, st
 class GlobalGraphNode(Node):
     """Fuses local graphs into the global one; publishes it, its updates and markers; serves it."""
 
-    def __init__(self):
-        super().__init__('global_graph')
+    def __init__(self, **node_kwargs):
+        super().__init__('global_graph', **node_kwargs)
         p = declare_params(self, GlobalGraphParams)
         markers = declare_params(self, MarkerParams, prefix='markers.')
         self.params = declare_params(self, FusionParams, prefix='fusion.')
@@ -448,10 +449,15 @@ def _reason_key(reason: str) -> str:
     return re.sub(r'[-+]?\d[\d.eE+-]*', '#', reason)
 
 
+COMPONENT = Component(GlobalGraphNode,
+                      'global_graph',
+                      config_errors=(EssgError,),
+                      on_exit=GlobalGraphNode.on_shutdown)
+
+
 def main(args=None) -> int:
     """Run the global graph node until shutdown; return the process exit status."""
-    return run_node(GlobalGraphNode, 'global_graph', config_errors=(EssgError,), args=args,
-                    on_exit=GlobalGraphNode.on_shutdown)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

@@ -306,3 +306,74 @@ class ResultsTable:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             Path(path).write_text(text)
         return text
+
+    def intervals(self, method: str, *, draws: int = 2000, level: float = 0.95,
+                  seed: int = 0) -> dict[str, tuple[float, float]]:
+        """A percentile bootstrap interval of each column's mean for ``method``.
+
+        Scenes are resampled, not episodes: the starts of one scene share its layout and objects, so
+        resampling episodes alone would make the intervals too narrow.
+        """
+        return _scene_bootstrap(self._by_scene(method), draws, level, seed)
+
+    def difference(self, method: str, versus: str, *, draws: int = 2000, level: float = 0.95,
+                   seed: int = 0) -> dict[str, tuple[float, float, float]]:
+        """``method`` − ``versus`` per column, paired episode by episode (the k-th episode of a scene of each
+        from the same start, as ``evaluate`` adds them): (mean, low, high), scenes resampled."""
+        a, b = self._by_scene(method), self._by_scene(versus)
+        if [len(x) for x in a.values()] != [len(b.get(s, ())) for s in a]:
+            raise MetricsError(f'{method} and {versus} do not have the same episodes per scene: not paired')
+        paired = {s: a[s] - b[s] for s in a}
+        mean = np.concatenate(list(paired.values())).mean(axis=0)
+        ci = _scene_bootstrap(paired, draws, level, seed)
+        return {c: (float(mean[i]), *ci[c]) for i, c in enumerate(TABLE_COLUMNS)}
+
+    def _by_scene(self, method: str) -> dict[str, np.ndarray]:
+        rows: dict[str, list] = {}
+        for r in self.results:
+            if r.method == method:
+                rows.setdefault(r.scene, []).append([r.steps] + [getattr(r.metrics, a) for a in _METRIC_OF.values()])
+        if not rows:
+            raise MetricsError(f'no episodes of {method!r}')
+        return {s: np.asarray(v, np.float64) for s, v in rows.items()}
+
+    def intervals_text(self, title: str = '', *, draws: int = 2000, versus: str | None = None) -> str:
+        """The table's means with their 95 % intervals ('mean ±half-width'); with ``versus``, each other
+        method's paired difference from it and its interval (a difference whose interval holds 0 is noise)."""
+        width = max([len(m) for m in self.methods()] + [6]) + (len(versus) + 3 if versus else 0)
+        head = f'{"method":<{width}}  ' + ' '.join(f'{c:>14}' for c in TABLE_COLUMNS)
+        lines = [title] if title else []
+        lines += [head, '-' * len(head)]
+        for method, row in self.summary().items():
+            ci = self.intervals(method, draws=draws)
+            lines.append(f'{method:<{width}}  ' + ' '.join(_pm(row[c], *ci[c]) for c in TABLE_COLUMNS))
+        if versus:
+            for method in self.methods():
+                if method in (versus, 'traverse'):
+                    continue
+                label = f'{method + " - " + versus:<{width}}  '
+                try:
+                    d = self.difference(method, versus, draws=draws)
+                except MetricsError:
+                    lines.append(label + 'not paired (other episodes)')
+                    continue
+                lines.append(label + ' '.join(_pm(*d[c]) for c in TABLE_COLUMNS))
+        return '\n'.join(lines)
+
+
+def _pm(mean: float, low: float, high: float) -> str:
+    """'0.864 ±0.012' (the larger side of an asymmetric interval), 14 wide."""
+    half = max(mean - low, high - mean)
+    digits = 1 if abs(mean) >= 10 else 3
+    return f'{mean:>7.{digits}f} ±{half:<5.{digits}f}'.rjust(14)
+
+
+def _scene_bootstrap(by_scene: dict[str, np.ndarray], draws: int, level: float,
+                     seed: int) -> dict[str, tuple[float, float]]:
+    """Percentile intervals of the column means over episodes, scenes drawn with replacement."""
+    sums = np.stack([v.sum(axis=0) for v in by_scene.values()])
+    counts = np.array([len(v) for v in by_scene.values()], np.float64)
+    pick = np.random.default_rng(seed).integers(0, len(counts), size=(draws, len(counts)))
+    means = sums[pick].sum(axis=1) / counts[pick].sum(axis=1)[:, None]
+    low, high = np.percentile(means, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    return {c: (float(low[i]), float(high[i])) for i, c in enumerate(TABLE_COLUMNS)}

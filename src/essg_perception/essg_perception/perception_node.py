@@ -21,9 +21,10 @@ from sensor_msgs.msg import PointCloud2, RegionOfInterest
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, SENSOR, UPDATES, keep_last
 from essg_common.throttle import ReasonThrottle
@@ -52,8 +53,8 @@ class PerceptionNodeParams(Config):
 class PerceptionNode(Node):
     """RGBDFrame -> detector -> object clouds -> local scene graph (+ detections, semantic cloud)."""
 
-    def __init__(self):
-        super().__init__('perception')
+    def __init__(self, **node_kwargs):
+        super().__init__('perception', **node_kwargs)
         p = self.params = declare_params(self, PerceptionParams)
         n = self.node_params = declare_params(self, PerceptionNodeParams)
         try:
@@ -202,10 +203,15 @@ def _label_colours() -> np.ndarray:
     return rng.integers(40, 255, size=(len(CLASS_INDEX), 3)).astype(np.uint8)
 
 
+COMPONENT = Component(PerceptionNode,
+                      'perception',
+                      config_errors=(EssgError,),
+                      on_exit=lambda node: node.get_logger().info(node.stats.summary()))
+
+
 def main(args=None) -> int:
     """Run the perception node until shutdown; return the process exit status."""
-    return run_node(PerceptionNode, 'perception', config_errors=(EssgError,),
-                    on_exit=lambda node: node.get_logger().info(node.stats.summary()), args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

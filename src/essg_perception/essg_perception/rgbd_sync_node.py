@@ -37,9 +37,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_srvs.srv import Trigger
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import FRAMES, LATCHED, keep_last
 from essg_common.tf import TF_QOS, TF_STATIC_QOS, TransformBuffer, TransformError
@@ -281,11 +282,15 @@ class RgbdSyncNode(Node):
                                    f'{s["pending"]} waiting')
 
 
+COMPONENT = Component(RgbdSyncNode,
+                      'rgbd_sync: invalid parameters',
+                      config_errors=(EssgError,),
+                      on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'))
+
+
 def main(args=None) -> int:
     """Run the rgbd_sync node until shutdown; return the process exit status."""
-    return run_node(RgbdSyncNode, 'rgbd_sync: invalid parameters', config_errors=(EssgError,),
-                    on_exit=lambda node: node.get_logger().info(f'final counts: {json.dumps(node.stats())}'),
-                    args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

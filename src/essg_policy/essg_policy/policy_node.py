@@ -20,10 +20,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
+from essg_common.components import Component
 from essg_common.compute import limit_compute_threads
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
 from essg_common.share import package_root, share_dir
@@ -90,8 +91,8 @@ def load_named_policy(name: str, models: Path, sample: bool = False, rules: Acti
 class PolicyNode(Node):
     """Frame, local and global graph of a step in; the next action, goal and stop decision out."""
 
-    def __init__(self):
-        super().__init__('policy')
+    def __init__(self, **node_kwargs):
+        super().__init__('policy', **node_kwargs)
         p = self.params = declare_params(self, PolicyParams)
         limit_compute_threads(p.compute_threads)
         models = Path(p.models_dir) if p.models_dir else default_models_dir()
@@ -301,9 +302,12 @@ class PolicyNode(Node):
         return goal
 
 
+COMPONENT = Component(PolicyNode, 'policy', config_errors=(EssgError, OSError))
+
+
 def main(args=None) -> int:
     """Run the policy node until shutdown; return the process exit status."""
-    return run_node(PolicyNode, 'policy', config_errors=(EssgError, OSError), args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

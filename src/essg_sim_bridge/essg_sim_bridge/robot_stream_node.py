@@ -29,10 +29,11 @@ from sensor_msgs.msg import CameraInfo, Image, RegionOfInterest
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
 from essg_common.files import atomic_write
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import SENSOR
 from essg_common.tf import TransformPublisher
@@ -98,8 +99,8 @@ class RobotStreamParams(Config):
 class RobotStreamNode(Node):
     """Publishes a simulated robot's camera, depth, camera info and odometry at camera rate."""
 
-    def __init__(self):
-        super().__init__('robot_stream')
+    def __init__(self, **node_kwargs):
+        super().__init__('robot_stream', **node_kwargs)
         p = self.p = declare_params(self, RobotStreamParams)
         config = p.stream_config()
         started = time.perf_counter()
@@ -235,10 +236,12 @@ def _time(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+COMPONENT = Component(RobotStreamNode, 'robot_stream', config_errors=(EssgError,), on_exit=lambda node: node.stop())
+
+
 def main(args=None) -> int:
     """Run the robot stream node until shutdown; return the process exit status."""
-    return run_node(RobotStreamNode, 'robot_stream', config_errors=(EssgError,), on_exit=lambda node: node.stop(),
-                    args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

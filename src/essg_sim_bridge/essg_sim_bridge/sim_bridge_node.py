@@ -25,9 +25,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
-from essg_common.node_runner import run_node
+from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, SENSOR
 from essg_common.tf import TransformPublisher
@@ -337,10 +338,15 @@ class SimBridge(Node):
         self._tf.send([base_transform(obs, stamp, p.frame_id, p.base_frame, self.sim.scene.floor_z)])
 
 
+COMPONENT = Component(SimBridge,
+                      'sim_bridge: invalid parameters',
+                      config_errors=(EssgError,),
+                      on_exit=lambda node: node.sim.close())
+
+
 def main(args=None) -> int:
     """Run the sim_bridge node until shutdown; return the process exit status."""
-    return run_node(SimBridge, 'sim_bridge: invalid parameters', config_errors=(EssgError,),
-                    on_exit=lambda node: node.sim.close(), args=args)
+    return run_component(COMPONENT, args)
 
 
 if __name__ == '__main__':

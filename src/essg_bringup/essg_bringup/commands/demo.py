@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--up-timeout', type=float, default=120.0,
                         help='seconds for the nodes to come up and wire (default 120)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument('--compose', action='store_true',
+                        help='the graph\'s nodes in one component container process (one executor; the recorder '
+                             'keeps its own): starts faster, docs/launch.md')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
                         detector=args.detector,
                         out=args.out, max_steps=args.max_steps, width=args.width, height=args.height,
                         use_sim_time=not args.wall_time, up_timeout=args.up_timeout,
-                        step_timeout=args.step_timeout, progress=not args.no_progress)
+                        step_timeout=args.step_timeout, progress=not args.no_progress, compose=args.compose)
     try:
         result = run_demo(config)
     except (DemoError, LaunchConfigError, EpisodeBagError, ReportError) as exc:

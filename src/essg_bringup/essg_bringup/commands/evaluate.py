@@ -42,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='also the table at these step budgets (e.g. 10 20 30 40; the episodes cut after that '
                              'many steps) and its plot, F1 against the budget, beside --csv (or --plot)')
     parser.add_argument('--plot', type=Path, help='--budgets: the PNG (default: beside --csv, or budgets.png)')
+    parser.add_argument('--ci', action='store_true',
+                        help='also every mean with its 95 %% bootstrap interval (scenes resampled, 2000 draws), and '
+                             'each policy\'s paired difference from --versus')
+    parser.add_argument('--versus', default='frontier', help='--ci: the policy the others are compared with')
     parser.add_argument('--csv', type=Path, help='write the table as CSV here')
     parser.add_argument('--title', default='')
     add_engine_arguments(parser)
@@ -108,9 +112,29 @@ def _cache(args: argparse.Namespace) -> int:
     if args.csv:
         table.to_csv(args.csv)
         print(f'CSV: {args.csv}')
+    if args.ci:
+        versus = args.versus if args.versus in table.methods() else None
+        print()
+        print(table.intervals_text('95 % bootstrap intervals (scenes resampled); "a - b": paired differences',
+                                   versus=versus))
+        if args.csv:
+            _intervals_csv(table, args.csv.with_name(args.csv.stem + '_ci.csv'), versus)
     if args.budgets:
         _budgets(args, rollouts, table, title)
     return 0
+
+
+def _intervals_csv(table, path: Path, versus: str | None) -> None:
+    """method, column, mean, low, high: the intervals of every mean and of every difference from ``versus``."""
+    lines = ['method,column,mean,low,high']
+    for method, row in table.summary().items():
+        for column, (low, high) in table.intervals(method).items():
+            lines.append(f'{method},{column},{row[column]:.6f},{low:.6f},{high:.6f}')
+        if versus and method not in (versus, 'traverse'):
+            for column, (mean, low, high) in table.difference(method, versus).items():
+                lines.append(f'{method} - {versus},{column},{mean:.6f},{low:.6f},{high:.6f}')
+    path.write_text('\n'.join(lines) + '\n')
+    print(f'intervals: {path}')
 
 
 def _budgets(args, rollouts, table, title: str) -> None:
@@ -120,6 +144,8 @@ def _budgets(args, rollouts, table, title: str) -> None:
     budgets = budget_table(rollouts)
     print()
     print(budgets.to_text(f'step budgets {", ".join(map(str, sorted(set(args.budgets))))}: ' + title))
+    if args.ci:
+        print(budgets.intervals_text('step budgets, 95 % bootstrap intervals (scenes resampled)'))
     ceilings = ResultsTable([r for r in table.results if r.method == 'traverse'])   # the expert: a curve
     if args.csv:
         budgets.to_csv(args.csv.with_name(args.csv.stem + '_budgets.csv'))

@@ -16,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='seconds to wait for every node to appear in the ROS graph (default 60)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='shut down after this many seconds (default: run until Ctrl-C)')
+    parser.add_argument('--compose', action='store_true',
+                        help='run the nodes in one component container process (one executor) instead of one '
+                             'process each; nodes marked "compose: false" keep their own (docs/launch.md)')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         config = load(resolve_launch_file(args.file), parse_overrides(args.overrides))
-        with Launcher(config, up_timeout=args.up_timeout) as launch:
+        with Launcher(config, up_timeout=args.up_timeout, compose=args.compose) as launch:
             launch.wait_until_up()
             return launch.spin(timeout=args.timeout)
     except LaunchError as exc:
