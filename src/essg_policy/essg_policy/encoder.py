@@ -1,4 +1,4 @@
-"""The visual encoder of the policy: a ResNet-18 of torchvision's blocks, trained on the simulator's frames.
+"""The visual encoder of the policy: a ResNet-18 (torchvision's block topology), trained on the simulator's frames.
 
 No pretrained weights can be downloaded here, so the ResNet is trained from scratch on the
 training floorplans' frames with a multi-label task: which object classes are visible (at
@@ -30,13 +30,37 @@ MEAN = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
 STD = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
 
 
+class BasicBlock(nn.Module):
+    """ResNet's basic block: two 3x3 convolutions and a shortcut (a 1x1 ``downsample`` where the shape changes).
+
+    The topology, parameter names and operation order of torchvision's ``BasicBlock``, so its state
+    dicts load and its outputs are the same bits, written here because importing torchvision costs
+    ~3 s of start-up (its ops pull in torch._dynamo) for three layers.
+    """
+
+    def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: nn.Module | None = None):
+        super().__init__()
+        self.conv1 = nn.Conv2d(inplanes, planes, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(planes)
+        self.relu = nn.ReLU(inplace=True)
+        self.conv2 = nn.Conv2d(planes, planes, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(planes)
+        self.downsample = downsample
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """relu(bn2(conv2(relu(bn1(conv1(x))))) + shortcut(x))."""
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        out += x if self.downsample is None else self.downsample(x)
+        return self.relu(out)
+
+
 def resnet18_trunk(widths: tuple[int, ...] = WIDTHS) -> nn.Sequential:
-    """ResNet-18 (torchvision's BasicBlock, 2 blocks per stage) with the given stage widths, pooled."""
-    from torchvision.models.resnet import BasicBlock, conv1x1  # noqa: PLC0415  heavy: torch
+    """ResNet-18 (basic blocks, 2 per stage) with the given stage widths, pooled."""
 
     def stage(inplanes: int, planes: int, stride: int) -> nn.Sequential:
         down = None if stride == 1 and inplanes == planes else nn.Sequential(
-            conv1x1(inplanes, planes, stride), nn.BatchNorm2d(planes))
+            nn.Conv2d(inplanes, planes, 1, stride, bias=False), nn.BatchNorm2d(planes))
         return nn.Sequential(BasicBlock(inplanes, planes, stride, down), BasicBlock(planes, planes))
 
     layers = [nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),

@@ -1,0 +1,64 @@
+"""The policy's visual encoder: our ResNet-18 blocks are torchvision's, bit for bit, without importing it."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import torch
+from torch import nn
+
+from essg_policy.encoder import WIDTHS, load_encoder, resnet18_trunk
+
+
+def torchvision_trunk(widths=WIDTHS) -> nn.Sequential:
+    """The trunk as it was built from torchvision's BasicBlock (before essg_policy had its own)."""
+    from torchvision.models.resnet import BasicBlock, conv1x1
+
+    def stage(inplanes, planes, stride):
+        down = None if stride == 1 and inplanes == planes else nn.Sequential(
+            conv1x1(inplanes, planes, stride), nn.BatchNorm2d(planes))
+        return nn.Sequential(BasicBlock(inplanes, planes, stride, down), BasicBlock(planes, planes))
+
+    layers = [nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
+              nn.MaxPool2d(3, 2, 1)]
+    inplanes = widths[0]
+    for i, planes in enumerate(widths):
+        layers.append(stage(inplanes, planes, 1 if i == 0 else 2))
+        inplanes = planes
+    return nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
+
+
+def test_the_trunk_is_torchvisions_resnet18_to_the_bit():
+    torch.manual_seed(3)
+    ours = resnet18_trunk()
+    torch.manual_seed(3)
+    theirs = torchvision_trunk()
+    # same parameters in the same order, drawn from the seeded generator in the same order (training reproduces)
+    mine, ref = ours.state_dict(), theirs.state_dict()
+    assert list(mine) == list(ref)
+    assert all(torch.equal(mine[k], ref[k]) for k in ref)
+    x = torch.from_numpy(np.random.default_rng(0).normal(size=(4, 3, 64, 64)).astype(np.float32))
+    for mode in (True, False):          # batch statistics (training) and running statistics (eval)
+        ours.train(mode)
+        theirs.train(mode)
+        with torch.no_grad():
+            assert torch.equal(ours(x), theirs(x))
+
+
+def test_the_policy_node_loads_the_shipped_encoder_without_torchvision():
+    # what the policy node imports and loads before it is up
+    code = ('import sys; from essg_policy.policy_node import default_models_dir, load_encoder; '
+            'load_encoder(default_models_dir() / "encoder.pt"); print("torchvision" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == 'False'
+
+
+def test_the_shipped_encoder_loads_into_the_trunk():
+    from essg_policy.policy_node import default_models_dir
+    model = load_encoder(default_models_dir() / 'encoder.pt')
+    thumbs = np.random.default_rng(1).integers(0, 256, size=(2, 96, 96, 3), dtype=np.uint8)
+    with torch.no_grad():
+        features = model.features(thumbs)
+    assert features.shape == (2, 128) and torch.isfinite(features).all()
