@@ -103,3 +103,33 @@ def test_l_shaped_counter_leaves_the_corner_free():
                  key=lambda o: abs(o.box.center[0]) + abs(o.box.center[1]))
     pieces = counter_pieces(load_scene('FloorPlan1'), island)
     assert len(pieces) == 1 and np.allclose(pieces[0].size[:2], island.box.size[:2], atol=0.06)
+
+
+def test_the_per_scene_metadata_cache_gives_the_same_scene_without_the_whole_file(tmp_path, monkeypatch):
+    import json
+    import subprocess
+    import sys
+
+    from essg_sim_bridge import scenes as S
+    monkeypatch.setenv(S.CACHE_ENV, str(tmp_path / 'cache'))
+    expected = S.load_metadata()['kitchens'][25]            # FloorPlan26, from the whole file
+    assert S.scene_metadata('FloorPlan26') == expected       # the first call writes the cache
+    folder = S.metadata_cache_dir()
+    assert (folder / 'complete').exists() and len(list(folder.glob('*.json'))) == 195
+    # a fresh process reads its scene alone: the 43 MB file is never parsed
+    code = ('from essg_sim_bridge import scenes as S; s = S.load_scene("FloorPlan26"); '
+            'print(S.load_metadata.cache_info().currsize, len(s.objects))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ['0', str(len(load_scene('FloorPlan26').objects))]
+    # a damaged entry is not trusted: the whole file decides, and the entry is written again
+    (folder / 'kitchens_25.json').write_text('{"truncated')
+    assert S.scene_metadata('FloorPlan26') == expected
+    assert json.loads((folder / 'kitchens_25.json').read_text()) == expected
+
+
+def test_an_unwritable_metadata_cache_falls_back_to_the_whole_file(tmp_path, monkeypatch):
+    from essg_sim_bridge import scenes as S
+    (tmp_path / 'a_file').write_text('')
+    monkeypatch.setenv(S.CACHE_ENV, str(tmp_path / 'a_file'))   # no folder can be made below a file
+    assert S.scene_metadata('FloorPlan401') == S.load_metadata()['bathrooms'][0]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import hashlib
 import json
 import math
 import os
@@ -38,6 +39,7 @@ from essg_graph.scene_graph import Box3D
 from essg_sim_bridge.errors import EssgSimBridgeError
 
 METADATA_ENV = 'ESSG_SCENE_METADATA'  # overrides the path of the metadata JSON
+CACHE_ENV = 'ESSG_CACHE_DIR'          # where derived files are cached (default ~/.cache/essg)
 
 ROOM_TYPES: dict[str, tuple[str, int]] = {  # metadata key -> (room type, first floorplan number)
     'kitchens': ('kitchen', 1),
@@ -228,12 +230,50 @@ def load_metadata(path: str | None = None) -> dict[str, list[list[dict]]]:
             for key, scenes in raw.items()}
 
 
+def metadata_cache_dir(path: Path | None = None) -> Path:
+    """Where the trimmed metadata of each scene is kept: one folder per metadata file (its path, size
+    and modification time), under $ESSG_CACHE_DIR or ~/.cache/essg."""
+    path = Path(path) if path else metadata_path()
+    stat = path.stat()
+    key = hashlib.sha256(f'{path.resolve()}|{stat.st_size}|{stat.st_mtime_ns}|{_KEEP}'.encode()).hexdigest()[:16]
+    root = Path(os.environ[CACHE_ENV]) if os.environ.get(CACHE_ENV) else Path.home() / '.cache' / 'essg'
+    return root / f'scene-metadata-{key}'
+
+
+def _write_scene_cache(folder: Path, metadata: dict[str, list[list[dict]]]) -> None:
+    """Every scene's trimmed metadata as its own JSON file (the same values: JSON floats round-trip)."""
+    from essg_common.files import atomic_write  # noqa: PLC0415  only when the cache is (re)built
+    try:
+        for key, scenes in metadata.items():
+            for i, objects in enumerate(scenes):
+                atomic_write(folder / f'{key}_{i}.json', json.dumps(objects, separators=(',', ':')))
+        atomic_write(folder / 'complete', '')
+    except OSError:   # a read-only home: every process parses the whole file, as before
+        pass
+
+
 def scene_metadata(name: str) -> list[dict]:
-    """The raw AI2-THOR object metadata list of a scene."""
+    """The raw AI2-THOR object metadata list of a scene (its fields in ``_KEEP``).
+
+    The 43 MB metadata file takes ~1 s to parse, in every process that loads a scene; the first one
+    writes each scene's part to the cache (metadata_cache_dir), and the others read just their scene.
+    """
     key, i, _ = _lookup(name)
-    scenes = load_metadata().get(key, [])
+    try:
+        folder = metadata_cache_dir()
+    except OSError:
+        folder = None   # no metadata file: load_metadata names what is wrong
+    if folder is not None and (folder / 'complete').exists():
+        try:
+            return json.loads((folder / f'{key}_{i}.json').read_text())
+        except (OSError, ValueError):
+            pass        # a damaged entry: the cache is written again below
+    metadata = load_metadata()
+    scenes = metadata.get(key, [])
     if i >= len(scenes):
         raise SceneNotFoundError(f'scene {name!r} is entry {i} of {key!r}, which has only {len(scenes)} scenes')
+    if folder is not None:
+        _write_scene_cache(folder, metadata)
     return scenes[i]
 
 
