@@ -75,8 +75,9 @@ class Box3D:
 
     @property
     def volume(self) -> float:
-        """Volume in cubic metres."""
-        return float(np.prod(self.size))
+        """Volume in cubic metres (x * y * z: np.prod's product in its order, without its ~4 µs a call)."""
+        x, y, z = self.size
+        return x * y * z
 
     def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Boolean mask of the (N, 3) points inside the box grown by ``margin`` on every side."""
