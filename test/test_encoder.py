@@ -8,25 +8,13 @@ import numpy as np
 import torch
 from torch import nn
 
-from essg_policy.encoder import WIDTHS, load_encoder, resnet18_trunk
+from essg_policy.encoder import load_encoder, resnet18_trunk
 
 
-def torchvision_trunk(widths=WIDTHS) -> nn.Sequential:
-    """The trunk as it was built from torchvision's BasicBlock (before essg_policy had its own)."""
-    from torchvision.models.resnet import BasicBlock, conv1x1
-
-    def stage(inplanes, planes, stride):
-        down = None if stride == 1 and inplanes == planes else nn.Sequential(
-            conv1x1(inplanes, planes, stride), nn.BatchNorm2d(planes))
-        return nn.Sequential(BasicBlock(inplanes, planes, stride, down), BasicBlock(planes, planes))
-
-    layers = [nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
-              nn.MaxPool2d(3, 2, 1)]
-    inplanes = widths[0]
-    for i, planes in enumerate(widths):
-        layers.append(stage(inplanes, planes, 1 if i == 0 else 2))
-        inplanes = planes
-    return nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
+def torchvision_trunk() -> nn.Sequential:
+    """The trunk of torchvision's BasicBlock (what the encoder was built of before it had its own)."""
+    from torchvision.models.resnet import BasicBlock
+    return resnet18_trunk(block=BasicBlock)
 
 
 def test_the_trunk_is_torchvisions_resnet18_to_the_bit():

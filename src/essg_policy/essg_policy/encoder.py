@@ -55,13 +55,13 @@ class BasicBlock(nn.Module):
         return self.relu(out)
 
 
-def resnet18_trunk(widths: tuple[int, ...] = WIDTHS) -> nn.Sequential:
-    """ResNet-18 (basic blocks, 2 per stage) with the given stage widths, pooled."""
+def resnet18_trunk(widths: tuple[int, ...] = WIDTHS, block: type[nn.Module] = BasicBlock) -> nn.Sequential:
+    """ResNet-18 (``block``s, 2 per stage) with the given stage widths, pooled."""
 
     def stage(inplanes: int, planes: int, stride: int) -> nn.Sequential:
         down = None if stride == 1 and inplanes == planes else nn.Sequential(
             nn.Conv2d(inplanes, planes, 1, stride, bias=False), nn.BatchNorm2d(planes))
-        return nn.Sequential(BasicBlock(inplanes, planes, stride, down), BasicBlock(planes, planes))
+        return nn.Sequential(block(inplanes, planes, stride, down), block(planes, planes))
 
     layers = [nn.Conv2d(3, widths[0], 7, 2, 3, bias=False), nn.BatchNorm2d(widths[0]), nn.ReLU(inplace=True),
               nn.MaxPool2d(3, 2, 1)]
