@@ -141,3 +141,12 @@ def test_offline_replay_of_an_sggen_bag_runs_what_the_node_ran(recorded_sggen):
     # the recorded parameters matter: the same frames with the ground-truth masks give another graph
     relcls = replay_offline(recorded_sggen, param_files=None, perception={'detector': 'relcls'}).episodes[0]
     assert relcls.digest != replayed.digest
+
+
+def test_a_bag_without_frames_is_refused_by_name_and_a_missing_bag_too(tmp_path):
+    from essg_bringup.replay import ReplayError
+    synthetic_bag(tmp_path / 'no_frames', 'oracle')       # graphs and statuses, no /essg/frame
+    with pytest.raises(ReplayError, match='has no /essg/frame messages to replay'):
+        load_frames(tmp_path / 'no_frames')
+    with pytest.raises(ReplayError, match='no bag at'):
+        replay_offline(tmp_path / 'nowhere')

@@ -409,11 +409,11 @@ def _scan(file: Path) -> _Scan:
     return scan
 
 
-def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool) -> Iterator:
+def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool, missing_ok: bool) -> Iterator:
     """The messages of an unfinished MCAP in the order they were written (the recorder's receive order)."""
     scan = _scan(file)
     topics = {t for t, _, _ in scan.channels.values()}
-    if wanted is not None and (unknown := wanted - topics):
+    if wanted is not None and not missing_ok and (unknown := wanted - topics):
         raise BagError(f'topics {sorted(unknown)} are not in bag {file.parent}')
     typestore = get_typestore(Stores.EMPTY)
     if decode:
@@ -438,17 +438,17 @@ def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool) -> Itera
             yield RawBagMessage(topic, msgtype, record.log_time, bytes(record.data))
 
 
-def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool) -> Iterator:
+def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool, missing_ok: bool = False) -> Iterator:
 
     path = Path(bag_path)
     unfinished = _check_bag(path)
     wanted = None if topics is None else set(topics)
     if unfinished is not None:
-        yield from _iter_unfinished(unfinished, wanted, decode)
+        yield from _iter_unfinished(unfinished, wanted, decode, missing_ok)
         return
     try:
         with AnyReader([path]) as reader:
-            if wanted is not None and (unknown := wanted - {c.topic for c in reader.connections}):
+            if wanted is not None and not missing_ok and (unknown := wanted - {c.topic for c in reader.connections}):
                 raise BagError(f'topics {sorted(unknown)} are not in bag {path}')
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
             if not connections:
@@ -472,9 +472,15 @@ def read_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> 
     return _iter(bag_path, topics, decode=True)
 
 
-def read_raw_messages(bag_path: str | Path, topics: Iterable[str] | None = None) -> Iterator[RawBagMessage]:
-    """Like :func:`read_messages` but the serialized bytes (use :func:`deserialize_rclpy` on them)."""
-    return _iter(bag_path, topics, decode=False)
+def read_raw_messages(bag_path: str | Path, topics: Iterable[str] | None = None, *,
+                      missing_ok: bool = False) -> Iterator[RawBagMessage]:
+    """Like :func:`read_messages` but the serialized bytes (use :func:`deserialize_rclpy` on them).
+
+    ``missing_ok``: the ``topics`` that are not in the bag are left out instead of a BagError (one
+    opening of the bag instead of a :func:`summarize` first: rosbags parses every channel's QoS YAML
+    and message definition on each opening).
+    """
+    return _iter(bag_path, topics, decode=False, missing_ok=missing_ok)
 
 
 @dataclass

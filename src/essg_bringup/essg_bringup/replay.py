@@ -32,7 +32,7 @@ from typing import TextIO
 from rclpy.serialization import deserialize_message, serialize_message
 from tqdm import tqdm
 
-from essg_bringup.bags import BagError, RawBagMessage, deserialize_rclpy, read_raw_messages, summarize
+from essg_bringup.bags import BagError, RawBagMessage, deserialize_rclpy, read_raw_messages
 from essg_bringup.episodes import FRAME, GLOBAL, PERCEPTION_PARAMS, TRUTH
 from essg_bringup.errors import EssgBringupError
 from essg_bringup.launch_config import load, resolve_launch_file
@@ -144,13 +144,9 @@ def load_frames(bag: str | Path) -> BagFrames:
     """Read once: every frame (raw), each episode's ground truth and its recorded final global graph."""
     path = Path(bag)
     try:
-        present = set(summarize(path).topics)
-        if FRAME not in present:
-            raise ReplayError(f'bag {path} has no {FRAME} messages to replay')
         frames, seen = [], set()
         truths, finals, final_steps, scenes, perception = {}, {}, {}, {}, None
-        wanted = [t for t in (FRAME, TRUTH, GLOBAL, PERCEPTION_PARAMS) if t in present]
-        for raw in read_raw_messages(path, topics=wanted):
+        for raw in read_raw_messages(path, topics=(FRAME, TRUTH, GLOBAL, PERCEPTION_PARAMS), missing_ok=True):
             if raw.topic == FRAME:
                 episode, step = _frame_key(raw)
                 if (episode, step) not in seen:
@@ -168,6 +164,8 @@ def load_frames(bag: str | Path) -> BagFrames:
                 final_steps[episode], finals[episode] = int(msg.step), msg
     except BagError as exc:
         raise ReplayError(str(exc)) from exc
+    if not frames:
+        raise ReplayError(f'bag {path} has no {FRAME} messages to replay')
     return BagFrames(frames, truths, {e: msg_to_graph(m) for e, m in finals.items()}, scenes, perception)
 
 
