@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from essg_bringup.bags import BagError, deserialize_rclpy, read_raw_messages, summarize
+from essg_bringup.bags import BagError, deserialize_rclpy, read_raw_messages
 from essg_bringup.errors import EssgBringupError
 from essg_graph.conversions import msg_to_graph
 from essg_graph.metrics import GraphMetrics, MatchRule, ResultsTable, evaluate
@@ -114,10 +114,9 @@ def read_episodes(bag: str | Path, *, timings: bool = False) -> list[RecordedEpi
     """
     path = Path(bag)
     try:
-        present = set(summarize(path).topics)
-        wanted = [t for t in EPISODE_TOPICS + (TIMING_TOPICS if timings else ()) if t in present]
         col = _Collect()
-        for raw in read_raw_messages(path, topics=wanted):
+        wanted = EPISODE_TOPICS + (TIMING_TOPICS if timings else ())
+        for raw in read_raw_messages(path, topics=wanted, missing_ok=True):   # one opening of the bag
             _take(col, path, raw.topic, raw.timestamp, deserialize_rclpy(raw.data, raw.msgtype))
     except BagError as exc:
         raise EpisodeBagError(str(exc)) from exc
