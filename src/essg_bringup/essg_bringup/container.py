@@ -2,9 +2,10 @@
 
 ``essg launch FILE --compose`` (and ``essg demo --compose``) start this instead of one process per
 node, as a ROS 2 component container does: the nodes share one Python interpreter (torch, Open3D
-and the messages are imported once) and one multi-threaded executor. Each node gets the same
-``--ros-args`` as its own process would (its name, parameter files, remappings), as node-local
-arguments. Each node module names its node in ``COMPONENT`` (essg_common.components).
+and the messages are imported once) and one executor (``ESSG_CONTAINER_EXECUTOR``, default
+single-threaded). Each node gets the same ``--ros-args`` as its own process would (its name,
+parameter files, remappings), as node-local arguments. Each node module names its node in
+``COMPONENT`` (essg_common.components).
 
     python -m essg_bringup.container SPEC_JSON
 

@@ -96,7 +96,7 @@ def evaluation_episode(setting: EpisodeSetting, name: str, scene: str, start: in
                     max_steps=setting.max_steps, fusion=setting.fusion)
     if name == 'expert':
         policy: Policy = ReplayPolicy(expert_demonstration(scene, env.cache.transitions,
-                                                           scene_visible(setting.cache_root, scene), start,
+                                                           scene_visible(env.cache), start,
                                                            setting.max_steps).actions, 'expert')
     else:
         policy = _policy(name, setting)

@@ -55,7 +55,8 @@ class EpisodeResult:
     f1_edge: float
 
 
-_OPEN: OrderedDict[tuple, tuple[CachedEpisode, list[frozenset]]] = OrderedDict()
+_OPEN: OrderedDict[tuple, CachedEpisode] = OrderedDict()
+_VISIBLE: OrderedDict[tuple, list[frozenset]] = OrderedDict()
 
 
 def _stamp(directory: Path, names: Sequence[str]) -> tuple:
@@ -66,27 +67,31 @@ def _stamp(directory: Path, names: Sequence[str]) -> tuple:
 def scene_env(cache_root: Path, scene: str, *, predictor: str = 'gcn', detector: str = 'relcls',
               max_steps: int = 40, fusion: FusionParams | None = None) -> CachedEpisode:
     """The cached episode of ``scene`` (opened once per process, reopened when its files change)."""
-    return _open(cache_root, scene, predictor, detector, max_steps, fusion)[0]
-
-
-def scene_visible(cache_root: Path, scene: str) -> list[frozenset]:
-    """What the expert counts as seen at each viewpoint of ``scene`` (kept with its episode)."""
-    return _open(cache_root, scene, 'gcn', 'relcls', 40, None)[1]
-
-
-def _open(cache_root, scene, predictor, detector, max_steps, fusion):
     root = Path(cache_root) / scene
     files = ('meta.json', 'features.npy', f'edges_{predictor}.npz', f'nodes_{detector}.npz',
              f'edges_{detector}_{predictor}.npz')
     key = (str(root), predictor, detector, max_steps, repr(fusion), _stamp(root, files))
     if key not in _OPEN:
-        cache = SceneCache.open(cache_root, scene)
-        _OPEN[key] = (CachedEpisode(cache, predictor=predictor, detector=detector, max_steps=max_steps,
-                                    fusion=fusion), visible_sets(cache))
-        while len(_OPEN) > MAX_OPEN_SCENES:
-            _OPEN.popitem(last=False)
-    _OPEN.move_to_end(key)
-    return _OPEN[key]
+        _OPEN[key] = CachedEpisode(SceneCache.open(cache_root, scene), predictor=predictor, detector=detector,
+                                   max_steps=max_steps, fusion=fusion)
+    return _kept(_OPEN, key)
+
+
+def scene_visible(cache: SceneCache) -> list[frozenset]:
+    """What the expert counts as seen at each viewpoint of a scene's cache (computed once per scene and
+    process, whichever predictor or detector its episodes use)."""
+    key = (str(cache.root), _stamp(Path(cache.root), ('meta.json', 'visible.npz')))
+    if key not in _VISIBLE:
+        _VISIBLE[key] = visible_sets(cache)
+    return _kept(_VISIBLE, key)
+
+
+def _kept(store: OrderedDict, key: tuple):
+    """``store[key]``, marked most recently used; the least recently used beyond MAX_OPEN_SCENES dropped."""
+    store.move_to_end(key)
+    while len(store) > MAX_OPEN_SCENES:
+        store.popitem(last=False)
+    return store[key]
 
 
 def visible_sets(cache: SceneCache) -> list[frozenset]:
@@ -120,7 +125,7 @@ def dagger_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: 
                    seed: int) -> Sequence_:
     """One DAgger episode: the model acts (the expert with probability ``beta``), the expert labels every step."""
     env = scene_env(cache_root, scene)
-    label = ExpertLabeler(env.cache.transitions, scene_visible(cache_root, scene))
+    label = ExpertLabeler(env.cache.transitions, scene_visible(env.cache))
     with one_thread():
         return rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), expert=label, beta=beta)[0]
 
