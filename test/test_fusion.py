@@ -203,6 +203,47 @@ def test_a_node_whose_label_stays_uncertain_is_withheld_with_label_confirm():
     assert GlobalGraphFusion().fuse(lssg([unsure]), step=0).node_ops   # 0 (the default): published at once
 
 
+def test_the_node_verifier_withholds_nodes_it_doubts_and_publishes_them_once_it_trusts_them(tmp_path):
+    from essg_graph.fusion import FusionConfigError
+    from essg_graph.node_verifier import FEATURES, NodeVerifier
+    # a verifier that trusts Sofas and doubts Drawers, and trusts any node seen in two frames or more
+    n = len(FEATURES)
+    weights = np.zeros(n)
+    weights[FEATURES.index('label_prior')] = 2.0
+    weights[FEATURES.index('log_observations')] = 6.0      # log(1 + 1) x 6 = 4.2, log(1 + 2) x 6 = 6.6
+    flat = np.array([[0.0] * 4, [1.0] * 4])                 # no label geometry: misfits are constant
+    verifier = NodeVerifier(np.zeros(n), np.ones(n), weights, 0.5, {'Sofa': 3.0, 'Drawer': -3.0}, 0.0,
+                            {'Sofa': flat}, flat, 'test')
+    path = verifier.save(tmp_path / 'v.npz')
+    assert NodeVerifier.load(path).label_prior == verifier.label_prior
+    sofa, drawer = ('Sofa', (0, 0, 0), (1.4, 0.9, 0.8)), ('Drawer', (3, 0, 0.2), (3.5, 0.4, 0.5))
+    fusion = GlobalGraphFusion(FusionParams(node_verifier=str(path)))
+    first = fusion.fuse(lssg([sofa, drawer]), step=0)
+    assert ops(first) == [(Op.ADD, 1)] and sorted(fusion.candidates.nodes) == [1, 2]
+    later = fusion.fuse(lssg([sofa, drawer], viewpoint=(1, 0, 0), step=1), step=1)
+    assert (Op.ADD, 2) in ops(later) and sorted(fusion.graph.nodes) == [1, 2]   # seen twice: trusted
+    assert ops(GlobalGraphFusion(FusionParams(node_verifier=str(path), verifier_threshold=0.0)).fuse(
+        lssg([sofa, drawer]), step=0)) == [(Op.ADD, 1), (Op.ADD, 2)]
+    assert ops(GlobalGraphFusion().fuse(lssg([sofa, drawer]), step=0)) == [(Op.ADD, 1), (Op.ADD, 2)]
+    (tmp_path / 'bad.npz').write_bytes(b'not a verifier')
+    for bad in (tmp_path / 'bad.npz', tmp_path / 'missing.npz', 'nonexistent_name'):
+        with pytest.raises(FusionConfigError, match='node_verifier'):
+            GlobalGraphFusion(FusionParams(node_verifier=str(bad)))
+
+
+def test_a_fitted_verifier_separates_real_from_false_nodes():
+    from essg_graph.node_verifier import FEATURES, fit_verifier
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(3000, len(FEATURES) - 3))
+    labels = ['Cabinet', 'Drawer', 'Chair'] * 1000
+    real = x[:, 0] + 0.5 * x[:, 1] - np.array([lab == 'Drawer' for lab in labels]) + 0.5 * rng.normal(size=3000) > 0
+    model = fit_verifier(x, labels, real)
+    p = model.probabilities(x, labels)
+    assert ((p >= 0.5) == real).mean() > 0.85
+    assert model.label_prior['Drawer'] < model.label_prior['Cabinet']
+    assert model.weights[FEATURES.index('evidence')] > 1.0
+
+
 def test_objects_with_too_few_points_are_skipped_with_their_edges():
     fusion = GlobalGraphFusion(FusionParams(min_points_new_node=10))
     local = lssg([('Pen', (0, 0, 0.8), (0.1, 0.01, 0.81), {'Pen': 1.0}, 5), ('Desk', (0, 0, 0), (1, 0.6, 0.8))],

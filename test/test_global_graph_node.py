@@ -241,6 +241,14 @@ def test_fusion_parameters_are_ros_parameters(nodes, probe):
                       params={'fusion.alignment_threshold': 2.0})
     wait_until(lambda: bad.poll() is not None, 30, 'the misconfigured node to exit')
     assert bad.poll() == 2 and 'alignment_threshold=2.0' in bad.output()
+    verified = nodes.start('essg_graph', 'global_graph', name='gg_verified', param_files=[str(PARAMS)],
+                           params={'fusion.node_verifier': 'segments'})    # the shipped file, from share/
+    probe.wait_for_node('gg_verified')
+    wait_until(lambda: 'node verifier segments at 0.25' in verified.output(), 20, 'the node to name its verifier')
+    missing = nodes.start('essg_graph', 'global_graph', name='gg_no_verifier', param_files=[str(PARAMS)],
+                          params={'fusion.node_verifier': 'no_such_detector'})
+    wait_until(lambda: missing.poll() is not None, 30, 'the node without its verifier file to exit')
+    assert missing.poll() == 2 and "node_verifier='no_such_detector'" in missing.output()
 
 
 def test_publish_period_fuses_every_step_and_publishes_the_graph_less_often(nodes, probe):

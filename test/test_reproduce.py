@@ -72,6 +72,8 @@ def test_reproduce_quick_runs_the_whole_chain_and_resumes_after_a_kill(tmp_path)
     assert all((models / f'policy_{name}.pt').is_file() for name in ('lstm_act_pose_dagger', 'lssg_gssg_dagger5_rl'))
     test_scene = recipe.scenes['test'][0]
     assert (data / 'cache' / test_scene / 'nodes_sggen.npz').is_file()
+    from essg_graph.node_verifier import NodeVerifier
+    assert NodeVerifier.load(models / 'node_verifier_segments.npz').detector == 'sggen'   # the verifier stage
     assert all((data / 'reproduce' / 'logs' / f'{n}.log').is_file() for n in recipe.names())
     for table in recipe.tables:
         md = (data / 'reproduce' / 'tables' / f'{table["name"]}.md').read_text()

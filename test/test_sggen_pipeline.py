@@ -154,3 +154,19 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
     for _ in range(2):                      # the same view again (every action stays): evidence adds up
         sggen_env.step(0)
     assert sggen_env.fusion.graph.nodes and sggen_env.metrics.p_node <= relcls_env.metrics.p_node
+    # the node verifier's samples of that scene: published nodes, each marked right or wrong by the metric
+    from essg_policy.verifier_data import Samples, collect_samples
+    out = tmp_path / 'samples'
+    samples = collect_samples(tmp_path, tmp_path / 'models', ['FloorPlan1'], out, policies=['frontier'],
+                              starts=1, every=1, traverse_points=2, predictor='geometric')
+    assert (out / 'FloorPlan1.npz').is_file() and len(samples.labels) == len(samples.real) > 0
+    assert samples.features.shape == (len(samples.labels), 15) and set(samples.scenes) == {'FloorPlan1'}
+    assert set(samples.source.tolist()) == {0, 1}                      # a policy episode and Traverse
+    env = CachedEpisode(cache, predictor='geometric', detector='sggen')
+    env.fuse_viewpoints(range(cache.num_viewpoints))
+    matched = env.gt.match_nodes(env.fusion.graph)
+    last = samples.source == 1
+    assert samples.real[last][-len(env.fusion.graph.nodes):].tolist() == [n in matched for n in sorted(
+        env.fusion.graph.nodes)]                                       # Traverse's last moment: the whole graph
+    again = collect_samples(tmp_path, tmp_path / 'models', ['FloorPlan1'], out, policies=['frontier'])
+    assert np.array_equal(again.features, Samples.load(out / 'FloorPlan1.npz').features)   # kept, not redone

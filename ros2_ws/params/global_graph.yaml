@@ -73,6 +73,13 @@
       # a confirmed node is published only while its label's share of its class scores is at least this
       # (0 = always; 0.4 on validation: precision 0.57 -> 0.63 for ours, F1 about the same; docs/fusion.md)
       label_confirm: 0.0
+      # a confirmed node is published only while the node verifier (a model of its detections, votes,
+      # size and label, fitted for one detector: essg detector verifier) gives it at least
+      # verifier_threshold. '' = none (the default: on validation it does not raise SGGen's F1);
+      # segments = the shipped verifier of the learned (segment) detector: far fewer false nodes in a
+      # graph fused from many views, at some recall (docs/fusion.md); or a .npz file
+      node_verifier: ''
+      verifier_threshold: 0.25       # 0.25: SGGen F1 kept, precision up; 0.5: fewer false nodes still, less recall
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08

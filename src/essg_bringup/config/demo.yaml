@@ -14,6 +14,7 @@ arguments:
   policy: frontier            # ours | frontier | random | <variant>[:il|rl|il_rl|dagger|dagger_rl] | a .pt path
   predictor: geometric        # gcn (needs share/essg_perception/models/lssg_gcn.pt) | geometric | none
   detector: relcls            # relcls (ground-truth masks, RelCls) | learned (the SGGen detector) | torchvision | onnx
+  node_verifier: ''           # global_graph's node verifier: '' (none) | segments (the learned detector's) | a .npz
   max_steps: '40'             # the episode's step budget (sim_bridge and policy)
   width: '300'                # image size (px)
   height: '300'
@@ -51,6 +52,7 @@ nodes:
     respawn_max_retries: 3
     parameters:
       - ../../../ros2_ws/params/global_graph.yaml
+      - {fusion.node_verifier: $(arg node_verifier)}
   - package: essg_policy
     executable: policy
     # no respawn: the learned policy's memory (LSTM state) of the episode is not persisted

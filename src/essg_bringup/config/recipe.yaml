@@ -32,7 +32,8 @@ stages:
   # the SGGen detector and its cached nodes (docs/sggen.md)
   - {name: detector_dataset, run: detector_dataset, splits: [train, val], frames_train: 80, frames_val: 30, size: 300}
   - {name: detector, run: detector, frame_stride: 2, segment_stride: 1, epochs_merge: 15, epochs_class: 8, class_models: 3}
-  - {name: detector_nodes, run: detector_nodes, splits: [test], predictors: [gcn, geometric]}
+  - {name: detector_nodes, run: detector_nodes, splits: [val, test], predictors: [gcn, geometric]}
+  - {name: verifier, run: verifier, splits: [val], policies: [frontier, ours], starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
 
 tables:
   # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index
@@ -126,4 +127,5 @@ quick:
     policy: {il_epochs: 1, rl_updates: 1, dagger_rounds: 1}
     detector_dataset: {frames_train: 3, frames_val: 2, size: 64}
     detector: {epochs_merge: 1, epochs_class: 1, class_models: 1, hidden: 16}
+    verifier: {starts: 1}
   tables: {starts: 1}

@@ -80,6 +80,7 @@ class DemoConfig:
     policy: str = 'auto'             # auto | ours | frontier | random | <variant>[:stage] | a .pt path
     predictor: str = 'auto'          # auto | gcn | geometric | none
     detector: str = 'relcls'         # relcls (ground-truth masks: RelCls) | learned (SGGen) | torchvision | onnx
+    node_verifier: str = ''          # global_graph's fusion.node_verifier: '' (none) | segments (SGGen) | a file
     out: Path | None = None          # None: out/demo/<scene>_seed<seed>_<date>_<time> under $ESSG_ROOT
     max_steps: int = 40
     width: int = 300
@@ -155,7 +156,7 @@ def demo_launch_file() -> Path:
 def launch_arguments(config: DemoConfig, policy: str, predictor: str, out: Path) -> dict[str, str]:
     """The arguments of config/demo.yaml for this run (the bag goes to ``out/bag``)."""
     return {'scene': config.scene, 'seed': str(config.seed), 'policy': policy, 'predictor': predictor,
-            'detector': config.detector,
+            'detector': config.detector, 'node_verifier': config.node_verifier,
             'max_steps': str(config.max_steps), 'width': str(config.width), 'height': str(config.height),
             'use_sim_time': 'true' if config.use_sim_time else 'false', 'bag_dir': str(out), 'bag_name': 'bag'}
 
@@ -427,6 +428,7 @@ def run_demo(config: DemoConfig, *, env: Mapping[str, str] | None = None, sink: 
              ('predicates', f'{predictor.value} ({predictor.why})'),
              ('task', 'RelCls: the instances are the ground-truth masks' if config.detector == 'relcls' else
               f'SGGen: the instances come from the {config.detector} detector (no ground-truth masks)'),
+             ('node verifier', config.node_verifier or 'none'),
              ('images', f'{config.width}x{config.height}'),
              ('bag', f'`{out / "bag"}`: {totals.get("written", "?")} messages on {len(stats.get("topics", {}))} '
                      f'topics, received {totals.get("received", "?")} = written {totals.get("written", "?")}'

@@ -29,7 +29,7 @@ from essg_common.files import atomic_write
 from essg_common.share import package_root, share_dir
 
 STAGE_RUNS = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'detector_dataset', 'detector',
-              'detector_nodes')
+              'detector_nodes', 'verifier')
 
 
 class ReproduceError(EssgBringupError, ValueError):
@@ -312,6 +312,21 @@ class Reproduction:
         detector = make_detector('segments', weights=self.detector_weights)
         write_scene_nodes(self.paths.cache, self.recipe.split_scenes(s['splits']), detector, name='sggen',
                           predictors=s['predictors'])
+
+    @property
+    def verifier_weights(self) -> Path:
+        """The node verifier the recipe fits for its detector: ``<data>/models/node_verifier_segments.npz``."""
+        return self.paths.models / 'node_verifier_segments.npz'
+
+    def _run_verifier(self, s: dict) -> None:
+        from essg_policy.verifier_data import collect_samples, fit_on  # noqa: PLC0415  heavy: torch
+        scenes = self.recipe.split_scenes(s['splits'])
+        samples = collect_samples(self.paths.cache, self.paths.models, scenes, self.paths.root / 'verifier' / 'samples',
+                                  policies=s.get('policies', ['frontier', 'ours']), starts=s.get('starts', 2),
+                                  every=s.get('every', 5), engine=self.engine)
+        fit_on(samples, scenes, l2=s.get('l2', 1.0), traverse_weight=s.get('traverse_weight', 0.2),
+               detector='sggen').save(self.verifier_weights)
+        print(f'node verifier of {len(samples.labels)} samples: {self.verifier_weights}')
 
     # tables
     def _table(self, t: dict) -> None:

@@ -33,6 +33,7 @@ from essg_common.errors import ConfigError
 from essg_graph.box_index import BoxIndex
 from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
+from essg_graph.node_verifier import NodeVerifier, NodeVerifierError, load_shipped, node_features
 from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 
@@ -122,6 +123,14 @@ class FusionParams(Config):
     label_confirm: float = param(
         0.0, "a confirmed node is published only while its label's share of its class scores is at least this "
         '(a node the detector keeps calling different things is withheld); 0 = always', low=0.0, high=1.0)
+    node_verifier: str = param(
+        '', "a confirmed node is published only while the node verifier (essg_graph.node_verifier, a model of its "
+        "detections, votes, size and label fitted for one detector) gives it at least verifier_threshold: '' = "
+        "none, a name = the shipped node_verifier_<name>.npz (segments: the segment detector's), or a file")
+    verifier_threshold: float = param(
+        0.25, 'the smallest verifier probability of a published node (with node_verifier; 0.25: the largest '
+        "threshold that kept the policies' SGGen F1_node on validation, docs/fusion.md; 0.5 for far fewer false "
+        'nodes at some recall)', low=0.0, high=1.0)
     existence_remove: float = param(
         -1.0, 'a node whose evidence falls to this is removed (REMOVE on the wire when it was published)',
         high=0.0)
@@ -446,6 +455,12 @@ class GlobalGraphFusion:
     def __init__(self, params: FusionParams | None = None):
         self.params = params or FusionParams()
         self.params.validate()
+        self.verifier: NodeVerifier | None = None
+        if self.params.node_verifier:
+            try:
+                self.verifier = load_shipped('node_verifier', self.params.node_verifier, NodeVerifier.load)
+            except NodeVerifierError as exc:
+                raise FusionConfigError(f'parameter node_verifier={self.params.node_verifier!r}: {exc}') from None
         self.reset()
 
     # state ------------------------------------------------------------------------------------
@@ -474,6 +489,38 @@ class GlobalGraphFusion:
     def existence(self, node_id: int) -> float:
         """The existence evidence of a node (confirmed at ``existence_confirm``, removed at ``existence_remove``)."""
         return self._evidence[node_id]
+
+    def verifier_features(self, node_ids: list[int]) -> np.ndarray:
+        """The node verifier's features (node_features) of candidate nodes, one row each."""
+        rows = [node_features(self._graph.nodes[n], self._evidence[n], self._stores[n].points.shape[1],
+                              *self._containment(n)) for n in node_ids]
+        return np.asarray(rows, float).reshape(len(node_ids), -1)
+
+    def _containment(self, node_id: int) -> tuple[float, float]:
+        """The largest share of the node's box inside another confirmed node's box: any, and of a similar label."""
+        nodes = self._graph.nodes
+        node = nodes[node_id]
+        lo, hi = node.box.min, node.box.max
+        volume = max(float(np.prod(hi - lo)), 1e-9)
+        inside_any = inside_similar = 0.0
+        for other in self._index.query(lo, hi):
+            if other == node_id or other not in self._confirmed:
+                continue
+            cand = nodes[other]
+            share = float(np.prod(np.clip(np.minimum(hi, cand.box.max) - np.maximum(lo, cand.box.min), 0.0, None)))
+            share /= volume
+            inside_any = max(inside_any, share)
+            if share > inside_similar and self._may_be_one_object(node, cand):
+                inside_similar = share
+        return inside_any, inside_similar
+
+    def _verified(self, node_ids: list[int]) -> set[int]:
+        """Those of ``node_ids`` the verifier lets through (all without a verifier)."""
+        if self.verifier is None or not node_ids:
+            return set(node_ids)
+        p = self.verifier.probabilities(self.verifier_features(node_ids),
+                                        [self._graph.nodes[n].label for n in node_ids])
+        return {n for n, q in zip(node_ids, p.tolist()) if q >= self.params.verifier_threshold}
 
     def snapshot(self) -> SceneGraph:
         """A deep copy of the global graph (the published one)."""
@@ -900,9 +947,12 @@ class GlobalGraphFusion:
         """
         public = self._public.nodes
         ops = []
-        for node_id in sorted(self._node_before):
+        touched = sorted(self._node_before)
+        verified = self._verified([n for n in touched if n in self._graph.nodes and n in self._confirmed
+                                   and self._graph.nodes[n].score >= self.params.label_confirm])
+        for node_id in touched:
             node = self._graph.nodes.get(node_id)
-            now = node is not None and node_id in self._confirmed and node.score >= self.params.label_confirm
+            now = node is not None and node_id in verified
             before = self._node_before[node_id] if node_id in public else None
             if before is None and not now:
                 continue  # not published before nor now (a candidate, or added and gone within the step)

@@ -172,8 +172,10 @@ class GlobalGraphNode(Node):
             self.create_timer(min(self.publish_period, 0.1), self._publish_pending,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_graph(self._last_msg)
+        verifier = (f', node verifier {self.params.node_verifier} at {self.params.verifier_threshold}'
+                    if self.params.node_verifier else '')
         self.get_logger().info(f'global graph ready (frame {self.frame_id}, alignment {self.params.alignment}, '
-                               f'threshold {self.params.alignment_threshold})')
+                               f'threshold {self.params.alignment_threshold}{verifier})')
 
     # fusion ---------------------------------------------------------------------------------------
     def on_local_graph(self, msg: SceneGraphMsg) -> None:

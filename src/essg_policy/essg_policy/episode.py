@@ -116,12 +116,17 @@ class CachedEpisode:
         """The step budget of the episodes (EpisodeRules)."""
         return self.rules.max_steps
 
-    def fuse_viewpoints(self, viewpoints) -> GraphMetrics:
-        """A fresh global graph of ``viewpoints`` fused in order (step = position in the list); its metrics."""
+    def fuse_viewpoints(self, viewpoints, on_graph: Callable[[SceneGraph], None] | None = None) -> GraphMetrics:
+        """A fresh global graph of ``viewpoints`` fused in order (step = position in the list); its metrics.
+
+        ``on_graph`` sees the global graph after every fused frame.
+        """
         self.fusion.reset(scene=self.cache.scene)
         for t, v in enumerate(viewpoints):
             self.v, self.t = int(v), t
             self._fuse()
+            if on_graph is not None:
+                on_graph(self.fusion.graph)
         self.metrics = self.gt.evaluate(self.fusion.graph)
         return self.metrics
 

@@ -77,7 +77,7 @@ class EpisodeSetting:
 _POLICIES: dict[tuple, Policy] = {}
 
 
-def _policy(name: str, setting: EpisodeSetting) -> Policy:
+def cached_policy(name: str, setting: EpisodeSetting) -> Policy:
     """The policy ``name`` of this process (made once, reset by every episode)."""
     key = (name, str(setting.models), setting.rules)
     if key not in _POLICIES:
@@ -99,7 +99,7 @@ def evaluation_episode(setting: EpisodeSetting, name: str, scene: str, start: in
                                                            scene_visible(env.cache), start,
                                                            setting.max_steps).actions, 'expert')
     else:
-        policy = _policy(name, setting)
+        policy = cached_policy(name, setting)
     captioner = Captioner() if setting.captions else None
     budget_metrics: dict[int, GraphMetrics] = {}
 

@@ -79,6 +79,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nd.add_argument('--traverse', action='store_true',
                     help='then print the Traverse oracle\'s node / edge P and R: RelCls vs the detector')
     _detector_options(nd)
+    vf = sub.add_parser('verifier', help="fit the global graph's node verifier on the detector's fused nodes of the "
+                        'validation floorplans (samples resumable per scene)')
+    vf.add_argument('--data', type=Path, default=Path('data'), help='data directory (cache/, models/)')
+    vf.add_argument('--scenes', nargs='*', default=None, help='default: the validation floorplans')
+    vf.add_argument('--name', default='sggen', help="the cache's detector nodes (nodes_<name>.npz)")
+    vf.add_argument('--policies', nargs='+', default=['frontier', 'ours'])
+    vf.add_argument('--starts', type=int, default=2)
+    vf.add_argument('--every', type=int, default=5, help='sample the published nodes every n-th step of an episode')
+    vf.add_argument('--samples', type=Path, default=Path('data/verifier/samples'), help='per-scene sample files')
+    vf.add_argument('--l2', type=float, default=1.0)
+    vf.add_argument('--traverse-weight', type=float, default=0.2, help="weight of Traverse's samples")
+    vf.add_argument('--folds', type=int, default=0,
+                    help='also fit one verifier per fold of scenes, without them (FOLD_DIR/fold<k>.npz) and '
+                         'report it on them')
+    vf.add_argument('--fold-dir', type=Path, default=Path('data/verifier'))
+    vf.add_argument('--out', type=Path, default=Path('data/verifier/node_verifier_segments.npz'))
+    vf.add_argument('--install', type=Path, default=None,
+                    help='copy the verifier here (src/essg_graph/models/node_verifier_segments.npz)')
+    add_engine_arguments(vf)
 
 
 def _detector_options(p: argparse.ArgumentParser) -> None:
@@ -104,7 +123,7 @@ def _make(args):
 def run(args: argparse.Namespace) -> int:
     """Run the chosen detector action; return its exit status (1 on its errors, 2 without an action)."""
     handlers = {'dataset': _dataset, 'train': _train, 'train-segments': _train_segments, 'evaluate': _evaluate,
-                'export': _export, 'walks': _walks, 'nodes': _nodes}
+                'export': _export, 'walks': _walks, 'nodes': _nodes, 'verifier': _verifier}
     if args.detector_command not in handlers:
         print(f'essg detector: choose one of {", ".join(handlers)} (see essg detector --help)', file=sys.stderr)
         return 2
@@ -266,4 +285,37 @@ def _nodes(args) -> int:
             print(f'{cache.scene:<14} {r["nodes"]:>5} / {g["nodes"]:<5} {r["p_node"]:.3f} / {g["p_node"]:.3f} '
                   f'{r["r_node"]:.3f} / {g["r_node"]:.3f} {r["p_edge"]:.3f} / {g["p_edge"]:.3f} '
                   f'{r["r_edge"]:.3f} / {g["r_edge"]:.3f} {g["replaced"]:>9}   (relcls / {args.name})')
+    return 0
+
+
+def _verifier(args) -> int:
+    from essg_common.engine import make_engine
+    from essg_graph.node_verifier import FEATURES
+    from essg_policy.cache import complete_scenes
+    from essg_policy.verifier_data import collect_samples, fit_on, held_out_report, scene_folds
+    from essg_sim_bridge.scenes import scene_names
+    cache = args.data / 'cache'
+    scenes = complete_scenes(cache, args.scenes or scene_names('val'))
+    if not scenes:
+        print(f'essg detector verifier: no complete cache scenes under {cache}', file=sys.stderr)
+        return 1
+    with make_engine(args.ray, args.ray_workers) as engine:
+        samples = collect_samples(cache, args.data / 'models', scenes, args.samples, detector=args.name,
+                                  policies=args.policies, starts=args.starts, every=args.every, engine=engine)
+    print(f'{len(samples.labels)} samples of {len(scenes)} scenes, {samples.real.mean():.3f} of them real')
+    for k, fold in enumerate(scene_folds(scenes, args.folds) if args.folds > 1 else []):
+        model = fit_on(samples, [s for s in scenes if s not in fold], l2=args.l2,
+                       traverse_weight=args.traverse_weight, detector=args.name)
+        model.save(args.fold_dir / f'fold{k}.npz')
+        r = held_out_report(model, samples, fold, (0.15, 0.25, 0.35, 0.5, 0.65))
+        kept = '  '.join(f'{t}: {a:.2f}/{b:.2f}' for t, (a, b) in r['kept_real_false'].items())
+        print(f'fold {k} ({len(fold)} held-out scenes, {r["samples"]} policy samples, precision '
+              f'{r["precision_before"]:.3f}): AUC {r["auc"]:.3f}, log-loss {r["log_loss"]:.3f}; '
+              f'kept real/false at {kept}')
+    model = fit_on(samples, scenes, l2=args.l2, traverse_weight=args.traverse_weight, detector=args.name)
+    model.save(args.out)
+    print(f'verifier of {len(scenes)} scenes -> {args.out}; weights (standardised features):')
+    for name, w in sorted(zip(FEATURES, model.weights.tolist()), key=lambda x: -abs(x[1])):
+        print(f'  {name:<20} {w:+.3f}')
+    _install(args.out, args.install)
     return 0

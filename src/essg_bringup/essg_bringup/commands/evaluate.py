@@ -30,6 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--detector', default='relcls',
                         help="relcls (ground-truth instances) or the name of cached detector nodes (SGGen: "
                              "'sggen', written by essg detector nodes)")
+    parser.add_argument('--node-verifier', default='',
+                        help="the global graph's node verifier: '' (none, the default), segments (the shipped one "
+                             "of the segment detector: SGGen) or a .npz file; docs/fusion.md")
+    parser.add_argument('--verifier-threshold', type=float, default=None,
+                        help="with --node-verifier: the smallest probability of a published node (default: "
+                             "global_graph's, 0.25)")
     parser.add_argument('--min-steps', type=int,
                         help='learned policies: a stop before this step is not taken (default 35; 0: the paper\'s '
                              'plain argmax); see docs/policy.md, "Acting rules"')
@@ -82,6 +88,7 @@ def _bags(args: argparse.Namespace) -> int:
 
 def _cache(args: argparse.Namespace) -> int:
     from essg_common.engine import EngineError, make_engine
+    from essg_graph.fusion import FusionConfigError, FusionParams
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths
@@ -91,13 +98,17 @@ def _cache(args: argparse.Namespace) -> int:
     scenes = args.scenes or scene_names(args.split)
     min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
     rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked)
+    fusion = None
+    if args.node_verifier:
+        threshold = {} if args.verifier_threshold is None else {'verifier_threshold': args.verifier_threshold}
+        fusion = FusionParams(node_verifier=args.node_verifier, **threshold)
     try:
         with make_engine(args.ray, args.ray_workers) as engine:
             table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
                                        seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
                                        captions=args.captions, detector=args.detector, rules=rules,
-                                       budgets=args.budgets or (), engine=engine)
-    except (PolicyError, CacheError, EngineError) as exc:
+                                       budgets=args.budgets or (), fusion=fusion, engine=engine)
+    except (PolicyError, CacheError, EngineError, FusionConfigError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({_detectors(paths.cache, scenes, args.detector)})'
