@@ -111,12 +111,13 @@ def make_predictor(name: str, *, checkpoint: str | Path = '') -> PredicatePredic
     if name == 'none':
         return NoRelations()
     if name == 'gcn':
-        from essg_perception.gcn_predictor import GCNPredictor, load_gcn  # noqa: PLC0415  heavy: torch
+        from essg_perception.gcn_numpy import GCNWeightsError  # noqa: PLC0415
+        from essg_perception.gcn_predictor import GCNPredictor, load_inference_gcn  # noqa: PLC0415  torch if no export
         path = Path(checkpoint) if checkpoint else default_checkpoint()
         try:
-            return GCNPredictor(load_gcn(path))
-        except (OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:   # a crafted file: refused
-            raise PerceptionConfigError(f'cannot load the GCN checkpoint {path}: {exc}') from exc
+            return GCNPredictor(load_inference_gcn(path))
+        except (OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError, GCNWeightsError) as exc:
+            raise PerceptionConfigError(f'cannot load the GCN checkpoint {path}: {exc}') from exc   # a crafted file
     raise PerceptionConfigError(f'unknown predicate predictor {name!r}; one of {PREDICTORS}')
 
 

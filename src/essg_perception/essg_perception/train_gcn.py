@@ -19,7 +19,8 @@ from torch import nn
 from tqdm import tqdm
 
 from essg_graph.labels import NO_RELATION, PREDICATES
-from essg_perception.gcn import GCNConfig, GraphSample, LocalGraphGCN, collate
+from essg_perception.gcn import GCNConfig, LocalGraphGCN, collate
+from essg_perception.gcn_features import GraphSample
 from essg_perception.gcn_predictor import save_gcn
 
 

@@ -27,7 +27,7 @@ from essg_common.engine import Engine, LocalEngine
 from essg_graph.labels import CLASS_INDEX, NO_RELATION, PREDICATE_INDEX
 from essg_perception.detectors import RelClsDetector
 from essg_perception.factory import make_predictor
-from essg_perception.gcn import make_sample
+from essg_perception.gcn_features import make_sample
 from essg_perception.gcn_predictor import load_gcn
 from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor, NoRelations, candidate_pairs
