@@ -43,6 +43,20 @@ def atomic_write(target: str | Path, data: bytes | str) -> Path:
     return Path(target)
 
 
+def read_arrays(path: str | Path, error: type[Exception], what: str) -> dict:
+    """Every array of a ``.npz`` of plain arrays (never unpickled: a file with objects is refused); ``error``
+    (with ``what`` and the path) when it is missing or unreadable."""
+    import numpy as np  # noqa: PLC0415  the module is imported by processes that need no numpy
+    path = Path(path)
+    if not path.is_file():
+        raise error(f'{what} {path} does not exist')
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError) as exc:
+        raise error(f'{what} {path} is not a readable .npz file of plain arrays: {exc}') from None
+
+
 def is_temporary(path: str | Path) -> bool:
     """Whether ``path`` is a temporary file of atomic_path (to be skipped by readers of a directory)."""
     name = Path(path).name

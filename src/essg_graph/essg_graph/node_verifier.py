@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_common.files import atomic_path, read_arrays
 from essg_common.share import package_root, share_dir
 from essg_graph.errors import EssgGraphError
 from essg_graph.scene_graph import ObjectNode
@@ -115,30 +116,22 @@ class NodeVerifier:
     def save(self, path: Path) -> Path:
         """Write the verifier as plain arrays (np.load without pickle reads it)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         labels = sorted(self.label_prior)
         geo_labels = sorted(self.geometry)
-        tmp = path.with_name(path.name + '.tmp.npz')
-        np.savez(tmp, format=np.array(FORMAT), features=np.array(FEATURES), mean=self.mean, scale=self.scale,
-                 weights=self.weights, bias=np.array(self.bias), labels=np.array(labels, dtype=str),
-                 priors=np.array([self.label_prior[lab] for lab in labels], float),
-                 default_prior=np.array(self.default_prior), geometry_labels=np.array(geo_labels, dtype=str),
-                 geometry=np.array([self.geometry[lab] for lab in geo_labels], float).reshape(-1, 2, 4),
-                 default_geometry=np.asarray(self.default_geometry, float), detector=np.array(self.detector))
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            np.savez(tmp, format=np.array(FORMAT), features=np.array(FEATURES), mean=self.mean, scale=self.scale,
+                     weights=self.weights, bias=np.array(self.bias), labels=np.array(labels, dtype=str),
+                     priors=np.array([self.label_prior[lab] for lab in labels], float),
+                     default_prior=np.array(self.default_prior), geometry_labels=np.array(geo_labels, dtype=str),
+                     geometry=np.array([self.geometry[lab] for lab in geo_labels], float).reshape(-1, 2, 4),
+                     default_geometry=np.asarray(self.default_geometry, float), detector=np.array(self.detector))
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> NodeVerifier:
         """Read a verifier file; NodeVerifierError names what is wrong with it."""
         path = Path(path)
-        if not path.is_file():
-            raise NodeVerifierError(f'node verifier {path} does not exist')
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                a = {k: f[k] for k in f.files}
-        except (OSError, ValueError) as exc:
-            raise NodeVerifierError(f'node verifier {path} is not a readable .npz file: {exc}') from None
+        a = read_arrays(path, NodeVerifierError, 'node verifier')
         if str(a.get('format', '')) != FORMAT:
             raise NodeVerifierError(f'node verifier {path}: format {str(a.get("format", "?"))!r}, expected {FORMAT!r}')
         if any(k not in a for k in ('features', 'mean', 'scale', 'weights', 'bias', 'labels', 'priors',

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_common.files import atomic_path, read_arrays
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES
 
 FORMAT = 'essg-gcn-numpy-1'
@@ -83,11 +84,7 @@ class NumpyGCN:
     def load(cls, path: str | Path) -> NumpyGCN:
         """Read an exported GCN; GCNWeightsError when it is not one of this label and predicate set."""
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                a = {k: f[k] for k in f.files}
-        except (OSError, ValueError) as exc:
-            raise GCNWeightsError(f'{path} is not a readable .npz file: {exc}') from None
+        a = read_arrays(path, GCNWeightsError, 'GCN weights')
         if str(a.pop('format', '')) != FORMAT:
             raise GCNWeightsError(f'{path} is not an exported GCN ({FORMAT})')
         classes, predicates = a.pop('classes').tolist(), a.pop('predicates').tolist()
@@ -112,8 +109,7 @@ def export_gcn(state_dict: dict, layers: int, path: str | Path, source_sha256: s
     path = Path(path)
     arrays = {k: np.asarray(v.detach().cpu().numpy() if hasattr(v, 'detach') else v, np.float32)
               for k, v in state_dict.items()}
-    tmp = path.with_name(path.name + '.tmp.npz')
-    np.savez(tmp, format=np.array(FORMAT), classes=np.array(OBJECT_CLASSES), predicates=np.array(PREDICATES),
-             layers=np.array(layers), source_sha256=np.array(source_sha256), **arrays)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.savez(tmp, format=np.array(FORMAT), classes=np.array(OBJECT_CLASSES), predicates=np.array(PREDICATES),
+                 layers=np.array(layers), source_sha256=np.array(source_sha256), **arrays)
     return path

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from essg_common.engine import Engine, LocalEngine
+from essg_common.files import atomic_path
 from essg_graph.fusion import FusionParams
 from essg_graph.node_verifier import NodeVerifier, fit_verifier
 from essg_policy.episode import CachedEpisode, run_episode, start_points
@@ -45,10 +46,9 @@ class Samples:
 
     def save(self, path: Path) -> None:
         """Write atomically (plain arrays)."""
-        tmp = path.with_name(path.name + '.tmp.npz')
-        np.savez_compressed(tmp, features=self.features, labels=np.array(self.labels, dtype=str), real=self.real,
-                            source=self.source, scenes=np.array(self.scenes, dtype=str))
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, features=self.features, labels=np.array(self.labels, dtype=str),
+                                real=self.real, source=self.source, scenes=np.array(self.scenes, dtype=str))
 
     @classmethod
     def load(cls, path: Path) -> Samples:
