@@ -3,6 +3,7 @@ import sys
 import time
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -25,6 +26,10 @@ def main():
             done = time.monotonic() > deadline
     except (KeyboardInterrupt, ExternalShutdownException):
         pass   # which of the two depends on where in spin_once the SIGINT lands
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down between rclpy.ok() and the wait inside spin_once
     if not done:  # SIGINT reached us: rclpy either raised KeyboardInterrupt or shut the context down
         print('INTERRUPTED cleanly', flush=True)
     node.destroy_node()
