@@ -1,4 +1,6 @@
 """The captioner node in a real process: graphs and updates from the probe, deltas and caption checked."""
+import time
+
 from conftest import REPO
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -37,12 +39,33 @@ def desk_scene(*extra_nodes, edges=()):
     return graph([node(1, 'Desk'), node(2, 'Laptop'), *extra_nodes], [(2, 1, 'on'), *edges])
 
 
+def handshake(graphs, *received):
+    """Warm-up graphs of episode 99, one more chair a step, until a delta comes back; then forget them.
+
+    Our subscription sees the captioner's publisher before the captioner's writer has matched it: a
+    delta published in between is lost (reliable, volatile). A new episode resets the caption.
+    """
+    deltas = received[0]
+    for k in range(60):
+        graphs.publish(graph_msg(graph([node(i + 1, 'Chair') for i in range(k + 1)]), 99, k))
+        deadline = time.monotonic() + 0.5
+        while not deltas and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if deltas:
+            break
+    assert deltas, 'no caption delta of the warm-up episode'
+    time.sleep(1.0)                 # the deltas of warm-up steps still on their way
+    for r in received:
+        r.clear()
+
+
 def test_captioner_streams_new_sentences_and_the_caption(nodes, probe):
     proc = nodes.start('essg_graph', 'captioner', param_files=[PARAMS])
     graphs = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
     updates = probe.publisher('/essg/graph_update', SceneGraphUpdate, RELIABLE)
     deltas = collect(probe, '/essg/caption_delta', RELIABLE)
     captions = collect(probe, '/essg/caption', LATCHED)
+    handshake(graphs, deltas, captions)
 
     def delta(n):
         wait_until(lambda: len(deltas) >= n, 30, f'caption delta #{n}')
@@ -90,6 +113,7 @@ def test_parameters_empty_deltas_and_relation_cap(nodes, probe):
                 params={'publish_empty_deltas': True, 'max_relation_sentences': 1})
     graphs = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
     deltas = collect(probe, '/essg/caption_delta', RELIABLE)
+    handshake(graphs, deltas)
     two = desk_scene(node(5, 'Chair', 1), edges=[(5, 1, 'next_to')])
     # one relation sentence per step: the chair waits for step 1; step 2 adds nothing: an empty delta
     for step, expected in enumerate(['The room has a desk and a chair. A laptop is on the desk.',
