@@ -7,6 +7,7 @@ two processes writing the same target never share a temporary file.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -43,18 +44,27 @@ def atomic_write(target: str | Path, data: bytes | str) -> Path:
     return Path(target)
 
 
-def read_arrays(path: str | Path, error: type[Exception], what: str) -> dict:
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes (hex): what a model export records of the checkpoint it came from."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def read_arrays(path: str | Path, error: type[Exception], what: str, file_format: str = '') -> dict:
     """Every array of a ``.npz`` of plain arrays (never unpickled: a file with objects is refused); ``error``
-    (with ``what`` and the path) when it is missing or unreadable."""
+    (with ``what`` and the path) when it is missing or unreadable, or when ``file_format`` is given and its
+    ``format`` array is not that."""
     import numpy as np  # noqa: PLC0415  the module is imported by processes that need no numpy
     path = Path(path)
     if not path.is_file():
         raise error(f'{what} {path} does not exist')
     try:
         with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
+            arrays = {k: f[k] for k in f.files}
     except (OSError, ValueError, EOFError) as exc:
         raise error(f'{what} {path} is not a readable .npz file of plain arrays: {exc}') from None
+    if file_format and str(arrays.get('format', '')) != file_format:
+        raise error(f'{what} {path}: format {str(arrays.get("format", "none"))!r}, expected {file_format!r}')
+    return arrays
 
 
 def is_temporary(path: str | Path) -> bool:

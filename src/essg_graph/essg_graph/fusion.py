@@ -33,7 +33,7 @@ from essg_common.errors import ConfigError
 from essg_graph.box_index import BoxIndex
 from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CLASS_INDEX, PREDICATE_INDEX
-from essg_graph.node_verifier import NodeVerifier, NodeVerifierError, load_shipped, node_features
+from essg_graph.node_verifier import NodeVerifier, NodeVerifierError, load_verifier, node_features
 from essg_graph.scene_graph import Box3D, DepthView, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 
 
@@ -458,7 +458,7 @@ class GlobalGraphFusion:
         self.verifier: NodeVerifier | None = None
         if self.params.node_verifier:
             try:
-                self.verifier = load_shipped('node_verifier', self.params.node_verifier, NodeVerifier.load)
+                self.verifier = load_verifier(self.params.node_verifier)
             except NodeVerifierError as exc:
                 raise FusionConfigError(f'parameter node_verifier={self.params.node_verifier!r}: {exc}') from None
         self.reset()

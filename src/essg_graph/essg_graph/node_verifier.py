@@ -11,7 +11,8 @@ probability that the node matches a ground-truth object of its label. The fusion
 confirmed node only while that probability reaches ``verifier_threshold`` (FusionParams).
 
 The model is tied to a detector: its samples are that detector's fused nodes. Plain numpy at run
-time, a few hundred bytes of weights (``.npz``, loaded without pickle).
+time; its file (``.npz`` of plain arrays, loaded without pickle) holds the weights and the per-label
+tables (27 KB for the segment detector's).
 """
 from __future__ import annotations
 
@@ -109,10 +110,6 @@ class NodeVerifier:
         z = ((self.design(features, labels) - self.mean) / self.scale) @ self.weights + self.bias
         return 1.0 / (1.0 + np.exp(-np.clip(z, -30.0, 30.0)))
 
-    def probability(self, node: ObjectNode, evidence: float, stored_points: int) -> float:
-        """P(real object of its label) of one node."""
-        return float(self.probabilities(np.asarray([node_features(node, evidence, stored_points)]), [node.label])[0])
-
     def save(self, path: Path) -> Path:
         """Write the verifier as plain arrays (np.load without pickle reads it)."""
         path = Path(path)
@@ -131,9 +128,7 @@ class NodeVerifier:
     def load(cls, path: str | Path) -> NodeVerifier:
         """Read a verifier file; NodeVerifierError names what is wrong with it."""
         path = Path(path)
-        a = read_arrays(path, NodeVerifierError, 'node verifier')
-        if str(a.get('format', '')) != FORMAT:
-            raise NodeVerifierError(f'node verifier {path}: format {str(a.get("format", "?"))!r}, expected {FORMAT!r}')
+        a = read_arrays(path, NodeVerifierError, 'node verifier', FORMAT)
         if any(k not in a for k in ('features', 'mean', 'scale', 'weights', 'bias', 'labels', 'priors',
                                     'default_prior', 'geometry_labels', 'geometry', 'default_geometry', 'detector')):
             raise NodeVerifierError(f'node verifier {path}: arrays are missing')
@@ -156,25 +151,26 @@ class NodeVerifier:
                    a['default_geometry'].astype(float), str(a['detector']))
 
 
-def shipped_model(kind: str, name: str) -> Path:
-    """The file of a model parameter: a shipped name (``segments``: models/<kind>_segments.npz) or a path."""
+def verifier_path(name: str) -> Path:
+    """The file of a node_verifier parameter: a shipped name (``segments``: models/node_verifier_segments.npz)
+    or a path."""
     if '/' in name or name.endswith('.npz'):
         return Path(name).expanduser()
-    return share_dir('essg_graph', package_root(__file__)) / 'models' / f'{kind}_{name}.npz'
+    return share_dir('essg_graph', package_root(__file__)) / 'models' / f'node_verifier_{name}.npz'
 
 
-_LOADED: dict[tuple[str, int], object] = {}
+_LOADED: dict[tuple[str, int], NodeVerifier] = {}
 
 
-def load_shipped(kind: str, name: str, loader):
-    """``loader(path)`` of ``shipped_model(kind, name)``, read once per file version (episodes share it)."""
-    path = shipped_model(kind, name)
+def load_verifier(name: str) -> NodeVerifier:
+    """The verifier of ``verifier_path(name)``, read once per file version (every episode's fusion shares it)."""
+    path = verifier_path(name)
     try:
         key = (str(path.resolve()), path.stat().st_mtime_ns)
     except OSError:
-        raise NodeVerifierError(f'{path} does not exist') from None
+        raise NodeVerifierError(f'node verifier {path} does not exist') from None
     if key not in _LOADED:
-        _LOADED[key] = loader(path)
+        _LOADED[key] = NodeVerifier.load(path)
     return _LOADED[key]
 
 

@@ -30,11 +30,6 @@ def node_features(nodes: Sequence[ObjectNode], camera_position: np.ndarray,
     return classes, geom
 
 
-def pair_features(a: ObjectNode, b: ObjectNode, camera_yaw: float) -> np.ndarray:
-    """Geometry of the ordered pair (a, b): what the relationship rules look at, and more."""
-    return edge_features([a, b], np.array([[0, 1]]), camera_yaw)[0]
-
-
 def edge_features(nodes: Sequence[ObjectNode], edges: np.ndarray, camera_yaw: float) -> np.ndarray:
     """(E, EDGE_GEOM) float32 geometry of the ordered pairs ``edges`` (indices into ``nodes``), all at once."""
     centre = np.array([n.box.center for n in nodes], float).reshape(-1, 3)

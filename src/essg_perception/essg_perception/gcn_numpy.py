@@ -48,7 +48,8 @@ def _layer_norm(x: np.ndarray, gain: np.ndarray, bias: np.ndarray) -> np.ndarray
 class NumpyGCN:
     """LocalGraphGCN's inference: predicate logits (E, 17) of a local graph's candidate edges."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], layers: int):
+    def __init__(self, arrays: dict[str, np.ndarray], layers: int, source_sha256: str = ''):
+        self.source_sha256 = source_sha256           # of the checkpoint the weights were exported from
         a = {k: np.asarray(v, np.float32) for k, v in arrays.items()}
         self.embedding = a['class_embedding.weight']
         self.node_in = _linear_layers(a, 'node_in')
@@ -84,15 +85,13 @@ class NumpyGCN:
     def load(cls, path: str | Path) -> NumpyGCN:
         """Read an exported GCN; GCNWeightsError when it is not one of this label and predicate set."""
         path = Path(path)
-        a = read_arrays(path, GCNWeightsError, 'GCN weights')
-        if str(a.pop('format', '')) != FORMAT:
-            raise GCNWeightsError(f'{path} is not an exported GCN ({FORMAT})')
+        a = read_arrays(path, GCNWeightsError, 'GCN weights', FORMAT)
+        del a['format']
         classes, predicates = a.pop('classes').tolist(), a.pop('predicates').tolist()
         if classes != list(OBJECT_CLASSES) or predicates != list(PREDICATES):
             raise GCNWeightsError(f'{path} was trained with another label or predicate set')
         layers = int(a.pop('layers'))
-        a.pop('source_sha256', None)
-        return cls(a, layers)
+        return cls(a, layers, str(a.pop('source_sha256', '')))
 
 
 def exported_source(path: str | Path) -> str:

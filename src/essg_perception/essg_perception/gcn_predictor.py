@@ -7,23 +7,18 @@ training, runs the torch network (essg_perception.gcn).
 """
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from essg_common.files import file_sha256
 from essg_graph.labels import NO_RELATION, OBJECT_CLASSES, PREDICATES
 from essg_graph.scene_graph import ObjectNode, Relation
 from essg_perception.gcn_features import make_sample
-from essg_perception.gcn_numpy import NumpyGCN, export_gcn, exported_source
+from essg_perception.gcn_numpy import GCNWeightsError, NumpyGCN, export_gcn
 from essg_perception.predicates import PredicatePredictor, candidate_pairs
-
-
-def file_sha256(path: str | Path) -> str:
-    """The sha256 of a file's bytes (hex)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def save_gcn(model, path: str | Path, **meta) -> Path:
@@ -57,8 +52,13 @@ def load_inference_gcn(path: str | Path) -> NumpyGCN:
     if path.suffix == '.npz':
         return NumpyGCN.load(path)
     exported = path.with_suffix('.npz')
-    if exported.is_file() and exported_source(exported) == file_sha256(path):
-        return NumpyGCN.load(exported)
+    if exported.is_file():
+        try:
+            fast = NumpyGCN.load(exported)
+        except GCNWeightsError:
+            fast = None                       # not usable: converted from the checkpoint below
+        if fast is not None and fast.source_sha256 == file_sha256(path):
+            return fast
     model = load_gcn(path)                    # no current export: torch reads the checkpoint once
     return NumpyGCN({k: v.numpy() for k, v in model.state_dict().items()}, model.config.layers)
 

@@ -13,7 +13,6 @@ The network runs on onnxruntime (default; several times faster on CPU) or torch.
 """
 from __future__ import annotations
 
-import hashlib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from essg_common.files import atomic_path
+from essg_common.files import atomic_path, file_sha256
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.detectors import Detector, Instance
 from essg_perception.errors import EssgPerceptionError
@@ -212,7 +211,7 @@ def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[s
 
 def file_digest(path: Path) -> str:
     """The first 16 hex digits of the file's SHA-256."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return file_sha256(path)[:16]
 
 
 def onnx_metadata(path: Path) -> dict[str, str]:
