@@ -1,8 +1,6 @@
-"""The policy's visual encoder: our ResNet-18 blocks are torchvision's, bit for bit, without importing it."""
+"""The policy's visual encoder: our ResNet-18 blocks are torchvision's, bit for bit, without importing it
+(acting imports neither: test_inference)."""
 from __future__ import annotations
-
-import subprocess
-import sys
 
 import numpy as np
 import torch
@@ -32,15 +30,6 @@ def test_the_trunk_is_torchvisions_resnet18_to_the_bit():
         theirs.train(mode)
         with torch.no_grad():
             assert torch.equal(ours(x), theirs(x))
-
-
-def test_the_policy_node_loads_the_shipped_encoder_without_torchvision():
-    # what the policy node imports and loads before it is up
-    code = ('import sys; from essg_policy.policy_node import default_models_dir, load_encoder; '
-            'load_encoder(default_models_dir() / "encoder.pt"); print("torchvision" in sys.modules)')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == 'False'
 
 
 def test_the_shipped_encoder_loads_into_the_trunk():

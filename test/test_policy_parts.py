@@ -158,15 +158,16 @@ def _obs(step: int, last_action: int, blocked: bool) -> PolicyObservation:
 
 def test_acting_rules_hold_back_an_early_stop_and_a_blocked_repeat():
     forward = action_index(FORWARD, NO_ROTATION)
-    logits = torch.zeros(NUM_ACTIONS)
+    logits = np.zeros(NUM_ACTIONS, np.float32)
     logits[STOP], logits[forward] = 5.0, 4.0
     rules = ActingRules(min_steps=5, avoid_blocked=True)
-    assert int(torch.argmax(rules.mask(logits, _obs(3, forward, False)))) == forward   # step 4 of 5: no stop
-    assert int(torch.argmax(rules.mask(logits, _obs(4, forward, False)))) == STOP      # step 5: stop allowed
+    assert int(np.argmax(rules.mask(logits, _obs(3, forward, False)))) == forward   # step 4 of 5: no stop
+    assert int(np.argmax(rules.mask(logits, _obs(4, forward, False)))) == STOP      # step 5: stop allowed
     logits[STOP] = 0.0
-    assert int(torch.argmax(rules.mask(logits, _obs(9, forward, True)))) != forward     # forward was blocked
-    assert int(torch.argmax(rules.mask(logits, _obs(9, forward, False)))) == forward
-    assert torch.equal(PLAIN.mask(logits, _obs(0, forward, True)), logits)
+    assert int(np.argmax(rules.mask(logits, _obs(9, forward, True)))) != forward     # forward was blocked
+    assert int(np.argmax(rules.mask(logits, _obs(9, forward, False)))) == forward
+    assert logits[forward] == 4.0                                                   # masks work on a copy
+    assert np.array_equal(PLAIN.mask(logits, _obs(0, forward, True)), logits)
     assert PLAIN.describe() == 'plain argmax'
 
 

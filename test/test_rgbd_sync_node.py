@@ -22,7 +22,7 @@ PARAMS = {'pose_type': 'odometry', 'pose_topic': 'odom', 'frame_id': 'odom', 'sl
 
 
 def stats(probe):
-    return json.loads(probe.call('/rgbd_sync/stats', Trigger, Trigger.Request()).message)
+    return json.loads(probe.call('/rgbd_sync/stats', Trigger, Trigger.Request(), retry_after=5.0).message)
 
 
 def wait_for_inputs(probe, count=1):

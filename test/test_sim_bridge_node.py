@@ -168,3 +168,21 @@ def test_tf_tree_places_the_camera_where_the_frames_say(nodes, probe):
     q, p = frame.camera_pose.orientation, frame.camera_pose.position
     assert not all_static and np.allclose(pose[:3, 3], [p.x, p.y, p.z], atol=1e-6)
     assert np.allclose(pose[:3, :3], matrix_from_quaternion((q.x, q.y, q.z, q.w)), atol=1e-6)
+
+
+def test_the_first_frame_is_resent_sooner_once_then_every_resend_timeout(nodes, probe):
+    # a node that has just started may not be matched yet and lose an episode's first frame: it comes again
+    # after first_resend_timeout, once; any later silence waits the whole resend_timeout
+    start_bridge(nodes, probe, resend_timeout=30.0, first_resend_timeout=0.4)
+    frames = probe.subscribe('/essg/frame', RGBDFrame, RELIABLE)
+    actions = probe.publisher('/essg/action', NavAction, 5)
+    probe.wait_for_publisher('/essg/frame')
+    res = reset(probe, scene='FloorPlan201', random_start=True, seed=1)
+    assert res.success, res.message
+    frame_with(frames, 0, count=2, timeout=5.0)
+    actions.publish(action(res.episode, 0, action_index(FORWARD, 1)))
+    frame_with(frames, 1)
+    with pytest.raises(HarnessError):
+        frame_with(frames, 1, count=2, timeout=1.5)
+    assert len([f for f in list(frames) if f.step == 0]) == 2
+    nodes.assert_alive()

@@ -5,8 +5,8 @@ import json
 from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, traverse
-from essg_policy.evaluation import caption_table, evaluate, make_policy
-from essg_policy.policies import ReplayPolicy
+from essg_policy.evaluation import caption_table, evaluate
+from essg_policy.policies import ReplayPolicy, make_policy
 
 SCENE = 'FloorPlan25'   # the smallest iTHOR kitchen (37 reachable cells)
 

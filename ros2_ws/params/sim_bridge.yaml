@@ -18,6 +18,7 @@
     agent_radius: 0.2          # collision radius (m)
     max_steps: 40              # actions per episode
     resend_timeout: 2.0        # resend the current frame after this many s without an action (0: never)
+    first_resend_timeout: 0.5  # an episode's first frame is resent sooner: a node just started may have missed it
     step_period: 0.1           # sim time per step (s)
     auto_reset: false          # start an episode as soon as essg/frame has a subscriber
     publish_clock: true

@@ -14,6 +14,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
+  <!-- onnxruntime: the sessions of our ONNX exports (onnx_models.py); onnx only writes their metadata
+       at export time, beside torch (requirements/base.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

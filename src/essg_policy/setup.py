@@ -12,7 +12,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
-        ('share/' + PACKAGE + '/models', glob('models/*.pt')),
+        ('share/' + PACKAGE + '/models', glob('models/*.pt') + glob('models/*.onnx') + glob('models/*.npz')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -29,6 +29,7 @@ def test_checkpoints_with_code_are_refused_and_never_run(evil, tmp_path):
     from essg_perception.gcn_predictor import load_gcn
     from essg_perception.segnet import SegNetError, load_segnet
     from essg_policy.encoder import load_encoder
+    from essg_policy.inference import load_inference_encoder, load_inference_policy
     from essg_policy.models import load_policy
     from essg_policy.policies import LearnedPolicy, PolicyError
     path, marker = evil
@@ -40,7 +41,7 @@ def test_checkpoints_with_code_are_refused_and_never_run(evil, tmp_path):
         make_predictor('gcn', checkpoint=path)
     with pytest.raises(PolicyError):
         LearnedPolicy.from_checkpoint(path)
-    for loader in (load_gcn, load_encoder, load_policy):
+    for loader in (load_gcn, load_encoder, load_policy, load_inference_policy, load_inference_encoder):
         with pytest.raises(Exception):  # noqa: B017  whatever the loader raises, it must not unpickle code
             loader(path)
     assert not marker.exists(), 'a loader ran the code of a checkpoint'

@@ -7,6 +7,13 @@
   per participant every sample arrived. Use it for every process of the graph (the
   publisher's segment is the one that matters):
       export FASTRTPS_DEFAULT_PROFILES_FILE=<share>/essg_bringup/config/fastdds_large_data.xml
+
+  Discovery: Fast DDS announces a new participant 5 times in its first 0.5 s, then every 3 s. The
+  graph's processes start over 2-3 s on 2 busy cores, so a participant that came up after another's
+  first announcements often found it only at the next one: the demo's recorder saw sim_bridge's
+  topics 3.0-3.6 s after sim_bridge was up, in 3 of 3 starts (bench/bench_demo.py, nodes.log). With 10
+  announcements in the first 2 s and one every second after, 0.0-0.6 s in 3 of 3. The lease (how
+  long a silent participant is kept) is 10 s instead of 20 s, still ten announcements.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -30,6 +37,16 @@
         <transport_id>udp_large</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>10</count>
+            <period><nanosec>200000000</nanosec></period>
+          </initialAnnouncements>
+          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
+          <leaseDuration><sec>10</sec></leaseDuration>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>

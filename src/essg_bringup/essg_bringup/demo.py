@@ -49,7 +49,7 @@ from essg_interfaces.msg import EpisodeStatus, SceneGraph
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.scenes import SceneError, load_scene
 
-POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_policy.evaluation.OURS)
+POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_policy.policies.OURS)
 # (topic, node) subscriptions that must exist before the episode starts: the lock-step loop ...
 LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_graph', 'global_graph'),
         ('/essg/local_graph', 'policy'), ('/essg/global_graph', 'policy'), ('/essg/action', 'sim_bridge'),

@@ -331,8 +331,8 @@ class Reproduction:
     # tables
     def _table(self, t: dict) -> None:
         from essg_graph.metrics import TABLE_COLUMNS  # noqa: PLC0415  heavy: numpy, networkx
-        from essg_policy.evaluation import budget_table, caption_summaries, evaluate, make_policy  # noqa: PLC0415
-        from essg_policy.policies import DEFAULT_RULES, ActingRules, PolicyError  # noqa: PLC0415  heavy: torch
+        from essg_policy.evaluation import budget_table, caption_summaries, evaluate  # noqa: PLC0415
+        from essg_policy.policies import DEFAULT_RULES, ActingRules, PolicyError, make_policy  # noqa: PLC0415
         e = {**t['evaluate'], **{k: min(v, t['evaluate'].get(k, v)) for k, v in self.recipe.table_overrides.items()}}
         scenes = self.recipe.scenes[e.get('split', 'test')]
         rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'))

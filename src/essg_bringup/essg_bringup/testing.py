@@ -154,6 +154,7 @@ class RosProbe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._lock = threading.Lock()
+        self._clients: dict[tuple, Any] = {}   # one client per (service, type): see call()
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
 
@@ -229,14 +230,32 @@ class RosProbe:
                    f'{wait_for_subscribers} subscriber(s) matching our publisher on {topic}')
         return pub
 
-    def call(self, service: str, srv_type: type, request: Any, timeout: float = 30.0) -> Any:
-        """Call a service once it is available; return the response."""
+    def call(self, service: str, srv_type: type, request: Any, timeout: float = 30.0, *,
+             retry_after: float | None = None) -> Any:
+        """Call a service once it is available; return the response.
+
+        ``retry_after`` (idempotent services only): send the request again when no response came in that
+        many seconds. A server can drop its response while its reply writer has not matched a new client
+        yet ("failed to send response (timeout)", a Fast DDS start-up race); each client is made once per
+        service and kept, so the race is only run once.
+        """
         with self._lock:
-            client = self.node.create_client(srv_type, service)
+            client = self._clients.get((service, srv_type))
+            if client is None:
+                client = self._clients[(service, srv_type)] = self.node.create_client(srv_type, service)
         wait_until(client.service_is_ready, timeout, f'service {service}')
-        future = client.call_async(request)
-        wait_until(future.done, timeout, f'the response of {service}')
-        return future.result()
+        deadline = time.monotonic() + timeout
+        while True:
+            future = client.call_async(request)
+            left = deadline - time.monotonic()
+            try:
+                wait_until(future.done, max(left if retry_after is None else min(retry_after, left), 0.0),
+                           f'the response of {service}')
+                return future.result()
+            except HarnessError:
+                if retry_after is None or time.monotonic() >= deadline:
+                    raise
+                client.remove_pending_request(future)
 
 
 def drive_fixed_path(probe: RosProbe, actions_pub, graphs: list, scene: str, start: tuple[int, int, int],

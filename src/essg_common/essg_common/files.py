@@ -9,8 +9,11 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar('T')
 
 
 def temporary_path(target: str | Path) -> Path:
@@ -65,6 +68,26 @@ def read_arrays(path: str | Path, error: type[Exception], what: str, file_format
     if file_format and str(arrays.get('format', '')) != file_format:
         raise error(f'{what} {path}: format {str(arrays.get("format", "none"))!r}, expected {file_format!r}')
     return arrays
+
+
+def load_export(checkpoint: str | Path, read_export: Callable[[Path], T], convert: Callable[[Path], T],
+                error: type[Exception], suffix: str = '.npz') -> T:
+    """The inference weights of a checkpoint: ``read_export`` of the path itself when it is an export (its
+    name ends in ``suffix``), of the export beside it (same stem) when that records this checkpoint's sha256
+    as its source (``source_sha256``), else ``convert`` of the checkpoint (an export that is missing, stale
+    or raises ``error`` is never used)."""
+    path = Path(checkpoint)
+    if path.suffix == suffix:
+        return read_export(path)
+    exported = path.with_suffix(suffix)
+    if exported.is_file():
+        try:
+            fast = read_export(exported)
+        except error:
+            fast = None                       # not usable: converted from the checkpoint below
+        if fast is not None and fast.source_sha256 == file_sha256(path):
+            return fast
+    return convert(path)
 
 
 def is_temporary(path: str | Path) -> bool:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_common.files import file_sha256
+from essg_common.files import file_sha256, load_export
 from essg_graph.labels import NO_RELATION, OBJECT_CLASSES, PREDICATES
 from essg_graph.scene_graph import ObjectNode, Relation
 from essg_perception.gcn_features import make_sample
@@ -48,17 +48,10 @@ def load_gcn(path: str | Path):
 
 def load_inference_gcn(path: str | Path) -> NumpyGCN:
     """The GCN of a checkpoint for inference: its numpy export when current, else converted from it."""
-    path = Path(path)
-    if path.suffix == '.npz':
-        return NumpyGCN.load(path)
-    exported = path.with_suffix('.npz')
-    if exported.is_file():
-        try:
-            fast = NumpyGCN.load(exported)
-        except GCNWeightsError:
-            fast = None                       # not usable: converted from the checkpoint below
-        if fast is not None and fast.source_sha256 == file_sha256(path):
-            return fast
+    return load_export(path, NumpyGCN.load, _convert_gcn, GCNWeightsError)
+
+
+def _convert_gcn(path: Path) -> NumpyGCN:
     model = load_gcn(path)                    # no current export: torch reads the checkpoint once
     return NumpyGCN({k: v.numpy() for k, v in model.state_dict().items()}, model.config.layers)
 

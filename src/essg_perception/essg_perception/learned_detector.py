@@ -22,6 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from essg_common.files import atomic_path, file_sha256
+from essg_common.onnx_models import add_metadata, cpu_session
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.detectors import Detector, Instance
 from essg_perception.errors import EssgPerceptionError
@@ -167,16 +168,8 @@ class OnnxRuntime:
     name = 'onnxruntime'
 
     def __init__(self, path: str | Path, threads: int = 0):
-        import onnxruntime as ort  # noqa: PLC0415  heavy: onnxruntime
-        options = ort.SessionOptions()
-        if threads:
-            options.intra_op_num_threads = threads
-        options.log_severity_level = 3
         self.path = Path(path)
-        try:
-            self.session = ort.InferenceSession(str(path), options, providers=['CPUExecutionProvider'])
-        except Exception as exc:  # onnxruntime raises its own exception types
-            raise LearnedDetectorError(f'onnxruntime cannot load {path}: {exc}') from None
+        self.session = cpu_session(path, threads, LearnedDetectorError)
         self.input = self.session.get_inputs()[0].name
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,8 +182,6 @@ def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[s
     """SegNet -> ONNX (opset 17, dynamic height and width): input ``input`` (1, 4, H, W) float32,
     outputs ``classes`` (1, C, H/s, W/s) logits and ``boundary`` (1, 1, H/s, W/s) logits; ``metadata``
     goes into the file's metadata_props (the source checkpoint's digest, the input size)."""
-
-    import onnx  # noqa: PLC0415  heavy: onnx
     import torch  # noqa: PLC0415  heavy: torch
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -201,11 +192,7 @@ def export_onnx(model, path: str | Path, input_size: int = 160, metadata: dict[s
         warnings.simplefilter('ignore')   # the TorchScript exporter's deprecation notice
         torch.onnx.export(model.eval(), (x,), str(tmp), dynamo=False, opset_version=17, input_names=['input'],
                           output_names=['classes', 'boundary'], dynamic_axes=axes)
-        proto = onnx.load(str(tmp))
-        for key, value in {'input_size': str(input_size), **(metadata or {})}.items():
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = key, str(value)
-        onnx.save(proto, str(tmp))
+        add_metadata(tmp, {'input_size': str(input_size), **(metadata or {})})
     return path
 
 

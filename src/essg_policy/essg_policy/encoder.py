@@ -16,12 +16,15 @@ its weights are 2.8 MB.
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from essg_common.files import atomic_path, file_sha256
+from essg_common.onnx_models import add_metadata
 from essg_graph.labels import OBJECT_CLASSES
 
 FEATURE_DIM = 128
@@ -97,20 +100,13 @@ class VisualEncoder(nn.Module):
         return f, self.head(f)
 
 
-@torch.no_grad()
-def encode(model: VisualEncoder, thumbs: np.ndarray, batch: int = 128) -> np.ndarray:
-    """(V, 128) float16 features of (V, S, S, 3) thumbnails."""
-    if model.training:   # eval() walks every submodule: ~2.5 ms, once per policy step otherwise
-        model.eval()
-    out = [model.features(thumbs[i:i + batch]).numpy().astype(np.float16) for i in range(0, len(thumbs), batch)]
-    return np.concatenate(out) if out else np.zeros((0, FEATURE_DIM), np.float16)
-
-
 def save_encoder(model: VisualEncoder, path: str | Path, **meta) -> Path:
-    """Save the encoder's weights, with the class set and ``meta``, to ``path`` (creating its folder)."""
+    """Save the encoder's weights, with the class set and ``meta``, to ``path`` (creating its folder), and
+    their ONNX export beside it (essg_policy.inference: what the policy node and the feature cache run)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.save({'state_dict': model.state_dict(), 'classes': list(OBJECT_CLASSES), 'meta': meta}, path)
+    export_encoder(model, path.with_suffix('.onnx'), file_sha256(path))
     return path
 
 
@@ -121,3 +117,27 @@ def load_encoder(path: str | Path) -> VisualEncoder:
     model.load_state_dict(ckpt['state_dict'])
     return model.eval()
 
+
+class _ThumbnailFeatures(nn.Module):
+    """What the ONNX export computes: uint8 (B, S, S, 3) thumbnails in, the trunk's (B, 128) features out."""
+
+    def __init__(self, model: VisualEncoder):
+        super().__init__()
+        self.trunk = model.trunk
+
+    def forward(self, thumbs: torch.Tensor) -> torch.Tensor:
+        x = thumbs.permute(0, 3, 1, 2).float() / 255.0
+        return self.trunk((x - MEAN) / STD)
+
+
+def export_encoder(model: VisualEncoder, path: str | Path, source_sha256: str = '') -> Path:
+    """The encoder's features as ONNX (opset 17, any batch): input ``thumbs`` (B, S, S, 3) uint8, output
+    ``features`` (B, 128); the source checkpoint's sha256 in its metadata (``checkpoint_sha256``)."""
+    path = Path(path)
+    with atomic_path(path) as tmp, warnings.catch_warnings():
+        warnings.simplefilter('ignore')   # the TorchScript exporter's deprecation notice
+        torch.onnx.export(_ThumbnailFeatures(model).eval(), (torch.zeros(1, 96, 96, 3, dtype=torch.uint8),), str(tmp),
+                          dynamo=False, opset_version=17, input_names=['thumbs'], output_names=['features'],
+                          dynamic_axes={'thumbs': {0: 'batch'}, 'features': {0: 'batch'}})
+        add_metadata(tmp, {'checkpoint_sha256': source_sha256})
+    return path

@@ -17,46 +17,13 @@ from essg_policy.expert import expert_demonstration
 from essg_policy.policies import (
     DEFAULT_RULES,
     ActingRules,
-    FixedPathPolicy,
-    FrontierPolicy,
-    LearnedPolicy,
     Policy,
-    PolicyError,
-    RandomPolicy,
     ReplayPolicy,
+    make_policy,
 )
 from essg_policy.rollouts import num_viewpoints, one_thread, scene_env, scene_visible
 
 BASELINES = ('random', 'frontier')
-# 'ours': the shipped policy, LSSG+GSSG inputs, behaviour cloning + DAgger, then REINFORCE
-OURS = ('lssg_gssg', 'dagger_rl')
-
-
-def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
-    """Where `essg train` puts a variant's weights: models/policy_<variant>_<stage>.pt."""
-    return Path(models) / f'policy_{variant}_{stage}.pt'
-
-
-def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path.
-
-    ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
-    """
-    if name == 'random':
-        return RandomPolicy()
-    if name == 'frontier':
-        return FrontierPolicy()
-    if name == 'fixed':
-        return FixedPathPolicy()
-    if name.endswith('.pt'):
-        return LearnedPolicy.from_checkpoint(name, rules=rules)
-    variant, _, stage = name.partition(':')
-    if variant == 'ours':
-        variant, stage = OURS[0], stage or OURS[1]
-    path = policy_checkpoint(models, variant, stage or 'il_rl')
-    if not path.is_file():
-        raise PolicyError(f'no checkpoint for policy {name!r} at {path}; train it with essg train')
-    return LearnedPolicy.from_checkpoint(path, name=name, rules=rules)
 
 
 @dataclass(frozen=True)

@@ -7,46 +7,17 @@ They are concatenated into a two-layer LSTM; an MLP gives logits over the 27 act
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from essg_common.files import file_sha256
+from essg_policy.inference import export_policy
+from essg_policy.policy_config import PolicyConfig
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, POSE_DIM
 from essg_sim_bridge.actions import NUM_ACTIONS
-
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """Which inputs the model sees (Table 2's rows; LSTM+Act+Pose is rgb + pose)."""
-
-    use_lssg: bool = True
-    use_gssg: bool = True
-    use_pose: bool = False
-    feature_dim: int = 128            # essg_policy.encoder.FEATURE_DIM
-    rgb_hidden: int = 128
-    graph_hidden: int = 128
-    action_embedding: int = 32
-    hidden: int = 256
-
-    @property
-    def variant(self) -> str:
-        """The variant name of these inputs: lssg_gssg, lssg, gssg, baseline or lstm_act_pose."""
-        if self.use_pose:
-            return 'lstm_act_pose'
-        return {(True, True): 'lssg_gssg', (True, False): 'lssg', (False, True): 'gssg',
-                (False, False): 'baseline'}[(self.use_lssg, self.use_gssg)]
-
-    @classmethod
-    def for_variant(cls, variant: str, **kw) -> PolicyConfig:
-        """The config of a variant name (``kw``: the other fields); raises ValueError for an unknown one."""
-        flags = {'lssg_gssg': (True, True, False), 'lssg': (True, False, False), 'gssg': (False, True, False),
-                 'baseline': (False, False, False), 'lstm_act_pose': (False, False, True)}
-        if variant not in flags:
-            raise ValueError(f'unknown policy variant {variant!r}; one of {sorted(flags)}')
-        lssg, gssg, pose = flags[variant]
-        return cls(use_lssg=lssg, use_gssg=gssg, use_pose=pose, **kw)
 
 
 class PolicyNet(nn.Module):
@@ -88,11 +59,13 @@ class PolicyNet(nn.Module):
 
 
 def save_policy(model: PolicyNet, path: str | Path, *, half: bool = False, **meta) -> Path:
-    """``half``: float16 weights (half the size; the committed checkpoint), loaded back as float32."""
+    """The checkpoint, and its numpy export beside it (essg_policy.inference: what acting loads). ``half``:
+    float16 weights (half the size; the committed checkpoint), loaded back as float32."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.half() if half and v.is_floating_point() else v for k, v in model.state_dict().items()}
     torch.save({'config': asdict(model.config), 'state_dict': state, 'meta': meta}, path)
+    export_policy(state, model.config, path.with_suffix('.npz'), file_sha256(path), **meta)
     return path
 
 

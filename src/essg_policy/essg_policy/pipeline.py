@@ -33,11 +33,12 @@ from essg_perception.local_graph import LocalGraphBuilder
 from essg_perception.predicates import GeometricPredictor, NoRelations, candidate_pairs
 from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_predictions, train_gcn
 from essg_policy.cache import SceneCache, build_scene, read_scene_files, write_edges, write_scene_files
-from essg_policy.encoder import encode, load_encoder, save_encoder
+from essg_policy.encoder import save_encoder
 from essg_policy.episode import CachedEpisode, start_points, start_viewpoints
-from essg_policy.evaluation import policy_checkpoint
 from essg_policy.expert import Demonstration, expert_demonstration
+from essg_policy.inference import load_inference_encoder
 from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
+from essg_policy.policies import policy_checkpoint
 from essg_policy.rollouts import (
     MIN_PIXELS,
     PolicyWeights,
@@ -160,13 +161,14 @@ def stage_encoder(train: Sequence[str], val: Sequence[str], paths: Paths, epochs
 
 @timed
 def stage_features(scenes: Sequence[str], paths: Paths) -> None:
-    """Write the encoder's features.npy of every scene of ``scenes`` that has none yet."""
-    model = load_encoder(paths.models / 'encoder.pt')
+    """Write the encoder's features.npy of every scene of ``scenes`` that has none yet (the numpy forward pass
+    the policy node runs, so a cached feature is the node's, to the bit)."""
+    encoder = load_inference_encoder(paths.models / 'encoder.pt', threads=0)
     for s in tqdm(scenes, desc='features', unit='scene'):
         c = SceneCache.open(paths.cache, s)
         target = c.root / 'features.npy'
         if not target.is_file():
-            np.save(target, encode(model, np.asarray(c.thumbs())))
+            np.save(target, encoder.encode(np.asarray(c.thumbs())))
 
 
 # gcn --------------------------------------------------------------------------------------------------

@@ -13,11 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from essg_policy.errors import EssgPolicyError
 from essg_policy.frontier import FrontierExplorer
-from essg_policy.models import PolicyNet, load_policy
+from essg_policy.inference import NumpyPolicyNet, WeightsError, load_inference_policy
 from essg_policy.observation import PolicyObservation
 from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
 from essg_sim_bridge.actions import NUM_ACTIONS, STOP
@@ -135,13 +134,13 @@ class ActingRules:
             + (['no blocked move repeated'] if self.avoid_blocked else [])
         return ', '.join(parts) or 'plain argmax'
 
-    def mask(self, logits: torch.Tensor, obs: PolicyObservation) -> torch.Tensor:
+    def mask(self, logits: np.ndarray, obs: PolicyObservation) -> np.ndarray:
         """``logits`` (27,) with the actions the rules forbid at this step set to -inf (a copy when changed)."""
         if obs.step + 1 < self.min_steps:
-            logits = logits.clone()
+            logits = logits.copy()
             logits[STOP] = -math.inf
         if self.avoid_blocked and obs.blocked:   # only a move can be blocked, never a stop
-            logits = logits.clone()
+            logits = logits.copy()
             logits[obs.last_action] = -math.inf
         return logits
 
@@ -153,46 +152,45 @@ DEFAULT_RULES = ActingRules(min_steps=35, avoid_blocked=True)
 
 
 class LearnedPolicy(Policy):
-    """The Fig. 4 network (or an ablation / LSTM+Act+Pose), acting greedily or by sampling."""
+    """The Fig. 4 network (or an ablation / LSTM+Act+Pose), acting greedily or by sampling.
 
-    def __init__(self, model: PolicyNet, *, sample: bool = False, seed: int = 0, name: str | None = None,
+    It runs the network's numpy forward pass (essg_policy.inference): acting imports no torch.
+    """
+
+    def __init__(self, net: NumpyPolicyNet, *, sample: bool = False, seed: int = 0, name: str | None = None,
                  rules: ActingRules = PLAIN):
-        self.model = model.eval()
+        self.net = net
         self.sample = sample
         self.rules = rules
-        self.name = name or model.config.variant
+        self.name = name or net.config.variant
         self.reset(seed)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, **kw) -> LearnedPolicy:
-        """A policy of the network saved at ``path`` (``kw``: as the constructor); raises PolicyError
-        when it cannot be loaded."""
+        """A policy of the network saved at ``path`` (a checkpoint or its export; ``kw``: as the constructor);
+        raises PolicyError when it cannot be loaded."""
         try:
-            model, meta = load_policy(path)
-        except (OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:   # a crafted file: refused
-            raise PolicyError(f'cannot load the policy checkpoint {path}: {exc}') from exc
-        return cls(model, name=kw.pop('name', None) or meta.get('name'), **kw)
+            net = load_inference_policy(path)
+        except (OSError, KeyError, RuntimeError, EOFError, WeightsError, pickle.UnpicklingError) as exc:
+            raise PolicyError(f'cannot load the policy checkpoint {path}: {exc}') from exc   # a crafted file: refused
+        return cls(net, name=kw.pop('name', None) or net.meta.get('name'), **kw)
 
     def reset(self, seed: int = 0) -> None:
         """Start a new episode: no recurrent state, no start pose, the sampler seeded with ``seed``."""
         self.state: dict | None = None
         self.start: tuple | None = None
-        self.generator = torch.Generator().manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
 
-    def inputs(self, obs: PolicyObservation) -> dict[str, torch.Tensor]:
-        """The network inputs of this step (1, 1, ·), relative to the episode's first pose."""
-        if self.start is None:
-            self.start = (obs.position, obs.yaw)
-        return step_inputs(obs, self.start)
-
-    @torch.no_grad()
     def act(self, obs: PolicyObservation) -> int:
         """The action the network chooses (argmax, or drawn when sampling) after the acting rules."""
-        logits, self.state = self.model(self.inputs(obs), self.state)
-        logits = self.rules.mask(logits[0, -1], obs)
+        if self.start is None:
+            self.start = (obs.position, obs.yaw)
+        logits, self.state = self.net.step(observation_vectors(obs, self.start), self.state)
+        logits = self.rules.mask(logits, obs)
         if self.sample:
-            return int(torch.multinomial(torch.softmax(logits, 0), 1, generator=self.generator))
-        return int(torch.argmax(logits))
+            p = np.exp(logits - logits.max())
+            return int(self.rng.choice(len(p), p=p / p.sum()))
+        return int(np.argmax(logits))
 
 
 def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.ndarray]:
@@ -208,11 +206,37 @@ def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.nd
     }
 
 
-def step_inputs(obs: PolicyObservation, start: tuple) -> dict[str, torch.Tensor]:
-    """One step's network inputs, shaped (1, 1, ·)."""
-    return {k: torch.as_tensor(v)[None, None] for k, v in observation_vectors(obs, start).items()}
-
-
 def heading(yaw: float) -> int:
     """The heading of ``yaw`` (radians) in quarter turns, 0..3 (0 = +x, counter-clockwise)."""
     return int(round(yaw / (math.pi / 2))) % 4
+
+
+# 'ours': the shipped policy, LSSG+GSSG inputs, behaviour cloning + DAgger, then REINFORCE
+OURS = ('lssg_gssg', 'dagger_rl')
+
+
+def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
+    """Where `essg train` puts a variant's weights: models/policy_<variant>_<stage>.pt."""
+    return Path(models) / f'policy_{variant}_{stage}.pt'
+
+
+def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
+    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path.
+
+    ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
+    """
+    if name == 'random':
+        return RandomPolicy()
+    if name == 'frontier':
+        return FrontierPolicy()
+    if name == 'fixed':
+        return FixedPathPolicy()
+    if name.endswith(('.pt', '.npz')):
+        return LearnedPolicy.from_checkpoint(name, rules=rules)
+    variant, _, stage = name.partition(':')
+    if variant == 'ours':
+        variant, stage = OURS[0], stage or OURS[1]
+    path = policy_checkpoint(models, variant, stage or 'il_rl')
+    if not path.is_file():
+        raise PolicyError(f'no checkpoint for policy {name!r} at {path}; train it with essg train')
+    return LearnedPolicy.from_checkpoint(path, name=name, rules=rules)

@@ -33,10 +33,9 @@ from essg_graph.conversions import graph_from_cdr, graph_key_from_cdr, msg_to_gr
 from essg_graph.scene_graph import SceneGraph as GraphData
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_perception.frame import frame_from_msg
-from essg_policy.encoder import encode, load_encoder
-from essg_policy.evaluation import make_policy
+from essg_policy.inference import load_inference_encoder
 from essg_policy.observation import START_ACTION, PolicyObservation, frame_observation, thumbnail
-from essg_policy.policies import DEFAULT_RULES, STOP, ActingRules, LearnedPolicy, Policy
+from essg_policy.policies import DEFAULT_RULES, STOP, ActingRules, LearnedPolicy, Policy, make_policy
 from essg_sim_bridge.actions import EpisodeRules, decode_action, world_offset
 
 
@@ -81,7 +80,7 @@ def default_models_dir() -> Path:
 
 
 def load_named_policy(name: str, models: Path, sample: bool = False, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    """A policy by name (essg_policy.evaluation.make_policy); a learned one acts greedily unless ``sample``."""
+    """A policy by name (essg_policy.policies.make_policy); a learned one acts greedily unless ``sample``."""
     policy = make_policy(name, models, rules)
     if isinstance(policy, LearnedPolicy):
         policy.sample = sample
@@ -107,7 +106,7 @@ class PolicyNode(Node):
         if isinstance(self.policy, LearnedPolicy):
             encoder = Path(p.encoder) if p.encoder else models / 'encoder.pt'
             try:
-                self.encoder = load_encoder(encoder)
+                self.encoder = load_inference_encoder(encoder, threads=p.compute_threads)
             except Exception as exc:   # see above
                 raise ConfigError(f'parameter encoder={p.encoder!r}: cannot load {encoder}: {exc}') from None
         self.rules = EpisodeRules(p.max_steps)
@@ -270,7 +269,7 @@ class PolicyNode(Node):
         frame = frame_from_msg(frame_msg)
         feature = None
         if self.encoder is not None:
-            feature = encode(self.encoder, thumbnail(frame.rgb)[None])[0].astype(np.float32)
+            feature = self.encoder.encode(thumbnail(frame.rgb)[None])[0].astype(np.float32)   # as the cache
         status = self.statuses.get((int(global_msg.episode), step))
         local = self._graph_or_empty(local_msg, 'essg/local_graph', step)
         global_graph = self._graph_or_empty(global_msg, 'essg/global_graph', step)

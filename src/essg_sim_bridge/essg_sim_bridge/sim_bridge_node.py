@@ -70,6 +70,9 @@ class BridgeParams(Config):
     max_steps: int = param(40, 'actions per episode; the last one ends it with MAX_STEPS', low=1)
     resend_timeout: float = param(2.0, 'resend the current frame after this many seconds without an action; '
                                   '0 disables', low=0.0)
+    first_resend_timeout: float = param(0.5, "an episode's first frame: its first resend comes after this many "
+                                        's when shorter than resend_timeout (a node that has just started may not '
+                                        'be matched yet and lose it); 0: as resend_timeout', low=0.0)
     step_period: float = param(0.1, 'sim time per step (s): the /clock advances by this with every frame',
                                low=0.0, low_exclusive=True)
     auto_reset: bool = param(False, 'start an episode once a subscriber to essg/frame is matched')
@@ -140,6 +143,8 @@ class SimBridge(Node):
         self._tf.send_static(mount_transforms(Time(), p.base_frame, p.camera_link_frame, p.camera_frame,
                                               p.camera_height, math.radians(p.camera_pitch_deg)))
         period = min(0.25, p.resend_timeout / 4) if p.resend_timeout > 0 else 0.25
+        if p.first_resend_timeout > 0:
+            period = min(period, p.first_resend_timeout / 4)
         self.create_timer(period, self._tick, clock=self._steady)
         self._throttle = ReasonThrottle(10.0)
         self._auto_pending = p.auto_reset
@@ -279,10 +284,16 @@ class SimBridge(Node):
             if now - ep.first_sent >= SILENT_WARNING:
                 self._warn_silent(ep, now, 'resend_timeout is 0: not sending it again')
             return
-        if now - ep.last_sent >= timeout:
+        first = self.params.first_resend_timeout
+        if ep.step == 0 and ep.last_sent == ep.first_sent and 0 < first < timeout and now - ep.last_sent >= first:
+            self.get_logger().info(f'no action for the first frame of episode {ep.episode} after {first:.1f} s: '
+                                   'sending it again (first_resend_timeout)')
+        elif now - ep.last_sent >= timeout:
             self._warn_silent(ep, now, 'sending the frame again')
-            self.pub_frame.publish(ep.frame)
-            ep.last_sent = now
+        else:
+            return
+        self.pub_frame.publish(ep.frame)
+        ep.last_sent = now
 
     def _warn_silent(self, ep: _Episode, now: float, what: str) -> None:
         """WARN (at most every 10 s, with a count): no action has come for the current frame, and since when."""
