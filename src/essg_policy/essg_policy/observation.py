@@ -50,9 +50,12 @@ def frame_inputs(frame: Frame, scan_params: ScanParams | None = None) -> tuple[n
 
 
 def frame_observation(frame: Frame, local_graph: SceneGraph, global_graph: SceneGraph, step: int, *,
-                      feature: np.ndarray | None, last_action: int, blocked: bool) -> PolicyObservation:
-    """The observation of a live frame (the policy node); ``feature``: the encoder's output of its thumbnail."""
-    _, scan = frame_inputs(frame)
+                      feature: np.ndarray | None, last_action: int, blocked: bool,
+                      with_scan: bool = True) -> PolicyObservation:
+    """The observation of a live frame (the policy node); ``feature``: the encoder's output of its thumbnail;
+    ``with_scan``: compute the obstacle scan (a policy that never reads it is spared its ~2 ms)."""
+    scan = depth_to_scan(frame.depth, frame.K, frame.rotation, float(frame.position[2]), ScanParams()) \
+        if with_scan else None
     return PolicyObservation(step=step, position=tuple(frame.position), yaw=frame.yaw, feature=feature,
                              local_graph=local_graph, global_graph=global_graph, scan=scan, K=frame.K,
                              width=frame.depth.shape[1], last_action=last_action, blocked=blocked)

@@ -30,6 +30,7 @@ class Policy(ABC):
     """Chooses one of the 27 action indices from each step's PolicyObservation."""
 
     name = 'policy'
+    uses_scan = False   # whether act() reads PolicyObservation.scan (the node computes it only then)
 
     def reset(self, seed: int = 0) -> None:  # noqa: B027  optional hook, subclasses may override
         """Start a new episode."""
@@ -98,6 +99,7 @@ class FrontierPolicy(Policy):
     """The frontier exploration baseline (essg_policy.frontier) on the obstacle scan of each frame."""
 
     name = 'frontier'
+    uses_scan = True
 
     def __init__(self):
         self.explorer = FrontierExplorer()

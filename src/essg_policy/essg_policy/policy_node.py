@@ -273,8 +273,8 @@ class PolicyNode(Node):
         status = self.statuses.get((int(global_msg.episode), step))
         local = self._graph_or_empty(local_msg, 'essg/local_graph', step)
         global_graph = self._graph_or_empty(global_msg, 'essg/global_graph', step)
-        return frame_observation(frame, local, global_graph, step, feature=feature,
-                                 last_action=self.last_action, blocked=bool(status and status.last_move_blocked))
+        return frame_observation(frame, local, global_graph, step, feature=feature, last_action=self.last_action,
+                                 blocked=bool(status and status.last_move_blocked), with_scan=self.policy.uses_scan)
 
     def _graph_or_empty(self, msg: SceneGraph | RawGraph, topic: str, step: int) -> GraphData:
         """The graph of a message, or an empty one when it is malformed (logged once per reason): the step
