@@ -15,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 import psutil
+import pytest
 from bagcheck import make_frame, make_graph, make_image, mcap_messages
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import String
@@ -86,10 +87,11 @@ def assert_bag_matches_what_was_published(bag: Path) -> dict:
     return stats
 
 
-def test_records_every_topic_and_closes_on_sigint(nodes, probe, test_node_cmd, tmp_path):
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_records_every_topic_and_closes_on_sigint(nodes, probe, test_node_cmd, tmp_path, executor):
     publisher = start_publisher(nodes, test_node_cmd, count=20, rate=20.0)
     probe.wait_for_publisher(GRAPH)          # the latched graph is out before the recorder exists
-    recorder = start_recorder(nodes, tmp_path)
+    recorder = start_recorder(nodes, tmp_path, executor=executor)
     wait_until(lambda: 'PUBLISHED frames=20' in publisher.output(), 60, 'the publisher to finish')
     wait_written(probe, FRAMES, 20)
     assert stop(recorder, signal.SIGINT) == 0, recorder.output()

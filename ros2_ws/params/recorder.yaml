@@ -14,4 +14,5 @@ recorder:
     status_period: 10.0            # s between status log lines; 0: none
     storage: mcap
     compression: none              # MCAP chunk compression: none | zstd | lz4
+    executor: events               # events (rclpy's EventsExecutor, ~60 % less CPU) | single (SingleThreadedExecutor)
     use_sim_time: false            # true: bag timestamps are sim time (/clock) at reception

@@ -76,6 +76,10 @@ class RecorderParams(Config):
     storage: str = param('mcap', 'storage plugin; only mcap', choices=('mcap',))
     compression: str = param('none', "MCAP chunk compression: 'none', 'zstd' or 'lz4' (bench/bench_recorder.py "
                              'measures their cost)', choices=('none', 'zstd', 'lz4'))
+    executor: str = param('events', "rclpy executor: 'events' (its EventsExecutor: callbacks from C++ queues; "
+                          "the demo's recorder 0.37-0.46 CPU s per episode instead of 0.96-1.44 with 'single') "
+                          "or 'single' (SingleThreadedExecutor, rclpy's stable one); in a component container, the "
+                          "container's", choices=('events', 'single'))
 
 
 _RELIABILITY = {ReliabilityPolicy.RELIABLE: 'reliable', ReliabilityPolicy.BEST_EFFORT: 'best_effort'}
@@ -131,7 +135,7 @@ class Recorder(Node):
 
     def __init__(self):
         super().__init__('recorder')
-        p = declare_params(self, RecorderParams)
+        p = self.params = declare_params(self, RecorderParams)
         output_dir = Path(p.output_dir).expanduser() if p.output_dir else default_output_dir()
         name = p.bag_name or datetime.now().strftime('essg_%Y%m%d_%H%M%S')
         self.bag_path = output_dir / name
@@ -287,7 +291,7 @@ def main(args: list[str] | None = None) -> int:
         print(f'[recorder] cannot start: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2 if isinstance(exc, ConfigError) else 1
-    executor = SingleThreadedExecutor()
+    executor = _executor(node.params.executor)
     executor.add_node(node)
     code = 0
     try:
@@ -309,6 +313,16 @@ def main(args: list[str] | None = None) -> int:
 
 
 TEARDOWN_TIMEOUT = 5.0   # s
+
+
+def _executor(kind: str):
+    """The recorder's executor. Every message is one callback: with ~30 topics, SingleThreadedExecutor's
+    wait-set handling in Python cost more CPU than writing the bag (bench/profile_nodes.py), CPU taken
+    from the nodes of the lock-step on a 2-core machine."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415  experimental in Jazzy
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 def _tear_down(executor, node: Node, timeout: float) -> bool:
