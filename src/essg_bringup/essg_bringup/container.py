@@ -22,12 +22,12 @@ import sys
 from importlib.metadata import PackageNotFoundError, distribution
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from essg_bringup.errors import EssgBringupError
 from essg_common.components import Component
 from essg_common.errors import ConfigError
+from essg_common.executors import make_executor
 
 
 class ContainerError(EssgBringupError, ValueError):
@@ -53,20 +53,14 @@ def component_of(package: str, executable: str) -> Component:
 
 EXECUTOR_ENV = 'ESSG_CONTAINER_EXECUTOR'
 DEFAULT_EXECUTOR = 'single'   # the fastest of the three in bench_demo --compose (docs/launch.md)
-EXECUTORS = ('events', 'single', 'multi')
 
 
-def make_executor(kind: str, nodes: int):
-    """The container's executor: 'events' (rclpy's EventsExecutor: one thread, callbacks from C++ queues),
-    'single' (SingleThreadedExecutor) or 'multi' (MultiThreadedExecutor, a thread per node)."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor  # noqa: PLC0415  experimental in Jazzy
-        return EventsExecutor()
-    if kind == 'single':
-        return SingleThreadedExecutor()
-    if kind == 'multi':
-        return MultiThreadedExecutor(num_threads=nodes + 1)
-    raise ContainerError(f'{EXECUTOR_ENV}={kind!r}: not one of {", ".join(EXECUTORS)}')
+def container_executor(kind: str, nodes: int):
+    """The container's executor (essg_common.executors.make_executor); ContainerError for an unknown name."""
+    try:
+        return make_executor(kind, nodes)
+    except ValueError as exc:
+        raise ContainerError(f'{EXECUTOR_ENV}: {exc}') from None
 
 
 def run(specs: list[dict]) -> int:
@@ -84,7 +78,7 @@ def run(specs: list[dict]) -> int:
             except (ConfigError, *component.config_errors) as exc:
                 print(f'{spec["name"]}: {exc}', file=sys.stderr, flush=True)
                 return 2
-        executor = make_executor(os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR), len(built))
+        executor = container_executor(os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR), len(built))
         for _, node in built:
             executor.add_node(node)
         print(f'[container] {len(built)} nodes in one process: {", ".join(n.get_name() for _, n in built)}',

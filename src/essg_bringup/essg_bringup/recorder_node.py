@@ -27,7 +27,6 @@ from pathlib import Path
 
 import rclpy
 import yaml
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -47,6 +46,7 @@ from essg_bringup.recording import (
 )
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
+from essg_common.executors import make_executor
 from essg_common.parameters import declare_params
 
 
@@ -291,7 +291,9 @@ def main(args: list[str] | None = None) -> int:
         print(f'[recorder] cannot start: {exc}', file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2 if isinstance(exc, ConfigError) else 1
-    executor = _executor(node.params.executor)
+    # every message is one callback: with ~30 topics, SingleThreadedExecutor's wait-set handling in Python
+    # cost more CPU than writing the bag, CPU taken from the lock-step's nodes on 2 cores (docs/recording.md)
+    executor = make_executor(node.params.executor)
     executor.add_node(node)
     code = 0
     try:
@@ -314,15 +316,6 @@ def main(args: list[str] | None = None) -> int:
 
 TEARDOWN_TIMEOUT = 5.0   # s
 
-
-def _executor(kind: str):
-    """The recorder's executor. Every message is one callback: with ~30 topics, SingleThreadedExecutor's
-    wait-set handling in Python cost more CPU than writing the bag (bench/profile_nodes.py), CPU taken
-    from the nodes of the lock-step on a 2-core machine."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor  # noqa: PLC0415  experimental in Jazzy
-        return EventsExecutor()
-    return SingleThreadedExecutor()
 
 
 def _tear_down(executor, node: Node, timeout: float) -> bool:
