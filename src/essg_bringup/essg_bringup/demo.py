@@ -238,13 +238,17 @@ class DemoGraph:
         except LaunchError as exc:
             raise DemoError(str(exc)) from None
         self.probe = RosProbe(self.env, name='essg_demo')
+        # the reset client now, not at the reset: its reply path is matched while the graph wires up (a
+        # server drops the reply to a client it has not matched yet, and reset_episode is not retried)
+        reset_client = self.probe.client('/essg/reset_episode', ResetEpisode)
         deadline = time.monotonic() + self.config.up_timeout
         missing = self._missing_subscriptions()
-        while missing:
+        while missing or not reset_client.service_is_ready():
             self.check_alive()
             if time.monotonic() > deadline:
                 raise DemoError(f'the graph did not wire up in {self.config.up_timeout:.0f} s; missing '
-                                f'subscriptions: {", ".join(f"{n} on {t}" for t, n in missing)}')
+                                f'subscriptions: {", ".join(f"{n} on {t}" for t, n in missing) or "none"}'
+                                f'{"" if reset_client.service_is_ready() else "; no /essg/reset_episode service"}')
             time.sleep(0.1)
             missing = self._missing_subscriptions()
         latched, reliable = LATCHED, keep_last(50)

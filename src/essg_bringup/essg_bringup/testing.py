@@ -230,6 +230,15 @@ class RosProbe:
                    f'{wait_for_subscribers} subscriber(s) matching our publisher on {topic}')
         return pub
 
+    def client(self, service: str, srv_type: type):
+        """This probe's client of ``service`` (made once and kept: made early, before the first call, it has
+        been discovered both ways by the time of that call, see call())."""
+        with self._lock:
+            client = self._clients.get((service, srv_type))
+            if client is None:
+                client = self._clients[(service, srv_type)] = self.node.create_client(srv_type, service)
+        return client
+
     def call(self, service: str, srv_type: type, request: Any, timeout: float = 30.0, *,
              retry_after: float | None = None) -> Any:
         """Call a service once it is available; return the response.
@@ -239,10 +248,7 @@ class RosProbe:
         yet ("failed to send response (timeout)", a Fast DDS start-up race); each client is made once per
         service and kept, so the race is only run once.
         """
-        with self._lock:
-            client = self._clients.get((service, srv_type))
-            if client is None:
-                client = self._clients[(service, srv_type)] = self.node.create_client(srv_type, service)
+        client = self.client(service, srv_type)
         wait_until(client.service_is_ready, timeout, f'service {service}')
         deadline = time.monotonic() + timeout
         while True:
