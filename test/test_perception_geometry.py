@@ -89,6 +89,24 @@ def test_relcls_keeps_instances_above_min_pixels():
         RelClsDetector().detect(frame)
 
 
+def test_an_instance_box_pixels_and_cloud_come_from_its_mask_window():
+    from essg_perception.detectors import Instance
+    mask = np.zeros((30, 40), bool)
+    mask[5:9, 10:13] = True
+    mask[12, 20] = True                                       # two parts: the box spans both
+    inst = Instance(instance_id=3, label='Cup', score=1.0, mask=mask)
+    assert inst.window == (slice(5, 13), slice(10, 21))
+    assert inst.box2d() == (10, 5, 11, 8) and inst.pixel_count == 13
+    empty = Instance(instance_id=4, label='Cup', score=1.0, mask=np.zeros((30, 40), bool))
+    assert empty.window is None and empty.box2d() == (0, 0, 0, 0) and empty.pixel_count == 0
+    frame = wall_frame()
+    painting = RelClsDetector(min_pixels=20).detect(frame)[0]
+    assert np.array_equal(painting.mask, frame.instances == 7)
+    # the cloud from the known window is the cloud found from the mask alone, point for point
+    assert np.array_equal(object_cloud(frame, painting.mask, window=painting.window),
+                          object_cloud(frame, painting.mask))
+
+
 def rgbd_msg(frame: Frame):
     from essg_interfaces.msg import RGBDFrame
     msg = RGBDFrame(episode=1, step=3, scene='Test')

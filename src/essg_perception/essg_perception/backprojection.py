@@ -48,14 +48,22 @@ def erode(mask: np.ndarray, pixels: int) -> np.ndarray:
     return out
 
 
-def backproject(frame: Frame, mask: np.ndarray, params: CloudParams = CloudParams(),
-                rays: np.ndarray | None = None) -> np.ndarray:
-    """Map-frame (N, 3) points of the valid-depth pixels of ``mask``, before cleaning."""
+def mask_window(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The bounding box of a mask's pixels as (rows, cols) slices; None when it has none."""
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if len(rows) == 0:
-        return np.zeros((0, 3))
+        return None
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def backproject(frame: Frame, mask: np.ndarray, params: CloudParams = CloudParams(),
+                rays: np.ndarray | None = None, window: tuple[slice, slice] | None = None) -> np.ndarray:
+    """Map-frame (N, 3) points of the valid-depth pixels of ``mask``, before cleaning; ``window``: the
+    mask's bounding box when known (mask_window)."""
     # work on the mask's bounding box only: objects are small against the frame
-    window = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    window = window or mask_window(mask)
+    if window is None:
+        return np.zeros((0, 3))
     crop = mask[window]
     if params.erode_pixels and crop.sum() >= params.min_erode_area:
         crop = erode(np.pad(crop, 1), params.erode_pixels)[1:-1, 1:-1]
@@ -107,9 +115,9 @@ def robust_box(points: np.ndarray, percentile: float = 1.0) -> Box3D:
 
 
 def object_cloud(frame: Frame, mask: np.ndarray, params: CloudParams = CloudParams(),
-                 rays: np.ndarray | None = None) -> np.ndarray:
-    """The cleaned, downsampled map-frame cloud of one instance (may be empty)."""
-    points = backproject(frame, mask, params, rays)
+                 rays: np.ndarray | None = None, window: tuple[slice, slice] | None = None) -> np.ndarray:
+    """The cleaned, downsampled map-frame cloud of one instance (may be empty); ``window`` as backproject."""
+    points = backproject(frame, mask, params, rays, window)
     # downsample first: the robust statistics then run on hundreds of points, not thousands
     points = voxel_downsample(points, params.voxel_size)
     points = remove_outliers(points, frame.position, params)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from essg_perception.backprojection import mask_window
 from essg_perception.errors import EssgPerceptionError
 from essg_perception.frame import Frame
 
@@ -33,18 +34,35 @@ class Instance:
     def __post_init__(self) -> None:
         if not self.class_scores:
             self.class_scores = {self.label: float(self.score)}
+        self._window: tuple[slice, slice] | None = None
+        self._pixels: int | None = None
+
+    @property
+    def window(self) -> tuple[slice, slice] | None:
+        """The mask's bounding box as (rows, cols) slices, None for an empty mask (computed once: the
+        per-object work of a frame then runs on the box, not the whole image, which at 640x480 was
+        most of perception's time)."""
+        if self._window is None and self._pixels != 0:
+            self._window = mask_window(self.mask)
+            if self._window is None:
+                self._pixels = 0
+        return self._window
 
     @property
     def pixel_count(self) -> int:
         """Pixels in the mask."""
-        return int(self.mask.sum())
+        if self._pixels is None:
+            window = self.window
+            self._pixels = 0 if window is None else int(self.mask[window].sum())
+        return self._pixels
 
     def box2d(self) -> tuple[int, int, int, int]:
         """(x_offset, y_offset, width, height) of the mask, as sensor_msgs/RegionOfInterest."""
-        ys, xs = np.nonzero(self.mask)
-        if len(xs) == 0:
+        window = self.window
+        if window is None:
             return 0, 0, 0, 0
-        return int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+        rows, cols = window
+        return cols.start, rows.start, cols.stop - cols.start, rows.stop - rows.start
 
 
 class Detector(ABC):
@@ -76,10 +94,10 @@ class RelClsDetector(Detector):
         if frame.instances is None:
             raise DetectorError('RelCls needs the ground-truth instance image; this frame has none '
                                 '(a robot or SGGen frame): choose a learned detector')
-        ids, counts = np.unique(frame.instances, return_counts=True)
+        counts = np.bincount(frame.instances.ravel())   # O(pixels): np.unique sorted them (5 ms at 640x480)
         out = []
-        for inst_id, count in zip(ids.tolist(), counts.tolist()):
-            if inst_id == 0 or count < self.min_pixels or inst_id not in frame.instance_labels:
+        for inst_id in np.flatnonzero(counts >= self.min_pixels).tolist():
+            if inst_id == 0 or inst_id not in frame.instance_labels:
                 continue
             out.append(Instance(instance_id=inst_id, label=frame.instance_labels[inst_id], score=1.0,
                                 mask=frame.instances == inst_id,

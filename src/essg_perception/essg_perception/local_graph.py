@@ -56,7 +56,7 @@ class LocalGraphBuilder:
         dropped: dict[int, str] = {}
         vp = viewpoint_key(frame.position[0], frame.position[1], frame.yaw)
         for inst in instances:
-            cloud = object_cloud(frame, inst.mask, self.cloud, rays)
+            cloud = object_cloud(frame, inst.mask, self.cloud, rays, inst.window)
             if len(cloud) == 0:
                 dropped[inst.instance_id] = 'too few valid depth points'
                 continue

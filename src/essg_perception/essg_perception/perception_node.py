@@ -176,7 +176,8 @@ class PerceptionNode(Node):
             return out
         mask = np.zeros(result.instances[0].mask.shape, np.uint16)
         for inst in result.instances:
-            mask[inst.mask] = inst.instance_id
+            if inst.window is not None:   # the box only: a whole-image mask index per object cost ~1 ms
+                mask[inst.window][inst.mask[inst.window]] = inst.instance_id
             x, y, w, h = inst.box2d()
             out.detections.append(Detection(instance_id=inst.instance_id, label=inst.label, score=float(inst.score),
                                             box=RegionOfInterest(x_offset=x, y_offset=y, width=w, height=h),
