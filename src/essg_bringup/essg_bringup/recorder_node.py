@@ -19,7 +19,6 @@ import json
 import os
 import signal
 import sys
-import threading
 from dataclasses import dataclass
 from datetime import datetime
 from functools import partial
@@ -47,6 +46,7 @@ from essg_bringup.recording import (
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
 from essg_common.executors import make_executor
+from essg_common.node_runner import TEARDOWN_TIMEOUT, tear_down
 from essg_common.parameters import declare_params
 
 
@@ -304,7 +304,7 @@ def main(args: list[str] | None = None) -> int:
         stop.reason, code = stop.reason or f'error: {exc!r}', 2
     finally:
         node.finish(stop.reason or 'context shut down')
-        if not _tear_down(executor, node, timeout=TEARDOWN_TIMEOUT):
+        if not tear_down(node, timeout=TEARDOWN_TIMEOUT, executor=executor):
             # the bag is finished; a middleware teardown that hangs (seen after peers were SIGKILLed)
             # must not turn a clean stop into a SIGKILL from the launcher
             print(f'[recorder] the ROS teardown did not end within {TEARDOWN_TIMEOUT:.0f} s; the bag is '
@@ -312,22 +312,6 @@ def main(args: list[str] | None = None) -> int:
             sys.stdout.flush()
             os._exit(code)
     return code
-
-
-TEARDOWN_TIMEOUT = 5.0   # s
-
-
-
-def _tear_down(executor, node: Node, timeout: float) -> bool:
-    """Remove and destroy the node and shut rclpy down, in a daemon thread; False when it did not end in time."""
-    def work() -> None:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    thread = threading.Thread(target=work, name='recorder-teardown', daemon=True)
-    thread.start()
-    thread.join(timeout)
-    return not thread.is_alive()
 
 
 if __name__ == '__main__':

@@ -1,7 +1,9 @@
 """The ``main()`` of every node: init, build, spin, clean shutdown; bad parameters exit with code 2."""
 from __future__ import annotations
 
+import os
 import sys
+import threading
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -38,9 +40,31 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
     finally:
         if on_exit is not None:
             on_exit(node)
+        if not tear_down(node, timeout=TEARDOWN_TIMEOUT):
+            # its work is done: a middleware teardown that hangs (seen at the end of a demo: the policy
+            # SIGKILLed by the launcher 20 s later) must not turn a clean stop into a kill
+            print(f'{name}: the ROS teardown did not end within {TEARDOWN_TIMEOUT:.0f} s; exiting without it',
+                  file=sys.stderr, flush=True)
+            sys.stdout.flush()
+            os._exit(0)
+    return 0
+
+
+TEARDOWN_TIMEOUT = 5.0   # s
+
+
+def tear_down(node: Node, timeout: float, executor=None) -> bool:
+    """Remove the node from ``executor`` (if any), destroy it and shut rclpy down, in a daemon thread;
+    False when that did not end within ``timeout`` s."""
+    def work() -> None:
+        if executor is not None:
+            executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    thread = threading.Thread(target=work, name='ros-teardown', daemon=True)
+    thread.start()
+    thread.join(timeout)
+    return not thread.is_alive()
 
 
 def run_component(component: Component, args: list[str] | None = None) -> int:
