@@ -48,8 +48,10 @@ def _prepared(root, engine):
     build_dataset(root / 'detector', {'train': [SCENE]}, DatasetConfig(frames_train=3, width=64, height=64),
                   engine=engine, progress=False)
     paths.models.mkdir(parents=True, exist_ok=True)
-    shutil.copy(SHIPPED / 'encoder.pt', paths.models / 'encoder.pt')
-    shutil.copy(SHIPPED / 'policy_lssg_gssg_dagger_rl.pt', paths.models / 'policy_lssg_gssg_dagger_rl.pt')
+    # the checkpoints with their exports (essg_policy.inference), as essg train leaves them: nothing is
+    # converted, and nothing is written to ~/.cache
+    for name in ('encoder.pt', 'encoder.onnx', 'policy_lssg_gssg_dagger_rl.pt', 'policy_lssg_gssg_dagger_rl.npz'):
+        shutil.copy(SHIPPED / name, paths.models / name)
     p.stage_features([SCENE], paths)
     write_edges(SceneCache.open(paths.cache, SCENE), make_predictor('gcn'), 'gcn')
     return paths
