@@ -11,7 +11,7 @@ from essg_graph.scene_graph import Box3D, ObjectNode
 from essg_perception.factory import default_checkpoint, make_predictor
 from essg_perception.gcn import GCNConfig, LocalGraphGCN
 from essg_perception.gcn_features import make_sample
-from essg_perception.gcn_numpy import GCNWeightsError, NumpyGCN, exported_source
+from essg_perception.gcn_numpy import GCNWeightsError, NumpyGCN
 from essg_perception.gcn_predictor import decode_logits, file_sha256, load_gcn, load_inference_gcn, save_gcn
 from essg_perception.predicates import candidate_pairs
 
@@ -60,7 +60,7 @@ def test_a_stale_or_foreign_export_is_not_used(tmp_path):
     model = LocalGraphGCN(GCNConfig(hidden=16, layers=2)).eval()
     save_gcn(model, ckpt)
     export = ckpt.with_suffix('.npz')
-    assert exported_source(export) == file_sha256(ckpt)                    # save_gcn writes the export beside
+    assert NumpyGCN.load(export).source_sha256 == file_sha256(ckpt)    # save_gcn writes the export beside
     shutil.copyfile(default_checkpoint().with_suffix('.npz'), export)         # another network's export
     fast = load_inference_gcn(ckpt)                                           # stale: converted from the checkpoint
     rng = np.random.default_rng(1)

@@ -70,6 +70,22 @@ def read_arrays(path: str | Path, error: type[Exception], what: str, file_format
     return arrays
 
 
+def plain_arrays(state_dict: dict) -> dict:
+    """A state dict's tensors (or arrays) as numpy arrays of the same dtype."""
+    import numpy as np  # noqa: PLC0415  see read_arrays
+    return {k: v.detach().cpu().numpy() if hasattr(v, 'detach') else np.asarray(v) for k, v in state_dict.items()}
+
+
+def write_arrays(path: str | Path, file_format: str, arrays: dict, **fields) -> Path:
+    """Write ``arrays`` (tensors or arrays, see plain_arrays) and the plain values ``fields`` as a ``.npz``
+    that read_arrays takes with ``file_format``, atomically."""
+    import numpy as np  # noqa: PLC0415  see read_arrays
+    with atomic_path(path) as tmp:
+        np.savez(tmp, format=np.array(file_format), **{k: np.array(v) for k, v in fields.items()},
+                 **plain_arrays(arrays))
+    return Path(path)
+
+
 def load_export(checkpoint: str | Path, read_export: Callable[[Path], T], convert: Callable[[Path], T],
                 error: type[Exception], suffix: str = '.npz') -> T:
     """The inference weights of a checkpoint: ``read_export`` of the path itself when it is an export (its

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_common.files import atomic_path, read_arrays
+from essg_common.files import read_arrays, write_arrays
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES
 
 FORMAT = 'essg-gcn-numpy-1'
@@ -94,21 +94,7 @@ class NumpyGCN:
         return cls(a, layers, str(a.pop('source_sha256', '')))
 
 
-def exported_source(path: str | Path) -> str:
-    """The sha256 of the checkpoint an export was made from ('' when unreadable or not an export)."""
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            return str(f['source_sha256']) if str(f['format']) == FORMAT else ''
-    except (OSError, ValueError, KeyError):
-        return ''
-
-
 def export_gcn(state_dict: dict, layers: int, path: str | Path, source_sha256: str = '') -> Path:
     """Write a LocalGraphGCN state dict (tensors or arrays) as the plain arrays NumpyGCN loads."""
-    path = Path(path)
-    arrays = {k: np.asarray(v.detach().cpu().numpy() if hasattr(v, 'detach') else v, np.float32)
-              for k, v in state_dict.items()}
-    with atomic_path(path) as tmp:
-        np.savez(tmp, format=np.array(FORMAT), classes=np.array(OBJECT_CLASSES), predicates=np.array(PREDICATES),
-                 layers=np.array(layers), source_sha256=np.array(source_sha256), **arrays)
-    return path
+    return write_arrays(path, FORMAT, state_dict, classes=OBJECT_CLASSES, predicates=PREDICATES, layers=layers,
+                        source_sha256=source_sha256)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_common.files import file_sha256, load_export
+from essg_common.files import file_sha256, load_export, plain_arrays
 from essg_graph.labels import NO_RELATION, OBJECT_CLASSES, PREDICATES
 from essg_graph.scene_graph import ObjectNode, Relation
 from essg_perception.gcn_features import make_sample
@@ -53,7 +53,7 @@ def load_inference_gcn(path: str | Path) -> NumpyGCN:
 
 def _convert_gcn(path: Path) -> NumpyGCN:
     model = load_gcn(path)                    # no current export: torch reads the checkpoint once
-    return NumpyGCN({k: v.numpy() for k, v in model.state_dict().items()}, model.config.layers)
+    return NumpyGCN(plain_arrays(model.state_dict()), model.config.layers)
 
 
 def decode_logits(nodes: Sequence[ObjectNode], edges: np.ndarray, logits: np.ndarray) -> list[Relation]:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_common.files import atomic_path, file_sha256, load_export, read_arrays
+from essg_common.files import file_sha256, load_export, plain_arrays, read_arrays, write_arrays
 from essg_common.onnx_models import cpu_session, session_metadata
 from essg_policy.policy_config import PolicyConfig
 
@@ -27,11 +27,6 @@ FEATURE_DIM = 128
 
 class WeightsError(ValueError):
     """A weights file that is not an export of this kind of network."""
-
-
-def _as_arrays(state_dict: dict) -> dict[str, np.ndarray]:
-    """A state dict's tensors (or arrays) as arrays, keeping their dtype."""
-    return {k: v.detach().cpu().numpy() if hasattr(v, 'detach') else np.asarray(v) for k, v in state_dict.items()}
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -145,10 +140,8 @@ class NumpyPolicyNet:
 
 def export_policy(state_dict: dict, config: PolicyConfig, path: str | Path, source_sha256: str = '', **meta) -> Path:
     """Write a PolicyNet state dict (its dtype kept: the committed float16 stays float16) as NumpyPolicyNet loads."""
-    with atomic_path(path) as tmp:
-        np.savez(tmp, format=np.array(POLICY_FORMAT), source_sha256=np.array(source_sha256),
-                 config=np.array(json.dumps(asdict(config))), meta=np.array(json.dumps(meta)), **_as_arrays(state_dict))
-    return Path(path)
+    return write_arrays(path, POLICY_FORMAT, state_dict, source_sha256=source_sha256,
+                        config=json.dumps(asdict(config)), meta=json.dumps(meta))
 
 
 def load_inference_policy(path: str | Path) -> NumpyPolicyNet:
@@ -156,5 +149,5 @@ def load_inference_policy(path: str | Path) -> NumpyPolicyNet:
     def convert(checkpoint: Path) -> NumpyPolicyNet:
         from essg_policy.models import load_policy  # noqa: PLC0415  heavy: torch (no current export only)
         model, meta = load_policy(checkpoint)
-        return NumpyPolicyNet(model.config, _as_arrays(model.state_dict()), meta=meta)
+        return NumpyPolicyNet(model.config, plain_arrays(model.state_dict()), meta=meta)
     return load_export(path, NumpyPolicyNet.load, convert, WeightsError)

@@ -43,10 +43,14 @@ def thumbnail(rgb: np.ndarray, size: int = THUMB) -> np.ndarray:
     return cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
 
 
+def frame_scan(frame: Frame, scan_params: ScanParams | None = None) -> np.ndarray:
+    """The obstacle scan of a frame (essg_policy.scan), from the camera's height."""
+    return depth_to_scan(frame.depth, frame.K, frame.rotation, float(frame.position[2]), scan_params or ScanParams())
+
+
 def frame_inputs(frame: Frame, scan_params: ScanParams | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(thumbnail, obstacle scan) of a frame: what the cache stores per viewpoint and the node computes live."""
-    scan = depth_to_scan(frame.depth, frame.K, frame.rotation, float(frame.position[2]), scan_params or ScanParams())
-    return thumbnail(frame.rgb), scan
+    return thumbnail(frame.rgb), frame_scan(frame, scan_params)
 
 
 def frame_observation(frame: Frame, local_graph: SceneGraph, global_graph: SceneGraph, step: int, *,
@@ -54,8 +58,7 @@ def frame_observation(frame: Frame, local_graph: SceneGraph, global_graph: Scene
                       with_scan: bool = True) -> PolicyObservation:
     """The observation of a live frame (the policy node); ``feature``: the encoder's output of its thumbnail;
     ``with_scan``: compute the obstacle scan (a policy that never reads it is spared its ~2 ms)."""
-    scan = depth_to_scan(frame.depth, frame.K, frame.rotation, float(frame.position[2]), ScanParams()) \
-        if with_scan else None
+    scan = frame_scan(frame) if with_scan else None
     return PolicyObservation(step=step, position=tuple(frame.position), yaw=frame.yaw, feature=feature,
                              local_graph=local_graph, global_graph=global_graph, scan=scan, K=frame.K,
                              width=frame.depth.shape[1], last_action=last_action, blocked=blocked)
