@@ -41,7 +41,7 @@ def start_publisher(nodes, test_node_cmd, **params):
 
 
 def recorder_stats(probe) -> dict:
-    return json.loads(probe.call('/recorder/stats', Trigger, Trigger.Request()).message)
+    return json.loads(probe.call('/recorder/stats', Trigger, Trigger.Request(), retry_after=5.0).message)
 
 
 def wait_written(probe, topic: str, at_least: int, timeout: float = 60.0) -> dict:

@@ -34,7 +34,8 @@ PERCEPTION = {'detector': 'relcls', 'predictor': 'geometric', 'frame_reliability
 
 
 def call_json(probe, service):
-    return json.loads(probe.call(service, Trigger, Trigger.Request(), timeout=60).message)
+    retry_after = 5.0 if service.endswith('/stats') else None  # stats are idempotent; /start is not
+    return json.loads(probe.call(service, Trigger, Trigger.Request(), timeout=60, retry_after=retry_after).message)
 
 
 def subscribed(probe, topic, node):

@@ -55,7 +55,7 @@ def delta(after: dict, before: dict) -> dict:
 
 
 def stats(probe) -> dict:
-    return json.loads(probe.call('/perception/stats', Trigger, Trigger.Request()).message)
+    return json.loads(probe.call('/perception/stats', Trigger, Trigger.Request(), retry_after=5.0).message)
 
 
 def test_burst_and_step_gaps_are_counted_and_warned(nodes, probe):

@@ -14,6 +14,13 @@
   topics 3.0-3.6 s after sim_bridge was up, in 3 of 3 starts (bench/bench_demo.py, nodes.log). With 10
   announcements in the first 2 s and one every second after, 0.0-0.6 s in 3 of 3. The lease (how
   long a silent participant is kept) is 10 s instead of 20 s, still ten announcements.
+
+  Services: a server that receives a request before it has matched the client's reply reader waits
+  for that match up to its reply writer's max_blocking_time (rmw_fastrtps's rmw_send_response), 100 ms
+  by default, and then drops the response ("failed to send response (timeout): client will not
+  receive response"). On 2 busy cores a new client's reply reader was matched later than that: a
+  CI run's /recorder/stats call never got its answer. "service" is the profile rmw_fastrtps gives
+  every service's reply writer; 1 s there is waited only in that race and ends at the match.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -49,4 +56,11 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="service">
+    <qos>
+      <reliability>
+        <max_blocking_time><sec>1</sec></max_blocking_time>
+      </reliability>
+    </qos>
+  </data_writer>
 </profiles>
