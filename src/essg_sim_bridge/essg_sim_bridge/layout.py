@@ -187,7 +187,7 @@ def corner_pieces(scene: Scene, obj: SceneObject) -> list[OrientedBox]:
     if obj.label not in WALL_THINGS | ENCLOSURES or min(obj.box.size[:2]) <= CORNER_DEPTH:
         return [obj.oriented]
     lo, hi = obj.box.min, obj.box.max
-    xmin, ymin, xmax, ymax = scene.extent
+    xmin, ymin, xmax, ymax = scene.local_extent(obj.box.center[0], obj.box.center[1])
     toward_walls = obj.label in WALL_THINGS
     # per axis, the side nearest to its wall (wall things) or farthest from it (enclosures)
     near_x_low = (lo[0] - xmin) <= (xmax - hi[0])

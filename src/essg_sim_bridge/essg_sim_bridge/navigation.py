@@ -102,6 +102,12 @@ class NavGrid:
         for ob in stove_bodies(self.scene):  # structure that is not an object
             rows.append([ob.center[0], ob.center[1], 1.0, 0.0, ob.size[0] / 2, ob.size[1] / 2])
             self._obstacle_labels.append('StoveBody')
+        for lo, hi in self.scene.walls:    # a house's walls; their door holes reach the floor, so stay open
+            if lo[2] >= hi_band or hi[2] <= lo_band:
+                continue
+            c, half = (lo[:2] + hi[:2]) / 2, (hi[:2] - lo[:2]) / 2
+            rows.append([c[0], c[1], 1.0, 0.0, half[0], half[1]])
+            self._obstacle_labels.append('wall')
         return np.array(rows, float).reshape(-1, 6)
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
@@ -125,6 +131,8 @@ class NavGrid:
         xmin, ymin, xmax, ymax = self.scene.extent
         if not (xmin <= x <= xmax and ymin <= y <= ymax):
             return 'outside the room'
+        if self.scene.rooms and self.scene.room_index_at(x, y) is None:
+            return 'outside the house'
         if not len(self._obstacles):
             return None
         ob = self._obstacles
@@ -149,6 +157,8 @@ class NavGrid:
         gx, gy = np.meshgrid(ix, iy, indexing='ij')
         cells = np.stack([gx.ravel(), gy.ravel()], axis=1)
         free = self.is_free(cells * g)
+        if self.scene.rooms:   # a house: only its rooms' floors (its outline need not be a rectangle)
+            free &= np.any([room.contains(cells * g) for room in self.scene.rooms], axis=0)
         return {(int(a), int(b)) for a, b in cells[free]}
 
     def _allowed_moves(self, free: set[tuple[int, int]]) -> dict[tuple[int, int], int]:

@@ -41,8 +41,11 @@ def draw_topdown(ax, scene: Scene, *, grid=None, trajectory: Sequence | None = N
     from matplotlib.patches import Polygon, Rectangle  # noqa: PLC0415  heavy: matplotlib
 
     xmin, ymin, xmax, ymax = scene.extent
-    ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=(0.93, 0.91, 0.86),
-                           edgecolor=(0.2, 0.2, 0.2), linewidth=3, zorder=0))
+    if scene.rooms:   # a house: its rooms' floors, named, and its walls with their openings
+        _draw_house(ax, scene)
+    else:
+        ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, facecolor=(0.93, 0.91, 0.86),
+                               edgecolor=(0.2, 0.2, 0.2), linewidth=3, zorder=0))
     for stove in stove_bodies(scene):  # structure under free-standing burners
         ax.add_patch(Polygon(stove.footprint(), closed=True, facecolor=(0.45, 0.45, 0.47), edgecolor=_FURNITURE_EDGE,
                              linewidth=0.5, zorder=0.9))
@@ -75,6 +78,25 @@ def draw_topdown(ax, scene: Scene, *, grid=None, trajectory: Sequence | None = N
     ax.set_ylabel('map y (m)')
     ax.set_title(f'{scene.name} ({scene.room_type}, {len(scene.objects)} objects)', fontsize=9)
     return ax
+
+
+_ROOM_FLOORS = {'kitchen': (0.93, 0.90, 0.80), 'living_room': (0.90, 0.93, 0.86), 'bedroom': (0.88, 0.90, 0.95),
+                'bathroom': (0.86, 0.94, 0.95)}
+
+
+def _draw_house(ax, scene: Scene) -> None:
+    from matplotlib.patches import Polygon, Rectangle  # noqa: PLC0415  heavy: matplotlib
+
+    for room in scene.rooms:
+        ax.add_patch(Polygon(room.polygon, closed=True, facecolor=_ROOM_FLOORS.get(room.room_type, (0.92, 0.92, 0.9)),
+                             edgecolor='none', zorder=0))
+        x0, y0, x1, y1 = room.bounds
+        ax.text((x0 + x1) / 2, y1 - 0.25, room.room_type.replace('_', ' '), fontsize=6, ha='center', va='top',
+                style='italic', color=(0.3, 0.3, 0.3), zorder=0.5)
+    for lo, hi in scene.walls:
+        if lo[2] <= scene.floor_z + 0.05:   # the pieces that reach the floor: door holes stay open
+            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=(0.2, 0.2, 0.2),
+                                   edgecolor='none', zorder=0.8))
 
 
 def _draw_trajectory(ax, trajectory: Iterable, grid: float) -> None:

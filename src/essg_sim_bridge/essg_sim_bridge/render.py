@@ -104,7 +104,8 @@ def _box_mesh(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 
 
 def structure_boxes(scene: Scene) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(material, lo, hi) of stoves, counter carcasses, the floor, the 4 walls (outside the extent), the ceiling."""
+    """(material, lo, hi) of stoves, counter carcasses, the floor, the 4 walls (outside the extent), the ceiling,
+    and a house's walls."""
     xmin, ymin, xmax, ymax = scene.extent
     z0, z1, w = scene.floor_z, scene.ceiling_z, WALL_THICKNESS
     extra = [(name, np.asarray(b.center) - np.asarray(b.size) / 2, np.asarray(b.center) + np.asarray(b.size) / 2)
@@ -116,7 +117,7 @@ def structure_boxes(scene: Scene) -> list[tuple[str, np.ndarray, np.ndarray]]:
         ('wall', np.array([xmax, ymin - w, z0 - w]), np.array([xmax + w, ymax + w, z1 + w])),
         ('wall', np.array([xmin, ymin - w, z0 - w]), np.array([xmax, ymin, z1 + w])),
         ('wall', np.array([xmin, ymax, z0 - w]), np.array([xmax, ymax + w, z1 + w])),
-    ]
+    ] + [('wall', lo, hi) for lo, hi in scene.walls]   # a house's interior and exterior walls
 
 
 def build_scene_mesh(scene: Scene) -> SceneMesh:

@@ -116,8 +116,40 @@ class SceneObject:
 
 
 @dataclass
+class Room:
+    """A room of a house: its id, type (kitchen, living_room, bedroom, bathroom) and floor polygon (N, 2) in map."""
+
+    room_id: str
+    room_type: str
+    polygon: np.ndarray = field(repr=False)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Boolean mask (N,) of the map points (N, 2) inside the floor polygon (even-odd rule)."""
+        pts = np.asarray(points, float).reshape(-1, 2)
+        inside = np.zeros(len(pts), bool)
+        a, b = self.polygon, np.roll(self.polygon, -1, axis=0)
+        for (x0, y0), (x1, y1) in zip(a, b):
+            crosses = (y0 > pts[:, 1]) != (y1 > pts[:, 1])
+            with np.errstate(divide='ignore', invalid='ignore'):
+                x_cross = x0 + (pts[:, 1] - y0) * (x1 - x0) / (y1 - y0)
+            inside ^= crosses & (pts[:, 0] < x_cross)
+        return inside
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the floor polygon."""
+        lo, hi = self.polygon.min(axis=0), self.polygon.max(axis=0)
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+@dataclass
 class Scene:
-    """A floorplan: its objects and the room's structure (floor extent, floor height, walls)."""
+    """A floorplan or a house: its objects and its structure (floor extent, floor height, walls).
+
+    iTHOR floorplans are one room whose 4 walls bound ``extent``. A generated house (houses.py) also
+    has ``rooms`` (floor polygons: only their floor is walkable) and ``walls``, the (lo, hi) map boxes
+    of its interior and exterior walls with the door and window holes left open.
+    """
 
     name: str
     room_type: str                   # kitchen, living_room, bedroom, bathroom, robothor
@@ -127,6 +159,25 @@ class Scene:
     floor_z: float                   # map z of the floor surface
     wall_height: float               # ceiling height above the floor
     cache: dict = field(default_factory=dict, repr=False, compare=False)  # derived data (graphs, meshes)
+    rooms: list[Room] = field(default_factory=list, repr=False)
+    walls: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list, repr=False)
+
+    def room_index_at(self, x: float, y: float) -> int | None:
+        """The index in ``rooms`` of the room whose floor holds map point (x, y); None outside every room."""
+        for i, room in enumerate(self.rooms):
+            if room.contains(np.array([[x, y]]))[0]:
+                return i
+        return None
+
+    def room_at(self, x: float, y: float) -> Room | None:
+        """The room whose floor holds map point (x, y); None outside every room."""
+        i = self.room_index_at(x, y)
+        return None if i is None else self.rooms[i]
+
+    def local_extent(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """The bounds of the room around map point (x, y): ``extent`` in a one-room scene."""
+        room = self.room_at(x, y) if self.rooms else None
+        return room.bounds if room is not None else self.extent
 
     def object(self, object_id: str) -> SceneObject:
         """The object with AI2-THOR objectId ``object_id``; SceneError when the scene has none."""
@@ -185,6 +236,9 @@ def scene_names(split: str | None = None, room_type: str | None = None) -> list[
 
 def scene_split(name: str) -> str:
     """The split (train, val, test or robothor) of a scene; SceneNotFoundError for unknown names."""
+    from essg_sim_bridge import houses  # noqa: PLC0415  houses import this module
+    if houses.is_house_name(name):
+        return houses.parse_house_name(name)[0]
     return _lookup(name)[2]
 
 
@@ -195,7 +249,8 @@ def _lookup(name: str) -> tuple[str, int, str]:
         close = difflib.get_close_matches(str(name), list(_index()), n=3)
         hint = f'; did you mean {", ".join(close)}?' if close else ''
         raise SceneNotFoundError(f'unknown scene {name!r}: the scenes are FloorPlan1-30, 201-230, 301-330, '
-                                 f'401-430 and FloorPlan_Train1_1 .. FloorPlan_Val3_5{hint}') from None
+                                 f'401-430, FloorPlan_Train1_1 .. FloorPlan_Val3_5 and the generated houses '
+                                 f'House_<train|val|test>_<index>{hint}') from None
 
 
 # metadata ----------------------------------------------------------------------------------------
@@ -279,7 +334,13 @@ def scene_metadata(name: str) -> list[dict]:
 
 @functools.lru_cache(maxsize=256)
 def load_scene(name: str) -> Scene:
-    """The scene ``name`` (cached: treat it as read-only). SceneNotFoundError for unknown names."""
+    """The scene ``name`` (cached: treat it as read-only). SceneNotFoundError for unknown names.
+
+    ``House_<split>_<index>`` names a generated house (houses.py).
+    """
+    from essg_sim_bridge import houses  # noqa: PLC0415  houses import this module
+    if houses.is_house_name(name):
+        return houses.load_house(name)
     key, _, split = _lookup(name)
     room_type = ROOM_TYPES[key][0] if key in ROOM_TYPES else 'robothor'
     return scene_from_metadata(name, scene_metadata(name), room_type=room_type, split=split)

@@ -7,15 +7,18 @@ import json
 import sys
 from pathlib import Path
 
-HELP = 'list, describe and picture the embedded simulator\'s scenes (list, info, show, stats)'
+from essg_common.engine import add_engine_arguments, make_engine
+
+HELP = 'list, describe, picture and generate the embedded simulator\'s scenes (list, info, show, stats, generate)'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the actions list, info, show and stats and their options to ``parser``."""
+    """Add the actions list, info, show, stats and generate and their options to ``parser``."""
     sub = parser.add_subparsers(dest='scene_command', metavar='ACTION')
     ls = sub.add_parser('list', help='scene names, optionally of one split')
     ls.add_argument('--split', choices=['train', 'val', 'test', 'robothor', 'ithor'], default=None)
     ls.add_argument('--room-type', default=None, help='kitchen, living_room, bedroom, bathroom or robothor')
+    ls.add_argument('--houses', action='store_true', help='the generated houses (of --split) instead')
     info = sub.add_parser('info', help='objects, relations and viewpoints of one scene')
     info.add_argument('name')
     info.add_argument('--json', action='store_true', help='print JSON')
@@ -33,16 +36,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     stats = sub.add_parser('stats', help='objects, ground-truth relations and reachable viewpoints per split')
     stats.add_argument('--split', action='append', default=None,
                        help='split(s) to count (default: train, val, test, robothor)')
+    stats.add_argument('--houses', action='store_true', help='count the generated houses of each split instead')
     stats.add_argument('--json', action='store_true')
+    gen = sub.add_parser('generate', help='generate multi-room houses (ProcTHOR-style) into the houses dir, resumable')
+    gen.add_argument('--houses', type=int, required=True, metavar='N', help='how many houses')
+    gen.add_argument('--split', choices=['train', 'val', 'test'], required=True,
+                     help="the split (procthor's asset split too: test houses use test assets)")
+    gen.add_argument('--start', type=int, default=0, metavar='K',
+                     help='first house index: House_<split>_<K> .. (the name fixes the seed, docs/houses.md)')
+    gen.add_argument('--overwrite', action='store_true', help='generate again the houses that are there')
+    gen.add_argument('--json', action='store_true', help='print one JSON summary per house')
+    add_engine_arguments(gen)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the chosen scene action; return its exit status (1 on a bad scene or viewpoint, 2 without an action)."""
     from essg_sim_bridge.navigation import NavigationError
     from essg_sim_bridge.scenes import SceneError
-    handlers = {'list': _list, 'info': _info, 'show': _show, 'stats': _stats}
+    handlers = {'list': _list, 'info': _info, 'show': _show, 'stats': _stats, 'generate': _generate}
     if args.scene_command not in handlers:
-        print('essg scene: choose one of list, info, show, stats (see essg scene --help)', file=sys.stderr)
+        print('essg scene: choose one of list, info, show, stats, generate (see essg scene --help)', file=sys.stderr)
         return 2
     try:
         return handlers[args.scene_command](args)
@@ -52,8 +65,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _list(args) -> int:
+    from essg_sim_bridge.houses import generated_house_names
     from essg_sim_bridge.scenes import scene_names, scene_split
-    for name in scene_names(args.split, args.room_type):
+    if args.houses:
+        if args.split not in (None, 'train', 'val', 'test'):
+            raise ValueError(f'houses are split train, val or test, not {args.split}')
+        names = generated_house_names(args.split)
+    else:
+        names = scene_names(args.split, args.room_type)
+    for name in names:
         print(f'{name}\t{scene_split(name)}')
     return 0
 
@@ -157,6 +177,8 @@ def _horizontal_fov(obs) -> float:
 
 
 def _stats(args) -> int:
+    if args.houses:
+        return _house_stats(args)
     from tqdm import tqdm
 
     from essg_sim_bridge.scenes import scene_names
@@ -179,4 +201,58 @@ def _stats(args) -> int:
         n = max(r['scenes'], 1)
         print(f'{r["split"]:<9} {r["scenes"]:>6} {r["objects"]:>8} {r["objects"] / n:>7.1f} {r["relations"]:>10} '
               f'{r["relations"] / n:>7.1f} {r["viewpoints"]:>11} {r["viewpoints"] / n:>7.1f}')
+    return 0
+
+
+HOUSE_COUNTS = ('rooms', 'doors', 'windows', 'objects', 'small_objects', 'relations', 'viewpoints')
+
+
+def _house_table(rows: list[dict], key: str) -> None:
+    print(f'{key:<14} {"houses":>6} ' + ' '.join(f'{c:>13}' for c in HOUSE_COUNTS))
+    for r in rows:
+        n = max(r['houses'], 1)
+        print(f'{r[key]:<14} {r["houses"]:>6} ' + ' '.join(f'{r[c]:>6} ({r[c] / n:>4.1f})' for c in HOUSE_COUNTS))
+
+
+def _generate(args) -> int:
+    import statistics
+
+    from essg_sim_bridge.houses import generate_task, house_names, houses_dir
+    names = house_names(args.split, args.houses, args.start)
+    print(f'essg scene generate: {len(names)} houses in {houses_dir()}', file=sys.stderr)
+    with make_engine(args.ray, args.ray_workers) as engine:
+        rows = list(engine.map(generate_task, [(n, args.overwrite) for n in names], desc='houses', unit='house'))
+    if args.json:
+        for row in rows:
+            print(json.dumps(row))
+        return 0
+    fresh = [r['seconds'] for r in rows if r['generated']]
+    totals = {'split': args.split, 'houses': len(rows), **{c: sum(r[c] for r in rows) for c in HOUSE_COUNTS}}
+    _house_table([totals], 'split')
+    if fresh:
+        print(f'generated {len(fresh)} (the others were there): {statistics.median(fresh):.1f} s median per house, '
+              f'mean {statistics.mean(fresh):.1f}, max {max(fresh):.1f}; redraws '
+              f'{sum(r["attempts"] - 1 for r in rows if r["generated"])}, asset-group overlaps rejected '
+              f'{sum(r["group_collisions"] for r in rows if r["generated"])} of '
+              f'{sum(r["group_tests"] for r in rows if r["generated"])}')
+    return 0
+
+
+def _house_stats(args) -> int:
+    from tqdm import tqdm
+
+    from essg_sim_bridge.houses import generated_house_names, house_path, house_scene, house_summary
+    rows = []
+    for split in args.split or ['train', 'val', 'test']:
+        names = generated_house_names(split)
+        totals = collections.Counter()
+        for name in tqdm(names, desc=split, leave=False, file=sys.stderr):
+            house = json.loads(house_path(name).read_text())
+            info = house_summary(house_scene(name, house), house)
+            totals.update({c: info[c] for c in HOUSE_COUNTS})
+        rows.append({'split': split, 'houses': len(names), **{c: totals[c] for c in HOUSE_COUNTS}})
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        _house_table(rows, 'split')
     return 0

@@ -92,8 +92,8 @@ FACE_ROOM = frozenset({'Cabinet', 'Drawer', 'Shelf', 'ShelvingUnit', 'TVStand', 
 
 def _room_facing_turns(scene: Scene, obj: SceneObject) -> int:
     """Quarter turns (0..3) that make the object's front face away from its nearest wall."""
-    xmin, ymin, xmax, ymax = scene.extent
     cx, cy = obj.box.center[0], obj.box.center[1]
+    xmin, ymin, xmax, ymax = scene.local_extent(cx, cy)
     gaps = {(1, 0): cx - xmin, (0, 1): cy - ymin, (-1, 0): xmax - cx, (0, -1): ymax - cy}
     front = np.array(min(gaps, key=gaps.get), float)  # away from the nearest wall
     fwd = obj.oriented.rotation[:2, 0]

@@ -1,0 +1,113 @@
+"""Generated multi-room houses (issue #20): offline generation, the house as a scene, walls and doors."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from essg_sim_bridge import houses
+from essg_sim_bridge.house_generation import boxes_collide
+from essg_sim_bridge.navigation import NavGrid
+from essg_sim_bridge.scenes import SceneNotFoundError, load_scene, scene_split
+from essg_sim_bridge.simulator import EmbeddedSimulator
+
+NAME = 'House_test_7'   # a quick one (2 rooms, ~1 s to draw)
+
+
+@pytest.fixture(scope='module')
+def house_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp('houses')
+    mp = pytest.MonkeyPatch()
+    mp.setenv(houses.HOUSES_ENV, str(folder))
+    load_scene.cache_clear()
+    yield folder
+    load_scene.cache_clear()
+    mp.undo()
+
+
+@pytest.fixture(scope='module')
+def generated(house_dir):
+    """House NAME written by `essg scene generate` in a process of its own."""
+    out = subprocess.run([sys.executable, '-m', 'essg_bringup.cli', 'scene', 'generate', '--houses', '1', '--split',
+                          'test', '--start', '7', '--json'], capture_output=True, text=True, timeout=300,
+                         env={**__import__('os').environ, houses.HOUSES_ENV: str(house_dir)})
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.splitlines()[-1])
+    return summary, json.loads((house_dir / f'{NAME}.json').read_text())
+
+
+def test_names_and_bad_names():
+    assert houses.is_house_name('House_val_12') and scene_split('House_val_12') == 'val'
+    assert houses.house_names('train', 2, 5) == ['House_train_5', 'House_train_6']
+    for bad in ('House_robothor_1', 'House_val_x', 'house_val_1'):
+        with pytest.raises(SceneNotFoundError):
+            load_scene(bad)
+
+
+def test_generation_is_fixed_by_the_name_and_resumable(house_dir, generated):
+    summary, on_disk = generated
+    assert summary['name'] == NAME and summary['generated'] and summary['rooms'] >= 2
+    again, _ = houses.generate_house(NAME, write=False)     # this process, the same name: the same house
+    assert json.loads(json.dumps(again)) == on_disk
+    resumed = houses.generate_task(NAME)                     # there already: read, not drawn
+    assert not resumed['generated'] and resumed['objects'] == summary['objects']
+
+
+def test_house_scene_rooms_walls_and_objects(generated):
+    scene = load_scene(NAME)
+    _, house = generated
+    assert scene.room_type == 'house' and scene.split == 'test'
+    assert len(scene.rooms) == len(house['rooms']) and scene.walls
+    windows = [o for o in scene.objects if o.label == 'Window']
+    assert len(windows) == len(house['windows'])
+    small = [o for o in scene.objects if o.parent_receptacles]
+    assert small, 'no small objects on receptacles'
+    by_id = {o.object_id: o for o in scene.objects}
+    for obj in small:
+        parent = by_id[obj.parent_receptacles[0]]
+        inside = (parent.box.min[:2] - 1e-6 <= obj.box.center[:2]) & (obj.box.center[:2] <= parent.box.max[:2] + 1e-6)
+        assert inside.all(), f'{obj.object_id} is not above {parent.object_id}'
+        assert parent.box.min[2] < obj.box.min[2] <= parent.box.max[2] + 1e-6
+    for obj in scene.objects:   # every object stands in a room of the house
+        assert scene.room_index_at(*obj.box.center[:2]) is not None or obj.label == 'Window', obj.object_id
+
+
+def test_walls_block_and_doors_connect(generated):
+    scene = load_scene(NAME)
+    grid = NavGrid(scene)
+    assert houses.unreachable_rooms(scene) == []
+    cells = np.array(sorted(grid.cells), float) * grid.config.grid
+    assert all(scene.room_index_at(x, y) is not None for x, y in cells)
+    floor_walls = [(lo, hi) for lo, hi in scene.walls if lo[2] <= 0.05]
+    for lo, hi in floor_walls:   # no reachable cell closer to a wall than the agent radius
+        d = np.hypot(np.maximum(np.maximum(lo[0] - cells[:, 0], cells[:, 0] - hi[0]), 0),
+                     np.maximum(np.maximum(lo[1] - cells[:, 1], cells[:, 1] - hi[1]), 0))
+        assert d.min() >= grid.config.agent_radius - 1e-9
+    # without its door holes the rooms fall apart: the doors are what connects them
+    closed = houses.house_scene(NAME, {**house_without_holes(generated[1])})
+    assert houses.unreachable_rooms(closed)
+
+
+def house_without_holes(house: dict) -> dict:
+    return {**house, 'doors': [], 'walls': [{k: v for k, v in w.items() if k != 'empty'} for w in house['walls']]}
+
+
+def test_a_house_renders_and_has_ground_truth(generated):
+    sim = EmbeddedSimulator()
+    obs = sim.reset(NAME, seed=1)
+    assert obs.rgb.shape == (300, 300, 3) and np.isfinite(obs.depth).mean() > 0.9
+    ids = set(np.unique(obs.instances)) - {0}
+    assert ids <= {o.index for o in sim.scene.objects}
+    graph = sim.ground_truth()
+    assert len(graph.nodes) == len(sim.scene.objects) and len(graph.edges) > 0
+
+
+def test_group_overlap_policy():
+    table = {'x': {'min': 0.0, 'max': 1.6}, 'y': {'min': 0.0, 'max': 0.75}, 'z': {'min': 0.0, 'max': 0.9}}
+    tucked = {'x': {'min': 0.5, 'max': 1.0}, 'y': {'min': 0.0, 'max': 0.9}, 'z': {'min': 0.7, 'max': 1.2}}
+    inside = {'x': {'min': 0.5, 'max': 1.0}, 'y': {'min': 0.0, 'max': 0.9}, 'z': {'min': 0.2, 'max': 0.7}}
+    assert not boxes_collide(table, tucked)     # a chair under the table's edge: its boxes overlap, its core not
+    assert boxes_collide(table, inside)
