@@ -54,6 +54,12 @@ def test_generation_is_fixed_by_the_name_and_resumable(house_dir, generated):
     assert json.loads(json.dumps(again)) == on_disk
     resumed = houses.generate_task(NAME)                     # there already: read, not drawn
     assert not resumed['generated'] and resumed['objects'] == summary['objects']
+    # the file records its assets' types and sizes: loading it gives what procthor's database gives
+    bare = json.loads(json.dumps(on_disk))
+    del bare['metadata']['essg']['assets']
+    recorded, looked_up = houses.house_scene(NAME, on_disk), houses.house_scene(NAME, bare)
+    assert [(o.object_id, o.label, o.box) for o in recorded.objects] == \
+        [(o.object_id, o.label, o.box) for o in looked_up.objects]
 
 
 def test_house_scene_rooms_walls_and_objects(generated):

@@ -114,6 +114,7 @@ _PROCTHOR = {  # name -> (module, attribute or None for the module itself)
     'add_floor_objects': ('procthor.generation.objects', 'add_floor_objects'),
     'add_rooms': ('procthor.generation.objects', 'add_rooms'),
     'wall_objects': ('procthor.generation.wall_objects', None),
+    'floorplan_generation': ('procthor.generation.floorplan_generation', None),
     'add_wall_objects': ('procthor.generation.wall_objects', 'add_wall_objects'),
     'InvalidFloorplan': ('procthor.utils.types', 'InvalidFloorplan'),
     'SamplingVars': ('procthor.utils.types', 'SamplingVars'),
@@ -156,12 +157,23 @@ def _televisions_fixed(add_televisions):
     return wrapped
 
 
+def _select_room_in_id_order(select_room):
+    """procthor grows its floorplan's rooms in the order of a set of room objects, hashed by address:
+    the same seed gave another floorplan in another process. The same weighted draw, over the rooms
+    sorted by id."""
+    def wrapped(rooms):
+        return select_room(sorted(rooms, key=lambda room: room.room_id))
+    return wrapped
+
+
 @contextlib.contextmanager
-def _overlap_policy(pt: types.SimpleNamespace, stats: GenerationStats) -> Iterator[None]:
-    """procthor's mesh-collision test of asset groups replaced by ``boxes_collide`` while drawing (and
-    its add_televisions bug worked around, ``_televisions_fixed``)."""
+def _offline_patches(pt: types.SimpleNamespace, stats: GenerationStats) -> Iterator[None]:
+    """While drawing: procthor's mesh-collision test of asset groups replaced by ``boxes_collide``, its
+    add_televisions bug worked around (``_televisions_fixed``) and its room growth made reproducible
+    (``_select_room_in_id_order``)."""
     original = pt.AssetGroupGenerator.get_intersecting_objects
     televisions = pt.wall_objects.add_televisions
+    select_room = pt.floorplan_generation.select_room
 
     def intersecting(self, object_placement):
         stats.group_tests += 1
@@ -174,11 +186,13 @@ def _overlap_policy(pt: types.SimpleNamespace, stats: GenerationStats) -> Iterat
 
     pt.AssetGroupGenerator.get_intersecting_objects = intersecting
     pt.wall_objects.add_televisions = _televisions_fixed(televisions)
+    pt.floorplan_generation.select_room = _select_room_in_id_order(select_room)
     try:
         yield
     finally:
         pt.AssetGroupGenerator.get_intersecting_objects = original
         pt.wall_objects.add_televisions = televisions
+        pt.floorplan_generation.select_room = select_room
 
 
 # 2. small objects on receptacle tops ----------------------------------------------------------------
@@ -266,6 +280,18 @@ def draw_house(seed: int, split: str, stats: GenerationStats | None = None) -> d
         raise ValueError(f'unknown split {split!r} (one of {", ".join(SPLITS)})')
     stats = stats if stats is not None else GenerationStats()
     pt = procthor_generation()
+    with _offline_patches(pt, stats):
+        house = _draw(pt, seed, split, stats)
+    add_small_objects_on_tops(pt, house, split, random.Random(seed), stats)
+    used = sorted({obj['assetId'] for obj in _all_objects(house['objects'])})
+    house['metadata'] = {**house.get('metadata', {}), 'essg': {
+        'seed': seed, 'split': split, 'room_spec': house.pop('_room_spec'), 'overlap_keep': OVERLAP_KEEP,
+        # each asset's type and size, so that loading the house needs neither procthor nor pandas
+        'assets': {a: [pt.asset_id_database[a]['objectType'], pt.asset_id_database[a]['boundingBox']] for a in used}}}
+    return house
+
+
+def _draw(pt: types.SimpleNamespace, seed: int, split: str, stats: GenerationStats) -> dict:
     random.seed(seed)          # procthor draws from the global generators
     np.random.seed(seed % 2**32)
     spec = pt.PROCTHOR10K_ROOM_SPEC_SAMPLER.sample()
@@ -287,23 +313,23 @@ def draw_house(seed: int, split: str, stats: GenerationStats | None = None) -> d
             _furnish(pt, partial, spec, sampling, split, stats)
     except Exception as exc:   # procthor's generators fail on some draws (KeyError 0 in room_type_map, ...)
         raise HouseGenerationError(f'seed {seed}: procthor failed: {exc!r}') from exc
-    house = copy.deepcopy(partial.to_house_dict())
-    add_small_objects_on_tops(pt, house, split, random.Random(seed), stats)
-    house['metadata'] = {**house.get('metadata', {}), 'essg': {
-        'seed': seed, 'split': split, 'room_spec': spec.room_spec_id,
-        'overlap_keep': OVERLAP_KEEP}}
-    return house
+    return {**copy.deepcopy(partial.to_house_dict()), '_room_spec': spec.room_spec_id}
+
+
+def _all_objects(objects: list[dict]):
+    for obj in objects:
+        yield obj
+        yield from _all_objects(obj.get('children', []))
 
 
 def _furnish(pt: types.SimpleNamespace, partial, spec, sampling, split: str, stats: GenerationStats) -> None:
     """procthor's stages after the floorplan: doors, exterior walls, rooms, floor and wall objects."""
-    with _overlap_policy(pt, stats):
-        doors = pt.add_doors(partial_house=partial, split=split)
-        floors = pt.get_floor_polygons(xz_poly_map=partial.house_structure.xz_poly_map)
-        pt.add_exterior_walls(partial_house=partial, boundary_groups=partial.house_structure.boundary_groups)
-        pt.add_rooms(partial_house=partial, floor_polygons=floors, room_type_map=spec.room_type_map, split=split,
-                     door_polygons=doors, controller=None)
-        pt.add_floor_objects(partial_house=partial, max_floor_objects=sampling.max_floor_objects)
-        pt.add_wall_objects(partial_house=partial, rooms=partial.rooms,
-                            boundary_groups=partial.house_structure.boundary_groups, split=split,
-                            room_type_map=spec.room_type_map, ceiling_height=partial.house_structure.ceiling_height)
+    doors = pt.add_doors(partial_house=partial, split=split)
+    floors = pt.get_floor_polygons(xz_poly_map=partial.house_structure.xz_poly_map)
+    pt.add_exterior_walls(partial_house=partial, boundary_groups=partial.house_structure.boundary_groups)
+    pt.add_rooms(partial_house=partial, floor_polygons=floors, room_type_map=spec.room_type_map, split=split,
+                 door_polygons=doors, controller=None)
+    pt.add_floor_objects(partial_house=partial, max_floor_objects=sampling.max_floor_objects)
+    pt.add_wall_objects(partial_house=partial, rooms=partial.rooms,
+                        boundary_groups=partial.house_structure.boundary_groups, split=split,
+                        room_type_map=spec.room_type_map, ceiling_height=partial.house_structure.ceiling_height)

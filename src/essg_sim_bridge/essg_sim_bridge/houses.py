@@ -17,9 +17,12 @@ The conversion (Unity -> map as for the iTHOR floorplans, scenes.unity_to_map):
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +38,7 @@ from essg_sim_bridge.scenes import (
 )
 
 HOUSES_ENV = 'ESSG_HOUSES_DIR'
+CHILD_ENV = 'ESSG_HOUSE_GENERATOR'   # set in the child process that draws one house (generate_house)
 HOUSE_NAME = re.compile(r'^House_(train|val|test)_(\d{1,6})$')
 WALL_THICKNESS = 0.1              # metres (the iTHOR rooms' walls are as thick, render.WALL_THICKNESS)
 MAX_ATTEMPTS = 8                  # seeds drawn for one house name until one is valid
@@ -89,7 +93,15 @@ def generated_house_names(split: str | None = None) -> list[str]:
 # generation with its validation ------------------------------------------------------------------------
 def generate_house(name: str, *, write: bool = True):
     """The house dict of ``name`` and its GenerationStats: drawn from the name's seeds until every room
-    is reachable on the navigation grid (our replacement of procthor's Unity validation)."""
+    is reachable on the navigation grid (our replacement of procthor's Unity validation).
+
+    The drawing always runs in a fresh child process with PYTHONHASHSEED 0 (about 1.5 s more per house):
+    procthor iterates over sets of strings, whose order changes with Python's hash seed, and its first
+    draw in a process leaves state that changes the next ones. Either way the same name gave another
+    house in another process.
+    """
+    if os.environ.get(CHILD_ENV) != '1':
+        return _generate_in_child(name, write)
     from essg_common.files import atomic_write  # noqa: PLC0415
     from essg_sim_bridge.house_generation import GenerationStats, HouseGenerationError, draw_house, house_seed  # noqa: PLC0415
 
@@ -109,6 +121,25 @@ def generate_house(name: str, *, write: bool = True):
             return house, stats
         failures.append(f'rooms {unreachable} unreachable')
     raise SceneError(f'{name}: no valid house in {MAX_ATTEMPTS} draws: ' + '; '.join(failures))
+
+
+def _generate_in_child(name: str, write: bool):
+    from essg_sim_bridge.house_generation import GenerationStats  # noqa: PLC0415
+    command = [sys.executable, '-m', 'essg_sim_bridge.houses', name] + (['--write'] if write else [])
+    done = subprocess.run(command, capture_output=True, text=True, check=False,
+                          env={**os.environ, 'PYTHONHASHSEED': '0', CHILD_ENV: '1'})
+    if done.returncode != 0:
+        tail = done.stderr.strip().splitlines()[-1:] or ['no output']
+        raise SceneError(f'{name}: house generation failed: {tail[0]}')
+    out = json.loads(done.stdout)
+    return out['house'], GenerationStats(**out['stats'])
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m essg_sim_bridge.houses NAME [--write]``: the house and its stats as JSON on stdout."""
+    house, stats = generate_house(argv[0], write='--write' in argv[1:])
+    json.dump({'house': house, 'stats': dataclasses.asdict(stats)}, sys.stdout, separators=(',', ':'))
+    return 0
 
 
 def unreachable_rooms(scene: Scene) -> list[int]:
@@ -136,7 +167,12 @@ def load_house(name: str) -> Scene:
 
 
 # house dict -> Scene --------------------------------------------------------------------------------
-def _asset_sizes() -> dict[str, tuple[str, dict]]:
+def _asset_sizes(house: dict) -> dict[str, tuple[str, dict]]:
+    """assetId -> (object type, bounding box size) of the house's assets: from the house file, which
+    records them (draw_house), else from procthor's asset database (imports procthor and pandas: 2 s)."""
+    recorded = house.get('metadata', {}).get('essg', {}).get('assets')
+    if recorded:
+        return {k: (v[0], v[1]) for k, v in recorded.items()}
     from essg_sim_bridge.house_generation import procthor_generation  # noqa: PLC0415
     return {k: (v['objectType'], v['boundingBox']) for k, v in procthor_generation().asset_id_database.items()}
 
@@ -255,7 +291,7 @@ def _window_metadata(item: dict, a: np.ndarray, b: np.ndarray, bottom: float, to
 def house_scene(name: str, house: dict) -> Scene:
     """The Scene of a procthor house dict."""
     split, _ = parse_house_name(name)
-    assets = _asset_sizes()
+    assets = _asset_sizes(house)
     metadata = [_object_metadata(obj, assets, parent) for obj, parent in _walk(house.get('objects', []))
                 if obj['assetId'] in assets]
     walls = {w['id']: w for w in house.get('walls', [])}
@@ -309,3 +345,7 @@ def generate_task(name: str, overwrite: bool = False) -> dict:
         out.update(attempts=stats.attempts, failed_draws=stats.failed_draws, group_tests=stats.group_tests,
                    group_collisions=stats.group_collisions, small_rejected=stats.small_rejected)
     return out
+
+
+if __name__ == '__main__':
+    sys.exit(_main(sys.argv[1:]))
