@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'plain argmax); see docs/policy.md, "Acting rules"')
     parser.add_argument('--repeat-blocked', action='store_true',
                         help='learned policies: may repeat a move that was just blocked (the paper\'s plain argmax)')
+    parser.add_argument('--max-steps', type=int, default=40,
+                        help='step budget of an episode (default 40, the paper\'s; houses: docs/houses.md)')
     parser.add_argument('--no-traverse', action='store_true')
     parser.add_argument('--captions', action='store_true',
                         help='also caption every episode as it grows and score it against the reference (issue 9)')
@@ -107,12 +109,14 @@ def _cache(args: argparse.Namespace) -> int:
             table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
                                        seed=args.seed, predictor=args.predictor, with_traverse=not args.no_traverse,
                                        captions=args.captions, detector=args.detector, rules=rules,
-                                       budgets=args.budgets or (), fusion=fusion, engine=engine)
+                                       budgets=args.budgets or (), fusion=fusion, engine=engine,
+                                       max_steps=args.max_steps)
     except (PolicyError, CacheError, EngineError, FusionConfigError) as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({_detectors(paths.cache, scenes, args.detector)})'
-    title = args.title or f'{setting}, {args.split} floorplans ({len(scenes)} scenes x {args.starts} starts), ' \
+    where = f'{len(scenes)} scenes' if args.scenes else f'{args.split} floorplans ({len(scenes)} scenes)'
+    title = args.title or f'{setting}, {where} x {args.starts} starts, budget {args.max_steps} steps, ' \
                           f'predicates: {args.predictor}, learned policies: {rules.describe()}'
     print(table.to_text(title))
     if args.captions:
