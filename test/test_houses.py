@@ -117,3 +117,16 @@ def test_group_overlap_policy():
     inside = {'x': {'min': 0.5, 'max': 1.0}, 'y': {'min': 0.0, 'max': 0.9}, 'z': {'min': 0.2, 'max': 0.7}}
     assert not boxes_collide(table, tucked)     # a chair under the table's edge: its boxes overlap, its core not
     assert boxes_collide(table, inside)
+
+
+def test_rectangle_search_finds_what_procthor_finds():
+    from shapely.geometry import Polygon
+
+    from essg_sim_bridge.house_generation import all_rectangles, procthor_generation
+    pt = procthor_generation()
+    shapes = [[(0, 0), (4, 0), (4, 2), (2, 2), (2, 5), (0, 5)],                       # an L
+              [(0, 0), (6, 0), (6, 1.5), (4, 1.5), (4, 3), (1, 3), (1, 4.5), (0, 4.5)],  # steps
+              [(0, 0), (3, 0), (3, 3), (0, 3)]]
+    for shape in shapes:
+        polygon = pt.OrthogonalPolygon(Polygon(shape))
+        assert all_rectangles(polygon) == pt.OrthogonalPolygon.get_all_rectangles(polygon), shape
