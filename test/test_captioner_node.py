@@ -125,3 +125,32 @@ def test_parameters_empty_deltas_and_relation_cap(nodes, probe):
     graphs.publish(graph_msg(two, 0, 5))
     wait_until(lambda: len(deltas) >= 6, 30, 'the deltas of steps 3-5')
     assert deltas[3:] == ['', '', '']
+
+
+def test_a_floor_plan_puts_objects_in_their_rooms(nodes, probe):
+    import numpy as np
+
+    from essg_graph.conversions import rooms_to_msg
+    from essg_graph.rooms import Room
+    from essg_interfaces.msg import RoomArray
+    nodes.start('essg_graph', 'captioner', param_files=[PARAMS])
+    graphs = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    plans = probe.publisher('/essg/rooms', RoomArray, LATCHED)
+    deltas = collect(probe, '/essg/caption_delta', RELIABLE)
+    handshake(graphs, deltas)
+    square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    plan = rooms_to_msg([Room('room|1', 'kitchen', square), Room('room|2', 'bedroom', square + [4, 0])], 'House_test_1')
+    bad = rooms_to_msg([Room('room|9', 'kitchen', square[:2])], 'House_test_2')   # 2 points: dropped, logged
+    plans.publish(bad)
+    plans.publish(plan)
+    house = graph([node(1, 'Fridge', 1.0), node(2, 'Bed', 5.0)])
+    house.scene = 'House_test_1'
+    time.sleep(1.0)   # the latched plan reaches the captioner first
+    graphs.publish(graph_msg(house, 1, 0))
+    wait_until(lambda: deltas, 30, 'the caption of the house')
+    assert deltas[0] == 'The kitchen has a fridge. The bedroom has a bed.'
+    other = graph([node(1, 'Fridge', 1.0)])                     # another scene: its plan is not this one
+    other.scene = 'FloorPlan1'
+    graphs.publish(graph_msg(other, 2, 0))
+    wait_until(lambda: len(deltas) >= 2, 30, 'the caption of the room')
+    assert deltas[1] == 'It looks like a kitchen. The kitchen has a fridge.'

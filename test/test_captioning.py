@@ -277,3 +277,20 @@ def test_locating_needs_a_landmark_of_another_class():
     said = {(st.subject, st.predicate, st.object) for st in select_statements(g)}
     assert said == {(1, 'close_by', 5)}  # not chair-chair, not next to a laptop, a painting only 'above'
     assert describe(g)[-1] == 'Another chair is near the sofa.'
+
+
+def test_rooms_of_a_floor_plan():
+    import numpy as np
+
+    from essg_graph.rooms import Room, room_index_at, room_names
+    square = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    rooms = [Room('a', 'bedroom', square), Room('b', 'bedroom', square + [4, 0]), Room('c', 'kitchen', square + [0, 4])]
+    assert room_names(rooms) == ['first bedroom', 'second bedroom', 'kitchen']
+    assert room_index_at(rooms, 5.0, 1.0) == 1 and room_index_at(rooms, 1.0, 5.0) == 2
+    assert room_index_at(rooms, -0.2, 1.0) is None and room_index_at(rooms, -0.2, 1.0, tolerance=0.3) == 0
+    captioner = Captioner(rooms=rooms)
+    g = graph([node(1, 'Bed', 1.0), node(2, 'Bed', 5.0), node(3, 'Pillow', 1.0)], [(3, 1, 'on')])
+    assert ' '.join(captioner.update(g)) == \
+        'The first bedroom has a bed. The second bedroom has another bed. A pillow is on one of the beds.'
+    g.add_node(node(4, 'Chair', 1.5))
+    assert captioner.update(g) == ['The first bedroom also has a chair.']

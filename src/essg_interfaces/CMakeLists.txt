@@ -22,6 +22,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SceneGraphUpdate.msg"
   "msg/NavAction.msg"
   "msg/EpisodeStatus.msg"
+  "msg/Room.msg"
+  "msg/RoomArray.msg"
   "srv/GetGraph.srv"
   "srv/ResetEpisode.srv"
   "srv/SaveGraph.srv"

@@ -26,9 +26,9 @@ from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES
 from essg_graph.captioning import Captioner, CaptionError, validate_graph
-from essg_graph.conversions import ConversionError, graph_from_cdr, graph_key_from_cdr, msg_to_node
+from essg_graph.conversions import ConversionError, graph_from_cdr, graph_key_from_cdr, msg_to_node, msg_to_rooms
 from essg_graph.scene_graph import GraphError, Relation, SceneGraph
-from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
+from essg_interfaces.msg import EdgeOperation, NodeOperation, RoomArray, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
 _SETS_NODE = (NodeOperation.ADD, NodeOperation.UPDATE, NodeOperation.REPLACE)
@@ -76,6 +76,9 @@ def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
     return out
 
 
+NO_ROOMS: list = []   # one room: the captioner guesses its type
+
+
 class CaptionerNode(Node):
     """essg/global_graph + essg/graph_update -> essg/caption_delta + essg/caption."""
 
@@ -92,7 +95,18 @@ class CaptionerNode(Node):
         # raw: read from its bytes (graph_from_cdr), not built as ~750 rclpy messages per step
         self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED, raw=True)
         self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, UPDATES)
-        self.get_logger().info('captioning essg/global_graph and essg/graph_update')
+        # a house's floor plan: objects are then introduced per room
+        self.floor_plan: tuple[str, list] = ('', NO_ROOMS)
+        self.rooms_in_use: list = NO_ROOMS
+        self.create_subscription(RoomArray, 'essg/rooms', self.on_rooms, LATCHED)
+        self.get_logger().info('captioning essg/global_graph and essg/graph_update (rooms from essg/rooms)')
+
+    def on_rooms(self, msg: RoomArray) -> None:
+        """Handle an essg/rooms message: the floor plan of its scene (a malformed one is logged, dropped)."""
+        try:
+            self.floor_plan = (msg.scene, msg_to_rooms(msg))
+        except ConversionError as exc:
+            self.get_logger().error(f'dropped floor plan of {msg.scene!r}: {exc}')
 
     # inputs --------------------------------------------------------------------------------------
     def on_graph(self, msg: bytes) -> None:
@@ -143,6 +157,11 @@ class CaptionerNode(Node):
     # output --------------------------------------------------------------------------------------
     def _caption(self, graph: SceneGraph) -> None:
         new_step = graph.step > self.step
+        scene, rooms = self.floor_plan
+        rooms = rooms if scene == graph.scene else NO_ROOMS
+        if rooms is not self.rooms_in_use:   # a new scene, or its plan came after the episode's first graph
+            self.captioner.set_rooms(rooms)
+            self.rooms_in_use = rooms
         try:
             sentences = self.captioner.update(graph)
         except CaptionError as exc:  # validated before: a bug if it happens, still no crash

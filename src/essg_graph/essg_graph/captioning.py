@@ -9,6 +9,7 @@ Grammar (``caption_metrics`` parses exactly these sentence forms):
 
 - room:        "It looks like a kitchen." / "It looks more like a bedroom than a living room."
 - objects:     "The room has a bed, two chairs and a desk." / "The bedroom also has another chair."
+               With a floor plan (a house's rooms): "The kitchen has a fridge." per room, no guess.
 - relations:   "A laptop and two books are on the desk." / "The lamp is next to one of the beds." /
                "A kettle and a toaster are on the countertops." (several landmarks of one class)
 - correction:  "The chair is actually an armchair." (a node's label was REPLACEd by fusion)
@@ -23,11 +24,12 @@ from __future__ import annotations
 
 import re
 from collections import Counter, defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from essg_graph.errors import EssgGraphError
 from essg_graph.labels import CATEGORY_OF, CLASS_INDEX, PREDICATE_INDEX
+from essg_graph.rooms import Room, room_index_at, room_names
 from essg_graph.scene_graph import SceneGraph
 
 
@@ -149,6 +151,7 @@ ROOM_EVIDENCE: dict[str, dict[str, int]] = {
 }
 ROOM_MIN_EVIDENCE = 3  # at least one telling object (or two exclusive ones)
 ROOM_MIN_MARGIN = 2    # ... and clearly more than for any other room
+ROOM_TOLERANCE = 0.3   # metres: with a floor plan, an object this close to a room's floor is in it (windows)
 
 
 def room_scores(labels: Iterable[str]) -> dict[str, int]:
@@ -314,12 +317,21 @@ class Captioner:
     statements said, the room type said. Node ids are the identity of objects over steps.
     """
 
-    def __init__(self, *, comparisons: bool = False, max_relation_sentences: int | None = None):
+    def __init__(self, *, comparisons: bool = False, max_relation_sentences: int | None = None,
+                 rooms: Sequence[Room] = ()):
         """``comparisons``: also say size/height comparisons; ``max_relation_sentences``: cap per
-        update (statements left out stay pending and are said in a later update)."""
+        update (statements left out stay pending and are said in a later update); ``rooms``: the floor
+        plan (a house's rooms): objects are then introduced per room ("The kitchen has a fridge."),
+        each in the room that holds its box's centre, and no room type is guessed."""
         self.comparisons = comparisons
         self.max_relation_sentences = max_relation_sentences
+        self.set_rooms(rooms)
         self.reset()
+
+    def set_rooms(self, rooms: Sequence[Room]) -> None:
+        """Use this floor plan from the next update on (empty: one room, its type guessed from the objects)."""
+        self.rooms = list(rooms)
+        self.room_names = room_names(self.rooms)
 
     def reset(self) -> None:
         """Forget everything said (a new episode)."""
@@ -331,6 +343,7 @@ class Captioner:
         self.said_places: set[tuple[str, str]] = set()  # (predicate, landmark class) said ('also')
         self.room: str | None = None               # the room type said last
         self.introduced_any = False                # an object sentence was said ('also has')
+        self.introduced_in: set[str] = set()       # the rooms of a floor plan that got an object sentence
 
     @property
     def caption(self) -> str:
@@ -371,6 +384,8 @@ class Captioner:
         return out
 
     def _room(self, graph: SceneGraph) -> list[str]:
+        if self.rooms:   # a floor plan says which room is which
+            return []
         room = infer_room_type(graph.labels())
         if room is None or room == self.room:
             return []
@@ -405,6 +420,8 @@ class Captioner:
     def _introductions(self, graph: SceneGraph, node_ids: list[int], salience) -> list[str]:
         if not node_ids:
             return []
+        if self.rooms:
+            return self._introductions_per_room(graph, node_ids, salience)
         phrases = self._introduce(graph, node_ids, salience)
         out = []
         for start in range(0, len(phrases), MAX_GROUPS_PER_SENTENCE):
@@ -412,6 +429,25 @@ class Captioner:
             place = f'the {self.room}' if self.room else 'the room'
             out.append(sentence(f'{place}{also} has {join_list(phrases[start:start + MAX_GROUPS_PER_SENTENCE])}'))
             self.introduced_any = True
+        return out
+
+    def _introductions_per_room(self, graph: SceneGraph, node_ids: list[int], salience) -> list[str]:
+        """"The kitchen has ...", "The bedroom also has ...": new objects by the room that holds them."""
+        by_room: dict[str, list[int]] = defaultdict(list)
+        for i in node_ids:
+            centre = graph.nodes[i].box.center
+            index = room_index_at(self.rooms, centre[0], centre[1], tolerance=ROOM_TOLERANCE)
+            by_room['house' if index is None else self.room_names[index]].append(i)
+        order = {name: k for k, name in enumerate(self.room_names)}
+        out = []
+        for place in sorted(by_room, key=lambda name: order.get(name, len(order))):
+            phrases = self._introduce(graph, by_room[place], salience)
+            for start in range(0, len(phrases), MAX_GROUPS_PER_SENTENCE):
+                also = ' also' if place in self.introduced_in else ''
+                things = join_list(phrases[start:start + MAX_GROUPS_PER_SENTENCE])
+                out.append(sentence(f'the {place}{also} has {things}'))
+                self.introduced_in.add(place)
+                self.introduced_any = True
         return out
 
     def _introduce(self, graph: SceneGraph, node_ids: list[int], salience) -> list[str]:

@@ -10,11 +10,12 @@ import functools
 import struct
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, Vector3
+from geometry_msgs.msg import Point, Point32, Polygon, Pose, Vector3
 from sensor_msgs.msg import Image, PointCloud2, PointField
 
 from essg_common import cdr
 from essg_graph.errors import EssgGraphError
+from essg_graph.rooms import Room
 from essg_graph.scene_graph import (
     Box3D,
     DepthView,
@@ -26,9 +27,10 @@ from essg_graph.scene_graph import (
     viewpoint_key,
 )
 from essg_interfaces.msg import DepthView as DepthViewMsg
-from essg_interfaces.msg import EdgeOperation, NodeOperation, SceneGraphUpdate
+from essg_interfaces.msg import EdgeOperation, NodeOperation, RoomArray, SceneGraphUpdate
 from essg_interfaces.msg import ObjectNode as ObjectNodeMsg
 from essg_interfaces.msg import Relation as RelationMsg
+from essg_interfaces.msg import Room as RoomMsg
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
 
@@ -269,6 +271,28 @@ def msg_to_local_graph(msg) -> LocalSceneGraph:
 
 
 # poses -------------------------------------------------------------------------------------------
+def rooms_to_msg(rooms, scene: str = '', floor_z: float = 0.0, header=None) -> RoomArray:
+    """A RoomArray of a floor plan (essg_graph.rooms.Room, polygons in the header's frame)."""
+    msg = RoomArray(scene=scene, rooms=[
+        RoomMsg(id=r.room_id, room_type=r.room_type,
+                floor=Polygon(points=[Point32(x=float(x), y=float(y), z=float(floor_z)) for x, y in r.polygon]))
+        for r in rooms])
+    if header is not None:
+        msg.header = header
+    return msg
+
+
+def msg_to_rooms(msg: RoomArray) -> list[Room]:
+    """The rooms of a RoomArray; ConversionError for a room whose floor is not a polygon (< 3 finite points)."""
+    rooms = []
+    for r in msg.rooms:
+        polygon = np.array([[p.x, p.y] for p in r.floor.points], float).reshape(-1, 2)
+        if len(polygon) < 3 or not np.isfinite(polygon).all():
+            raise ConversionError(f'room {r.id!r}: its floor has {len(polygon)} points (or non-finite ones)')
+        rooms.append(Room(str(r.id), str(r.room_type), polygon))
+    return rooms
+
+
 def pose_from_xyz_yaw(position, yaw: float) -> Pose:
     """Pose of a camera optical frame (z forward, x right, y down) looking horizontally at ``yaw``.
 

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from essg_graph.labels import CLASS_INDEX
+from essg_graph.rooms import Room, room_index_at
 from essg_graph.scene_graph import Box3D
 from essg_sim_bridge.errors import EssgSimBridgeError
 
@@ -116,33 +117,6 @@ class SceneObject:
 
 
 @dataclass
-class Room:
-    """A room of a house: its id, type (kitchen, living_room, bedroom, bathroom) and floor polygon (N, 2) in map."""
-
-    room_id: str
-    room_type: str
-    polygon: np.ndarray = field(repr=False)
-
-    def contains(self, points: np.ndarray) -> np.ndarray:
-        """Boolean mask (N,) of the map points (N, 2) inside the floor polygon (even-odd rule)."""
-        pts = np.asarray(points, float).reshape(-1, 2)
-        inside = np.zeros(len(pts), bool)
-        a, b = self.polygon, np.roll(self.polygon, -1, axis=0)
-        for (x0, y0), (x1, y1) in zip(a, b):
-            crosses = (y0 > pts[:, 1]) != (y1 > pts[:, 1])
-            with np.errstate(divide='ignore', invalid='ignore'):
-                x_cross = x0 + (pts[:, 1] - y0) * (x1 - x0) / (y1 - y0)
-            inside ^= crosses & (pts[:, 0] < x_cross)
-        return inside
-
-    @property
-    def bounds(self) -> tuple[float, float, float, float]:
-        """(xmin, ymin, xmax, ymax) of the floor polygon."""
-        lo, hi = self.polygon.min(axis=0), self.polygon.max(axis=0)
-        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-
-
-@dataclass
 class Scene:
     """A floorplan or a house: its objects and its structure (floor extent, floor height, walls).
 
@@ -164,10 +138,7 @@ class Scene:
 
     def room_index_at(self, x: float, y: float) -> int | None:
         """The index in ``rooms`` of the room whose floor holds map point (x, y); None outside every room."""
-        for i, room in enumerate(self.rooms):
-            if room.contains(np.array([[x, y]]))[0]:
-                return i
-        return None
+        return room_index_at(self.rooms, x, y)
 
     def room_at(self, x: float, y: float) -> Room | None:
         """The room whose floor holds map point (x, y); None outside every room."""

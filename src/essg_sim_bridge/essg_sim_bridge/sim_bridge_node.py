@@ -33,8 +33,8 @@ from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, SENSOR
 from essg_common.tf import TransformPublisher
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg
-from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
+from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg, rooms_to_msg
+from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, RoomArray, SceneGraph
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.actions import MAX_STEPS, STOP, STOPPED, ActionError, EpisodeRules, action_index
 from essg_sim_bridge.backend import Observation, SimConfig
@@ -137,6 +137,7 @@ class SimBridge(Node):
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10) if p.publish_clock else None
         self.pub_status = self.create_publisher(EpisodeStatus, 'essg/episode', LATCHED)
         self.pub_truth = self.create_publisher(SceneGraph, 'essg/ground_truth', LATCHED)
+        self.pub_rooms = self.create_publisher(RoomArray, 'essg/rooms', LATCHED)   # a house's floor plan
         self._action_sub = self.create_subscription(NavAction, 'essg/action', self.on_action, COMMANDS)
         self.create_service(ResetEpisode, 'essg/reset_episode', self.on_reset)
         self._tf = TransformPublisher(self)
@@ -220,7 +221,9 @@ class SimBridge(Node):
         stamp = self._advance_clock()
         truth = self.sim.ground_truth()
         truth.episode = obs.episode
-        self.pub_truth.publish(graph_to_msg(truth, header=Header(stamp=stamp, frame_id=self.params.frame_id)))
+        header = Header(stamp=stamp, frame_id=self.params.frame_id)
+        self.pub_truth.publish(graph_to_msg(truth, header=header))
+        self.pub_rooms.publish(rooms_to_msg(self.sim.scene.rooms, scene, self.sim.scene.floor_z, header))
         self._publish_status(EpisodeStatus.RUNNING, message=f'started at {tuple(obs.viewpoint)}')
         self._publish_frame(obs, stamp)
         self.get_logger().info(f'episode {obs.episode}: {scene}, start {tuple(obs.viewpoint)}, '
