@@ -130,3 +130,17 @@ def test_rectangle_search_finds_what_procthor_finds():
     for shape in shapes:
         polygon = pt.OrthogonalPolygon(Polygon(shape))
         assert all_rectangles(polygon) == pt.OrthogonalPolygon.get_all_rectangles(polygon), shape
+
+
+def test_no_ground_truth_relation_through_a_wall(generated):
+    from essg_sim_bridge.ground_truth import crosses_any, floor_walls, ground_truth_graph
+    wall = np.array([[1.0, -1.0, 1.1, 1.0]])                         # a wall piece from y -1 to 1 at x 1
+    assert crosses_any(wall, np.array([0.0, 0.0]), np.array([2.0, 0.0]))         # through it
+    assert not crosses_any(wall, np.array([0.0, 1.5]), np.array([2.0, 1.5]))      # past its end (a door)
+    assert not crosses_any(wall, np.array([1.05, 0.0]), np.array([0.0, 0.0]))     # from a painting on it
+    scene = load_scene(NAME)
+    walls = floor_walls(scene)
+    graph = ground_truth_graph(scene)
+    assert graph.edges and not any(crosses_any(walls, np.asarray(graph.nodes[s].box.center[:2]),
+                                               np.asarray(graph.nodes[o].box.center[:2])) for s, o in graph.edges)
+    assert floor_walls(load_scene('FloorPlan26')) is None              # one iTHOR room: nothing to cross
