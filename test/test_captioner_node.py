@@ -154,3 +154,8 @@ def test_a_floor_plan_puts_objects_in_their_rooms(nodes, probe):
     graphs.publish(graph_msg(other, 2, 0))
     wait_until(lambda: len(deltas) >= 2, 30, 'the caption of the room')
     assert deltas[1] == 'It looks like a kitchen. The kitchen has a fridge.'
+    # a new episode's first step from an update alone (no scene name): the latest plan applies
+    updates = probe.publisher('/essg/graph_update', SceneGraphUpdate, RELIABLE)
+    updates.publish(update_msg(3, 0, nodes=[(NodeOperation.ADD, node(1, 'Bed', 5.0), '')]))
+    wait_until(lambda: len(deltas) >= 3, 30, 'the caption of the update')
+    assert deltas[2] == 'The bedroom has a bed.'

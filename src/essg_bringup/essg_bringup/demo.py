@@ -53,7 +53,8 @@ POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_
 # (topic, node) subscriptions that must exist before the episode starts: the lock-step loop ...
 LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_graph', 'global_graph'),
         ('/essg/local_graph', 'policy'), ('/essg/global_graph', 'policy'), ('/essg/action', 'sim_bridge'),
-        ('/essg/global_graph', 'captioner'), ('/essg/graph_update', 'captioner')]
+        ('/essg/global_graph', 'captioner'), ('/essg/graph_update', 'captioner'),
+        ('/essg/rooms', 'captioner')]   # a house's floor plan, before the first graph is captioned
 # ... and what the recorder must not miss (volatile topics of step 0, latched ones it would get anyway)
 RECORDED = ['/essg/frame', '/essg/local_graph', '/essg/global_graph', '/essg/graph_update', '/essg/action',
             '/essg/episode', '/essg/ground_truth', '/odom', '/essg/caption', '/essg/caption_delta']

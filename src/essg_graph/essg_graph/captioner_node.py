@@ -158,7 +158,9 @@ class CaptionerNode(Node):
     def _caption(self, graph: SceneGraph) -> None:
         new_step = graph.step > self.step
         scene, rooms = self.floor_plan
-        rooms = rooms if scene == graph.scene else NO_ROOMS
+        # the latest plan (sim_bridge sends one at every reset), unless the graph names another scene:
+        # a graph built from an update alone has no scene name
+        rooms = rooms if graph.scene in ('', scene) else NO_ROOMS
         if rooms is not self.rooms_in_use:   # a new scene, or its plan came after the episode's first graph
             self.captioner.set_rooms(rooms)
             self.rooms_in_use = rooms
