@@ -23,16 +23,21 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
 
     A ConfigError (essg_common.parameters: a parameter out of range, of the wrong type) or an
     exception of ``config_errors`` while building the node (a missing checkpoint, an unknown
-    scene) is printed with the node's name and gives exit code 2, without a traceback.
+    scene) is printed with the node's name and exits the process with code 2 (os._exit), without a
+    traceback.
     ``on_exit`` runs before the node is destroyed (final counts, closing files).
     """
     rclpy.init(args=sys.argv if args is None else args)
     try:
         node = make()
     except (ConfigError, *config_errors) as exc:
-        print(f'{name}: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        # exit here: in one CI run, 7 sim_bridge processes with bad values printed this and then did not
+        # exit for 180 s (the half-built node's middleware teardown, at rclpy's shutdown or at the
+        # interpreter's exit); the shutdown is bounded like tear_down's, and nothing is left to clean up
+        _bounded(rclpy.try_shutdown, TEARDOWN_TIMEOUT)
+        sys.stdout.flush()
+        os._exit(2)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -61,6 +66,11 @@ def tear_down(node: Node, timeout: float, executor=None) -> bool:
             executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
+    return _bounded(work, timeout)
+
+
+def _bounded(work: Callable[[], object], timeout: float) -> bool:
+    """Run ``work`` in a daemon thread; False when it did not end within ``timeout`` s."""
     thread = threading.Thread(target=work, name='ros-teardown', daemon=True)
     thread.start()
     thread.join(timeout)
