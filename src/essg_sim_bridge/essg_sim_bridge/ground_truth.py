@@ -49,7 +49,7 @@ def _build_graph(scene: Scene, receptacle_info: bool) -> SceneGraph:
 def floor_walls(scene: Scene) -> np.ndarray | None:
     """(K, 4) xmin, ymin, xmax, ymax of a house's wall pieces that stand on the floor (door holes stay open);
     None in a one-room scene."""
-    pieces = [(lo[0], lo[1], hi[0], hi[1]) for lo, hi in scene.walls if lo[2] <= scene.floor_z + 0.05]
+    pieces = [(lo[0], lo[1], hi[0], hi[1]) for lo, hi in scene.floor_walls()]
     return np.array(pieces, float).reshape(-1, 4) if pieces else None
 
 

@@ -234,11 +234,23 @@ def _object_type(pt: types.SimpleNamespace, asset_id: str) -> str:
     return pt.asset_id_database[asset_id]['objectType']
 
 
+def turned_size(size: dict, yaw_deg: float) -> tuple[float, float]:
+    """(x, z) extent of an asset of bounding-box ``size`` placed at ``yaw_deg`` (procthor: multiples of 90)."""
+    turned = round(yaw_deg / 90) % 2 == 1
+    return (size['z'], size['x']) if turned else (size['x'], size['z'])
+
+
+def walk_objects(objects: list[dict], parent: str | None = None):
+    """(object, its parent's id or None) of a house dict's objects and, depth first, their children."""
+    for obj in objects:
+        yield obj, parent
+        yield from walk_objects(obj.get('children', []), obj['id'])
+
+
 def _footprint(pt: types.SimpleNamespace, obj: dict) -> tuple[float, float, float, float, float, float]:
-    """(xmin, xmax, zmin, zmax, ybottom, ytop) of a placed procthor object (yaws are multiples of 90)."""
+    """(xmin, xmax, zmin, zmax, ybottom, ytop) of a placed procthor object."""
     size = pt.asset_id_database[obj['assetId']]['boundingBox']
-    turned = round(obj['rotation']['y'] / 90) % 2 == 1
-    sx, sz = (size['z'], size['x']) if turned else (size['x'], size['z'])
+    sx, sz = turned_size(size, obj['rotation']['y'])
     p = obj['position']
     return (p['x'] - sx / 2, p['x'] + sx / 2, p['z'] - sz / 2, p['z'] + sz / 2,
             p['y'] - size['y'] / 2, p['y'] + size['y'] / 2)
@@ -317,7 +329,7 @@ def draw_house(seed: int, split: str, stats: GenerationStats | None = None) -> d
     with _offline_patches(pt, stats):
         house = _draw(pt, seed, split, stats)
     add_small_objects_on_tops(pt, house, split, random.Random(seed), stats)
-    used = sorted({obj['assetId'] for obj in _all_objects(house['objects'])})
+    used = sorted({obj['assetId'] for obj, _ in walk_objects(house['objects'])})
     house['metadata'] = {**house.get('metadata', {}), 'essg': {
         'seed': seed, 'split': split, 'room_spec': house.pop('_room_spec'), 'overlap_keep': OVERLAP_KEEP,
         # each asset's type and size, so that loading the house needs neither procthor nor pandas
@@ -348,12 +360,6 @@ def _draw(pt: types.SimpleNamespace, seed: int, split: str, stats: GenerationSta
     except Exception as exc:   # procthor's generators fail on some draws (KeyError 0 in room_type_map, ...)
         raise HouseGenerationError(f'seed {seed}: procthor failed: {exc!r}') from exc
     return {**copy.deepcopy(partial.to_house_dict()), '_room_spec': spec.room_spec_id}
-
-
-def _all_objects(objects: list[dict]):
-    for obj in objects:
-        yield obj
-        yield from _all_objects(obj.get('children', []))
 
 
 def _furnish(pt: types.SimpleNamespace, partial, spec, sampling, split: str, stats: GenerationStats) -> None:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_sim_bridge.house_generation import turned_size, walk_objects
 from essg_sim_bridge.scenes import (
     CACHE_ENV,
     Room,
@@ -179,20 +180,12 @@ def _asset_sizes(house: dict) -> dict[str, tuple[str, dict]]:
 
 def _object_metadata(obj: dict, assets: dict, parent: str | None) -> dict:
     kind, size = assets[obj['assetId']]
-    yaw = float(obj['rotation']['y'])
-    turned = round(yaw / 90) % 2 == 1
-    sx, sz = (size['z'], size['x']) if turned else (size['x'], size['z'])
+    sx, sz = turned_size(size, float(obj['rotation']['y']))
     children = [c['id'] for c in obj.get('children', [])]
     return {'objectType': kind, 'objectId': obj['id'], 'position': obj['position'], 'rotation': obj['rotation'],
             'axisAlignedBoundingBox': {'center': obj['position'], 'size': {'x': sx, 'y': size['y'], 'z': sz}},
             'parentReceptacles': [parent] if parent else [], 'receptacleObjectIds': children,
             'assetId': obj['assetId']}
-
-
-def _walk(objects: list[dict], parent: str | None = None):
-    for obj in objects:
-        yield obj, parent
-        yield from _walk(obj.get('children', []), obj['id'])
 
 
 def _wall_line(wall: dict) -> tuple[np.ndarray, np.ndarray, float]:
@@ -219,10 +212,8 @@ def _holes(house: dict, walls: dict[str, dict]) -> list[tuple[np.ndarray, np.nda
     return out
 
 
-def _wall_pieces(house: dict) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Axis-aligned (lo, hi) map boxes of the walls, each wall once, with the holes cut out."""
-    walls = {w['id']: w for w in house.get('walls', [])}
-    holes = _holes(house, walls)
+def _wall_pieces(walls: dict[str, dict], holes: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned (lo, hi) map boxes of the walls, each wall once, with the holes (``_holes``) cut out."""
 
     def key(wall: dict) -> tuple:
         start, end, _ = _wall_line(wall)
@@ -292,11 +283,12 @@ def house_scene(name: str, house: dict) -> Scene:
     """The Scene of a procthor house dict."""
     split, _ = parse_house_name(name)
     assets = _asset_sizes(house)
-    metadata = [_object_metadata(obj, assets, parent) for obj, parent in _walk(house.get('objects', []))
+    metadata = [_object_metadata(obj, assets, parent) for obj, parent in walk_objects(house.get('objects', []))
                 if obj['assetId'] in assets]
     walls = {w['id']: w for w in house.get('walls', [])}
-    metadata += [_window_metadata(item, a, b, bottom, top)
-                 for a, b, bottom, top, kind, item in _holes(house, walls) if kind == 'windows']
+    holes = _holes(house, walls)
+    metadata += [_window_metadata(item, a, b, bottom, top) for a, b, bottom, top, kind, item in holes
+                 if kind == 'windows']
     rooms = [Room(str(r['id']), ROOM_TYPES.get(r.get('roomType'), str(r.get('roomType', '')).lower()),
                   np.array([unity_to_map(p)[:2] for p in r['floorPolygon']]))
              for r in house.get('rooms', [])]
@@ -310,7 +302,7 @@ def house_scene(name: str, house: dict) -> Scene:
     scene.floor_z = 0.0
     scene.wall_height = round(max(scene.wall_height, float(height)), 3)
     scene.rooms = rooms
-    scene.walls = _wall_pieces(house)
+    scene.walls = _wall_pieces(walls, holes)
     return scene
 
 

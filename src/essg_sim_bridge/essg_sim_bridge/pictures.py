@@ -93,10 +93,9 @@ def _draw_house(ax, scene: Scene) -> None:
         x0, y0, x1, y1 = room.bounds
         ax.text((x0 + x1) / 2, y1 - 0.25, room.room_type.replace('_', ' '), fontsize=6, ha='center', va='top',
                 style='italic', color=(0.3, 0.3, 0.3), zorder=0.5)
-    for lo, hi in scene.walls:
-        if lo[2] <= scene.floor_z + 0.05:   # the pieces that reach the floor: door holes stay open
-            ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=(0.2, 0.2, 0.2),
-                                   edgecolor='none', zorder=0.8))
+    for lo, hi in scene.floor_walls():   # door holes stay open
+        ax.add_patch(Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], facecolor=(0.2, 0.2, 0.2),
+                               edgecolor='none', zorder=0.8))
 
 
 def _draw_trajectory(ax, trajectory: Iterable, grid: float) -> None:

@@ -140,6 +140,11 @@ class Scene:
         """The index in ``rooms`` of the room whose floor holds map point (x, y); None outside every room."""
         return room_index_at(self.rooms, x, y)
 
+    def floor_walls(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The wall pieces that stand on the floor (not those above a door or a window): what blocks
+        the way and the view at floor level; door holes stay open between them."""
+        return [(lo, hi) for lo, hi in self.walls if lo[2] <= self.floor_z + 0.05]
+
     def room_at(self, x: float, y: float) -> Room | None:
         """The room whose floor holds map point (x, y); None outside every room."""
         i = self.room_index_at(x, y)
