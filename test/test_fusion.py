@@ -217,7 +217,7 @@ def test_the_node_verifier_withholds_nodes_it_doubts_and_publishes_them_once_it_
     path = verifier.save(tmp_path / 'v.npz')
     assert NodeVerifier.load(path).label_prior == verifier.label_prior
     sofa, drawer = ('Sofa', (0, 0, 0), (1.4, 0.9, 0.8)), ('Drawer', (3, 0, 0.2), (3.5, 0.4, 0.5))
-    fusion = GlobalGraphFusion(FusionParams(node_verifier=str(path)))
+    fusion = GlobalGraphFusion(FusionParams(node_verifier=str(path), verifier_threshold=0.25))
     first = fusion.fuse(lssg([sofa, drawer]), step=0)
     assert ops(first) == [(Op.ADD, 1)] and sorted(fusion.candidates.nodes) == [1, 2]
     later = fusion.fuse(lssg([sofa, drawer], viewpoint=(1, 0, 0), step=1), step=1)

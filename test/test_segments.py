@@ -143,3 +143,20 @@ def test_a_tiny_training_gives_a_detector_the_factory_loads(tmp_path):
     assert all(inst.mask.shape == (96, 96) and inst.mask.any() and 0 <= inst.score <= 1 for inst in instances)
     masks = np.stack([i.mask for i in instances]) if instances else np.zeros((0, 96, 96), bool)
     assert (masks.sum(axis=0) <= 1).all()   # disjoint
+    assert make_detector('segments', weights=out, merge_threshold=0.3).config.merge_threshold == 0.3
+
+
+def test_class_models_retrained_on_another_merge_threshold_keep_the_merge_model(tmp_path):
+    """--merge-from: no pair pass, the same merge model, the new threshold in the weights file."""
+    data = tmp_path / 'data'
+    sim = EmbeddedSimulator(SimConfig(width=96, height=96))
+    save_scene(render_scene(sim, 'FloorPlan1', 3, 0), scene_path(data, 'train', 'FloorPlan1'))
+    (data / 'config.json').write_text('{}')
+    source = tiny_detector(tmp_path)
+    config = SegmentTrainConfig(frame_stride=1, hidden=16, epochs_class=1, class_models=1)
+    out = train_segment_detector(data, tmp_path / 'run', config, SegmentDetectorConfig(merge_threshold=0.9),
+                                 merge=source.merge)
+    assert not (tmp_path / 'run' / 'pairs0.npz').exists() and (tmp_path / 'run' / 'segments.npz').is_file()
+    det = SegmentDetector.load(out)
+    assert det.config.merge_threshold == 0.9
+    assert all(np.array_equal(a, b) for a, b in zip(det.merge.weights, source.merge.weights))

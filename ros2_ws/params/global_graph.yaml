@@ -75,11 +75,11 @@
       label_confirm: 0.0
       # a confirmed node is published only while the node verifier (a model of its detections, votes,
       # size and label, fitted for one detector: essg detector verifier) gives it at least
-      # verifier_threshold. '' = none (the default: on validation it does not raise SGGen's F1);
-      # segments = the shipped verifier of the learned (segment) detector: far fewer false nodes in a
-      # graph fused from many views, at some recall (docs/fusion.md); or a .npz file
+      # verifier_threshold. '' = none (the default, for RelCls: ground-truth masks); segments = the
+      # shipped verifier of the learned (segment) detector: set it with detector: learned (essg demo and
+      # essg evaluate do: on held-out validation floorplans +0.034 SGGen F1_node; docs/fusion.md); or a .npz file
       node_verifier: ''
-      verifier_threshold: 0.25       # 0.25: SGGen F1 kept, precision up; 0.5: fewer false nodes still, less recall
+      verifier_threshold: 0.15       # 0.15: the best SGGen F1; 0.5: far fewer false nodes, less recall
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08

@@ -349,7 +349,7 @@ class Reproduction:
         table, rollouts = evaluate(policies, scenes, self.paths.cache, self.paths.models, starts=e.get('starts', 3),
                                    seed=e.get('seed', 0), detector=e.get('detector', 'relcls'), rules=rules,
                                    captions=e.get('captions', False), budgets=e.get('budgets', ()),
-                                   with_traverse=with_traverse, engine=self.engine)
+                                   with_traverse=with_traverse, engine=self.engine, fusion=self._fusion(e))
         new = {m: {**row} for m, row in table.summary().items()}
         if e.get('budgets'):
             for m, row in budget_table(rollouts).summary().items():
@@ -359,6 +359,18 @@ class Reproduction:
             for policy, s in caption_summaries(rollouts, self.paths.cache).items():
                 new[policy].update(BLEU=s.bleu, object_recall=s.object_recall, relation_recall=s.relation_recall)
         self._write_table(t, table, rollouts, new, e)
+
+    def _fusion(self, e: dict):
+        """The global graph of a table: SGGen with the node verifier (the recipe's own fit when it ran, else
+        the shipped one), as ``essg evaluate --node-verifier auto``; None (the defaults) for RelCls."""
+        from essg_graph.fusion import FusionParams  # noqa: PLC0415  heavy: numpy
+        from essg_graph.node_verifier import verifier_for  # noqa: PLC0415
+        verifier = verifier_for(e.get('detector', 'relcls'), e.get('node_verifier', 'auto'))
+        if not verifier:
+            return None
+        if verifier == 'segments' and self.verifier_weights.is_file():
+            verifier = str(self.verifier_weights)
+        return FusionParams(node_verifier=verifier)
 
     def _write_table(self, t: dict, table, rollouts, new: dict, e: dict) -> None:
         from essg_graph.metrics import ResultsTable  # noqa: PLC0415  heavy: numpy, networkx

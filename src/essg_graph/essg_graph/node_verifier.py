@@ -159,6 +159,18 @@ def verifier_path(name: str) -> Path:
     return share_dir('essg_graph', package_root(__file__)) / 'models' / f'node_verifier_{name}.npz'
 
 
+# The shipped verifier of each detector name (the perception node's, or essg evaluate's cached nodes).
+SHIPPED_VERIFIERS = {'learned': 'segments', 'segments': 'segments', 'sggen': 'segments'}
+
+
+def verifier_for(detector: str, choice: str = 'auto') -> str:
+    """The node_verifier parameter of a run: ``choice`` itself, '' for 'none', and for 'auto' the shipped
+    verifier of ``detector`` (the segment detector's for SGGen, none for RelCls: docs/fusion.md)."""
+    if choice == 'auto':
+        return SHIPPED_VERIFIERS.get(detector, '')
+    return '' if choice == 'none' else choice
+
+
 _LOADED: dict[tuple[str, int], NodeVerifier] = {}
 
 

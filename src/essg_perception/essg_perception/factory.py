@@ -37,13 +37,14 @@ DEFAULT_SEGMENTS = 'sggen_segments.npz'
 
 def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', class_map: str | Path = '',
                   score_threshold: float = 0.15, runtime: str = 'auto', device: str = 'cpu',
-                  threads: int = 0, grouping: str = 'objectness') -> Detector:
+                  threads: int = 0, grouping: str = 'objectness', merge_threshold: float | None = None) -> Detector:
     """A detector by name (docs/sggen.md):
 
     - ``relcls``: the frame's ground-truth instances (RelCls);
     - ``learned``: the shipped learned detector that did best on the validation floorplans (LEARNED);
     - ``segments``: the segment detector (geometric segments, learned merge and class models;
-      ``weights``: a weights file of essg detector train-segments, default the shipped one);
+      ``weights``: a weights file of essg detector train-segments, default the shipped one;
+      ``merge_threshold``: instead of the one it was trained with);
     - ``segnet``: the SegNet U-Net (``weights``: a SegNet checkpoint, default the shipped one;
       ``runtime`` auto / onnxruntime / torch; ``grouping`` class / objectness, see learned_detector);
     - ``torchvision``: a user's Mask R-CNN state dict (``weights``) with a ``class_map`` file;
@@ -73,7 +74,8 @@ def make_detector(name: str, *, min_pixels: int = 50, weights: str | Path = '', 
             raise PerceptionConfigError(f'segment detector weights {str(path)!r} not found (train them with '
                                         'essg detector train-segments)')
         try:
-            return SegmentDetector.load(path, score_threshold=score_threshold, min_pixels=min_pixels)
+            merge = {} if merge_threshold is None else {'merge_threshold': float(merge_threshold)}
+            return SegmentDetector.load(path, score_threshold=score_threshold, min_pixels=min_pixels, **merge)
         except DetectorError as exc:
             raise PerceptionConfigError(str(exc)) from exc
     if name in ('torchvision', 'onnx'):

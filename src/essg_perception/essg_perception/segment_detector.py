@@ -97,7 +97,7 @@ class SegmentDetectorConfig:
     """How frames are segmented and merged, and which regions become instances."""
 
     segments: SegmentParams = SegmentParams()
-    merge_threshold: float = 0.5      # adjacent regions merge when the merge model says "same" with this probability
+    merge_threshold: float = 0.8      # regions merge when the merge model says "same" this likely (0.5 chains objects)
     levels: int = 2                   # rounds of merging
     score_threshold: float = 0.15     # a region is an instance when its best object class is this likely
     min_pixels: int = 50              # ... and it covers at least this many pixels

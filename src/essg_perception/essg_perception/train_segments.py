@@ -185,8 +185,12 @@ def _cached(path: Path, make) -> dict[str, np.ndarray]:
 
 
 def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | None = None,
-                           detector_config: SegmentDetectorConfig | None = None) -> Path:
-    """Train both models; write ``run/detector.npz`` (and ``run/report.json``); return its path."""
+                           detector_config: SegmentDetectorConfig | None = None, merge: Mlp | None = None) -> Path:
+    """Train both models; write ``run/detector.npz`` (and ``run/report.json``); return its path.
+
+    With ``merge`` (another detector's merge model) the two pair passes are skipped and only the
+    class models are trained, on the regions that model merges at ``detector_config``'s threshold.
+    """
     tc = config or SegmentTrainConfig()
     dc = detector_config or SegmentDetectorConfig()
     run = Path(run)
@@ -197,11 +201,9 @@ def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | N
         return out
     t0 = time.perf_counter()
     mlp = dict(hidden=tc.hidden, lr=tc.lr, batch=tc.batch, seed=tc.seed)
-    p0 = _cached(run / 'pairs0.npz', lambda: pair_data(data, None, dc, tc.frame_stride, 1, 'pairs (level 0)'))
-    merge0 = fit_mlp(p0['x'], p0['y'], 2, weights=p0['w'], epochs=tc.epochs_merge, desc='merge model 0', **mlp)
-    first = SegmentDetector(merge0, _placeholder(), np.array([0]), dc)
-    pairs = _cached(run / 'pairs.npz', lambda: pair_data(data, first, dc, tc.frame_stride, dc.levels, 'pairs'))
-    merge = fit_mlp(pairs['x'], pairs['y'], 2, weights=pairs['w'], epochs=tc.epochs_merge, desc='merge model', **mlp)
+    counts = {}
+    if merge is None:
+        merge, counts = _train_merge(data, run, tc, dc, mlp)
     merged = SegmentDetector(merge, _placeholder(), np.array([0]), dc)
     seg = _cached(run / 'segments.npz', lambda: segment_data(data, merged, tc.segment_stride))
     classes, target = class_targets(seg['t'], tc)
@@ -210,11 +212,22 @@ def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | N
     detector = SegmentDetector(merge, members, classes, dc)
     with atomic_path(out) as tmp:
         detector.save(tmp)
-    report = {'train': asdict(tc), 'detector': json.loads(dc.to_json()), 'pairs0': len(p0['y']),
-              'pairs': len(pairs['y']), 'segments': len(seg['t']), 'classes': int(len(classes) - 1),
+    report = {'train': asdict(tc), 'detector': json.loads(dc.to_json()), **counts, 'segments': len(seg['t']),
+              'classes': int(len(classes) - 1),
               'object_segments': int((target > 0).sum()), 'seconds': time.perf_counter() - t0}
     atomic_write(run / 'report.json', json.dumps(report, indent=1))
     return out
+
+
+def _train_merge(data: Path, run: Path, tc: SegmentTrainConfig, dc: SegmentDetectorConfig, mlp: dict
+                 ) -> tuple[Mlp, dict[str, int]]:
+    """The merge model of the two pair passes, and their pair counts."""
+    p0 = _cached(run / 'pairs0.npz', lambda: pair_data(data, None, dc, tc.frame_stride, 1, 'pairs (level 0)'))
+    merge0 = fit_mlp(p0['x'], p0['y'], 2, weights=p0['w'], epochs=tc.epochs_merge, desc='merge model 0', **mlp)
+    first = SegmentDetector(merge0, _placeholder(), np.array([0]), dc)
+    pairs = _cached(run / 'pairs.npz', lambda: pair_data(data, first, dc, tc.frame_stride, dc.levels, 'pairs'))
+    merge = fit_mlp(pairs['x'], pairs['y'], 2, weights=pairs['w'], epochs=tc.epochs_merge, desc='merge model', **mlp)
+    return merge, {'pairs0': len(p0['y']), 'pairs': len(pairs['y'])}
 
 
 def _placeholder() -> Mlp:

@@ -20,9 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--detector', default='relcls',
                         help='relcls (ground-truth masks: RelCls), learned (the shipped SGGen detector: no ground '
                              'truth), segments, segnet, or torchvision / onnx with weights in perception.yaml')
-    parser.add_argument('--node-verifier', default='',
-                        help="global_graph's node verifier: '' (none, the default), segments (the shipped one of the "
-                             "learned detector: fewer false nodes, docs/fusion.md) or a .npz file")
+    parser.add_argument('--node-verifier', default='auto',
+                        help="global_graph's node verifier: auto (the default: the shipped one of the learned "
+                             "detector with --detector learned or segments, none with relcls), none, segments or a "
+                             ".npz file; docs/fusion.md")
     parser.add_argument('--out', type=Path, default=None,
                         help='output directory of this run (default: out/demo/<scene>_seed<seed>_<date>_<time>)')
     parser.add_argument('--max-steps', type=int, default=40, help='step budget of the episode (default 40)')
@@ -46,13 +47,14 @@ def run(args: argparse.Namespace) -> int:
     from essg_bringup.episodes import EpisodeBagError
     from essg_bringup.launch_config import LaunchConfigError
     from essg_bringup.report import ReportError
+    from essg_graph.node_verifier import verifier_for
 
     if args.max_steps < 1 or args.width < 16 or args.height < 16:
         print(f'essg demo: --max-steps must be >= 1 and the image at least 16x16, got {args.max_steps}, '
               f'{args.width}x{args.height}', file=sys.stderr)
         return 2
     config = DemoConfig(scene=args.scene, seed=args.seed, policy=args.policy, predictor=args.predictor,
-                        detector=args.detector, node_verifier=args.node_verifier,
+                        detector=args.detector, node_verifier=verifier_for(args.detector, args.node_verifier),
                         out=args.out, max_steps=args.max_steps, width=args.width, height=args.height,
                         use_sim_time=not args.wall_time, up_timeout=args.up_timeout,
                         step_timeout=args.step_timeout, progress=not args.no_progress, compose=args.compose)

@@ -51,6 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ts.add_argument('--min-purity', type=float, default=0.6,
                     help='a region counts as its object when at least this fraction of it lies on the object')
     ts.add_argument('--min-iou', type=float, default=0.0, help='... and its IoU with the object reaches this')
+    ts.add_argument('--merge-threshold', type=float, default=0.8,
+                    help="adjacent regions merge when the merge model's same-object probability reaches this")
+    ts.add_argument('--detect-merge-threshold', type=float, default=None,
+                    help='the result merges at this threshold instead (its class models stay trained on the '
+                         '--merge-threshold regions)')
+    ts.add_argument('--merge-from', type=Path, default=None,
+                    help="keep this detector's merge model (skip the pair passes); train the class models only")
     ts.add_argument('--threads', type=int, default=1)
     ts.add_argument('--seed', type=int, default=0)
     ts.add_argument('--install', type=Path, default=None,
@@ -111,13 +118,15 @@ def _detector_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--threads', type=int, default=1)
     p.add_argument('--grouping', default='objectness', choices=['class', 'objectness'],
                    help='learned: instance grouping')
+    p.add_argument('--merge-threshold', type=float, default=None,
+                   help="segments: the merge model's threshold (default: the one the weights were trained with)")
 
 
 def _make(args):
     from essg_perception.factory import make_detector
     return make_detector(args.detector, min_pixels=args.min_pixels, weights=args.weights or '',
                          class_map=args.class_map or '', score_threshold=args.score_threshold, runtime=args.runtime,
-                         threads=args.threads, grouping=args.grouping)
+                         threads=args.threads, grouping=args.grouping, merge_threshold=args.merge_threshold)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -167,12 +176,18 @@ def _train(args) -> int:
 
 
 def _train_segments(args) -> int:
+    from essg_perception.segment_detector import SegmentDetector, SegmentDetectorConfig
     from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
     config = SegmentTrainConfig(frame_stride=args.frame_stride, segment_stride=args.segment_stride,
                                 hidden=args.hidden, epochs_merge=args.epochs_merge, epochs_class=args.epochs_class,
                                 class_models=args.class_models, min_purity=args.min_purity, min_iou=args.min_iou,
                                 threads=args.threads, seed=args.seed)
-    out = train_segment_detector(args.data, args.run, config)
+    detector_config = SegmentDetectorConfig(merge_threshold=args.merge_threshold)
+    merge = SegmentDetector.load(args.merge_from).merge if args.merge_from else None
+    out = train_segment_detector(args.data, args.run, config, detector_config, merge)
+    if args.detect_merge_threshold is not None:
+        detector = SegmentDetector.load(out, merge_threshold=args.detect_merge_threshold)
+        out = detector.save(args.run / f'detector_merge{args.detect_merge_threshold:g}.npz')
     print(f'segment detector: {out} ({out.stat().st_size / 1e6:.1f} MB); report: {args.run / "report.json"}')
     _install(out, args.install)
     return 0

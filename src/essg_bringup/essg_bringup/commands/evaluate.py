@@ -30,12 +30,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--detector', default='relcls',
                         help="relcls (ground-truth instances) or the name of cached detector nodes (SGGen: "
                              "'sggen', written by essg detector nodes)")
-    parser.add_argument('--node-verifier', default='',
-                        help="the global graph's node verifier: '' (none, the default), segments (the shipped one "
-                             "of the segment detector: SGGen) or a .npz file; docs/fusion.md")
+    parser.add_argument('--node-verifier', default='auto',
+                        help="the global graph's node verifier: auto (the default: the shipped one of the segment "
+                             "detector with --detector sggen, none with relcls), none, segments or a .npz file; "
+                             "docs/fusion.md")
     parser.add_argument('--verifier-threshold', type=float, default=None,
-                        help="with --node-verifier: the smallest probability of a published node (default: "
-                             "global_graph's, 0.25)")
+                        help="with a node verifier: the smallest probability of a published node (default: "
+                             "global_graph's, 0.15)")
     parser.add_argument('--min-steps', type=int,
                         help='learned policies: a stop before this step is not taken (default 35; 0: the paper\'s '
                              'plain argmax); see docs/policy.md, "Acting rules"')
@@ -91,6 +92,7 @@ def _bags(args: argparse.Namespace) -> int:
 def _cache(args: argparse.Namespace) -> int:
     from essg_common.engine import EngineError, make_engine
     from essg_graph.fusion import FusionConfigError, FusionParams
+    from essg_graph.node_verifier import verifier_for
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths
@@ -101,9 +103,10 @@ def _cache(args: argparse.Namespace) -> int:
     min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
     rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked)
     fusion = None
-    if args.node_verifier:
+    verifier = verifier_for(args.detector, args.node_verifier)
+    if verifier:
         threshold = {} if args.verifier_threshold is None else {'verifier_threshold': args.verifier_threshold}
-        fusion = FusionParams(node_verifier=args.node_verifier, **threshold)
+        fusion = FusionParams(node_verifier=verifier, **threshold)
     try:
         with make_engine(args.ray, args.ray_workers) as engine:
             table, rollouts = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
@@ -115,6 +118,8 @@ def _cache(args: argparse.Namespace) -> int:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
     setting = 'RelCls' if args.detector == 'relcls' else f'SGGen ({_detectors(paths.cache, scenes, args.detector)})'
+    if fusion is not None:
+        setting += f', node verifier {fusion.node_verifier} at {fusion.verifier_threshold}'
     where = f'{len(scenes)} scenes' if args.scenes else f'{args.split} floorplans ({len(scenes)} scenes)'
     title = args.title or f'{setting}, {where} x {args.starts} starts, budget {args.max_steps} steps, ' \
                           f'predicates: {args.predictor}, learned policies: {rules.describe()}'
