@@ -278,7 +278,8 @@ class _StopFlag:
 def main(args: list[str] | None = None) -> int:
     """Run the recorder node until SIGINT, SIGTERM or SIGHUP, then finish its bag.
 
-    Returns 0; 1 when the node cannot start (2 on a bad configuration); 2 after an unexpected error.
+    Returns 1 when the node cannot start (2 on a bad configuration); once it ran, the process ends
+    with 0, or 2 after an unexpected error.
     """
     # our own handlers, not rclpy's: they only set a flag, so the bag is always finished
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -309,9 +310,12 @@ def main(args: list[str] | None = None) -> int:
             # must not turn a clean stop into a SIGKILL from the launcher
             print(f'[recorder] the ROS teardown did not end within {TEARDOWN_TIMEOUT:.0f} s; the bag is '
                   'finished, exiting without it', file=sys.stderr, flush=True)
-            sys.stdout.flush()
-            os._exit(code)
-    return code
+        # The bag is finished and ROS is down: leave without the interpreter's finalization, where
+        # rclpy's EventsExecutor objects were once collected after their handles (a SIGSEGV in CI,
+        # exit code -11 after a complete bag).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 if __name__ == '__main__':
