@@ -46,7 +46,7 @@ from essg_bringup.recording import (
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
 from essg_common.executors import make_executor
-from essg_common.node_runner import TEARDOWN_TIMEOUT, tear_down
+from essg_common.node_runner import TEARDOWN_TIMEOUT, exit_now, tear_down
 from essg_common.parameters import declare_params
 
 
@@ -313,9 +313,7 @@ def main(args: list[str] | None = None) -> int:
         # The bag is finished and ROS is down: leave without the interpreter's finalization, where
         # rclpy's EventsExecutor objects were once collected after their handles (a SIGSEGV in CI,
         # exit code -11 after a complete bag).
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        exit_now(code)
 
 
 if __name__ == '__main__':

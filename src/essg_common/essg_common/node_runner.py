@@ -5,7 +5,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable
-from typing import TypeVar
+from typing import NoReturn, TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -36,8 +36,7 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
         # exit for 180 s (the half-built node's middleware teardown, at rclpy's shutdown or at the
         # interpreter's exit); the shutdown is bounded like tear_down's, and nothing is left to clean up
         _bounded(rclpy.try_shutdown, TEARDOWN_TIMEOUT)
-        sys.stdout.flush()
-        os._exit(2)
+        exit_now(2)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -50,8 +49,7 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
             # SIGKILLed by the launcher 20 s later) must not turn a clean stop into a kill
             print(f'{name}: the ROS teardown did not end within {TEARDOWN_TIMEOUT:.0f} s; exiting without it',
                   file=sys.stderr, flush=True)
-            sys.stdout.flush()
-            os._exit(0)
+            exit_now(0)
     return 0
 
 
@@ -67,6 +65,14 @@ def tear_down(node: Node, timeout: float, executor=None) -> bool:
         node.destroy_node()
         rclpy.try_shutdown()
     return _bounded(work, timeout)
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process at once with ``code``, its output flushed, without the interpreter's finalization
+    (where a half-torn-down middleware can hang or crash once the node's work is done)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _bounded(work: Callable[[], object], timeout: float) -> bool:
