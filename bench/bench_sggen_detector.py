@@ -13,11 +13,19 @@ speed: the SegNet checkpoint on real frames, network only and the whole detect()
 network, instances, upsampled masks), torch and onnxruntime, 1 and 2 threads.
 perception: what the perception node does per frame with ``detector: learned`` (the segment
 detector): its stages (patches, patch statistics, merging, classification) and the whole LSSG
-(detect + back-projection + predicates + depth view), on one thread.
+(detect + back-projection + predicates + depth view), on one thread. ``--baseline REV`` runs the
+same stages on the perception code of git revision REV too, in processes of their own alternating
+with the current code (``--rounds`` each), and compares both versions' LSSGs on every validation
+frame (``--check-every``): the same instances (label and mask), nodes and edges, and the largest
+difference of an instance's score.
 """
 from __future__ import annotations
 
 import argparse
+import os
+import pickle
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -82,12 +90,17 @@ def speed(data: Path, weights: Path | None, repeat: int) -> None:
             print(f'{runtime:<12} {threads:>7} {net:>11.1f} {full:>12.1f}', flush=True)
 
 
-def perception(data: Path, weights: Path | None, repeat: int) -> None:
+def perception(data: Path, weights: Path | None, repeat: int, dump: Path | None = None, check_every: int = 1) -> None:
     from essg_perception.factory import PerceptionParams, perception_from_params
     from essg_perception.segments import Patches, PatchStats
     params = PerceptionParams(detector='learned', detector_weights=str(weights or ''), predictor='gcn')
     builder = perception_from_params(params)
     det = builder.detector
+    if dump is not None:   # every check_every-th validation frame's LSSG, for a comparison of two versions
+        frames = [fr.frame(i) for fr in iter_split(data, 'val') for i in range(0, len(fr), check_every)]
+        with open(dump, 'wb') as f:
+            pickle.dump([_lssg_summary(builder.build(frame)) for frame in frames], f)
+        return
     frames = [fr.frame(i) for fr in iter_split(data, 'val') for i in range(0, len(fr), max(1, len(fr) // 3))]
     frames = frames[:repeat]
     print(f'{type(det).__name__}, {len(frames)} validation frames of {frames[0].shape}, 1 thread, CPU ms per frame')
@@ -105,6 +118,49 @@ def perception(data: Path, weights: Path | None, repeat: int) -> None:
         previous = ms
 
 
+def _lssg_summary(result) -> tuple:
+    """What a version's LSSG of one frame must keep: instances (label, score, packed mask), nodes, edges."""
+    graph = result.local.graph
+    return ([(i.label, i.score, np.packbits(i.mask)) for i in result.instances],
+            {k: n.label for k, n in graph.nodes.items()}, {k: e.predicate for k, e in graph.edges.items()})
+
+
+def perception_versus(args: argparse.Namespace) -> None:
+    """The perception stages of the current code and of ``args.baseline``, alternating in processes of their own."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from revision import packages_at
+    with tempfile.TemporaryDirectory() as tmp:
+        old = packages_at(args.baseline, Path(tmp), ['essg_perception', 'essg_graph', 'essg_common'])
+        versions = {'current': None, f'baseline {args.baseline}': old}
+        base = [sys.executable, __file__, 'perception', '--data', str(args.data), '--repeat', str(args.repeat)]
+        base += ['--weights', str(args.weights)] if args.weights else []
+
+        def run(path: str | None, extra: list[str]) -> str:
+            env = dict(os.environ, OMP_NUM_THREADS='1')
+            if path:
+                env['PYTHONPATH'] = os.pathsep.join([path, env.get('PYTHONPATH', '')])
+            return subprocess.run(base + extra, env=env, check=True, capture_output=True, text=True).stdout
+
+        for r in range(args.rounds):
+            for name, path in versions.items():
+                print(f'--- {name}, round {r + 1}\n{run(path, [])}', flush=True)
+        dumps = {name: Path(tmp) / f'{k}.pkl' for k, name in enumerate(versions)}
+        for name, path in versions.items():
+            run(path, ['--dump', str(dumps[name]), '--check-every', str(args.check_every)])
+        a, b = (pickle.loads(p.read_bytes()) for p in dumps.values())
+    same = [0, 0, 0]
+    total = [0, 0, 0]
+    score = 0.0
+    for (ia, na, ea), (ib, nb, eb) in zip(a, b):
+        total[0] += max(len(ia), len(ib))
+        same[0] += sum(x[0] == y[0] and np.array_equal(x[2], y[2]) for x, y in zip(ia, ib))
+        score = max([score] + [abs(x[1] - y[1]) for x, y in zip(ia, ib)])
+        total[1], same[1] = total[1] + max(len(na), len(nb)), same[1] + sum(nb.get(k) == v for k, v in na.items())
+        total[2], same[2] = total[2] + max(len(ea), len(eb)), same[2] + sum(eb.get(k) == v for k, v in ea.items())
+    print(f'{len(a)} validation frames, current vs baseline: the same instances (label, mask) {same[0]}/{total[0]}, '
+          f'nodes {same[1]}/{total[1]}, edges {same[2]}/{total[2]}; largest instance score difference {score:.2g}')
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('part', choices=['resolution', 'speed', 'perception'])
@@ -113,13 +169,20 @@ def main() -> None:
     ap.add_argument('--frames-per-scene', type=int, default=10)
     ap.add_argument('--repeat', type=int, default=10)
     ap.add_argument('--threads', type=int, default=2)
+    ap.add_argument('--baseline', metavar='REV', help='perception: also the code of this git revision, alternating')
+    ap.add_argument('--rounds', type=int, default=2, help='perception --baseline: runs of each version')
+    ap.add_argument('--check-every', type=int, default=1,
+                    help='perception --baseline: compare the LSSGs of every k-th validation frame')
+    ap.add_argument('--dump', type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.part == 'resolution':
         resolution(args.data, args.frames_per_scene, args.threads)
     elif args.part == 'speed':
         speed(args.data, args.weights, args.repeat)
+    elif args.baseline:
+        perception_versus(args)
     else:
-        perception(args.data, args.weights, args.repeat)
+        perception(args.data, args.weights, args.repeat, args.dump, args.check_every)
 
 
 if __name__ == '__main__':

@@ -88,6 +88,32 @@ def test_shape_and_context_features_describe_the_wall_the_box_and_their_boundary
     assert context[box, -1] == 0 and context[box, -3] == 0                  # nothing above it, nothing under it
 
 
+def test_patch_stats_are_the_sums_minima_and_maxima_of_each_patchs_pixels():
+    """The per-patch statistics of a rendered kitchen frame, against each patch's pixels taken one mask at a time."""
+    sim = EmbeddedSimulator(SimConfig(width=120, height=120))
+    patches = Patches(Frame.from_observation(sim.reset('FloorPlan1', seed=2)))
+    stats = PatchStats(patches)
+    n = patches.n
+    assert n > 20 and stats.sums.shape == (n, 17) and stats.moments.shape == (n, 19)
+    assert stats.lows.shape == stats.highs.shape == (n, 5)
+    xyz, normal, colour = (a.astype(np.float64) for a in (patches.xyz, patches.normals, patches.colour))
+    rows, cols = np.divmod(np.arange(patches.labels.size), patches.shape[1])
+    for label in range(1, n + 1):
+        m = patches.labels.ravel() == label
+        nz = normal[2, m]
+        sums = [m.sum(), *xyz[:, m].sum(axis=1), *normal[:, m].sum(axis=1), (nz > 0.8).sum(), (nz < -0.8).sum(),
+                (np.abs(nz) < 0.3).sum(), *colour[:, m].sum(axis=1), *(colour[:, m] ** 2).sum(axis=1),
+                patches.depth[m].astype(np.float64).sum()]
+        np.testing.assert_allclose(stats.sums[label - 1], sums, rtol=1e-9, atol=1e-9)
+        x, y, z = xyz[:, m]
+        np.testing.assert_allclose(stats.moments[label - 1, :6], [(x * x).sum(), (x * y).sum(), (x * z).sum(),
+                                                                  (y * y).sum(), (y * z).sum(), (z * z).sum()],
+                                   rtol=1e-9, atol=1e-9)
+        spatial = np.stack([*xyz[:, m], rows[m], cols[m]])
+        assert np.array_equal(stats.lows[label - 1], spatial.min(axis=1))
+        assert np.array_equal(stats.highs[label - 1], spatial.max(axis=1))
+
+
 def tiny_detector(tmp_path: Path) -> SegmentDetector:
     rng = np.random.default_rng(0)
 

@@ -33,6 +33,7 @@ HUE_BINS = 8
 CONTEXT_COLUMNS = (1, 5, 6, 7, 8, 9, 13, 15, 16, 17, 18, 23)   # region_features seen around a region
 CONTEXT_FEATURES = 2 * len(CONTEXT_COLUMNS) + 5
 PAIR_FEATURES = 22   # pair_features' columns, the merge level included
+_SUMMED = 27         # PatchStats: the per-pixel quantities summed per patch
 
 
 @dataclass(frozen=True)
@@ -200,29 +201,41 @@ class PatchStats:
     def __init__(self, patches: Patches):
         n = patches.n
         lab = patches.labels.ravel()
-        xyz, normal, colour = patches.xyz, patches.normals, patches.colour.astype(np.float64)
-        nz = normal[2]
-        quantities = (None, *xyz, *normal, nz > 0.8, nz < -0.8, np.abs(nz) < 0.3, *colour, *(colour * colour),
-                      patches.depth)
-        # per-patch sums by weighted counting (raster order, float64: the sums of one sorted pass)
-        self.sums = np.stack([np.bincount(lab, weights=q, minlength=n + 1)[1:] for q in quantities], axis=1)
+        # each patch's pixels side by side (raster order within a patch), so that every per-patch sum is
+        # one reduceat over contiguous runs: a bincount per quantity took 10x as long, its adds to the
+        # bin of neighbouring pixels (mostly the same patch) waiting for each other
+        order = np.argsort(lab, kind='stable')
+        order = order[np.searchsorted(lab[order], 1):]                 # label 0 (no patch) sorts first
+        starts = np.searchsorted(lab[order], np.arange(1, n + 1))
+        counts = np.diff(np.append(starts, len(order))).astype(np.float64)
+        # the summed quantities, one row each, written in place (a stack of temporaries cost twice the memory
+        # traffic): position, normal, normal classes, colour and its square, depth; second moments, appearance
+        q = np.empty((_SUMMED, len(order)))
+        q[0:3] = np.take(patches.xyz, order, axis=1)
+        q[3:6] = np.take(patches.normals, order, axis=1)
+        nz = q[5]   # the normals are float32: their thresholds too
+        np.greater(nz, np.float32(0.8), out=q[6])
+        np.less(nz, np.float32(-0.8), out=q[7])
+        np.less(np.abs(nz), np.float32(0.3), out=q[8])
+        q[9:12] = np.take(patches.colour, order, axis=1)
+        np.multiply(q[9:12], q[9:12], out=q[12:15])
+        q[15] = np.take(patches.depth, order)
+        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            np.multiply(q[a], q[b], out=q[16 + k])
+        bins, sat, planes = appearance_pixels(patches.rgb)
+        q[22:26] = np.take(planes, order, axis=1)
+        np.multiply(q[25], q[25], out=q[26])
+        summed = np.add.reduceat(q, starts, axis=1).T if n else np.zeros((0, _SUMMED))
+        self.sums = np.concatenate([counts[:, None], summed[:, :16]], axis=1)
         # for the class model: the points' second moments, the saturation per hue bin (one bincount over
         # patch x bin), texture, greyness and brightness with its square
-        x64 = xyz.astype(np.float64)
-        bins, sat, planes = appearance_pixels(patches.rgb)
-        hues = np.bincount(lab * HUE_BINS + bins, weights=sat, minlength=(n + 1) * HUE_BINS)
-        sums = [np.bincount(lab, weights=x64[a] * x64[b], minlength=n + 1) for a in range(3) for b in range(a, 3)]
-        sums += [np.bincount(lab, weights=q, minlength=n + 1) for q in (*planes, planes[3] * planes[3])]
-        self.moments = np.concatenate([np.stack(sums[:6], axis=1), hues.reshape(n + 1, HUE_BINS),
-                                       np.stack(sums[6:], axis=1)], axis=1)[1:]
-        order = np.argsort(lab, kind='stable')
-        order = order[lab[order] > 0]
-        starts = np.searchsorted(lab[order], np.arange(1, n + 1))
-        rows, cols = np.divmod(order, patches.shape[1])
-        spatial = np.concatenate([xyz[:, order], [rows, cols]]).T
+        hues = np.bincount(lab.astype(np.intp) * HUE_BINS + bins, weights=sat, minlength=(n + 1) * HUE_BINS)
+        self.moments = np.concatenate([summed[:, 16:22], hues.reshape(n + 1, HUE_BINS)[1:], summed[:, 22:]], axis=1)
         if n:
-            self.lows = np.minimum.reduceat(spatial, starts, axis=0)
-            self.highs = np.maximum.reduceat(spatial, starts, axis=0)
+            rows, cols = np.divmod(order, patches.shape[1])
+            spatial = (q[0:3], np.stack([rows, cols]))
+            self.lows = np.concatenate([np.minimum.reduceat(a, starts, axis=1) for a in spatial]).T
+            self.highs = np.concatenate([np.maximum.reduceat(a, starts, axis=1) for a in spatial]).T
         else:
             self.lows, self.highs = np.zeros((0, 5)), np.zeros((0, 5))
         self.shape = patches.shape
