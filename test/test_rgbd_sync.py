@@ -111,6 +111,31 @@ def test_the_closest_partner_wins_and_the_reference_waits_for_it():
     assert sync.stats()['streams']['pose']['unused'] == 1   # the -10 ms pose was superseded
 
 
+def test_a_steady_stream_decides_a_frame_at_once_when_its_next_message_cannot_be_closer():
+    """Partners 5 ms before the colour image: once a stream's rhythm is known (4 gaps: from frame 5), its next message
+    (>= 0.8 x 66 ms later) cannot be closer, so the frame goes out with its own colour image, not a period
+    later; gap_factor 0 waits for the proof as before, and a stream out of order is waited for again."""
+    def frame(i, depth_offset=-5 * MS):
+        t = 1_000 * MS + i * PERIOD
+        return [('depth', t + depth_offset), ('pose', t - 5 * MS), ('rgb', t)]
+
+    for factor, prompt in ((0.8, True), (0.0, False)):
+        sync = make_sync(streams=['rgb', 'depth', 'pose'], gap_factor=factor)
+        for i in range(10):
+            out = feed(sync, frame(i))
+            decided = [o.stamp_ns for o in out if isinstance(o, Match)]
+            if i >= 5:   # the frame itself when prompt, else the one before (proof: this frame's partners)
+                assert decided == [1_000 * MS + (i if prompt else i - 1) * PERIOD], (factor, i, decided)
+        check_invariants(sync)
+    sync = make_sync(streams=['rgb', 'depth', 'pose'])
+    for i in range(6):
+        feed(sync, frame(i))
+    feed(sync, [('depth', 1_000 * MS + 5 * PERIOD - 2 * MS)])   # out of order: the rhythm is forgotten
+    assert [o.stamp_ns for o in feed(sync, frame(6)) if isinstance(o, Match)] == []
+    with pytest.raises(SyncError, match='gap_factor'):
+        SyncParams(gap_factor=1.5)
+
+
 def test_a_slow_pose_serves_several_frames():
     """10 Hz odometry for a 15 Hz camera: with a slop of half the pose period every frame is posed."""
     sync = make_sync(streams=['rgb', 'pose'], slop=0.05)
@@ -299,6 +324,13 @@ def test_assemble_frame_writes_one_encoding_and_the_optical_pose():
     assert frame.camera_info.header.frame_id == 'camera_color_optical_frame'
     assert frame.camera_info.header.stamp.sec == 12 and match.messages['info'].header.stamp.sec == 0  # a copy
     assert frame.camera_pose.position.x == 1.0 and len(frame.instance_ids) == 0 and frame.instances.width == 0
+    assert bytes(frame.rgb.data[:3]) == bytes([7, 7, 7])   # the bgr8 image converted
+    # an unpadded rgb8 image goes out as it came (its bytes copied, not decoded), under the frame's header
+    bgr = match.messages['rgb']
+    match.messages['rgb'] = array_to_image(np.arange(bgr.height * bgr.width * 3, dtype=np.uint8).reshape(
+        bgr.height, bgr.width, 3), 'rgb8', bgr.header)
+    frame = assemble_frame(match, FrameSettings(episode=3, scene=''), step=41)
+    assert bytes(frame.rgb.data) == bytes(match.messages['rgb'].data) and frame.rgb.header.stamp.sec == 12
 
 
 def test_assemble_frame_refuses_what_no_consumer_could_use():

@@ -19,6 +19,7 @@
     queue_size: 10               # messages kept per stream
     max_delay: 0.5               # s a colour image waits for partners (stamp time; wall time without input)
     jump_back: 1.0               # s a stamp may go back on a topic before the synchroniser (and /tf buffer) restart; 0: never
+    gap_factor: 0.8              # a partner's next stamp >= last + 0.8 x its shortest recent gap: no waiting a period; 0: wait
     # frames: the camera frame in the pose's child frame (URDF joint numbers). The default takes the
     # pose as the optical frame itself (the simulator's camera/pose).
     frame_id: map                # pose messages must be in this frame

@@ -48,7 +48,7 @@ _ENCODINGS: dict[str, tuple[np.dtype, int]] = {
 
 
 def image_to_array(msg: Image, expect: str | tuple[str, ...] | None = None) -> np.ndarray:
-    """An (H, W) or (H, W, C) array viewing the image data (copied when rows are padded)."""
+    """An (H, W) or (H, W, C) read-only array viewing the image data (copied when rows are padded)."""
     if expect is not None and msg.encoding not in ((expect,) if isinstance(expect, str) else expect):
         raise ConversionError(f'image encoding {msg.encoding!r}, expected {expect}')
     if msg.encoding not in _ENCODINGS:
@@ -61,8 +61,12 @@ def image_to_array(msg: Image, expect: str | tuple[str, ...] | None = None) -> n
     if msg.step < row or len(msg.data) < msg.step * msg.height:
         raise ConversionError(f'image data too short: {len(msg.data)} bytes for {msg.width}x{msg.height} '
                               f'{msg.encoding} with step {msg.step}')
-    buf = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, (bytes, bytearray, memoryview))
-                        else msg.data, dtype=np.uint8, count=msg.step * msg.height)
+    try:   # bytes, or rclpy's array.array('B'): a view of the message's buffer (bytes() copied megabytes)
+        data = memoryview(msg.data).cast('B')
+    except TypeError:   # a list of ints
+        data = bytes(msg.data)
+    buf = np.frombuffer(data, dtype=np.uint8, count=msg.step * msg.height)
+    buf.flags.writeable = False   # a view of the message: whoever needs to write takes a copy
     rows = buf.reshape(msg.height, msg.step)[:, :row]
     arr = np.ascontiguousarray(rows).view(dtype).reshape(msg.height, msg.width, channels)
     return (arr[:, :, 0] if channels == 1 else arr).astype(dtype.newbyteorder('='), copy=False)

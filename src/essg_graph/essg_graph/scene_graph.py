@@ -284,7 +284,16 @@ class DepthView:
         h, w = depth.shape
         hb, wb = h // binning, w // binning
         blocks = np.asarray(depth[:hb * binning, :wb * binning], np.float32).reshape(hb, binning, wb, binning)
-        near = np.where(np.isfinite(blocks) & (blocks > 0), blocks, np.inf).min(axis=(1, 3))
+        with np.errstate(invalid='ignore'):   # no return (NaN, 0, negative, inf) -> inf
+            valid = np.where(blocks > 0, blocks, np.float32(np.inf))
+        # the block minimum as 2 x (binning - 1) elementwise minima: numpy's .min(axis=(1, 3)) over such short
+        # axes took 4x as long (the same values: a minimum is exact)
+        row_min = valid[:, :, :, 0].copy()
+        for k in range(1, binning):
+            np.minimum(row_min, valid[:, :, :, k], out=row_min)
+        near = row_min[:, 0, :].copy()
+        for k in range(1, binning):
+            np.minimum(near, row_min[:, k, :], out=near)
         near[~np.isfinite(near)] = np.nan
         return cls(depth=near.astype(np.float32), K=np.asarray(K, float), rotation=np.asarray(rotation, float),
                    position=np.asarray(position, float), binning=int(binning))

@@ -6,7 +6,9 @@ Two parts, both without rclpy:
   PyPI). One stream is the *reference* (the colour image: one frame per colour image); every
   other stream contributes the message closest in time to it, within ``slop`` seconds. A
   reference message waits until each other stream is *decided* for it (a message at or after
-  its stamp has arrived, so nothing closer can come), or until the newest stamp seen on any
+  its stamp has arrived, so nothing closer can come; or the stream's rhythm says that its next
+  message cannot be closer: its last message is before the reference by at most half of
+  ``gap_factor`` times the shortest of its recent gaps), or until the newest stamp seen on any
   stream is ``max_delay`` seconds past it, or until its queue overflows; then it becomes a
   ``Match`` or a ``Drop`` with the reason (``no_<stream>``: no message of that stream within
   slop; ``late``: older than a colour image already decided). A stamp more than ``jump_back``
@@ -33,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Pose
+from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from essg_graph.conversions import (
@@ -45,6 +48,8 @@ from essg_graph.conversions import (
 from essg_interfaces.msg import RGBDFrame
 from essg_perception.errors import EssgPerceptionError
 from essg_perception.frame import depth_to_metres
+
+_GAP_HISTORY = 8   # stamp gaps remembered per stream; half of them are needed before its rhythm is relied on
 
 
 class SyncError(EssgPerceptionError, ValueError):
@@ -60,6 +65,7 @@ class SyncParams:
     queue_size: int = 10      # messages kept per stream; a reference beyond it is decided at once
     max_delay: float = 0.5    # s of stamp time: a reference older than the newest stamp by this is decided
     jump_back: float = 1.0    # s: a stamp this much older than its stream's previous one resets; 0: never
+    gap_factor: float = 0.8   # a stream's next stamp is expected >= its last + this x its shortest recent gap; 0: off
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.slop) and self.slop >= 0):
@@ -70,6 +76,8 @@ class SyncParams:
             raise SyncError(f'max_delay must be a finite number >= slop ({self.slop} s), got {self.max_delay!r}')
         if not (math.isfinite(self.jump_back) and self.jump_back >= 0):
             raise SyncError(f'jump_back must be a finite number >= 0 s, got {self.jump_back!r}')
+        if not (math.isfinite(self.gap_factor) and 0 <= self.gap_factor <= 1):
+            raise SyncError(f'gap_factor must be a number in [0, 1], got {self.gap_factor!r}')
 
 
 @dataclass
@@ -143,6 +151,7 @@ class ApproximateSync:
         self._decided = -1                      # stamp of the newest reference decided
         self._jump = int(round(params.jump_back * 1e9))
         self._previous: dict[str, int] = {}     # per stream: its last stamp (time-jump detection)
+        self._gaps: dict[str, deque[int]] = {s: deque(maxlen=_GAP_HISTORY) for s in streams}   # recent stamp gaps
         self.time_jumps = 0
         self.counts = {s: StreamCounts() for s in streams}
         self.matched = 0
@@ -158,6 +167,10 @@ class ApproximateSync:
         previous = self._previous.get(stream)
         if self._jump and previous is not None and stamp_ns < previous - self._jump:
             out.extend(self._restart(stream, previous, stamp_ns))
+        if previous is not None and stamp_ns > previous:
+            self._gaps[stream].append(stamp_ns - previous)
+        elif previous is not None:
+            self._gaps[stream].clear()   # out of order or repeated: no rhythm to rely on until it recovers
         self._previous[stream] = stamp_ns
         self.counts[stream].received += 1
         if stream == self.reference and stamp_ns <= self._decided:
@@ -194,6 +207,8 @@ class ApproximateSync:
                     self._release(name, entry)
         self._newest = self._decided = -1
         self._previous.clear()
+        for gaps in self._gaps.values():
+            gaps.clear()
         self.time_jumps += 1
         return [TimeJump(stream, previous, stamp_ns, len(drops)), *drops]
 
@@ -226,7 +241,8 @@ class ApproximateSync:
         """Decide the oldest reference once every partner stream is decided for it (or ``force``).
 
         A stream is decided when it holds a message at or after the reference's stamp (later ones
-        can only be farther away), or when the reference timed out. One decided stream without a
+        can only be farther away), when its next message cannot be closer than its last one
+        (``_next_is_farther``), or when the reference timed out. One decided stream without a
         message within slop drops the reference at once: the others cannot rescue it.
         """
         t = self._queues[self.reference][0].stamp_ns
@@ -237,7 +253,7 @@ class ApproximateSync:
             if stream == self.reference:
                 continue
             queue = self._queues[stream]
-            if not (timed_out or (queue and queue[-1].stamp_ns >= t)):
+            if not (timed_out or (queue and (queue[-1].stamp_ns >= t or self._next_is_farther(stream, t)))):
                 waiting = True           # a closer message of this stream may still come
                 continue
             best = min(queue, key=lambda e: abs(e.stamp_ns - t), default=None)
@@ -246,6 +262,16 @@ class ApproximateSync:
                 return self._drop_reference(t, stream, nearest)
             chosen[stream] = best
         return None if waiting else self._match_reference(t, chosen)
+
+    def _next_is_farther(self, stream: str, t: int) -> bool:
+        """Whether the stream's next message, expected at least gap_factor x its shortest recent gap after its
+        last one, will be no closer to ``t`` than that last one (before ``t``). Waiting for the proof, a message
+        at or after ``t``, cost a colour image a whole period of latency (66 ms at 15 Hz)."""
+        gaps = self._gaps[stream]
+        if self.params.gap_factor <= 0 or len(gaps) < _GAP_HISTORY // 2:
+            return False
+        before = t - self._queues[stream][-1].stamp_ns
+        return 2 * before <= self.params.gap_factor * min(gaps)
 
     def _drop_reference(self, t: int, stream: str, nearest: str) -> Drop:
         self._queues[self.reference].popleft()
@@ -455,11 +481,23 @@ def assemble_frame(match: Match, settings: FrameSettings, step: int):
     info.header = cam_header
     frame = RGBDFrame(header=Header(stamp=m['rgb'].header.stamp, frame_id=settings.frame_id),
                       episode=int(settings.episode), step=int(step), scene=settings.scene,
-                      rgb=array_to_image(rgb, 'rgb8', cam_header), depth=array_to_image(depth, '32FC1', cam_header),
+                      rgb=_shared(m['rgb'], cam_header) or array_to_image(rgb, 'rgb8', cam_header),
+                      depth=array_to_image(depth, '32FC1', cam_header),
                       camera_info=info, camera_pose=optical_pose_msg(pose, settings.mount))
     if 'instances' in m:
         _add_instances(frame, m['instances'], w, h, cam_header)
     return frame
+
+
+def _shared(img: Image, header: Header) -> Image | None:
+    """An Image of ``img``'s data with ``header``, when it is already what RGBDFrame carries (rgb8, or 16UC1
+    little-endian; rows unpadded), else None: decoding and encoding it again cost two more copies."""
+    if img.encoding not in ('rgb8', '16UC1') or (img.is_bigendian and img.encoding == '16UC1'):
+        return None
+    if img.step != img.width * (3 if img.encoding == 'rgb8' else 2):
+        return None
+    return Image(header=header, height=img.height, width=img.width, encoding=img.encoding, is_bigendian=0,
+                 step=img.step, data=img.data)   # one copy (rclpy's array.array), not a decode, a copy and an encode
 
 
 def _add_instances(frame, detections, width: int, height: int, header) -> None:
@@ -473,9 +511,9 @@ def _add_instances(frame, detections, width: int, height: int, header) -> None:
     if len(labels) != len(detections.detections) or 0 in labels:
         raise SyncError('instances: instance ids must be distinct and non-zero, got '
                         f'{[d.instance_id for d in detections.detections]}')
-    present = set(np.unique(mask).tolist()) - {0}
+    present = set(np.flatnonzero(np.bincount(mask.ravel())).tolist()) - {0}   # O(pixels): np.unique sorts them
     if not present <= set(labels):
         raise SyncError(f'instances mask has ids without a label: {sorted(present - set(labels))[:5]}')
     ids = sorted(labels)
-    frame.instances = array_to_image(mask, '16UC1', header)
+    frame.instances = _shared(detections.mask, header) or array_to_image(mask, '16UC1', header)
     frame.instance_ids, frame.instance_labels = ids, [labels[i] for i in ids]

@@ -105,6 +105,10 @@ class RgbdSyncParams(Config):
     input_depth: int = param(5, 'QoS history depth of the input subscriptions', low=1)
     jump_back: float = param(1.0, 's: a stamp this much older than the previous one on its topic (bag loop, '
                              'simulator reset) restarts the synchroniser and the TF buffer; 0: never', low=0.0)
+    gap_factor: float = param(0.8, "a partner topic's next stamp is expected at least this times its shortest "
+                              'recent gap after its last one, so a colour image need not wait a period for proof '
+                              'that no closer partner comes; 0: always wait for a partner at or after its stamp',
+                              low=0.0, high=1.0)
     stats_period: float = param(10.0, 's between status log lines; 0: none', low=0.0)
 
 
@@ -116,7 +120,8 @@ class RgbdSyncNode(Node):
         p = self.p = declare_params(self, RgbdSyncParams)
         self.settings, streams, reusable = self._configure(p)
         self.sync = ApproximateSync(streams, 'rgb', SyncParams(slop=p.slop, queue_size=p.queue_size,
-                                                              max_delay=p.max_delay, jump_back=p.jump_back),
+                                                              max_delay=p.max_delay, jump_back=p.jump_back,
+                                                              gap_factor=p.gap_factor),
                                   reusable=reusable)
         self.latest_info: CameraInfo | None = None
         self.frames_out = 0

@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from essg_graph.scene_graph import SceneGraph
 from essg_sim_bridge.errors import EssgSimBridgeError
@@ -86,6 +87,13 @@ class RobotFrame:
     offsets: dict[str, float]           # stream -> stamp offset from the run's start, seconds
     sent: dict[str, bool]               # stream -> published (False: dropped)
     order: list[str]                    # the order the streams are published in (drivers are independent)
+    boxes: dict[int, tuple[int, int, int, int, int]] = field(default_factory=dict)
+    # instance id -> x, y, width, height of its pixels' box and its pixel count (the detections' fields)
+
+
+def _box(window: tuple[slice, slice], pixels: int) -> tuple[int, int, int, int, int]:
+    rows, cols = window
+    return cols.start, rows.start, cols.stop - cols.start, rows.stop - rows.start, pixels
 
 
 def metres_to_millimetres(depth: np.ndarray) -> np.ndarray:
@@ -138,11 +146,14 @@ class RobotStream:
             out = self.renderer.render((x, y, z), yaw, math.radians(self.config.pitch_deg))
             ids = [int(k) for k in np.unique(out.instances) if k]
             offsets, order = self._timing[i]
+            counts = np.bincount(out.instances.ravel(), minlength=max(ids, default=0) + 1)
+            windows = ndimage.find_objects(out.instances)   # one pass: a mask per id cost ~1 ms each at 640x480
             self._frames[i] = RobotFrame(
                 index=i, base=(x, y, yaw), floor_z=self.scene.floor_z, rgb=out.rgb,
                 depth_mm=metres_to_millimetres(out.depth), instances=out.instances,
                 labels={k: self.scene.objects[k - 1].label for k in ids}, offsets=offsets,
-                sent={s: i not in self.config.drops.get(s, ()) for s in STREAMS}, order=order)
+                sent={s: i not in self.config.drops.get(s, ()) for s in STREAMS}, order=order,
+                boxes={k: _box(windows[k - 1], int(counts[k])) for k in ids})
         return self._frames[i]
 
     def ground_truth(self) -> SceneGraph:

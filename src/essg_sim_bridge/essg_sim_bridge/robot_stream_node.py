@@ -222,13 +222,10 @@ class RobotStreamNode(Node):
 def instances_message(f: RobotFrame, header: Header) -> DetectionArray:
     """The ground-truth instances of a frame as a DetectionArray (mask + label per instance)."""
     out = DetectionArray(header=header, detector='ground_truth', mask=array_to_image(f.instances, '16UC1', header))
-    counts = np.bincount(f.instances.ravel().astype(np.int64))
     for k in sorted(f.labels):
-        ys, xs = np.nonzero(f.instances == k)
-        box = RegionOfInterest(x_offset=int(xs.min()), y_offset=int(ys.min()), width=int(xs.max() - xs.min() + 1),
-                               height=int(ys.max() - ys.min() + 1))
-        out.detections.append(Detection(instance_id=k, label=f.labels[k], score=1.0, box=box,
-                                        pixel_count=int(counts[k])))
+        x, y, width, height, pixels = f.boxes[k]
+        out.detections.append(Detection(instance_id=k, label=f.labels[k], score=1.0, pixel_count=pixels,
+                                        box=RegionOfInterest(x_offset=x, y_offset=y, width=width, height=height)))
     return out
 
 
