@@ -30,3 +30,28 @@ def test_read_arrays_reads_plain_arrays_and_refuses_objects_and_missing_files(tm
         read_arrays(tmp_path / 'objects.npz', KeyError, 'model')
     with pytest.raises(KeyError, match='does not exist'):
         read_arrays(tmp_path / 'missing.npz', KeyError, 'model')
+
+
+def test_the_path_writer_writes_what_rclpy_writes_for_the_same_path():
+    """Each publish of the growing trajectory: the bytes deserialise to the Path rclpy would have sent."""
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Header
+
+    from essg_common.cdr import PathWriter
+
+    writer, expected = PathWriter('map'), Path(header=Header(frame_id='map'))
+    for k, frame in enumerate(['map', 'camera_color_optical_frame', 'odom', 'map']):   # 4 alignments of the doubles
+        stamp = Time(sec=10 + k, nanosec=7 * k)
+        pose = (0.25 * k, -1.5, 1.5 + k, 0.1, -0.2, 0.3, 0.9)
+        writer.append(stamp, frame, pose)
+        stamped = PoseStamped(header=Header(stamp=stamp, frame_id=frame))
+        (stamped.pose.position.x, stamped.pose.position.y, stamped.pose.position.z, stamped.pose.orientation.x,
+         stamped.pose.orientation.y, stamped.pose.orientation.z, stamped.pose.orientation.w) = pose
+        expected.poses.append(stamped)
+        expected.header.stamp = Time(sec=100 + k, nanosec=5)
+        assert deserialize_message(writer.to_cdr(expected.header.stamp), Path) == expected
+    assert writer.poses == 4 and deserialize_message(PathWriter('map').to_cdr(Time()), Path) == Path(
+        header=Header(frame_id='map'))

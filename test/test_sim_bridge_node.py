@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
@@ -95,6 +96,10 @@ def test_reset_then_lock_step_blocked_moves_and_stop(nodes, probe):
     wait_until(lambda: any(s.step == 2 for s in status), 10, 'the status of step 2')
     assert not [s for s in status if s.step == 2][-1].last_move_blocked
     assert [f.step for f in frames].count(1) == 1   # the stale action made no frame
+    # the latched trajectory (written as CDR bytes): one pose per frame, the frames' camera poses
+    path = probe.wait_for_message('/essg/trajectory', PathMsg, qos=LATCHED)
+    assert path.header.frame_id == 'map' and [p.pose for p in path.poses] == [f0.camera_pose, f1.camera_pose,
+                                                                           f2.camera_pose]
 
     actions.publish(action(res.episode, 2, STOP))
     wait_until(lambda: any(s.state == EpisodeStatus.STOPPED for s in status), 10, 'STOPPED')

@@ -66,3 +66,34 @@ def header(stamp, frame_id: str) -> bytes:
 
 EMPTY_STRING = padded_string('')                  # '' and the padding after it
 EMPTY_HEADER = STAMP.pack(0, 0) + EMPTY_STRING    # a zero stamp and frame id '', then the padding
+
+
+class PathWriter:
+    """A nav_msgs/Path that grows by one PoseStamped at a time, kept as its CDR bytes.
+
+    rclpy converts a Path field by field on every publish: 5 ms for 40 poses, on every step of a
+    lock-step episode that publishes its trajectory. Here a pose is written once, when it is added;
+    each publish rewrites the Path's stamp and pose count in place and copies the bytes.
+    """
+
+    def __init__(self, frame_id: str):
+        self._buf = cdr_buffer()
+        self._buf += header(None, frame_id)
+        pad(self._buf, 4)
+        self._count_at = len(self._buf)
+        self._buf += U32.pack(0)
+        self.poses = 0
+
+    def append(self, stamp, frame_id: str, pose: tuple[float, ...]) -> None:
+        """Add a geometry_msgs/PoseStamped: its stamp (builtin_interfaces Time), frame, (x, y, z, qx, qy, qz, qw)."""
+        pad(self._buf, 4)
+        self._buf += header(stamp, frame_id)
+        pad(self._buf, 8)
+        self._buf += POSE.pack(*pose)
+        self.poses += 1
+
+    def to_cdr(self, stamp) -> bytes:
+        """The serialised Path, its header stamped ``stamp``."""
+        self._buf[4:12] = STAMP.pack(stamp.sec, stamp.nanosec)
+        self._buf[self._count_at:self._count_at + 4] = U32.pack(self.poses)
+        return bytes(self._buf)

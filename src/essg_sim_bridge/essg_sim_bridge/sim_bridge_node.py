@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
+from essg_common.cdr import PathWriter
 from essg_common.components import Component
 from essg_common.config import Config, param
 from essg_common.errors import ConfigError, EssgError
@@ -133,7 +134,7 @@ class SimBridge(Node):
         self.pub_pose = self.create_publisher(PoseStamped, 'camera/pose', SENSOR)
         self.pub_odom = self.create_publisher(Odometry, 'odom', SENSOR)
         self.pub_path = self.create_publisher(Path, 'essg/trajectory', LATCHED)   # the episode's camera poses
-        self.path = Path()
+        self.path = PathWriter(p.frame_id)
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10) if p.publish_clock else None
         self.pub_status = self.create_publisher(EpisodeStatus, 'essg/episode', LATCHED)
         self.pub_truth = self.create_publisher(SceneGraph, 'essg/ground_truth', LATCHED)
@@ -343,10 +344,10 @@ class SimBridge(Node):
         stamped = PoseStamped(header=Header(stamp=stamp, frame_id=p.frame_id), pose=pose)
         self.pub_pose.publish(stamped)
         if obs.step == 0:
-            self.path = Path(header=Header(frame_id=p.frame_id))
-        self.path.header.stamp = stamp
-        self.path.poses.append(stamped)
-        self.pub_path.publish(self.path)
+            self.path = PathWriter(p.frame_id)
+        q = pose.orientation
+        self.path.append(stamp, p.frame_id, (pose.position.x, pose.position.y, pose.position.z, q.x, q.y, q.z, q.w))
+        self.pub_path.publish(self.path.to_cdr(stamp))
         self.pub_odom.publish(odometry(obs, Header(stamp=stamp, frame_id=p.frame_id), p.base_frame,
                                        self.sim.scene.floor_z))
         self._tf.send([base_transform(obs, stamp, p.frame_id, p.base_frame, self.sim.scene.floor_z)])
