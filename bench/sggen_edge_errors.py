@@ -1,12 +1,11 @@
 """Where the SGGen edges go wrong: the published edges and the ground-truth edges, split by cause.
 
-    python bench/sggen_edge_errors.py --data data --split val [--every 20] [--predictors gcn geometric]
+    python bench/sggen_edge_errors.py --data data --split val [--policy ours] [--starts 2] [--predictors gcn geometric]
 
-Per scene, every ``--every``-th cached viewpoint (about 40 views of a room, spread over it like a
-good exploration) is fused with the detector's cached nodes and global_graph's defaults for the
-learned detector (the node verifier ``segments`` at its threshold). The final published graph
-is matched to the ground truth as ``essg_graph.metrics`` matches it, and every edge is put in
-one class:
+Episodes of ``--policy`` from the seeded starts of every scene of the split (as ``essg evaluate
+--detector sggen`` runs them: the detector's cached nodes, global_graph's defaults for the learned
+detector, the node verifier ``segments`` at its threshold). Each final published graph is matched to
+the ground truth as ``essg_graph.metrics`` matches it, and every edge is put in one class:
 
 - published edges: true (both ends matched, the ground truth has that relation); wrong predicate
   (both ends matched, the ground truth relates the pair in that direction by another predicate);
@@ -15,7 +14,7 @@ one class:
 - ground-truth edges: found; both ends published but no edge between them; wrong predicate;
   an end not published.
 
-Printed summed over the scenes, per predictor, with the predicate confusion of the matched pairs.
+Printed summed over the episodes, per predictor, with the predicate confusion of the matched pairs.
 Validation only: it informs choices, so never point it at the test floorplans.
 """
 from __future__ import annotations
@@ -24,21 +23,17 @@ import argparse
 from collections import Counter
 from pathlib import Path
 
-from essg_graph.fusion import FusionParams, GlobalGraphFusion
+from essg_graph.fusion import FusionParams
 from essg_graph.metrics import GroundTruthIndex
-from essg_policy.cache import SceneCache
-from essg_policy.detector_nodes import detector_local_graph
+from essg_graph.scene_graph import SceneGraph
+from essg_policy.episode import run_episode, start_points
+from essg_policy.evaluation import EpisodeSetting, cached_policy
+from essg_policy.rollouts import one_thread, scene_env
 from essg_sim_bridge.scenes import scene_names
 
 
-def classify(scene_cache: SceneCache, params: FusionParams, predictor: str, name: str, every: int
-             ) -> tuple[Counter, Counter, Counter]:
-    """(published edge classes, ground-truth edge classes, (true, predicted) predicate pairs) of one scene."""
-    fusion = GlobalGraphFusion(params)
-    fusion.reset(scene=scene_cache.scene)
-    for step, v in enumerate(range(0, scene_cache.num_viewpoints, every)):
-        fusion.fuse(detector_local_graph(scene_cache, v, predictor, name, step=step), step)
-    graph, gt = fusion.graph, scene_cache.ground_truth()
+def classify(graph: SceneGraph, gt: SceneGraph) -> tuple[Counter, Counter, Counter]:
+    """(published edge classes, ground-truth edge classes, (true, predicted) predicate pairs) of one graph."""
     matches = GroundTruthIndex(gt).match_nodes(graph)         # published id -> ground-truth id
     truth = {key: rel.predicate for key, rel in gt.edges.items()}
     published, missed, confusion = Counter(), Counter(), Counter()
@@ -71,6 +66,18 @@ def classify(scene_cache: SceneCache, params: FusionParams, predictor: str, name
     return published, missed, confusion
 
 
+def final_graphs(args: argparse.Namespace, scenes: list[str], predictor: str, fusion: FusionParams):
+    """(final published graph, ground truth) of every episode of the policy."""
+    setting = EpisodeSetting(args.data / 'cache', args.data / 'models', predictor, detector=args.name, fusion=fusion)
+    policy = cached_policy(args.policy, setting)
+    for scene in scenes:
+        env = scene_env(setting.cache_root, scene, predictor=predictor, detector=args.name, fusion=fusion)
+        for k, start in enumerate(start_points(env.cache.num_viewpoints, args.starts, 0)):
+            with one_thread():
+                run_episode(env, policy, start, seed=k)
+            yield env.fusion.graph, env.cache.ground_truth()
+
+
 def report(title: str, counts: Counter) -> None:
     total = sum(counts.values())
     print(f'  {title}: {total}')
@@ -84,7 +91,8 @@ def main() -> None:
     parser.add_argument('--split', default='val', choices=['train', 'val'])
     parser.add_argument('--scenes', nargs='*', help='only these scenes of the split')
     parser.add_argument('--name', default='sggen', help='cached detector nodes (nodes_<name>.npz)')
-    parser.add_argument('--every', type=int, default=20)
+    parser.add_argument('--policy', default='ours')
+    parser.add_argument('--starts', type=int, default=2)
     parser.add_argument('--predictors', nargs='+', default=['gcn', 'geometric'])
     parser.add_argument('--node-verifier', default='segments')
     parser.add_argument('--verifier-threshold', type=float, default=FusionParams().verifier_threshold)
@@ -93,13 +101,13 @@ def main() -> None:
     params = FusionParams(node_verifier=args.node_verifier, verifier_threshold=args.verifier_threshold)
     for predictor in args.predictors:
         published, missed, confusion = Counter(), Counter(), Counter()
-        for scene in scenes:
-            p, m, c = classify(SceneCache.open(args.data / 'cache', scene), params, predictor, args.name, args.every)
+        for graph, gt in final_graphs(args, scenes, predictor, params):
+            p, m, c = classify(graph, gt)
             published, missed, confusion = published + p, missed + m, confusion + c
         tp = published['true']
         precision, recall = tp / max(sum(published.values()), 1), tp / max(sum(missed.values()), 1)
         f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
-        print(f'{predictor}: {len(scenes)} {args.split} scenes, every {args.every}th viewpoint; '
+        print(f'{predictor}: {args.policy}, {args.starts} starts x {len(scenes)} {args.split} scenes; pooled '
               f'P_edge {precision:.3f} R_edge {recall:.3f} F1_edge {f1:.3f}')
         report('published edges', published)
         report('ground-truth edges', missed)

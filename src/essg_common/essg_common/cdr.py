@@ -71,9 +71,10 @@ EMPTY_HEADER = STAMP.pack(0, 0) + EMPTY_STRING    # a zero stamp and frame id ''
 class PathWriter:
     """A nav_msgs/Path that grows by one PoseStamped at a time, kept as its CDR bytes.
 
-    rclpy converts a Path field by field on every publish: 5 ms for 40 poses, on every step of a
-    lock-step episode that publishes its trajectory. Here a pose is written once, when it is added;
-    each publish rewrites the Path's stamp and pose count in place and copies the bytes.
+    rclpy converts a Path field by field on every publish, so publishing the trajectory after every
+    step costs a whole episode time quadratic in its length (warm: 0.44 ms at 40 poses, 1.9 ms at
+    200, a house's budget). Here a pose is written once, when it is added; each publish rewrites the
+    Path's stamp and pose count in place and copies the bytes (5 us at 40 poses).
     """
 
     def __init__(self, frame_id: str):
