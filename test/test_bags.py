@@ -8,6 +8,7 @@ import yaml
 from ament_index_python.packages import get_package_share_directory
 from bagcheck import make_frame, make_graph, make_image, mcap_messages
 from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from essg_bringup.bags import (
@@ -81,6 +82,14 @@ def test_round_trip_through_rosbags_mcap_and_rclpy(tmp_path):
     for topic, expected in written.items():
         got = [deserialize_rclpy(r.data, r.msgtype) for r in read_raw_messages(bag, topics=[topic])]
         assert got == expected, topic
+    # the raw read of a finished bag goes through the MCAP index: the same messages, in the same order, as rosbags
+    with AnyReader([bag]) as reader:
+        by_rosbags = [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in reader.messages()]
+    assert [(r.topic, r.msgtype, r.timestamp, r.data) for r in read_raw_messages(bag)] == by_rosbags
+    assert [r.topic for r in read_raw_messages(bag, topics=['/nope', '/essg/frame'], missing_ok=True)] == \
+        ['/essg/frame'] * 5
+    with pytest.raises(BagError, match='not in bag'):
+        list(read_raw_messages(bag, topics=['/nope']))
     # the mcap library decodes with the definitions embedded in the file alone
     by_topic = {}
     for schema, channel, _message, decoded in mcap_messages(bag / 'episode_0.mcap'):
@@ -126,6 +135,8 @@ def test_missing_and_corrupt_bags_raise_bag_error(tmp_path):
         (broken / 'episode_0.mcap').write_bytes(mcap.read_bytes()[:cut])
         with pytest.raises(BagError, match='cannot read bag'):
             list(read_messages(broken))
+        with pytest.raises(BagError, match='cannot read bag'):
+            list(read_raw_messages(broken))
 
 
 def test_resolve_any_installed_type_and_fail_clearly():

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import yaml
 from mcap.exceptions import McapError
+from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
@@ -438,6 +439,37 @@ def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool, missing_
             yield RawBagMessage(topic, msgtype, record.log_time, bytes(record.data))
 
 
+def _single_mcap(path: Path) -> Path | None:
+    """The MCAP file of a finished bag that has exactly one, with its summary and index (what the recorder
+    writes), else None (rosbags reads the others: split bags, other storage)."""
+    files = sorted(path.glob('*.mcap')) if path.is_dir() else [path] if path.suffix == '.mcap' else []
+    if len(files) != 1 or not files[0].is_file():
+        return None
+    try:
+        with files[0].open('rb') as stream:
+            return files[0] if make_reader(stream).get_summary() is not None else None
+    except Exception:  # not an MCAP we can index: rosbags says why
+        return None
+
+
+def _iter_raw_mcap(file: Path, wanted: set[str] | None, missing_ok: bool) -> Iterator[RawBagMessage]:
+    """The raw messages of one finished MCAP file in log-time order, through its index (mcap's reader).
+
+    rosbags parses every channel's QoS YAML and message definition on opening: ~0.5 s of a replay's
+    read of a demo bag, against 0.03 s here. The same messages in the same order (test_bags.py).
+    """
+    with file.open('rb') as stream:
+        reader = make_reader(stream)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        if wanted is not None and not missing_ok and (unknown := wanted - topics):
+            raise BagError(f'topics {sorted(unknown)} are not in bag {file.parent}')
+        for schema, channel, message in reader.iter_messages(topics=None if wanted is None else sorted(wanted),
+                                                             log_time_order=True):
+            if schema is None or schema.encoding != 'ros2msg' or channel.message_encoding != 'cdr':
+                continue   # not a ROS 2 topic: rosbags would not read it either
+            yield RawBagMessage(channel.topic, schema.name, message.log_time, bytes(message.data))
+
+
 def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool, missing_ok: bool = False) -> Iterator:
 
     path = Path(bag_path)
@@ -445,6 +477,15 @@ def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool, miss
     wanted = None if topics is None else set(topics)
     if unfinished is not None:
         yield from _iter_unfinished(unfinished, wanted, decode, missing_ok)
+        return
+    single = None if decode else _single_mcap(path)
+    if single is not None:
+        try:
+            yield from _iter_raw_mcap(single, wanted, missing_ok)
+        except BagError:
+            raise
+        except Exception as exc:  # a corrupt file makes mcap raise anything from struct to decoding errors
+            raise BagError(f'cannot read bag {path}: {exc!r}') from exc
         return
     try:
         with AnyReader([path]) as reader:
