@@ -28,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from revision import packages_at
+from revision import packages_at, with_packages
 
 from essg_bringup.container import EXECUTOR_ENV
 from essg_bringup.demo import DemoConfig, run_demo
@@ -73,8 +73,7 @@ def run_episode(args, seed: int, label: str, python_path: str | None,
                         width=args.width, height=args.height, progress=False, compose=executor is not None)
     t0 = time.monotonic()
     with isolated_domain() as env:
-        if python_path is not None:
-            env = {**env, 'PYTHONPATH': os.pathsep.join([python_path, env.get('PYTHONPATH', '')])}
+        env = with_packages(env, python_path)
         if executor is not None:
             env = {**env, EXECUTOR_ENV: executor}
         result = run_demo(config, env=env, say=lambda _: None)

@@ -29,7 +29,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from revision import packages_at
+from revision import packages_at, with_packages
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -144,9 +144,7 @@ def worker(args) -> int:
 
 def run_worker(args, old_path: str | None) -> dict:
     """One worker process (one episode) on the current code, or with ``old_path`` first on its path."""
-    env = dict(os.environ)
-    if old_path is not None:
-        env['PYTHONPATH'] = os.pathsep.join([old_path, env.get('PYTHONPATH', '')])
+    env = with_packages(dict(os.environ), old_path)
     cmd = [sys.executable, __file__, '--worker', '--bag', str(args.bag)]
     cmd += [a for p in args.param for a in ('--param', p)]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)

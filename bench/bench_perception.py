@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from revision import packages_at
+from revision import packages_at, with_packages
 
 FRAMES = 20
 
@@ -86,9 +86,7 @@ def measure(size: str, predictor: str) -> dict:
 
 
 def child(size: str, predictor: str, pythonpath: str = '') -> dict:
-    env = dict(os.environ)
-    if pythonpath:
-        env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
+    env = with_packages(dict(os.environ), pythonpath)
     out = subprocess.run([sys.executable, __file__, '--measure', size, '--predictor', predictor], env=env,
                          capture_output=True, text=True, check=True, cwd=Path(__file__).parent)
     return json.loads(out.stdout.strip().splitlines()[-1])

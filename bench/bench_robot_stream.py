@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
-from revision import packages_at
+from revision import packages_at, with_packages
 from std_srvs.srv import Trigger
 
 from essg_bringup.testing import NodeProcesses, RosProbe, isolated_domain, wait_until
@@ -38,7 +37,7 @@ def call_json(probe, service):
 
 def run(frames: int, rate: float, width: int, height: int, gap_factor: float | None,
         python_path: str | None = None) -> dict:
-    with isolated_domain() as env, NodeProcesses(code_env(env, python_path)) as nodes, RosProbe(env) as probe:
+    with isolated_domain() as env, NodeProcesses(with_packages(env, python_path)) as nodes, RosProbe(env) as probe:
         nodes.start('essg_sim_bridge', 'robot_stream', params={
             'frames': frames, 'rate': rate, 'width': width, 'height': height, 'turn_deg': 360.0,
             'jitter': min(0.008, 0.15 / rate), 'instances_topic': 'camera/instances'})
@@ -77,11 +76,6 @@ def run(frames: int, rate: float, width: int, height: int, gap_factor: float | N
         return {'sent': frames, 'frames_out': sync['frames_out'], 'dropped': sync['dropped'],
                 'perceived': len(local), 'fused': len(updates), 'latency': sorted(latency),
                 'to_local': statistics.median(to_local) if to_local else float('nan')}
-
-
-def code_env(env: dict, python_path: str | None) -> dict:
-    """The node processes' environment: with ``python_path``, another revision's packages first."""
-    return {**env, 'PYTHONPATH': os.pathsep.join([python_path, env.get('PYTHONPATH', '')])} if python_path else env
 
 
 def main() -> None:

@@ -128,7 +128,7 @@ def _lssg_summary(result) -> tuple:
 def perception_versus(args: argparse.Namespace) -> None:
     """The perception stages of the current code and of ``args.baseline``, alternating in processes of their own."""
     sys.path.insert(0, str(Path(__file__).parent))
-    from revision import packages_at
+    from revision import packages_at, with_packages
     with tempfile.TemporaryDirectory() as tmp:
         old = packages_at(args.baseline, Path(tmp), ['essg_perception', 'essg_graph', 'essg_common'])
         versions = {'current': None, f'baseline {args.baseline}': old}
@@ -136,9 +136,7 @@ def perception_versus(args: argparse.Namespace) -> None:
         base += ['--weights', str(args.weights)] if args.weights else []
 
         def run(path: str | None, extra: list[str]) -> str:
-            env = dict(os.environ, OMP_NUM_THREADS='1')
-            if path:
-                env['PYTHONPATH'] = os.pathsep.join([path, env.get('PYTHONPATH', '')])
+            env = with_packages(dict(os.environ, OMP_NUM_THREADS='1'), path)
             return subprocess.run(base + extra, env=env, check=True, capture_output=True, text=True).stdout
 
         for r in range(args.rounds):

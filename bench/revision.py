@@ -27,6 +27,14 @@ def module_at(rev: str, path: str, name: str) -> ModuleType:
     return module
 
 
+def with_packages(env: dict[str, str], python_path: str | None) -> dict[str, str]:
+    """A copy of the environment ``env`` with ``python_path`` (packages_at's) first on its PYTHONPATH; ``env``
+    itself without one."""
+    if not python_path:
+        return dict(env)
+    return {**env, 'PYTHONPATH': os.pathsep.join([python_path, env.get('PYTHONPATH', '')])}
+
+
 def packages_at(rev: str, into: Path, packages: list[str]) -> str:
     """Extract ``src/<package>`` of git revision ``rev`` under ``into``; return a PYTHONPATH putting them
     first (each package's Python code is src/<package>/<package>)."""

@@ -394,7 +394,7 @@ def _scan(file: Path) -> _Scan:
                 schemas[record.id] = record
             elif isinstance(record, Channel) and record.schema_id in schemas:
                 schema = schemas[record.schema_id]
-                if schema.encoding != 'ros2msg' or record.message_encoding != 'cdr':
+                if not _is_ros2(schema, record):
                     continue   # not a ROS 2 topic: rosbags would not read it either
                 qos = yaml.safe_load(record.metadata.get('offered_qos_profiles', '') or '') or []
                 scan.channels[record.id] = (record.topic, schema.name, qos if isinstance(qos, list) else [])
@@ -440,33 +440,30 @@ def _iter_unfinished(file: Path, wanted: set[str] | None, decode: bool, missing_
 
 
 def _single_mcap(path: Path) -> Path | None:
-    """The MCAP file of a finished bag that has exactly one, with its summary and index (what the recorder
-    writes), else None (rosbags reads the others: split bags, other storage)."""
+    """The MCAP file of a finished bag that has exactly one (what the recorder writes), else None (split bags,
+    other storage: rosbags reads them)."""
     files = sorted(path.glob('*.mcap')) if path.is_dir() else [path] if path.suffix == '.mcap' else []
-    if len(files) != 1 or not files[0].is_file():
-        return None
-    try:
-        with files[0].open('rb') as stream:
-            return files[0] if make_reader(stream).get_summary() is not None else None
-    except Exception:  # not an MCAP we can index: rosbags says why
-        return None
+    return files[0] if len(files) == 1 and files[0].is_file() else None
 
 
-def _iter_raw_mcap(file: Path, wanted: set[str] | None, missing_ok: bool) -> Iterator[RawBagMessage]:
-    """The raw messages of one finished MCAP file in log-time order, through its index (mcap's reader).
+def _is_ros2(schema: Schema | None, channel: Channel) -> bool:
+    """A ROS 2 topic: a ros2msg schema and CDR messages (what rosbags reads; other channels are left out)."""
+    return schema is not None and schema.encoding == 'ros2msg' and channel.message_encoding == 'cdr'
+
+
+def _iter_raw_indexed(reader, summary, wanted: set[str] | None, missing_ok: bool, where: Path
+                      ) -> Iterator[RawBagMessage]:
+    """The raw messages of one finished, indexed MCAP file in log-time order (mcap's reader).
 
     rosbags parses every channel's QoS YAML and message definition on opening: ~0.5 s of a replay's
     read of a demo bag, against 0.03 s here. The same messages in the same order (test_bags.py).
     """
-    with file.open('rb') as stream:
-        reader = make_reader(stream)
-        topics = {c.topic for c in reader.get_summary().channels.values()}
-        if wanted is not None and not missing_ok and (unknown := wanted - topics):
-            raise BagError(f'topics {sorted(unknown)} are not in bag {file.parent}')
-        for schema, channel, message in reader.iter_messages(topics=None if wanted is None else sorted(wanted),
-                                                             log_time_order=True):
-            if schema is None or schema.encoding != 'ros2msg' or channel.message_encoding != 'cdr':
-                continue   # not a ROS 2 topic: rosbags would not read it either
+    topics = {c.topic for c in summary.channels.values()}
+    if wanted is not None and not missing_ok and (unknown := wanted - topics):
+        raise BagError(f'topics {sorted(unknown)} are not in bag {where}')
+    for schema, channel, message in reader.iter_messages(topics=None if wanted is None else sorted(wanted),
+                                                         log_time_order=True):
+        if _is_ros2(schema, channel):
             yield RawBagMessage(channel.topic, schema.name, message.log_time, bytes(message.data))
 
 
@@ -481,12 +478,16 @@ def _iter(bag_path: str | Path, topics: Iterable[str] | None, decode: bool, miss
     single = None if decode else _single_mcap(path)
     if single is not None:
         try:
-            yield from _iter_raw_mcap(single, wanted, missing_ok)
+            with single.open('rb') as stream:
+                reader = make_reader(stream)
+                summary = reader.get_summary()
+                if summary is not None:   # indexed (without a summary rosbags reads it, below)
+                    yield from _iter_raw_indexed(reader, summary, wanted, missing_ok, path)
+                    return
         except BagError:
             raise
         except Exception as exc:  # a corrupt file makes mcap raise anything from struct to decoding errors
             raise BagError(f'cannot read bag {path}: {exc!r}') from exc
-        return
     try:
         with AnyReader([path]) as reader:
             if wanted is not None and not missing_ok and (unknown := wanted - {c.topic for c in reader.connections}):

@@ -413,7 +413,7 @@ def graph_to_cdr(graph: SceneGraph, *, stamp=None, frame_id: str = '', episode: 
     cdr.write_u32(buf, len(graph.edges))
     buf += b''.join(map(_relation_bytes, graph.edges.values()))
     cdr.pad(buf, 8)
-    buf += cdr.POSE.pack(*_pose_values(camera_pose))
+    buf += cdr.POSE.pack(*pose_values(camera_pose))
     # points: an empty PointCloud2 with the graph's header (0 x 0, no fields, little endian, no data, not dense)
     buf += header
     cdr.pad(buf, 4)
@@ -428,7 +428,8 @@ def graph_to_cdr(graph: SceneGraph, *, stamp=None, frame_id: str = '', episode: 
     return bytes(buf)
 
 
-def _pose_values(pose: Pose | None) -> tuple[float, ...]:
+def pose_values(pose: Pose | None) -> tuple[float, ...]:
+    """(x, y, z, qx, qy, qz, qw) of a geometry_msgs/Pose (the identity for None), as CDR writes it."""
     if pose is None:
         return cdr.IDENTITY_POSE
     p, q = pose.position, pose.orientation

@@ -144,9 +144,9 @@ class RobotStream:
             x, y, yaw = self.base_pose(i)
             z = self.scene.floor_z + self.config.camera_height
             out = self.renderer.render((x, y, z), yaw, math.radians(self.config.pitch_deg))
-            ids = [int(k) for k in np.unique(out.instances) if k]
+            counts = np.bincount(out.instances.ravel())
+            ids = (np.flatnonzero(counts[1:]) + 1).tolist()   # the objects in view (0: none)
             offsets, order = self._timing[i]
-            counts = np.bincount(out.instances.ravel(), minlength=max(ids, default=0) + 1)
             windows = ndimage.find_objects(out.instances)   # one pass: a mask per id cost ~1 ms each at 640x480
             self._frames[i] = RobotFrame(
                 index=i, base=(x, y, yaw), floor_z=self.scene.floor_z, rgb=out.rgb,

@@ -34,7 +34,7 @@ from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, SENSOR
 from essg_common.tf import TransformPublisher
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg, rooms_to_msg
+from essg_graph.conversions import ConversionError, array_to_image, graph_to_msg, pose_values, rooms_to_msg
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, RoomArray, SceneGraph
 from essg_interfaces.srv import ResetEpisode
 from essg_sim_bridge.actions import MAX_STEPS, STOP, STOPPED, ActionError, EpisodeRules, action_index
@@ -345,8 +345,7 @@ class SimBridge(Node):
         self.pub_pose.publish(stamped)
         if obs.step == 0:
             self.path = PathWriter(p.frame_id)
-        q = pose.orientation
-        self.path.append(stamp, p.frame_id, (pose.position.x, pose.position.y, pose.position.z, q.x, q.y, q.z, q.w))
+        self.path.append(stamp, p.frame_id, pose_values(pose))
         self.pub_path.publish(self.path.to_cdr(stamp))
         self.pub_odom.publish(odometry(obs, Header(stamp=stamp, frame_id=p.frame_id), p.base_frame,
                                        self.sim.scene.floor_z))
