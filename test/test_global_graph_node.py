@@ -226,6 +226,9 @@ def test_bad_messages_are_logged_and_dropped(graph_node, probe):
         got = wait_until(lambda msg=msg: next((g for g in graphs if g.step == msg.step), None), 20,
                          f'the global graph of step {msg.step}')
         assert [n.label for n in got.nodes] == ['Sofa'] and got.episode == 1
+    pub.publish(b'\x00\x01\x00\x00' + b'\xff' * 8)   # bytes that are not even a header: logged, nothing to answer
+    wait_until(lambda: any('local graph dropped: 12 bytes are not a SceneGraph message' in line and 'ERROR' in line
+                           for line in graph_node.output().splitlines()), 20, 'an ERROR about the unreadable bytes')
     pub.publish(lssg_msg([SOFA], step=1))
     wait_until(lambda: any(u.step == 1 for u in updates), 20, 'the update of the good step 1')
     assert [u.step for u in updates] == [0, 13, 1]   # the rejected ones were not fused; 13 without its Unicorn

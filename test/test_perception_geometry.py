@@ -146,3 +146,52 @@ def test_frame_from_message_round_trip_and_errors():
     bad.camera_pose.orientation.y = bad.camera_pose.orientation.z = 0.0
     with pytest.raises(FrameError, match='quaternion'):
         frame_from_msg(bad)
+
+
+def test_batched_statistics_equal_numpys_bit_for_bit():
+    """The grouped medians, percentile boxes and voxel means of many objects at once are numpy's per object."""
+    from essg_perception.backprojection import _group_medians, robust_bounds, voxel_means
+    rng = np.random.default_rng(3)
+    counts = np.array([1, 2, 3, 19, 20, 21, 64, 333])
+    points = np.concatenate([rng.normal(rng.uniform(-3, 3, 3), rng.uniform(0.01, 1.0), (n, 3)) for n in counts])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    groups = [points[a:a + n] for a, n in zip(starts, counts)]
+    medians = _group_medians(points[:, 0], counts)
+    assert medians.tolist() == [float(np.median(g[:, 0])) for g in groups]
+    for percentile in (0.0, 1.0, 3.0, 25.0):
+        lo, hi = robust_bounds(points, counts, percentile)
+        for g, a, b in zip(groups, lo, hi):
+            exact = np.percentile(g, [percentile, 100 - percentile], axis=0) if percentile > 0 and len(g) >= 20 \
+                else np.stack([g.min(axis=0), g.max(axis=0)])
+            assert np.stack([a, b]).tobytes() == exact.tobytes()
+    means, per_group = voxel_means(points, counts, 0.1)
+    assert per_group.sum() == len(means)
+    alone = [voxel_means(g, np.array([len(g)]), 0.1)[0] for g in groups]
+    assert np.concatenate(alone).tobytes() == means.tobytes()
+
+
+def test_clouds_of_many_masks_at_once_are_the_clouds_of_each_alone():
+    from essg_perception.backprojection import object_clouds
+    frame = wall_frame(size=96)
+    rng = np.random.default_rng(5)
+    frame.depth[:] = rng.uniform(1.0, 4.0, frame.depth.shape).astype(np.float32)
+    frame.depth[40:44, :] = np.nan
+    masks = []
+    for _ in range(12):
+        mask = np.zeros(frame.depth.shape, bool)
+        r, c = rng.integers(0, 80, 2)
+        mask[r:r + rng.integers(1, 40), c:c + rng.integers(1, 40)] = True
+        masks.append(mask)
+    masks.append(np.zeros(frame.depth.shape, bool))              # an empty one
+    for params in (CloudParams(), CloudParams(erode_pixels=2, min_erode_area=10, voxel_size=0.1)):
+        together = object_clouds(frame, [(m, None) for m in masks], params)
+        alone = [object_cloud(frame, m, params) for m in masks]
+        assert [c.tobytes() for c in together] == [c.tobytes() for c in alone]
+        assert sum(len(c) > 0 for c in together) >= 8 and len(together[-1]) == 0
+
+
+def test_erode_with_background_outside_is_erosion_of_the_padded_mask():
+    rng = np.random.default_rng(1)
+    mask = rng.random((17, 23)) > 0.2
+    for pixels in (1, 2, 3):
+        assert np.array_equal(erode(mask, pixels, outside=False), erode(np.pad(mask, 1), pixels)[1:-1, 1:-1])

@@ -16,6 +16,8 @@ from essg_graph.conversions import (
     graph_to_cdr,
     graph_to_msg,
     image_to_array,
+    local_graph_from_cdr,
+    local_graph_head_from_cdr,
     matrix_from_quaternion,
     msg_to_graph,
     msg_to_local_graph,
@@ -233,6 +235,77 @@ def test_a_graph_is_read_from_its_bytes_as_from_the_message():
     del g.nodes[2]                                   # an edge that names a node the message lacks
     with pytest.raises(ConversionError, match='not in the graph'):
         graph_from_cdr(graph_to_cdr(g))
+
+
+def _same_local(a: LocalSceneGraph, b: LocalSceneGraph) -> bool:
+    views = (a.view is None and b.view is None) or (
+        a.view is not None and b.view is not None and a.view.binning == b.view.binning
+        and all(np.array_equal(getattr(a.view, k), getattr(b.view, k), equal_nan=True)
+                for k in ('depth', 'K', 'rotation', 'position')))
+    return (a.graph.nodes == b.graph.nodes and list(a.graph.edges.items()) == list(b.graph.edges.items())
+            and (a.graph.scene, a.graph.episode, a.graph.step) == (b.graph.scene, b.graph.episode, b.graph.step)
+            and sorted(a.points) == sorted(b.points) and all(a.points[k].tobytes() == b.points[k].tobytes()
+                                                             for k in a.points)
+            and (a.viewpoint, a.camera_position, a.camera_yaw) == (b.viewpoint, b.camera_position, b.camera_yaw)
+            and views)
+
+
+@pytest.mark.parametrize('frame_id', ['map', 'odom_ü'])
+def test_a_local_graph_written_and_read_as_cdr_is_the_message_rclpy_sends_and_reads(frame_id):
+    """What perception publishes (graph_to_cdr with the LSSG) and global_graph reads (local_graph_from_cdr)."""
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Header
+
+    from essg_interfaces.msg import SceneGraph as SceneGraphMsg
+    rng = np.random.default_rng(4)
+    depth = rng.uniform(0.5, 4.0, (10, 13)).astype(np.float32)
+    depth[2, 3] = np.nan
+    view = DepthView(depth=depth, K=np.array([[40.0, 0, 38.5], [0, 40.0, 29.5], [0, 0, 1]]),
+                     rotation=optical_rotation(0.7), position=np.array([1.0, 2.0, 1.5]), binning=6)
+    g = small_graph()
+    g.scene, g.episode, g.step = 'FloorPlan_ü', 3, 17
+    stamp = Time(sec=12, nanosec=345)
+    none = np.zeros((0, 3))
+    for points in ({1: rng.normal(size=(30, 3)), 2: rng.normal(size=(5, 3))}, {1: none, 2: none}):
+        for v in (view, None):
+            local = LocalSceneGraph(g, points, viewpoint=(4, 5, 1), camera_position=(1.0, 2.0, 1.5), camera_yaw=0.7,
+                                    view=v)
+            msg = graph_to_msg(g, header=Header(stamp=stamp, frame_id=frame_id), local=local)
+            data = graph_to_cdr(g, stamp=stamp, frame_id=frame_id, local=local)
+            assert _same_sample(data, msg)
+            reference = msg_to_local_graph(deserialize_message(serialize_message(msg), SceneGraphMsg))
+            for raw in (data, serialize_message(msg)):
+                head, back = local_graph_from_cdr(raw)
+                assert _same_local(back, reference)
+                assert (head.stamp, head.frame_id, head.episode, head.step, head.scene) == ((12, 345), frame_id, 3,
+                                                                                            17, 'FloorPlan_ü')
+                assert xyz_yaw_from_pose(msg.camera_pose) == ((1.0, 2.0, 1.5), back.camera_yaw)
+
+
+def test_a_bad_local_graph_in_bytes_fails_as_the_message_does():
+    from rclpy.serialization import serialize_message
+    g = small_graph()
+    local = LocalSceneGraph(g, {1: np.ones((4, 3)), 2: np.zeros((0, 3))}, viewpoint=(0, 0, 1))
+    msg = graph_to_msg(g, local=local)
+    cloud = bytearray(msg.points.data)
+    cloud[0:4] = np.float32(np.nan).tobytes()
+    msg.points.data = bytes(cloud)
+    with pytest.raises(ConversionError, match='NaN'):
+        msg_to_local_graph(msg)
+    with pytest.raises(ConversionError, match='NaN'):
+        local_graph_from_cdr(serialize_message(msg))
+    stray = graph_to_msg(g, local=local)
+    stray.nodes[0].id, stray.edges = 42, []      # its points still name node 1
+    with pytest.raises(ConversionError, match=r'not in the graph: \[1\]'):
+        local_graph_from_cdr(serialize_message(stray))
+    data = graph_to_cdr(g, episode=4, step=9, local=local)
+    assert (local_graph_head_from_cdr(data[:80]).episode, local_graph_head_from_cdr(data[:80]).step) == (4, 9)
+    for bad in (data[:80], data[:-30], b'\x00\x01\x00\x00' + b'\xff' * 60, b'\x01' + data[1:]):
+        with pytest.raises(ConversionError):
+            local_graph_from_cdr(bad)
+    with pytest.raises(ConversionError):
+        local_graph_head_from_cdr(data[:14])
 
 
 def test_depth_view_bins_to_the_nearest_return_and_survives_the_message():

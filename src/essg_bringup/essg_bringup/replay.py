@@ -41,7 +41,7 @@ from essg_bringup.params import load_node_params, params_dir
 from essg_bringup.process import ros_env
 from essg_bringup.testing import HarnessError, RosProbe, wait_until
 from essg_common.qos import FRAMES, LATCHED
-from essg_graph.conversions import graph_to_msg, msg_to_graph, msg_to_local_graph
+from essg_graph.conversions import graph_to_cdr, graph_to_msg, local_graph_from_cdr, msg_to_graph
 from essg_graph.drawing import draw_graph
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.metrics import GraphMetrics, MatchRule, ResultsTable, evaluate
@@ -247,12 +247,13 @@ def replay_offline(bag: str | Path, *, predictor: str = 'auto', rule: MatchRule 
     for episode, step, raw in tqdm(content.frames, desc='replay', unit='frame', disable=not progress):
         msg = deserialize_rclpy(raw.data, raw.msgtype)
         result = builder.build(frame_from_msg(msg))
-        # what the perception node publishes and the global_graph node receives and converts back
-        local_msg = graph_to_msg(result.local.graph, header=msg.header, local=result.local)
+        # the bytes the perception node publishes, read back as the global_graph node reads them
+        head, local = local_graph_from_cdr(graph_to_cdr(result.local.graph, stamp=msg.header.stamp,
+                                                        frame_id=msg.header.frame_id, local=result.local))
         if episode not in fusions:   # the node starts a new graph on a new episode number
             fusions[episode] = GlobalGraphFusion(params)
-            fusions[episode].reset(scene=local_msg.scene, episode=episode)
-        fusions[episode].fuse(msg_to_local_graph(over_the_wire(local_msg)), step)
+            fusions[episode].reset(scene=head.scene, episode=episode)
+        fusions[episode].fuse(local, step)
     graphs = {e: as_published(f.graph) for e, f in fusions.items()}
     t_end = time.perf_counter()
     episodes = _results(Path(bag), 'offline', predictor, content, graphs, rule)

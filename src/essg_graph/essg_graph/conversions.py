@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Point, Point32, Polygon, Pose, Vector3
@@ -123,16 +124,22 @@ def fields_to_cloud(fields: dict[str, np.ndarray], header=None) -> PointCloud2:
 
 def cloud_to_fields(msg: PointCloud2) -> dict[str, np.ndarray]:
     """The columns of a PointCloud2 as 1-D arrays (a copy)."""
+    return _cloud_columns([(f.name, f.offset, f.datatype) for f in msg.fields], msg.point_step,
+                          msg.width * msg.height, bytes(msg.data))
+
+
+def _cloud_columns(fields: list[tuple[str, int, int]], point_step: int, n: int, data) -> dict[str, np.ndarray]:
+    """The columns of ``n`` points of little-endian cloud ``data`` with (name, offset, datatype) ``fields``."""
     try:
-        dtype = np.dtype({'names': [f.name for f in msg.fields],
-                          'formats': [_PF_DTYPE[f.datatype] for f in msg.fields],
-                          'offsets': [f.offset for f in msg.fields], 'itemsize': msg.point_step})
+        dtype = np.dtype({'names': [f[0] for f in fields], 'formats': [_PF_DTYPE[f[2]] for f in fields],
+                          'offsets': [f[1] for f in fields], 'itemsize': point_step})
     except KeyError as exc:
         raise ConversionError(f'unsupported point field datatype {exc}') from None
-    n = msg.width * msg.height
-    if len(msg.data) < n * msg.point_step:
-        raise ConversionError(f'point cloud data too short: {len(msg.data)} bytes for {n} points')
-    rec = np.frombuffer(bytes(msg.data), dtype=dtype, count=n)
+    except ValueError as exc:
+        raise ConversionError(f'point cloud fields {fields} with point step {point_step}: {exc}') from None
+    if len(data) < n * point_step:
+        raise ConversionError(f'point cloud data too short: {len(data)} bytes for {n} points')
+    rec = np.frombuffer(data, dtype=dtype, count=n)
     return {name: np.array(rec[name]) for name in dtype.names}
 
 
@@ -207,22 +214,24 @@ def msg_to_view(msg: DepthViewMsg) -> DepthView | None:
     """The DepthView of a message; None when it is empty; ConversionError when it is inconsistent."""
     if not (msg.depth.width and msg.depth.height):
         return None
-    depth = image_to_array(msg.depth, '32FC1').astype(np.float32, copy=True)
-    binning = int(msg.camera_info.binning_x or 1)
-    if int(msg.camera_info.binning_y or 1) != binning:
-        raise ConversionError(f'depth view binning {msg.camera_info.binning_x} x {msg.camera_info.binning_y}: '
-                              'only square binning is supported')
-    K = np.asarray(msg.camera_info.k, float).reshape(3, 3) if len(msg.camera_info.k) == 9 else np.zeros((3, 3))
+    info, p, q = msg.camera_info, msg.camera_pose.position, msg.camera_pose.orientation
+    return _view(msg.depth, info.k, info.binning_x, info.binning_y, (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+
+
+def _view(image: Image, k, binning_x: int, binning_y: int, pose: tuple[float, ...]) -> DepthView:
+    """A DepthView of its depth image, intrinsics, binning and pose values; ConversionError when inconsistent."""
+    depth = image_to_array(image, '32FC1').astype(np.float32, copy=True)
+    binning = int(binning_x or 1)
+    if int(binning_y or 1) != binning:
+        raise ConversionError(f'depth view binning {binning_x} x {binning_y}: only square binning is supported')
+    K = np.asarray(k, float).reshape(3, 3) if len(k) == 9 else np.zeros((3, 3))
     if not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise ConversionError(f'depth view intrinsics {K.tolist()} are invalid')
-    q = msg.camera_pose.orientation
-    p = msg.camera_pose.position
-    position = np.array([p.x, p.y, p.z], float)
+    position = np.array(pose[:3], float)
     if not np.isfinite(position).all():
         raise ConversionError(f'depth view position {position.tolist()} is not finite')
     depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
-    return DepthView(depth=depth, K=K, rotation=matrix_from_quaternion((q.x, q.y, q.z, q.w)), position=position,
-                     binning=binning)
+    return DepthView(depth=depth, K=K, rotation=matrix_from_quaternion(pose[3:]), position=position, binning=binning)
 
 
 def msg_to_graph(msg) -> SceneGraph:
@@ -254,9 +263,15 @@ def graph_key_from_cdr(data: bytes) -> tuple[int, int]:
 def msg_to_local_graph(msg) -> LocalSceneGraph:
     """A LocalSceneGraph from an LSSG message (with its points and camera pose)."""
     graph = msg_to_graph(msg)
+    cols = cloud_to_fields(msg.points) if msg.points.width * msg.points.height else None
+    return _local_graph(graph, cols, pose_values(msg.camera_pose), msg_to_view(msg.view))
+
+
+def _local_graph(graph: SceneGraph, cols: dict[str, np.ndarray] | None, pose: tuple[float, ...],
+                 view: DepthView | None) -> LocalSceneGraph:
+    """The LocalSceneGraph of a graph, its cloud's columns (None: no points), its camera pose values and view."""
     points: dict[int, np.ndarray] = {i: np.zeros((0, 3)) for i in graph.nodes}
-    if msg.points.width * msg.points.height:
-        cols = cloud_to_fields(msg.points)
+    if cols is not None:
         if not {'x', 'y', 'z', 'node_id'} <= set(cols):
             raise ConversionError(f'local graph points need fields x, y, z, node_id; got {sorted(cols)}')
         xyz = np.stack([cols['x'], cols['y'], cols['z']], axis=1).astype(float)
@@ -269,9 +284,9 @@ def msg_to_local_graph(msg) -> LocalSceneGraph:
         ids, starts = np.unique(cols['node_id'][order], return_index=True)
         for node_id, chunk in zip(ids, np.split(xyz[order], starts[1:])):
             points[int(node_id)] = chunk
-    position, yaw = xyz_yaw_from_pose(msg.camera_pose)
+    position, yaw = _xyz_yaw(pose)
     return LocalSceneGraph(graph=graph, points=points, viewpoint=viewpoint_key(position[0], position[1], yaw),
-                           camera_position=position, camera_yaw=yaw, view=msg_to_view(msg.view))
+                           camera_position=position, camera_yaw=yaw, view=view)
 
 
 # poses -------------------------------------------------------------------------------------------
@@ -311,9 +326,13 @@ def pose_from_xyz_yaw(position, yaw: float) -> Pose:
 
 def xyz_yaw_from_pose(pose: Pose) -> tuple[tuple[float, float, float], float]:
     """Position and optical-axis heading of a camera pose (inverse of pose_from_xyz_yaw)."""
-    rot = matrix_from_quaternion((pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w))
-    forward = rot[:, 2]  # optical z axis in the map frame
-    return ((pose.position.x, pose.position.y, pose.position.z), float(np.arctan2(forward[1], forward[0])))
+    return _xyz_yaw(pose_values(pose))
+
+
+def _xyz_yaw(pose: tuple[float, ...]) -> tuple[tuple[float, float, float], float]:
+    """xyz_yaw_from_pose of (x, y, z, qx, qy, qz, qw)."""
+    forward = matrix_from_quaternion(pose[3:])[:, 2]  # optical z axis in the map frame
+    return (pose[0], pose[1], pose[2]), float(np.arctan2(forward[1], forward[0]))
 
 
 def optical_rotation(yaw: float, pitch: float = 0.0) -> np.ndarray:
@@ -397,10 +416,14 @@ def _write_relation(buf: bytearray, r: Relation) -> None:
 
 
 def graph_to_cdr(graph: SceneGraph, *, stamp=None, frame_id: str = '', episode: int | None = None,
-                 step: int | None = None, camera_pose: Pose | None = None) -> bytes:
-    """The serialised SceneGraph message of a global graph: what ``graph_to_msg(graph, header)`` with
+                 step: int | None = None, camera_pose: Pose | None = None,
+                 local: LocalSceneGraph | None = None) -> bytes:
+    """The serialised SceneGraph message of a graph: what ``graph_to_msg(graph, header, local)`` with
     that stamp and frame, the episode and step (default the graph's) and camera pose gives rclpy to
-    send, written directly (~5x faster for a room's graph)."""
+    send, written directly (~5x faster for a room's graph). With ``local`` (an LSSG): its camera
+    pose, points and depth view, as graph_to_msg writes them."""
+    if local is not None:
+        camera_pose = pose_from_xyz_yaw(local.camera_position, local.camera_yaw)
     header = cdr.header(stamp, frame_id)
     buf = cdr.cdr_buffer()
     buf += header
@@ -414,18 +437,64 @@ def graph_to_cdr(graph: SceneGraph, *, stamp=None, frame_id: str = '', episode: 
     buf += b''.join(map(_relation_bytes, graph.edges.values()))
     cdr.pad(buf, 8)
     buf += cdr.POSE.pack(*pose_values(camera_pose))
-    # points: an empty PointCloud2 with the graph's header (0 x 0, no fields, little endian, no data, not dense)
     buf += header
     cdr.pad(buf, 4)
-    buf += _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + bytes(4) + _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + b'\0'
+    if local is None:
+        # points: an empty PointCloud2 with the graph's header (0 x 0, no fields, little endian, no data, not dense)
+        buf += _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + bytes(4) + _TWO_U32.pack(0, 0) + cdr.U32.pack(0) + b'\0'
+    else:
+        _write_points(buf, local)
     cdr.pad(buf, 4)
-    buf += _EMPTY_VIEW
-    cdr.pad(buf, 8)
-    buf += bytes(8 * 30)                                 # k, r, p
-    buf += _TWO_U32.pack(0, 0) + bytes(16) + b'\0'       # binning, roi (do_rectify false)
-    cdr.pad(buf, 8)
-    buf += cdr.POSE.pack(*cdr.IDENTITY_POSE)
+    if local is None or local.view is None:
+        buf += _EMPTY_VIEW
+        cdr.pad(buf, 8)
+        buf += bytes(8 * 30)                                 # k, r, p
+        buf += _TWO_U32.pack(0, 0) + bytes(16) + b'\0'       # binning, roi (do_rectify false)
+        cdr.pad(buf, 8)
+        buf += cdr.POSE.pack(*cdr.IDENTITY_POSE)
+    else:
+        _write_view(buf, local.view, header)
     return bytes(buf)
+
+
+# the LSSG's cloud: x, y, z float32 and node_id uint32 per point, as graph_to_msg lays it out (fields_to_cloud)
+_LOCAL_POINT = np.dtype([('x', np.float32), ('y', np.float32), ('z', np.float32), ('node_id', np.uint32)])
+_LOCAL_FIELDS = b''.join(cdr.padded_string(name) + cdr.U32.pack(offset) + _U8.pack(_PF[dtype]) + bytes(3)
+                         + cdr.U32.pack(1) for name, (dtype, offset) in _LOCAL_POINT.fields.items())
+
+
+def _write_points(buf: bytearray, local: LocalSceneGraph) -> None:
+    """The PointCloud2 of an LSSG's points after its header (4-byte aligned): 1 x N, dense."""
+    ids = [i for i in local.points if len(local.points[i])]
+    rec = np.empty(sum(len(local.points[i]) for i in ids), _LOCAL_POINT)
+    if ids:
+        xyz = np.concatenate([local.points[i] for i in ids]).astype(np.float32)
+        rec['x'], rec['y'], rec['z'] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+        rec['node_id'] = np.repeat(np.array(ids, np.uint32), [len(local.points[i]) for i in ids])
+    buf += _TWO_U32.pack(1, len(rec)) + cdr.U32.pack(len(_LOCAL_POINT.fields)) + _LOCAL_FIELDS
+    buf += bytes(4)                                       # is_bigendian false, padding
+    buf += _TWO_U32.pack(_LOCAL_POINT.itemsize, _LOCAL_POINT.itemsize * len(rec))
+    buf += cdr.U32.pack(rec.nbytes) + rec.tobytes() + b'\1'   # data, is_dense
+
+
+def _write_view(buf: bytearray, view: DepthView, header: bytes) -> None:
+    """A DepthView as view_to_msg makes it, after the cloud (4-byte aligned)."""
+    depth = np.ascontiguousarray(view.depth, np.float32)
+    h, w = depth.shape
+    buf += header
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(h, w) + cdr.string('32FC1') + b'\0'   # encoding, is_bigendian (right after it)
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(w * 4, depth.nbytes) + depth.tobytes()
+    cdr.pad(buf, 4)
+    buf += header
+    cdr.pad(buf, 4)
+    buf += _TWO_U32.pack(h * view.binning, w * view.binning) + cdr.EMPTY_STRING + cdr.U32.pack(0)   # d []
+    cdr.pad(buf, 8)
+    buf += struct.pack('<9d', *np.asarray(view.K, float).ravel().tolist()) + bytes(8 * 21)    # k, r, p
+    buf += _TWO_U32.pack(view.binning, view.binning) + bytes(16) + b'\0'
+    cdr.pad(buf, 8)
+    buf += cdr.POSE.pack(*(float(v) for v in view.position), *quaternion_from_matrix(view.rotation))
 
 
 def pose_values(pose: Pose | None) -> tuple[float, ...]:
@@ -468,6 +537,13 @@ class _CdrReader:
         (text,), self.pos = _read_strings(self.data, self.pos, 1)
         return text
 
+    def bytes(self) -> memoryview:
+        """A sequence of octets: a view of the data, no copy."""
+        n = self.count(1)
+        out = memoryview(self.data)[self.pos:self.pos + n]
+        self.pos += n
+        return out
+
 
 def _reader(data: bytes) -> _CdrReader:
     """A reader of ``data``, a serialised SceneGraph; ConversionError when it is not little-endian CDR."""
@@ -488,20 +564,118 @@ def graph_from_cdr(data: bytes) -> SceneGraph:
     when the bytes are not such a message or a node or an edge is malformed."""
     r = _reader(data)
     try:
-        r.unpack(cdr.STAMP)
-        r.string()                                   # frame id
-        episode, step = r.unpack(_TWO_U32)
-        graph = SceneGraph(scene=r.string(), episode=int(episode), step=int(step))
-        for _ in range(r.count(36)):
-            node = _read_node(r)
-            graph.nodes[node.id] = node
-        edges = r.count(16)
-        r.pos = _read_edges(graph, data, r.pos, edges)
+        return _read_graph(r)[0]
     except (IndexError, struct.error, UnicodeDecodeError) as exc:
         raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
     except GraphError as exc:
         raise ConversionError(str(exc)) from None
-    return graph
+
+
+def _read_graph(r: _CdrReader) -> tuple[SceneGraph, tuple[int, int], str]:
+    """A SceneGraph message's graph (header fields, nodes, edges), its stamp (sec, nanosec) and frame id."""
+    stamp = r.unpack(cdr.STAMP)
+    frame_id = r.string()
+    episode, step = r.unpack(_TWO_U32)
+    graph = SceneGraph(scene=r.string(), episode=int(episode), step=int(step))
+    for _ in range(r.count(36)):
+        node = _read_node(r)
+        graph.nodes[node.id] = node
+    edges = r.count(16)
+    r.pos = _read_edges(graph, r.data, r.pos, edges)
+    return graph, stamp, frame_id
+
+
+@dataclass(frozen=True)
+class GraphHead:
+    """What an LSSG message says around its graph: its header, (episode, step), scene and camera pose."""
+
+    stamp: tuple[int, int]             # sec, nanosec
+    frame_id: str
+    episode: int
+    step: int
+    scene: str
+    camera_pose: tuple[float, ...]     # x, y, z, qx, qy, qz, qw
+
+
+def local_graph_head_from_cdr(data: bytes) -> GraphHead:
+    """The GraphHead of a serialised SceneGraph message; ConversionError when even that cannot be read."""
+    r = _reader(data)
+    try:
+        stamp = r.unpack(cdr.STAMP)
+        frame_id = r.string()
+        episode, step = r.unpack(_TWO_U32)
+        return GraphHead(stamp, frame_id, int(episode), int(step), r.string(), cdr.IDENTITY_POSE)
+    except (IndexError, struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
+
+
+def local_graph_from_cdr(data: bytes) -> tuple[GraphHead, LocalSceneGraph]:
+    """The head and LocalSceneGraph of a serialised LSSG message (a raw subscription's bytes), as
+    ``msg_to_local_graph`` gives it for the deserialised message (the same checks, the same errors),
+    without building an rclpy message per node and edge. ConversionError when the bytes are not such a
+    message or the graph, its points or its view are malformed."""
+    r = _reader(data)
+    try:
+        graph, stamp, frame_id = _read_graph(r)
+        pose = r.unpack(cdr.POSE, 8)
+        cols = _read_cloud(r)
+        view = _read_view(r)
+    except (IndexError, struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
+    except GraphError as exc:
+        raise ConversionError(str(exc)) from None
+    head = GraphHead(stamp, frame_id, graph.episode, graph.step, graph.scene, pose)
+    return head, _local_graph(graph, cols, pose, view)
+
+
+_FIELD_TAIL = struct.Struct('<IB3xI')   # PointField after its name: offset, datatype, (padding), count
+
+
+def _read_cloud(r: _CdrReader) -> dict[str, np.ndarray] | None:
+    """A PointCloud2's columns (cloud_to_fields), None when it has no points."""
+    r.unpack(cdr.STAMP)
+    r.string()
+    height, width = r.unpack(_TWO_U32)
+    fields = []
+    for _ in range(r.count(12)):
+        name = r.string()
+        offset, datatype, _count = r.unpack(_FIELD_TAIL)
+        fields.append((name, offset, datatype))
+    r.unpack(_U8, 1)                                   # is_bigendian (read as little-endian, as cloud_to_fields)
+    point_step, _row_step = r.unpack(_TWO_U32)
+    data = r.bytes()
+    r.unpack(_U8, 1)                                   # is_dense
+    return _cloud_columns(fields, point_step, width * height, data) if width * height else None
+
+
+def _read_view(r: _CdrReader) -> DepthView | None:
+    """A DepthView message's view (msg_to_view), None when its depth is empty."""
+    r.unpack(cdr.STAMP)
+    r.string()
+    height, width = r.unpack(_TWO_U32)
+    encoding = r.string()
+    (bigendian,) = r.unpack(_U8, 1)
+    (step,) = r.unpack(cdr.U32)
+    depth = r.bytes()
+    r.unpack(cdr.STAMP)                                # camera_info: header, size, distortion model, d
+    r.string()
+    r.unpack(_TWO_U32)
+    r.string()
+    d = r.count(8)
+    r.unpack(struct.Struct(f'<{d}d'), 8)
+    k = r.unpack(_NINE_DOUBLES, 8)
+    r.unpack(_TWENTY_ONE_DOUBLES, 8)                   # r, p
+    binning_x, binning_y = r.unpack(_TWO_U32)
+    r.unpack(_ROI)
+    pose = r.unpack(cdr.POSE, 8)
+    if not (width and height):
+        return None
+    image = Image(height=height, width=width, encoding=encoding, is_bigendian=bigendian, step=step,
+                  data=bytes(depth))
+    return _view(image, k, binning_x, binning_y, pose)
+
+
+_NINE_DOUBLES, _TWENTY_ONE_DOUBLES, _ROI = struct.Struct('<9d'), struct.Struct('<21d'), struct.Struct('<4I?')
 
 
 _EDGE_HEAD = struct.Struct('<3I')   # subject, object, the predicate's length (NUL included)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Pose, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
 from rclpy.node import Node
@@ -48,7 +49,15 @@ from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES, keep_last
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import fusion_step_to_cdr, graph_to_cdr, graph_to_msg, msg_to_local_graph
+from essg_graph.conversions import (
+    ConversionError,
+    GraphHead,
+    fusion_step_to_cdr,
+    graph_to_cdr,
+    graph_to_msg,
+    local_graph_from_cdr,
+    local_graph_head_from_cdr,
+)
 from essg_graph.drawing import draw_graph
 from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
@@ -93,6 +102,15 @@ class MarkerParams(Config):
         'full graph instead (DELETEALL first), so that a bag player or a late joiner that missed the '
         'subscriber-joined full array is whole again within it; 0 = only when a subscriber joins and when the '
         'graph starts again', low=0)
+
+
+def _source_msg(head: GraphHead) -> SceneGraphMsg:
+    """A SceneGraph message of a local graph's head alone (no nodes, edges, points): what the node keeps of the
+    step it answers (stamp, episode, step, scene, camera pose)."""
+    x, y, z, qx, qy, qz, qw = head.camera_pose
+    pose = Pose(position=Point(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=qw))
+    header = Header(stamp=Time(sec=head.stamp[0], nanosec=head.stamp[1]), frame_id=head.frame_id)
+    return SceneGraphMsg(header=header, episode=head.episode, step=head.step, scene=head.scene, camera_pose=pose)
 
 
 class SaveError(EssgGraphError):
@@ -161,7 +179,9 @@ class GlobalGraphNode(Node):
         except UnsupportedEventTypeError:   # an RMW without matched events: full_every alone heals late joiners
             self.pub_markers = self.create_publisher(MarkerArray, 'essg/graph_markers', LATCHED)
         self.pub_stats = self.create_publisher(GraphStats, 'essg/graph_stats', UPDATES)
-        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth))
+        # raw: read from its bytes (local_graph_from_cdr), not built as an rclpy message per node and edge
+        self.create_subscription(SceneGraphMsg, 'essg/local_graph', self.on_local_graph, keep_last(self.queue_depth),
+                                 raw=True)
         self.create_service(GetGraph, 'essg/get_graph', self.on_get_graph)
         self.create_service(SaveGraph, 'essg/save_graph', self.on_save_graph)
         self.create_service(Trigger, 'essg/reset_graph', self.on_reset_graph)
@@ -178,8 +198,25 @@ class GlobalGraphNode(Node):
                                f'threshold {self.params.alignment_threshold}{verifier})')
 
     # fusion ---------------------------------------------------------------------------------------
-    def on_local_graph(self, msg: SceneGraphMsg) -> None:
-        """Handle an essg/local_graph message: fuse it into the global graph, publish the update and graph."""
+    def on_local_graph(self, data: bytes) -> None:
+        """Handle an essg/local_graph message (its bytes): fuse it into the global graph, publish the update and
+        graph. Bytes that are not even a SceneGraph's header and (episode, step) are logged and dropped."""
+        try:
+            head, local, error = *local_graph_from_cdr(data), None
+        except ConversionError as exc:
+            try:
+                head, local, error = local_graph_head_from_cdr(data), None, str(exc)
+            except ConversionError as unreadable:
+                self.dropped += 1
+                line = self._throttle('reject:unreadable', f'local graph dropped: {unreadable}')
+                if line is not None:
+                    self.get_logger().error(line)
+                return
+        self._on_local_graph(_source_msg(head), local, error)
+
+    def _on_local_graph(self, msg: SceneGraphMsg, local, error: str | None) -> None:
+        """Fuse ``local`` of ``msg`` (its header, (episode, step), scene and camera pose only), or reject it
+        with ``error`` (its bytes did not read as a local graph)."""
         log = self.get_logger()
         where = f'local graph (episode {msg.episode}, step {msg.step})'
         new_episode = self._episode is None or msg.episode != self._episode
@@ -200,10 +237,8 @@ class GlobalGraphNode(Node):
             log.info(f'{where} was fused already; re-publishing the global graph')
             self._publish_graph(self._last_msg)
             return
-        try:
-            local = msg_to_local_graph(msg)
-        except EssgError as exc:
-            self._reject(msg, new_episode, str(exc))
+        if error is not None:
+            self._reject(msg, new_episode, error)
             return
         # a new episode fuses into a fresh graph, swapped in only when the message was good
         fusion = GlobalGraphFusion(self.params) if new_episode else self.fusion
@@ -239,7 +274,8 @@ class GlobalGraphNode(Node):
             header=self._header(msg), episode=msg.episode, step=msg.step, nodes=len(g.nodes), edges=len(g.edges),
             candidates=len(fusion.candidates.nodes) - len(g.nodes), removed=result.count(Op.REMOVE),
             fusion_ms=float(elapsed), local_graphs_fused=self.fused, local_graphs_dropped=self.dropped))
-        log.info(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
+        # DEBUG, not INFO: rclpy's logger finds its caller's source line on every enabled call (~0.7 ms a line)
+        log.debug(f'{result.summary()} -> {len(g.nodes)} nodes, {len(g.edges)} edges ({elapsed:.1f} ms)')
 
     def _reject(self, msg: SceneGraphMsg, new_episode: bool, reason: str,
                 fresh: GlobalGraphFusion | None = None) -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from essg_graph.scene_graph import DepthView, LocalSceneGraph, ObjectNode, SceneGraph, viewpoint_key
-from essg_perception.backprojection import CloudParams, object_cloud, pixel_rays, robust_box
+from essg_perception.backprojection import CloudParams, object_clouds, pixel_rays, robust_boxes
 from essg_perception.detectors import Detector, Instance
 from essg_perception.frame import Frame
 from essg_perception.predicates import PredicatePredictor
@@ -53,15 +53,14 @@ class LocalGraphBuilder:
         rays = self._rays_for(frame)
         graph = SceneGraph(scene=frame.scene, episode=frame.episode, step=frame.step)
         points: dict[int, np.ndarray] = {}
-        dropped: dict[int, str] = {}
         vp = viewpoint_key(frame.position[0], frame.position[1], frame.yaw)
-        for inst in instances:
-            cloud = object_cloud(frame, inst.mask, self.cloud, rays, inst.window)
-            if len(cloud) == 0:
-                dropped[inst.instance_id] = 'too few valid depth points'
-                continue
-            graph.add_node(ObjectNode(id=inst.instance_id, label=inst.label,
-                                      box=robust_box(cloud, self.cloud.box_percentile),
+        clouds = object_clouds(frame, [(inst.mask, inst.window) for inst in instances], self.cloud, rays)
+        kept = [(inst, cloud) for inst, cloud in zip(instances, clouds) if len(cloud)]
+        dropped = {inst.instance_id: 'too few valid depth points' for inst, cloud in zip(instances, clouds)
+                   if not len(cloud)}
+        boxes = robust_boxes([cloud for _, cloud in kept], self.cloud.box_percentile)
+        for (inst, cloud), box in zip(kept, boxes):
+            graph.add_node(ObjectNode(id=inst.instance_id, label=inst.label, box=box,
                                       score=inst.score, class_scores=dict(inst.class_scores),
                                       num_points=len(cloud), viewpoints={vp}, observed_steps=[frame.step]))
             points[inst.instance_id] = cloud

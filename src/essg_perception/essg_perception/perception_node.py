@@ -28,7 +28,7 @@ from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, SENSOR, UPDATES, keep_last
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import array_to_image, fields_to_cloud, graph_to_msg
+from essg_graph.conversions import array_to_image, fields_to_cloud, graph_to_cdr
 from essg_graph.labels import CLASS_INDEX
 from essg_interfaces.msg import Detection, DetectionArray, RGBDFrame, SceneGraph
 from essg_perception.factory import PerceptionParams, perception_from_params
@@ -75,7 +75,7 @@ class PerceptionNode(Node):
         # what this node runs, latched: a recorded bag says it, and replay runs the same (docs/replay.md)
         self.params_pub = self.create_publisher(String, 'essg/perception/parameters', LATCHED)
         self.params_pub.publish(String(data=json.dumps(p.as_dict(), sort_keys=True)))
-        self.last: tuple[tuple[int, int], SceneGraph] | None = None
+        self.last: tuple[tuple[int, int], bytes] | None = None   # the last frame's key and serialised LSSG
         self.stats = FrameAccounting()
         self._warn_gaps = p.frame_reliability == 'reliable'   # best effort keeps only the newest frame: gaps by design
         self._throttle = ReasonThrottle(5.0)
@@ -120,13 +120,16 @@ class PerceptionNode(Node):
         except EssgError as exc:
             self._drop(key, 'build', exc)
             return
-        out = graph_to_msg(result.local.graph, header=msg.header, local=result.local)
+        # the serialised message, written directly (conversions.graph_to_cdr): rclpy's conversion of a message per
+        # node and edge, and its serialisation, cost ~2 ms a frame
+        graph = result.local.graph
+        out = graph_to_cdr(graph, stamp=msg.header.stamp, frame_id=msg.header.frame_id, local=result.local)
         self.graph_pub.publish(out)
         self.det_pub.publish(self.detections_msg(msg, result))
         if self.publish_cloud and self.cloud_pub.get_subscription_count():
             self.cloud_pub.publish(self.semantic_cloud(msg, frame, result))
         self.last = (key, out)
-        run = self.stats.process(*key, len(out.nodes))
+        run = self.stats.process(*key, len(graph.nodes))
         limit = self.node_params.no_objects_warning
         if limit and run and run % limit == 0:
             since = self.stats.empty_since
@@ -135,7 +138,7 @@ class PerceptionNode(Node):
                      if result.instances else 'the detector found no instance (min_pixels? the detector?)')
             self._warn('no_objects', f'no objects in {run} frames in a row (since episode {since[0]} step '
                        f'{since[1]}): {found}')
-        self.get_logger().debug(f'step {msg.step}: {len(out.nodes)} nodes, {len(out.edges)} edges '
+        self.get_logger().debug(f'step {msg.step}: {len(graph.nodes)} nodes, {len(graph.edges)} edges '
                                 f'in {1000 * (time.perf_counter() - t0):.1f} ms')
 
     # accounting ------------------------------------------------------------------------------------

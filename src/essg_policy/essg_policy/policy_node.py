@@ -29,7 +29,7 @@ from essg_common.parameters import declare_params
 from essg_common.qos import COMMANDS, FRAMES, LATCHED, UPDATES
 from essg_common.share import package_root, share_dir
 from essg_common.throttle import ReasonThrottle
-from essg_graph.conversions import graph_from_cdr, graph_key_from_cdr, msg_to_graph
+from essg_graph.conversions import graph_from_cdr, graph_key_from_cdr
 from essg_graph.scene_graph import SceneGraph as GraphData
 from essg_interfaces.msg import EpisodeStatus, NavAction, RGBDFrame, SceneGraph
 from essg_perception.frame import frame_from_msg
@@ -115,12 +115,13 @@ class PolicyNode(Node):
         self.goal_pub = self.create_publisher(PoseStamped, 'essg/goal', 1)
         self.stop_pub = self.create_publisher(Bool, 'essg/stop', LATCHED)
         self.create_subscription(RGBDFrame, 'essg/frame', self.on_frame, FRAMES)
-        self.create_subscription(SceneGraph, 'essg/local_graph', self.on_local, UPDATES)
-        # raw: the graph is read from its bytes (graph_from_cdr), not built as ~750 rclpy messages (~11 ms)
+        # raw: the graphs are read from their bytes (graph_from_cdr), not built as rclpy messages (a room's global
+        # graph: ~750 of them, ~11 ms; a local graph's points and view are not read at all)
+        self.create_subscription(SceneGraph, 'essg/local_graph', self.on_local, UPDATES, raw=True)
         self.create_subscription(SceneGraph, 'essg/global_graph', self.on_global, LATCHED, raw=True)
         self.create_subscription(EpisodeStatus, 'essg/episode', self.on_status, LATCHED)
         self.frames: dict[tuple[int, int], RGBDFrame] = {}
-        self.locals: dict[tuple[int, int], SceneGraph] = {}
+        self.locals: dict[tuple[int, int], RawGraph] = {}
         self.globals: dict[tuple[int, int], RawGraph] = {}
         self.statuses: dict[tuple[int, int], EpisodeStatus] = {}
         self.episode: int | None = None
@@ -142,20 +143,23 @@ class PolicyNode(Node):
         """Handle an essg/frame message: keep it and act when the step's inputs are complete."""
         self._keep(self.frames, msg, 'essg/frame')
 
-    def on_local(self, msg: SceneGraph) -> None:
-        """Handle an essg/local_graph message: keep it and act when the step's inputs are complete."""
-        self._keep(self.locals, msg, 'essg/local_graph')
+    def on_local(self, msg: bytes) -> None:
+        """Handle an essg/local_graph message (its bytes): keep it and act when the step's inputs are complete."""
+        self._keep_raw(self.locals, msg, 'essg/local_graph')
 
     def on_global(self, msg: bytes) -> None:
         """Handle an essg/global_graph message (its bytes): keep it and act when the step's inputs are complete."""
+        self._keep_raw(self.globals, msg, 'essg/global_graph')
+
+    def _keep_raw(self, store: dict, msg: bytes, topic: str) -> None:
         try:
             episode, step = graph_key_from_cdr(msg)
         except EssgError as exc:
-            line = self._throttle('malformed:essg/global_graph:key', f'dropped an essg/global_graph message: {exc}')
+            line = self._throttle(f'malformed:{topic}:key', f'dropped an {topic} message: {exc}')
             if line is not None:
                 self.get_logger().error(line)
             return
-        self._keep(self.globals, RawGraph(episode, step, msg), 'essg/global_graph')
+        self._keep(store, RawGraph(episode, step, msg), topic)
 
     def on_status(self, msg: EpisodeStatus) -> None:
         """The simulator's status of a step: whether the move that led to it was blocked."""
@@ -263,7 +267,7 @@ class PolicyNode(Node):
             self._awaiting = ((episode, step + 1), time.monotonic())
         self.last_action = action
 
-    def observation(self, frame_msg: RGBDFrame, local_msg: SceneGraph, global_msg: SceneGraph | RawGraph,
+    def observation(self, frame_msg: RGBDFrame, local_msg: RawGraph, global_msg: RawGraph,
                     step: int) -> PolicyObservation:
         """The policy's observation of a step, from its three messages (and its status, when one came)."""
         frame = frame_from_msg(frame_msg)
@@ -276,17 +280,17 @@ class PolicyNode(Node):
         return frame_observation(frame, local, global_graph, step, feature=feature, last_action=self.last_action,
                                  blocked=bool(status and status.last_move_blocked), with_scan=self.policy.uses_scan)
 
-    def _graph_or_empty(self, msg: SceneGraph | RawGraph, topic: str, step: int) -> GraphData:
+    def _graph_or_empty(self, msg: RawGraph, topic: str, step: int) -> GraphData:
         """The graph of a message, or an empty one when it is malformed (logged once per reason): the step
         is still acted on, so a bad graph costs the policy one step's view, never the lock-step."""
         try:
-            return graph_from_cdr(msg.data) if isinstance(msg, RawGraph) else msg_to_graph(msg)
+            return graph_from_cdr(msg.data)
         except EssgError as exc:
             line = self._throttle(f'malformed:{topic}', f'malformed {topic} at step {step} of episode '
                                   f'{msg.episode}, acting on an empty graph instead: {exc}')
             if line is not None:
                 self.get_logger().error(line)
-            return GraphData(scene=getattr(msg, 'scene', ''), episode=int(msg.episode), step=int(msg.step))
+            return GraphData(episode=int(msg.episode), step=int(msg.step))
 
     def goal(self, action: NavAction, obs: PolicyObservation) -> PoseStamped:
         """The base pose (on the floor, x forward, map frame) the action leads to: a planner's goal."""
