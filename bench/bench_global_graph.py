@@ -46,8 +46,13 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def local_graphs(bag: Path) -> list:
+    """The bag's local graphs as the node's callback takes them: their bytes (a raw subscription, since the
+    LSSG is read by local_graph_from_cdr), or deserialised messages (the node before it)."""
     from essg_bringup.bags import deserialize_rclpy, read_raw_messages
-    msgs = [deserialize_rclpy(m.data, m.msgtype) for m in read_raw_messages(bag, ['/essg/local_graph'])]
+    from essg_graph import global_graph_node as ggn
+    raw = hasattr(ggn, 'local_graph_from_cdr')
+    msgs = [bytes(m.data) if raw else deserialize_rclpy(m.data, m.msgtype)
+            for m in read_raw_messages(bag, ['/essg/local_graph'])]
     if not msgs:
         sys.exit(f'{bag} has no /essg/local_graph messages')
     return msgs
@@ -84,7 +89,7 @@ def instrument_modules(timers: Timers) -> None:
     from essg_graph.fusion import GlobalGraphFusion
     # what the node calls, at any revision: absent names are skipped (graph_to_msg became graph_to_cdr)
     for name in ('save_snapshot', 'graph_to_msg', 'graph_to_cdr', 'fusion_step_to_msg', 'fusion_step_to_cdr',
-                 'msg_to_local_graph'):
+                 'msg_to_local_graph', 'local_graph_from_cdr'):
         if hasattr(ggn, name):
             setattr(ggn, name, timers.wrap(name, getattr(ggn, name)))
     GlobalGraphFusion.fuse = timers.wrap('fuse', GlobalGraphFusion.fuse)
@@ -190,8 +195,10 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.worker:
         return worker(args)
+    from essg_graph.conversions import graph_from_cdr
     msgs = local_graphs(args.bag)
-    print(f'{args.bag}: {len(msgs)} local graphs, {sum(len(m.nodes) for m in msgs)} local nodes; params '
+    nodes = sum(len(graph_from_cdr(m).nodes) if isinstance(m, bytes) else len(m.nodes) for m in msgs)
+    print(f'{args.bag}: {len(msgs)} local graphs, {nodes} local nodes; params '
           f'{args.param or "defaults"}; {args.repeat} episode(s) per code, alternating')
     with tempfile.TemporaryDirectory(prefix='essg-bench-gg-code-') as tmp:
         old = packages_at(args.baseline, Path(tmp), ['essg_graph', 'essg_common']) if args.baseline else None
