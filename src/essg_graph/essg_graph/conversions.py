@@ -7,6 +7,7 @@ input and raises ConversionError with what was wrong, so nodes can log it and dr
 from __future__ import annotations
 
 import functools
+import math
 import struct
 from dataclasses import dataclass
 
@@ -712,28 +713,63 @@ def _read_strings(data: bytes, pos: int, n: int) -> tuple[list[str], int]:
     return out, pos
 
 
+@functools.lru_cache(maxsize=256)
+def _array(code: str, n: int) -> struct.Struct:
+    """The Struct of ``n`` little-endian values of type ``code`` (cached: a node reads two per message)."""
+    return struct.Struct(f'<{n}{code}')
+
+
+@functools.lru_cache(maxsize=256)
+def _placeholder_viewpoints(n: int) -> frozenset:
+    return frozenset((-1, -1, i) for i in range(n))
+
+
 def _read_node(r: _CdrReader) -> ObjectNode:
-    node_id = r.u32()
-    label = r.string()
-    (score,) = r.unpack(_F32)
-    n = r.count(5)
-    labels, r.pos = _read_strings(r.data, r.pos, n)
-    k = r.count(4)
-    scores = r.unpack(struct.Struct(f'<{k}f')) if k else ()
+    """One ObjectNode (4-byte aligned), read with few calls: the hot loop of a room's graph (50 nodes)."""
+    data, pos, end = r.data, r.pos, len(r.data)
+    pos += -(pos - 4) % 4
+    node_id, length = _TWO_U32.unpack_from(data, pos)
+    if pos + 8 + length > end:
+        raise IndexError(f'a string of {length} bytes runs past the end')
+    label = _decode(data[pos + 8:pos + 7 + length])
+    pos += 8 + length
+    pos += -(pos - 4) % 4
+    score, n = _F32_U32.unpack_from(data, pos)
+    pos += 8
+    if n * 5 > end - pos:
+        raise IndexError(f'a sequence of {n} runs past the end')
+    labels, pos = _read_strings(data, pos, n)
+    pos += -(pos - 4) % 4
+    (k,) = cdr.U32.unpack_from(data, pos)
+    pos += 4
+    if k * 4 > end - pos:
+        raise IndexError(f'a sequence of {k} runs past the end')
+    scores = _array('f', k).unpack_from(data, pos) if k else ()
+    pos += 4 * k
     if k != n:
         raise ConversionError(f'node {node_id}: {n} class labels but {k} scores')
-    cx, cy, cz, sx, sy, sz = r.unpack(_BOX, 8)
-    num_points, num_viewpoints = r.unpack(_TWO_U32)
-    m = r.count(4)
-    steps = list(r.unpack(struct.Struct(f'<{m}I'))) if m else []
-    try:
-        box = Box3D((cx, cy, cz), (sx, sy, sz))
-    except GraphError as exc:
-        raise ConversionError(f'node {node_id}: {exc}') from None
+    pos += -(pos - 4) % 8
+    cx, cy, cz, sx, sy, sz, num_points, num_viewpoints, m = _NODE_TAIL.unpack_from(data, pos)
+    pos += _NODE_TAIL.size
+    if m * 4 > end - pos:
+        raise IndexError(f'a sequence of {m} runs past the end')
+    steps = list(_array('I', m).unpack_from(data, pos)) if m else []
+    r.pos = pos + 4 * m
+    if math.isfinite(cx + cy + cz + sx + sy + sz) and min(sx, sy, sz) >= 0:
+        box = Box3D.trusted((cx, cy, cz), (sx, sy, sz))
+    else:
+        try:
+            box = Box3D((cx, cy, cz), (sx, sy, sz))     # raises the GraphError that says what is wrong
+        except GraphError as exc:
+            raise ConversionError(f'node {node_id}: {exc}') from None
     node = ObjectNode(id=node_id, label=label, box=box, score=score, class_scores=dict(zip(labels, scores)),
                       num_points=num_points, observed_steps=steps)
-    node.viewpoints = {(-1, -1, i) for i in range(num_viewpoints)}   # as msg_to_node: a set of that size
+    node.viewpoints = set(_placeholder_viewpoints(num_viewpoints))   # as msg_to_node: a set of that size
     return node
+
+
+_F32_U32 = struct.Struct('<fI')
+_NODE_TAIL = struct.Struct('<6d3I')   # box centre and size, num_points, num_viewpoints, observed_steps' length
 
 
 def fusion_step_to_cdr(step, *, stamp=None, frame_id: str = '') -> bytes:
