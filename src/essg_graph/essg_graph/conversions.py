@@ -387,23 +387,33 @@ _EMPTY_VIEW = (cdr.EMPTY_HEADER + _TWO_U32.pack(0, 0) + cdr.EMPTY_STRING + _TWO_
                + cdr.EMPTY_HEADER + _TWO_U32.pack(0, 0) + cdr.EMPTY_STRING + cdr.U32.pack(0))
 
 
+@functools.lru_cache(maxsize=256)
+def _array(code: str, n: int) -> struct.Struct:
+    """The Struct of ``n`` little-endian values of type ``code`` (cached: a node reads two per message)."""
+    return struct.Struct(f'<{n}{code}')
+
+
+@functools.lru_cache(maxsize=256)
+def _placeholder_viewpoints(n: int) -> frozenset:
+    return frozenset((-1, -1, i) for i in range(n))
+
+
+_F32_U32 = struct.Struct('<fI')
+_NODE_TAIL = struct.Struct('<6d3I')   # box centre and size, num_points, num_viewpoints, observed_steps' length
+
+
 def _write_node(buf: bytearray, node: ObjectNode) -> None:
-    """An ObjectNode as ``node_to_msg`` makes it."""
-    cdr.write_u32(buf, int(node.id))
-    cdr.write_string(buf, node.label)
+    """An ObjectNode as ``node_to_msg`` makes it (at a 4-byte boundary), in few appends: every string is
+    padded to 4 bytes, so what follows it is aligned without looking at the buffer, up to the box's doubles."""
     cdr.pad(buf, 4)
-    buf += _F32.pack(float(node.score))
     labels = sorted(node.class_scores)
-    cdr.write_u32(buf, len(labels))
-    for label in labels:
-        cdr.write_string(buf, label)
-    cdr.write_u32(buf, len(labels))
-    buf += struct.pack(f'<{len(labels)}f', *(float(node.class_scores[k]) for k in labels))
+    buf += cdr.U32.pack(int(node.id)) + cdr.padded_string(node.label) + _F32_U32.pack(float(node.score), len(labels))
+    buf += b''.join(map(cdr.padded_string, labels))
+    buf += cdr.U32.pack(len(labels)) + _array('f', len(labels)).pack(*(float(node.class_scores[k]) for k in labels))
     cdr.pad(buf, 8)
-    buf += _BOX.pack(*node.box.center, *node.box.size)
-    buf += _TWO_U32.pack(int(node.num_points), len(node.viewpoints))
-    buf += cdr.U32.pack(len(node.observed_steps))
-    buf += struct.pack(f'<{len(node.observed_steps)}I', *(int(t) for t in node.observed_steps))
+    steps = node.observed_steps
+    buf += _NODE_TAIL.pack(*node.box.center, *node.box.size, int(node.num_points), len(node.viewpoints), len(steps))
+    buf += _array('I', len(steps)).pack(*map(int, steps))
 
 
 def _relation_bytes(r: Relation) -> bytes:
@@ -713,17 +723,6 @@ def _read_strings(data: bytes, pos: int, n: int) -> tuple[list[str], int]:
     return out, pos
 
 
-@functools.lru_cache(maxsize=256)
-def _array(code: str, n: int) -> struct.Struct:
-    """The Struct of ``n`` little-endian values of type ``code`` (cached: a node reads two per message)."""
-    return struct.Struct(f'<{n}{code}')
-
-
-@functools.lru_cache(maxsize=256)
-def _placeholder_viewpoints(n: int) -> frozenset:
-    return frozenset((-1, -1, i) for i in range(n))
-
-
 def _read_node(r: _CdrReader) -> ObjectNode:
     """One ObjectNode (4-byte aligned), read with few calls: the hot loop of a room's graph (50 nodes)."""
     data, pos, end = r.data, r.pos, len(r.data)
@@ -766,10 +765,6 @@ def _read_node(r: _CdrReader) -> ObjectNode:
                       num_points=num_points, observed_steps=steps)
     node.viewpoints = set(_placeholder_viewpoints(num_viewpoints))   # as msg_to_node: a set of that size
     return node
-
-
-_F32_U32 = struct.Struct('<fI')
-_NODE_TAIL = struct.Struct('<6d3I')   # box centre and size, num_points, num_viewpoints, observed_steps' length
 
 
 def fusion_step_to_cdr(step, *, stamp=None, frame_id: str = '') -> bytes:
