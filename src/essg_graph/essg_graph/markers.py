@@ -91,6 +91,7 @@ class MarkerBatch:
     def to_cdr(self) -> bytes:
         """The CDR (little endian, XCDR1 as rmw_fastrtps writes it) of ``to_msg()``, written directly."""
         header = cdr.header(self.stamp, self.frame_id)
+        header += bytes(-len(header) % 4)       # a marker starts 4-byte aligned, so its ns does too
         buf = cdr.cdr_buffer()
         cdr.write_u32(buf, len(self.markers))
         for m in self.markers:
@@ -108,23 +109,19 @@ _AFTER_TEXT = cdr.EMPTY_STRING * 2 + cdr.U32.pack(0) + b'\0'
 
 
 def _write_marker(buf: bytearray, m: MarkerSpec, header: bytes) -> None:
-    """One Marker in CDR; ``header`` = its std_msgs/Header."""
-    cdr.pad(buf, 4)
-    buf += header
-    cdr.write_string(buf, m.ns)
-    cdr.pad(buf, 4)
-    buf += _INT3.pack(m.id, m.type, m.action)
+    """One Marker in CDR; ``header`` = its std_msgs/Header, padded to 4 bytes. Every
+    string is padded to 4 bytes too, so only the doubles need the buffer's length for their alignment."""
+    cdr.pad(buf, 4)                # after the previous marker's last bool
+    buf += header + cdr.padded_string(m.ns) + _INT3.pack(m.id, m.type, m.action)
     cdr.pad(buf, 8)
     buf += _POSE_SCALE_COLOR.pack(*m.position, 0.0, 0.0, 0.0, 1.0, *m.scale, *m.rgba, 0, 0, 0)
-    cdr.write_u32(buf, len(m.points))
+    cdr.pad(buf, 4)
+    buf += cdr.U32.pack(len(m.points))
     if m.points:
         cdr.pad(buf, 8)
         buf += struct.pack(f'<{3 * len(m.points)}d', *itertools.chain.from_iterable(m.points))
-    cdr.pad(buf, 4)
-    buf += _BEFORE_TEXT
-    buf += cdr.string(m.text)
-    cdr.pad(buf, 4)
-    buf += _AFTER_TEXT
+    text = cdr.string(m.text)   # not padded_string: its cache would keep every score text ever drawn
+    buf += _BEFORE_TEXT + text + bytes(-len(text) % 4) + _AFTER_TEXT
 
 
 def edge_marker(key: tuple[int, int]) -> tuple[str, int]:
