@@ -24,6 +24,8 @@ from essg_graph.conversions import (
     optical_rotation,
     pose_from_xyz_yaw,
     quaternion_from_matrix,
+    update_from_cdr,
+    update_from_msg,
     xyz_yaw_from_pose,
 )
 from essg_graph.labels import OBJECT_CLASSES, PREDICATES, class_index, predicate_index
@@ -182,6 +184,7 @@ def _same_sample(data: bytes, msg) -> bool:
 @pytest.mark.parametrize('frame_id', ['map', 'odom_ü'])
 def test_the_graph_and_its_updates_written_as_cdr_are_the_messages_rclpy_would_send(frame_id):
     from builtin_interfaces.msg import Time
+    from rclpy.serialization import serialize_message
     from std_msgs.msg import Header
 
     from essg_graph.fusion import GlobalGraphFusion
@@ -211,6 +214,15 @@ def test_the_graph_and_its_updates_written_as_cdr_are_the_messages_rclpy_would_s
         assert result.node_ops
         assert _same_sample(fusion_step_to_cdr(result, stamp=stamp, frame_id=frame_id),
                             fusion_step_to_msg(result, header=Header(stamp=stamp, frame_id=frame_id)))
+        # and read back from bytes (the captioner's raw subscription) as from the message
+        msg = fusion_step_to_msg(result, header=Header(stamp=stamp, frame_id=frame_id))
+        for data in (fusion_step_to_cdr(result, stamp=stamp, frame_id=frame_id), serialize_message(msg)):
+            assert update_from_cdr(data) == update_from_msg(msg)
+        assert [op for op, _, _ in update_from_msg(msg).node_ops] == [int(o.op) for o in result.node_ops]
+    data = fusion_step_to_cdr(result, stamp=stamp, frame_id=frame_id)
+    for bad in (data[:40], data[:-3], b'\x00\x01\x00\x00' + b'\xff' * 40):
+        with pytest.raises(ConversionError):
+            update_from_cdr(bad)
 
 
 def test_a_graph_is_read_from_its_bytes_as_from_the_message():

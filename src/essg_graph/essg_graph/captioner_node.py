@@ -26,8 +26,15 @@ from essg_common.node_runner import run_component
 from essg_common.parameters import declare_params
 from essg_common.qos import LATCHED, UPDATES
 from essg_graph.captioning import Captioner, CaptionError, validate_graph
-from essg_graph.conversions import ConversionError, graph_from_cdr, graph_key_from_cdr, msg_to_node, msg_to_rooms
-from essg_graph.scene_graph import GraphError, Relation, SceneGraph
+from essg_graph.conversions import (
+    ConversionError,
+    GraphUpdate,
+    graph_from_cdr,
+    graph_key_from_cdr,
+    msg_to_rooms,
+    update_from_cdr,
+)
+from essg_graph.scene_graph import GraphError, SceneGraph
 from essg_interfaces.msg import EdgeOperation, NodeOperation, RoomArray, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
@@ -47,32 +54,32 @@ class CaptionerParams(Config):
                                        'was skipped (one message per step)')
 
 
-def apply_update_msg(graph: SceneGraph, msg) -> SceneGraph:
-    """A copy of ``graph`` with the operations of a SceneGraphUpdate message applied.
+def apply_update(graph: SceneGraph, update: GraphUpdate) -> SceneGraph:
+    """A copy of ``graph`` with the operations of a graph update applied (conversions.update_from_cdr /
+    update_from_msg).
 
     Raises ConversionError naming the operation that cannot be applied; ``graph`` is unchanged.
     """
     out = SceneGraph(nodes=dict(graph.nodes), edges=dict(graph.edges), scene=graph.scene,
-                     episode=int(msg.episode), step=int(msg.step))
-    for op in msg.node_operations:
-        if op.op == NodeOperation.REMOVE:
-            out.remove_node(int(op.node.id))
-        elif op.op in _SETS_NODE:
-            out.add_node(msg_to_node(op.node))
+                     episode=update.episode, step=update.step)
+    for op, node, _previous in update.node_ops:
+        if op == NodeOperation.REMOVE:
+            out.remove_node(node.id)
+        elif op in _SETS_NODE:
+            out.add_node(node)
         else:
-            raise ConversionError(f'node operation {op.op} on node {op.node.id} is not ADD/UPDATE/REPLACE/REMOVE')
-    for op in msg.edge_operations:
-        r = op.relation
-        key = (int(r.subject_id), int(r.object_id))
-        if op.op == EdgeOperation.REMOVE:
+            raise ConversionError(f'node operation {op} on node {node.id} is not ADD/UPDATE/REPLACE/REMOVE')
+    for op, rel, _previous in update.edge_ops:
+        key = (rel.subject, rel.object)
+        if op == EdgeOperation.REMOVE:
             out.edges.pop(key, None)
-        elif op.op in _SETS_EDGE:
+        elif op in _SETS_EDGE:
             try:
-                out.add_edge(Relation(key[0], key[1], r.predicate, float(r.score)))
+                out.add_edge(rel)
             except GraphError as exc:
                 raise ConversionError(str(exc)) from None
         else:
-            raise ConversionError(f'edge operation {op.op} on edge {key} is not ADD/UPDATE/REPLACE/REMOVE')
+            raise ConversionError(f'edge operation {op} on edge {key} is not ADD/UPDATE/REPLACE/REMOVE')
     return out
 
 
@@ -94,7 +101,7 @@ class CaptionerNode(Node):
         self.caption_pub = self.create_publisher(String, 'essg/caption', LATCHED)
         # raw: read from its bytes (graph_from_cdr), not built as ~750 rclpy messages per step
         self.create_subscription(SceneGraphMsg, 'essg/global_graph', self.on_graph, LATCHED, raw=True)
-        self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, UPDATES)
+        self.create_subscription(SceneGraphUpdate, 'essg/graph_update', self.on_update, UPDATES, raw=True)
         # a house's floor plan: objects are then introduced per room
         self.floor_plan: tuple[str, list] = ('', NO_ROOMS)
         self.rooms_in_use: list = NO_ROOMS
@@ -126,14 +133,24 @@ class CaptionerNode(Node):
             return
         self._caption(graph)
 
-    def on_update(self, msg) -> None:
-        """Handle an essg/graph_update message: apply it to the last graph and caption the result."""
-        episode, step = int(msg.episode), int(msg.step)
+    def on_update(self, msg: bytes) -> None:
+        """Handle an essg/graph_update message (its bytes, read by update_from_cdr): apply it to the last graph
+        and caption the result."""
+        try:
+            episode, step = graph_key_from_cdr(msg)   # an update begins as a graph does: header, episode, step
+        except EssgError as exc:
+            self.get_logger().error(f'dropped graph update (unreadable): {exc}')
+            return
         if episode == self.episode and step <= self.step:
             return  # the step was captioned from its full graph already
+        try:
+            update = update_from_cdr(msg)
+        except EssgError as exc:
+            self.get_logger().error(f'dropped graph update (episode {episode}, step {step}): {exc}')
+            return
         base = self.graph if episode == self.episode else SceneGraph()
         try:
-            graph = apply_update_msg(base, msg)
+            graph = apply_update(base, update)
             validate_graph(graph)
         except EssgError as exc:
             self.get_logger().error(f'dropped graph update (episode {episode}, step {step}): {exc}')

@@ -786,6 +786,52 @@ def fusion_step_to_cdr(step, *, stamp=None, frame_id: str = '') -> bytes:
     return bytes(buf)
 
 
+@dataclass(frozen=True)
+class GraphUpdate:
+    """A SceneGraphUpdate's content: (op, node, previous label) and (op, relation, previous predicate) per
+    operation (op: NodeOperation / EdgeOperation's ADD, UPDATE, REPLACE, REMOVE)."""
+
+    episode: int
+    step: int
+    node_ops: list[tuple[int, ObjectNode, str]]
+    edge_ops: list[tuple[int, Relation, str]]
+
+
+def update_from_msg(msg: SceneGraphUpdate) -> GraphUpdate:
+    """The GraphUpdate of a SceneGraphUpdate message; ConversionError for a malformed node."""
+    return GraphUpdate(int(msg.episode), int(msg.step),
+                       [(int(o.op), msg_to_node(o.node), o.previous_label) for o in msg.node_operations],
+                       [(int(o.op), Relation(int(o.relation.subject_id), int(o.relation.object_id),
+                                             o.relation.predicate, float(o.relation.score)), o.previous_predicate)
+                        for o in msg.edge_operations])
+
+
+def update_from_cdr(data: bytes) -> GraphUpdate:
+    """The GraphUpdate of a serialised SceneGraphUpdate (a raw subscription's bytes), as update_from_msg gives
+    it for the deserialised message, without an rclpy message per operation. ConversionError when the bytes
+    are not such a message or a node is malformed."""
+    r = _reader(data)
+    try:
+        r.unpack(cdr.STAMP)
+        r.string()                                   # frame id
+        episode, step = r.unpack(_TWO_U32)
+        node_ops = []
+        for _ in range(r.count(37)):
+            (op,) = r.unpack(_U8, 1)
+            node = _read_node(r)
+            node_ops.append((op, node, r.string()))
+        edge_ops = []
+        for _ in range(r.count(22)):
+            (op,) = r.unpack(_U8, 1)
+            subject, obj = r.unpack(_TWO_U32)
+            predicate = r.string()
+            (score,) = r.unpack(_F32)
+            edge_ops.append((op, Relation(subject, obj, predicate, score), r.string()))
+    except (IndexError, struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f'{len(data)} bytes are not a SceneGraphUpdate message: {exc}') from None
+    return GraphUpdate(int(episode), int(step), node_ops, edge_ops)
+
+
 # fusion updates ----------------------------------------------------------------------------------
 def fusion_step_to_msg(step, header=None):
     """A SceneGraphUpdate from an ``essg_graph.fusion.FusionStep`` (its node and edge operations)."""
