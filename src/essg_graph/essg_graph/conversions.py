@@ -253,12 +253,19 @@ def graph_key_from_cdr(data: bytes) -> tuple[int, int]:
     after the CDR encapsulation, the header's stamp and frame id. ConversionError when they are not there."""
     r = _reader(data)
     try:
-        r.unpack(cdr.STAMP)
-        r.string()                                   # frame id
-        episode, step = r.unpack(_TWO_U32)
+        _stamp, _frame_id, episode, step = _read_head(r)
     except (IndexError, struct.error, UnicodeDecodeError) as exc:
         raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
-    return int(episode), int(step)
+    return episode, step
+
+
+def _read_head(r: _CdrReader) -> tuple[tuple[int, int], str, int, int]:
+    """The start of a SceneGraph and of a SceneGraphUpdate: the header's stamp (sec, nanosec) and frame id,
+    then episode and step."""
+    stamp = r.unpack(cdr.STAMP)
+    frame_id = r.string()
+    episode, step = r.unpack(_TWO_U32)
+    return stamp, frame_id, int(episode), int(step)
 
 
 def msg_to_local_graph(msg) -> LocalSceneGraph:
@@ -379,7 +386,7 @@ def matrix_from_quaternion(q) -> np.ndarray:
 
 # the same messages as CDR bytes (essg_common.cdr): what global_graph publishes every step ---------
 _F32, _U8 = struct.Struct('<f'), struct.Struct('<B')
-_BOX, _TWO_U32 = struct.Struct('<6d'), struct.Struct('<2I')
+_TWO_U32 = struct.Struct('<2I')
 # a GSSG's empty DepthView, up to its first double: depth (Image: header 0 '', 0 x 0, encoding '', is_bigendian 0
 # + 2 bytes of padding, step 0, data []), camera_info up to its d [] (header, 0 x 0, distortion_model '');
 # all 4-byte aligned, so the same bytes wherever they start
@@ -584,10 +591,8 @@ def graph_from_cdr(data: bytes) -> SceneGraph:
 
 def _read_graph(r: _CdrReader) -> tuple[SceneGraph, tuple[int, int], str]:
     """A SceneGraph message's graph (header fields, nodes, edges), its stamp (sec, nanosec) and frame id."""
-    stamp = r.unpack(cdr.STAMP)
-    frame_id = r.string()
-    episode, step = r.unpack(_TWO_U32)
-    graph = SceneGraph(scene=r.string(), episode=int(episode), step=int(step))
+    stamp, frame_id, episode, step = _read_head(r)
+    graph = SceneGraph(scene=r.string(), episode=episode, step=step)
     for _ in range(r.count(36)):
         node = _read_node(r)
         graph.nodes[node.id] = node
@@ -612,10 +617,8 @@ def local_graph_head_from_cdr(data: bytes) -> GraphHead:
     """The GraphHead of a serialised SceneGraph message; ConversionError when even that cannot be read."""
     r = _reader(data)
     try:
-        stamp = r.unpack(cdr.STAMP)
-        frame_id = r.string()
-        episode, step = r.unpack(_TWO_U32)
-        return GraphHead(stamp, frame_id, int(episode), int(step), r.string(), cdr.IDENTITY_POSE)
+        stamp, frame_id, episode, step = _read_head(r)
+        return GraphHead(stamp, frame_id, episode, step, r.string(), cdr.IDENTITY_POSE)
     except (IndexError, struct.error, UnicodeDecodeError) as exc:
         raise ConversionError(f'{len(data)} bytes are not a SceneGraph message: {exc}') from None
 
@@ -673,7 +676,7 @@ def _read_view(r: _CdrReader) -> DepthView | None:
     r.unpack(_TWO_U32)
     r.string()
     d = r.count(8)
-    r.unpack(struct.Struct(f'<{d}d'), 8)
+    r.unpack(_array('d', d), 8)
     k = r.unpack(_NINE_DOUBLES, 8)
     r.unpack(_TWENTY_ONE_DOUBLES, 8)                   # r, p
     binning_x, binning_y = r.unpack(_TWO_U32)
@@ -812,9 +815,7 @@ def update_from_cdr(data: bytes) -> GraphUpdate:
     are not such a message or a node is malformed."""
     r = _reader(data)
     try:
-        r.unpack(cdr.STAMP)
-        r.string()                                   # frame id
-        episode, step = r.unpack(_TWO_U32)
+        _stamp, _frame_id, episode, step = _read_head(r)
         node_ops = []
         for _ in range(r.count(37)):
             (op,) = r.unpack(_U8, 1)
@@ -829,7 +830,7 @@ def update_from_cdr(data: bytes) -> GraphUpdate:
             edge_ops.append((op, Relation(subject, obj, predicate, score), r.string()))
     except (IndexError, struct.error, UnicodeDecodeError) as exc:
         raise ConversionError(f'{len(data)} bytes are not a SceneGraphUpdate message: {exc}') from None
-    return GraphUpdate(int(episode), int(step), node_ops, edge_ops)
+    return GraphUpdate(episode, step, node_ops, edge_ops)
 
 
 # fusion updates ----------------------------------------------------------------------------------
