@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from essg_common.files import file_sha256
+from essg_policy.egomap import MAP_SHAPE
 from essg_policy.encoder import VisualEncoder, load_encoder, save_encoder
 from essg_policy.inference import load_inference_encoder, load_inference_policy
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
@@ -20,7 +21,8 @@ SHIPPED_POLICY = 'policy_lssg_gssg_dagger_rl'
 def random_steps(rng: np.random.Generator, steps: int) -> list[dict]:
     return [{'feature': rng.normal(size=128).astype(np.float32) * 3,
              'lssg': rng.random(LSSG_DIM).astype(np.float32), 'gssg': rng.random(GSSG_DIM).astype(np.float32) * 2,
-             'pose': rng.normal(size=4).astype(np.float32), 'prev_action': np.int64(rng.integers(NUM_ACTIONS + 1))}
+             'pose': rng.normal(size=4).astype(np.float32), 'prev_action': np.int64(rng.integers(NUM_ACTIONS + 1)),
+             'map': rng.integers(0, 256, MAP_SHAPE).astype(np.uint8)}
             for _ in range(steps)]
 
 
@@ -31,7 +33,7 @@ def torch_logits(model: PolicyNet, steps: list[dict]) -> np.ndarray:
         return model(batch)[0][0].numpy()
 
 
-@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose'])
+@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map'])
 def test_the_numpy_policy_steps_give_the_torch_networks_logits(variant, tmp_path):
     torch.manual_seed(1)
     model = PolicyNet(PolicyConfig.for_variant(variant)).eval()

@@ -92,3 +92,29 @@ def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes
     assert not any(stop for _, _, stop in got[:-1]) and got[-1][2]
     for before, after in zip(got[:-2], got[1:-1]):
         assert before[0] == 0 or after != before, f'repeated the blocked action {before}: {got}'
+
+
+def test_a_policy_with_the_egocentric_map_acts_on_the_node_s_frames(nodes, probe, tmp_path):
+    """The map is drawn from the obstacle scans, which the node computes from each frame only for a
+    policy that reads them: a map policy (random weights) must get them and act every step."""
+    import torch
+
+    from essg_policy.models import PolicyConfig, PolicyNet, save_policy
+    from essg_policy.policies import LearnedPolicy
+    torch.manual_seed(0)
+    path = save_policy(PolicyNet(PolicyConfig.for_variant('lssg_gssg_map')), tmp_path / 'map_policy.pt', name='map')
+    assert LearnedPolicy.from_checkpoint(path).uses_scan     # so the node computes each frame's scan
+    obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
+    proc = nodes.start('essg_policy', 'policy', param_files=[PARAMS],
+                       params={'policy': str(path.with_suffix('.npz')), 'max_steps': 3, 'min_steps': 0})
+    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=90)
+    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
+    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
+    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    for step in range(3):
+        frames.publish(frame_msg(obs, episode=1, step=step))
+        locals_.publish(graph(1, step))
+        globals_.publish(graph(1, step, n=1 + step))
+        wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
+    assert sorted(a.step for a in actions) == [0, 1, 2] and proc.alive()
+    assert 'cannot act' not in proc.output()

@@ -6,12 +6,13 @@ import pytest
 import torch
 
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
+from essg_policy.egomap import CHANNELS, MAP_SHAPE, SIZE, EgoMap
 from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
 from essg_policy.frontier import FREE, OCCUPIED, UNKNOWN, FrontierExplorer, FrontierParams
 from essg_policy.models import PolicyConfig, PolicyNet
 from essg_policy.observation import PolicyObservation
 from essg_policy.policies import PLAIN, STOP, ActingRules
-from essg_policy.training import discounted_returns
+from essg_policy.training import RLConfig, Sequence_, discounted_returns, gae, reinforce
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, gssg_vector, lssg_vector, pose_vector
 from essg_sim_bridge.actions import (
     FORWARD,
@@ -97,14 +98,15 @@ def test_vectors_count_classes_predicates_and_where_objects_are():
     assert np.allclose(pose_vector((1.0, 0.0, 0), 0.0, (0.0, 0.0, 0), math.pi / 2), [0.0, -0.2, 0.0, -1.0], atol=1e-6)
 
 
-@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose'])
+@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map'])
 def test_model_variants_step_by_step_equals_whole_sequence(variant):
     torch.manual_seed(0)
     model = PolicyNet(PolicyConfig.for_variant(variant)).eval()
     T = 5
     inputs = {'feature': torch.randn(1, T, 128), 'lssg': torch.randn(1, T, LSSG_DIM),
               'gssg': torch.randn(1, T, GSSG_DIM), 'pose': torch.randn(1, T, 4),
-              'prev_action': torch.randint(0, NUM_ACTIONS + 1, (1, T))}
+              'prev_action': torch.randint(0, NUM_ACTIONS + 1, (1, T)),
+              'map': torch.randint(0, 256, (1, T) + MAP_SHAPE, dtype=torch.uint8)}
     with torch.no_grad():
         whole, _ = model(inputs)
         state, steps = None, []
@@ -118,6 +120,76 @@ def test_model_variants_step_by_step_equals_whole_sequence(variant):
 
 def test_discounted_returns_follow_eq_5():
     assert np.allclose(discounted_returns([1.0, 0.0, 2.0], 0.5), [1.5, 1.0, 2.0])
+
+
+def test_gae_spans_one_step_td_errors_to_discounted_returns():
+    rewards, values = [1.0, 0.0, 2.0], np.array([0.5, 1.0, 0.25])
+    assert np.allclose(gae(rewards, np.zeros(3), 0.5, 1.0), discounted_returns(rewards, 0.5))   # no critic
+    deltas = [1.0 + 0.5 * 1.0 - 0.5, 0.0 + 0.5 * 0.25 - 1.0, 2.0 - 0.25]                      # episode ends: V = 0
+    assert np.allclose(gae(rewards, values, 0.5, 0.0), deltas)
+
+
+def _bandit_sampler(rewarded: int, steps: int = 6, episodes: int = 8):
+    """Episodes of random inputs in which only ``rewarded`` earns a reward, actions drawn from the model."""
+    def sample(model, update, pick):
+        rng = np.random.default_rng(update)
+        out = []
+        for _ in range(episodes):
+            inputs = {'feature': rng.normal(size=(steps, 128)).astype(np.float32),
+                      'lssg': rng.random((steps, LSSG_DIM)).astype(np.float32),
+                      'gssg': rng.random((steps, GSSG_DIM)).astype(np.float32),
+                      'pose': np.zeros((steps, 4), np.float32), 'prev_action': np.full(steps, 5, np.int64)}
+            with torch.no_grad():
+                logits, _ = model({k: torch.as_tensor(v)[None] for k, v in inputs.items()})
+            actions = torch.distributions.Categorical(logits=logits[0]).sample().numpy()
+            out.append((Sequence_(inputs, actions.astype(np.int64)), [float(a == rewarded) for a in actions]))
+        return out
+    return sample
+
+
+@pytest.mark.parametrize('algorithm', ['ppo', 'reinforce'])
+def test_reinforcement_makes_the_rewarded_action_likelier(algorithm, tmp_path):
+    torch.manual_seed(0)
+    model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
+    sample = _bandit_sampler(rewarded=7)
+
+    def p_rewarded() -> float:
+        seq, _ = sample(model, 999, None)[0]
+        with torch.no_grad():
+            logits, _ = model({k: torch.as_tensor(v)[None] for k, v in seq.inputs.items()})
+        return float(torch.softmax(logits, -1)[0, :, 7].mean())
+
+    before = p_rewarded()
+    rc = RLConfig(updates=15, algorithm=algorithm, ppo_lr=3e-3, lr=0.05, entropy=0.0)
+    reinforce(model, sample, tmp_path, rc)
+    assert p_rewarded() > 2 * before
+    assert (tmp_path / 'rl_last.pt').is_file() and (tmp_path / 'last.pt').is_file()
+
+
+def _egomap_of(yaw: float, forward: float, left: float) -> np.ndarray:
+    """The map after one step at (1, 2) facing ``yaw``: a wall 2 m away, one node ahead / to the left."""
+    fx, fy = math.cos(yaw), math.sin(yaw)
+    graph = SceneGraph()
+    centre = (1.0 + forward * fx - left * fy, 2.0 + forward * fy + left * fx, 0.5)
+    graph.nodes[1] = ObjectNode(1, 'Chair', Box3D(centre, (0.4, 0.4, 0.8)))
+    K = np.array([[150.0, 0, 150.0], [0, 150.0, 150.0], [0, 0, 1]])
+    return EgoMap().update((1.0, 2.0, 1.5), yaw, np.full(60, 2.0, np.float32), K, 300, graph)
+
+
+def test_the_egocentric_map_turns_with_the_agent():
+    maps = [_egomap_of(h * math.pi / 2, 1.2, 0.7) for h in range(4)]
+    assert maps[0].shape == MAP_SHAPE and maps[0].dtype == np.uint8
+    for m in maps[1:]:
+        assert np.array_equal(m, maps[0])             # the same view in any heading: the map is egocentric
+    occupied, free, objects = maps[0][CHANNELS.index('occupied')], maps[0][CHANNELS.index('free')], \
+        maps[0][CHANNELS.index('objects')]
+    centre = SIZE // 2
+    rows = np.nonzero(occupied)[0]
+    assert rows.min() >= centre + 2 and rows.max() <= centre + 3     # the wall 2 m ahead (0.5 m cells): rows ahead
+    assert free[centre + 1, centre] > 0 and free[centre - 2].sum() == 0   # free ahead, nothing known behind
+    assert np.argwhere(objects).tolist() == [[centre + 2, centre + 1]]   # 1.2 m ahead, 0.7 m to the left
+    far = maps[0][len(CHANNELS) + CHANNELS.index('objects')]
+    assert np.argwhere(far).tolist() == [[centre, centre]]            # 1.5 m cells: the agent's own cell
 
 
 def test_frontier_marks_free_and_occupied_and_stops_when_known():

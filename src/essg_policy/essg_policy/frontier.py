@@ -46,14 +46,13 @@ class FrontierParams:
             raise ValueError(f"traversable must be 'no_obstacle' or 'all_free', got {self.traversable!r}")
 
 
-class FrontierExplorer:
-    """Stateful: feed it each step's pose and scan, get an action index."""
-
-    name = 'frontier'
+class OccupancyGrid:
+    """An occupancy grid of obstacle scans (unknown / free / occupied, ``resolution`` cells, centred on the
+    episode's start) and its frontier cells: what the frontier explorer plans on and the learned policy's
+    egocentric map (essg_policy.egomap) shows."""
 
     def __init__(self, params: FrontierParams = FrontierParams(), scan: ScanParams | None = None):
-        scan = scan or ScanParams()
-        self.p, self.scan_params = params, scan
+        self.p, self.scan_params = params, scan or ScanParams()
         self.reset()
 
     def reset(self, origin: tuple[float, float] = (0.0, 0.0)) -> None:
@@ -61,14 +60,9 @@ class FrontierExplorer:
         n = int(round(self.p.size / self.p.resolution))
         self.grid = np.zeros((n, n), np.uint8)
         self.origin = np.asarray(origin, float) - self.p.size / 2
-        self.blocked: set[tuple[int, int]] = set()
-        self.explored: set[tuple[int, int]] = set()   # frontier targets already reached and looked at
         self._frontier = np.zeros_like(self.grid, bool)
-        self.last: tuple[tuple[int, int], int] | None = None  # (cell, move) of the previous action
-        self.turns = 0
         self._bearings: np.ndarray | None = None
 
-    # occupancy --------------------------------------------------------------------------------
     def _cells(self, xy: np.ndarray) -> np.ndarray:
         return np.floor((xy - self.origin) / self.p.resolution).astype(int)
 
@@ -91,6 +85,48 @@ class FrontierExplorer:
                 hit = self._cells(start + rng * direction)
                 if (hit >= 0).all() and (hit < n).all():
                     self.grid[hit[0], hit[1]] = OCCUPIED
+
+    def _mark_footprint(self, position) -> None:
+        """The agent stands here: the cells under it are free."""
+        n = self.grid.shape[0]
+        lo = np.clip(self._cells(np.asarray(position[:2]) - self.p.agent_radius), 0, n - 1)
+        hi = np.clip(self._cells(np.asarray(position[:2]) + self.p.agent_radius), 0, n - 1)
+        window = self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
+        window[window == UNKNOWN] = FREE
+
+    def _update_frontier_cells(self) -> None:
+        """Occupancy cells that are unknown and touch a known-free cell: the true frontier.
+
+        Unknown space enclosed by obstacles (inside furniture, behind walls) never touches
+        free space, so it never attracts the agent.
+        """
+        free = self.grid == FREE
+        touch = np.zeros_like(free)
+        touch[1:, :] |= free[:-1, :]
+        touch[:-1, :] |= free[1:, :]
+        touch[:, 1:] |= free[:, :-1]
+        touch[:, :-1] |= free[:, 1:]
+        self._frontier = (self.grid == UNKNOWN) & touch
+
+    def observe(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> None:
+        """One step's update: the agent's footprint free, the scan integrated, the frontier recomputed."""
+        self._mark_footprint(position)
+        self.integrate(position, yaw, scan, K, width)
+        self._update_frontier_cells()
+
+
+class FrontierExplorer(OccupancyGrid):
+    """Stateful: feed it each step's pose and scan, get an action index."""
+
+    name = 'frontier'
+
+    def reset(self, origin: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Forget everything: an unknown occupancy grid centred on ``origin`` (x, y in metres)."""
+        super().reset(origin)
+        self.blocked: set[tuple[int, int]] = set()
+        self.explored: set[tuple[int, int]] = set()   # frontier targets already reached and looked at
+        self.last: tuple[tuple[int, int], int] | None = None  # (cell, move) of the previous action
+        self.turns = 0
 
     # planning ---------------------------------------------------------------------------------
     def _agent_cell(self, position) -> tuple[int, int]:
@@ -120,20 +156,6 @@ class FrontierExplorer:
         if not ((centre >= 0).all() and (centre < n).all()) or self.grid[centre[0], centre[1]] != FREE:
             return False
         return not bool((window == OCCUPIED).any())
-
-    def _update_frontier_cells(self) -> None:
-        """Occupancy cells that are unknown and touch a known-free cell: the true frontier.
-
-        Unknown space enclosed by obstacles (inside furniture, behind walls) never touches
-        free space, so it never attracts the agent.
-        """
-        free = self.grid == FREE
-        touch = np.zeros_like(free)
-        touch[1:, :] |= free[:-1, :]
-        touch[:-1, :] |= free[1:, :]
-        touch[:, 1:] |= free[:, :-1]
-        touch[:, :-1] |= free[:, 1:]
-        self._frontier = (self.grid == UNKNOWN) & touch
 
     def is_frontier(self, cell: tuple[int, int]) -> bool:
         """Whether agent grid ``cell`` has unknown space within ``frontier_radius`` and was not explored yet."""
@@ -172,9 +194,7 @@ class FrontierExplorer:
         if self.last is not None and self.last[0] == cell and self.last[1] != 0:
             forward, left = MOVE_OFFSETS[self.last[1]]
             self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
-        self._mark_footprint(position)
-        self.integrate(position, yaw, scan, K, width)
-        self._update_frontier_cells()
+        self.observe(position, yaw, scan, K, width)
         self.turns = self.turns + 1 if self.last is not None and self.last[0] == cell else 0
         rotate = self._turn_to_unknown(cell, heading)
         if rotate and self.turns < 3:      # first look around where we stand
@@ -188,14 +208,6 @@ class FrontierExplorer:
             rotate = _rotation_towards(heading, path[1][0] - cell[0], path[1][1] - cell[1])
         self.last = (cell, move)
         return action_index(move, rotate)
-
-    def _mark_footprint(self, position) -> None:
-        """The agent stands here: the cells under it are free."""
-        n = self.grid.shape[0]
-        lo = np.clip(self._cells(np.asarray(position[:2]) - self.p.agent_radius), 0, n - 1)
-        hi = np.clip(self._cells(np.asarray(position[:2]) + self.p.agent_radius), 0, n - 1)
-        window = self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
-        window[window == UNKNOWN] = FREE
 
     def _turn_to_unknown(self, cell: tuple[int, int], heading: int, min_unknown: int = 12) -> int:
         """+1 / -1 to face the side with the most unknown space nearby; 0 when the view ahead is best."""

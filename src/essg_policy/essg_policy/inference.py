@@ -90,6 +90,25 @@ def _lstm_step(x: np.ndarray, layers: list, state: list | None) -> tuple[np.ndar
     return x, new_state
 
 
+def _conv2d(x: np.ndarray, weight: np.ndarray, bias: np.ndarray, stride: int = 2) -> np.ndarray:
+    """torch's Conv2d (kernel k, padding k // 2, ``stride``) of one (C, H, W) input, by im2col."""
+    k = weight.shape[-1]
+    padded = np.pad(x, ((0, 0), (k // 2, k // 2), (k // 2, k // 2)))
+    cols = np.lib.stride_tricks.sliding_window_view(padded, (k, k), axis=(1, 2))[:, ::stride, ::stride]
+    c, h, w = cols.shape[:3]
+    out = cols.transpose(1, 2, 0, 3, 4).reshape(h * w, c * k * k) @ weight.reshape(len(weight), -1).T + bias
+    return np.ascontiguousarray(out.T.reshape(len(weight), h, w))
+
+
+def _map_features(egomap: np.ndarray, layers: list) -> np.ndarray:
+    """models.map_encoder's forward pass of one (C, H, W) uint8 map."""
+    (w1, b1), (w2, b2), (w3, b3) = layers
+    x = np.asarray(egomap, np.float32) / np.float32(255.0)
+    x = np.maximum(_conv2d(x, w1, b1), 0.0)
+    x = np.maximum(_conv2d(x, w2, b2), 0.0)
+    return np.maximum(x.ravel() @ w3 + b3, 0.0)
+
+
 class NumpyPolicyNet:
     """PolicyNet's forward pass one step at a time: the step's input vectors -> (27,) logits, new state."""
 
@@ -101,6 +120,8 @@ class NumpyPolicyNet:
         self.lssg = _lstm_layers(a, 'lssg_lstm', 1) if config.use_lssg else None
         self.gssg = _lstm_layers(a, 'gssg_lstm', 1) if config.use_gssg else None
         self.pose = (np.ascontiguousarray(a['pose.0.weight'].T), a['pose.0.bias']) if config.use_pose else None
+        self.map = [(a['map_net.0.weight'], a['map_net.0.bias']), (a['map_net.2.weight'], a['map_net.2.bias']),
+                    (np.ascontiguousarray(a['map_net.5.weight'].T), a['map_net.5.bias'])] if config.use_map else None
         self.core = _lstm_layers(a, 'core', 2)
         self.head = [(np.ascontiguousarray(a[f'head.{i}.weight'].T), a[f'head.{i}.bias']) for i in (0, 2)]
 
@@ -117,6 +138,8 @@ class NumpyPolicyNet:
                 parts.append(out)
         if self.pose is not None:
             parts.append(np.maximum(vectors['pose'] @ self.pose[0] + self.pose[1], 0.0))
+        if self.map is not None:
+            parts.append(_map_features(vectors['map'], self.map))
         out, new_state['core'] = _lstm_step(np.concatenate(parts).astype(np.float32), self.core, state.get('core'))
         (w1, b1), (w2, b2) = self.head
         return np.maximum(out @ w1 + b1, 0.0) @ w2 + b2, new_state

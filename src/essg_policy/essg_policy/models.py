@@ -2,7 +2,8 @@
 
 Inputs per step t: the frozen ResNet feature of the RGB frame, the LSSG vector (through an
 LSTM over the LSSG sequence), the GSSG vector (through an LSTM over the GSSG sequence), the
-previous action (an embedding), and for LSTM+Act+Pose the pose vector instead of the graphs.
+previous action (an embedding), and for LSTM+Act+Pose the pose vector instead of the graphs;
+with ``use_map`` (ours v2) the egocentric map (essg_policy.egomap) through a small CNN as well.
 They are concatenated into a two-layer LSTM; an MLP gives logits over the 27 actions.
 """
 from __future__ import annotations
@@ -14,6 +15,7 @@ import torch
 from torch import nn
 
 from essg_common.files import file_sha256
+from essg_policy.egomap import MAP_SHAPE
 from essg_policy.inference import export_policy
 from essg_policy.policy_config import PolicyConfig
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, POSE_DIM
@@ -38,11 +40,20 @@ class PolicyNet(nn.Module):
         if c.use_pose:
             self.pose = nn.Sequential(nn.Linear(POSE_DIM, 32), nn.ReLU())
             width += 32
+        if c.use_map:
+            self.map_net = map_encoder(c.map_hidden)
+            width += c.map_hidden
         self.core = nn.LSTM(width, c.hidden, num_layers=2, batch_first=True)
         self.head = nn.Sequential(nn.Linear(c.hidden, 128), nn.ReLU(), nn.Linear(128, NUM_ACTIONS))
 
     def forward(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
-        """``inputs``: feature (B,T,128), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4)."""
+        """``inputs``: feature (B,T,128), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4),
+        map (B,T,10,16,16) uint8."""
+        out, new_state = self.trunk(inputs, state)
+        return self.head(out), new_state
+
+    def trunk(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
+        """The core LSTM's output (B, T, hidden) before the action head (PPO's critic reads it too)."""
         state = state or {}
         parts = [self.rgb(inputs['feature']), self.action(inputs['prev_action'])]
         new_state = {}
@@ -54,8 +65,20 @@ class PolicyNet(nn.Module):
             parts.append(out)
         if self.config.use_pose:
             parts.append(self.pose(inputs['pose']))
+        if self.config.use_map:
+            maps = inputs['map']
+            flat = maps.reshape((-1,) + MAP_SHAPE).float() / 255.0
+            parts.append(self.map_net(flat).reshape(maps.shape[:-3] + (-1,)))
         out, new_state['core'] = self.core(torch.cat(parts, dim=-1), state.get('core'))
-        return self.head(out), new_state
+        return out, new_state
+
+
+def map_encoder(hidden: int) -> nn.Sequential:
+    """The egocentric map (N, C, 16, 16) -> (N, hidden): two stride-2 convolutions and a linear layer."""
+    channels, size = MAP_SHAPE[0], MAP_SHAPE[1] // 4
+    return nn.Sequential(nn.Conv2d(channels, 16, 3, stride=2, padding=1), nn.ReLU(),
+                         nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(), nn.Flatten(),
+                         nn.Linear(32 * size * size, hidden), nn.ReLU())
 
 
 def save_policy(model: PolicyNet, path: str | Path, *, half: bool = False, **meta) -> Path:

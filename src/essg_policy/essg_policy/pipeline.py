@@ -290,10 +290,12 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
     store.mkdir(parents=True, exist_ok=True)
     for scene in tqdm(scenes, desc='demonstration inputs', unit='scene'):
         path = store / f'{scene}.npz'
-        if not path.is_file():
+        seqs = load_sequences(path) if path.is_file() else []
+        if not seqs or any('map' not in s.inputs for s in seqs):    # none yet, or written before the map
             env = environments([scene], paths, predictor)[0]
-            save_sequences(path, [demo_sequence(env, d) for d in load_demos(paths, [scene])])   # lanes share it
-        out += load_sequences(path)
+            seqs = [demo_sequence(env, d) for d in load_demos(paths, [scene])]
+            save_sequences(path, seqs)   # lanes share it
+        out += seqs
     return out
 
 
@@ -360,18 +362,20 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
 @timed
 def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
-                 seed: int = 0, engine: Engine | None = None, tag: str = '') -> Path:
+                 seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce') -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
     rounds, stage names 'dagger' and 'dagger_rl' (the plain 'il' checkpoint is kept as it is).
     ``tag`` names the DAgger checkpoints instead ('dagger3': policy_<variant>_dagger3[_rl].pt; its rounds
     are the first rounds of every run of the variant, kept once in runs/policy_<variant>/dagger/).
-    ``engine`` plays the DAgger and REINFORCE episodes (here by default, or on Ray).
+    ``engine`` plays the DAgger and REINFORCE episodes (here by default, or on Ray). ``rl_algorithm`` 'ppo':
+    the fine-tune is PPO instead of REINFORCE, stage names ..._ppo / ppo.
     """
     engine = engine or LocalEngine()
     imitated = (tag or 'dagger') if dagger_rounds else 'il'
-    stage = f'{imitated}_rl' if il and rl else (imitated if il else 'rl')
+    rl_name = 'ppo' if rl_algorithm == 'ppo' else 'rl'
+    stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
         return target
@@ -394,7 +398,7 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             model, _ = load_policy(il_out)
         if not rl:
             return il_out
-    rc = RLConfig(updates=rl_updates, seed=seed)
+    rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm)
     best = reinforce(model, rl_sampler(train, paths, engine, rc), run / stage, rc, name=f'{variant}:{stage}',
                      validate=validation_fn(val, paths, engine))
     model, meta = load_policy(best)

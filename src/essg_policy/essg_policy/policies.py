@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from essg_policy.egomap import EgoMap
 from essg_policy.errors import EssgPolicyError
 from essg_policy.frontier import FrontierExplorer
 from essg_policy.inference import NumpyPolicyNet, WeightsError, load_inference_policy
@@ -165,6 +166,7 @@ class LearnedPolicy(Policy):
         self.sample = sample
         self.rules = rules
         self.name = name or net.config.variant
+        self.uses_scan = net.config.use_map      # the map is drawn from the obstacle scans
         self.reset(seed)
 
     @classmethod
@@ -178,16 +180,14 @@ class LearnedPolicy(Policy):
         return cls(net, name=kw.pop('name', None) or net.meta.get('name'), **kw)
 
     def reset(self, seed: int = 0) -> None:
-        """Start a new episode: no recurrent state, no start pose, the sampler seeded with ``seed``."""
+        """Start a new episode: no recurrent state, no start pose or map, the sampler seeded with ``seed``."""
         self.state: dict | None = None
-        self.start: tuple | None = None
+        self.inputs = EpisodeInputs(self.net.config.use_map)
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: PolicyObservation) -> int:
         """The action the network chooses (argmax, or drawn when sampling) after the acting rules."""
-        if self.start is None:
-            self.start = (obs.position, obs.yaw)
-        logits, self.state = self.net.step(observation_vectors(obs, self.start), self.state)
+        logits, self.state = self.net.step(self.inputs(obs), self.state)
         logits = self.rules.mask(logits, obs)
         if self.sample:
             p = np.exp(logits - logits.max())
@@ -206,6 +206,25 @@ def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.nd
         'pose': pose_vector(obs.position, obs.yaw, start[0], start[1]),
         'prev_action': np.int64(obs.last_action),
     }
+
+
+class EpisodeInputs:
+    """The network inputs of an episode's steps: observation_vectors from the episode's start pose, and with
+    ``use_map`` the egocentric map (essg_policy.egomap) it builds along the way. One per episode; acting,
+    demonstrations and training rollouts all use it."""
+
+    def __init__(self, use_map: bool):
+        self.start: tuple | None = None
+        self.egomap = EgoMap() if use_map else None
+
+    def __call__(self, obs: PolicyObservation) -> dict[str, np.ndarray]:
+        """This step's inputs (call once per step, in order: the map integrates each step's scan)."""
+        if self.start is None:
+            self.start = (obs.position, obs.yaw)
+        vectors = observation_vectors(obs, self.start)
+        if self.egomap is not None:
+            vectors['map'] = self.egomap.update(obs.position, obs.yaw, obs.scan, obs.K, obs.width, obs.global_graph)
+        return vectors
 
 
 def heading(yaw: float) -> int:

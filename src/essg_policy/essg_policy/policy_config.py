@@ -12,26 +12,32 @@ class PolicyConfig:
     use_lssg: bool = True
     use_gssg: bool = True
     use_pose: bool = False
+    use_map: bool = False             # the egocentric map (essg_policy.egomap): ours v2 of issue 15
     feature_dim: int = 128            # essg_policy.encoder.FEATURE_DIM
     rgb_hidden: int = 128
     graph_hidden: int = 128
     action_embedding: int = 32
     hidden: int = 256
+    map_hidden: int = 128
 
     @property
     def variant(self) -> str:
-        """The variant name of these inputs: lssg_gssg, lssg, gssg, baseline or lstm_act_pose."""
+        """The variant name of these inputs: lssg_gssg, lssg, gssg, baseline or lstm_act_pose, + _map with the map."""
         if self.use_pose:
-            return 'lstm_act_pose'
-        return {(True, True): 'lssg_gssg', (True, False): 'lssg', (False, True): 'gssg',
-                (False, False): 'baseline'}[(self.use_lssg, self.use_gssg)]
+            name = 'lstm_act_pose'
+        else:
+            name = {(True, True): 'lssg_gssg', (True, False): 'lssg', (False, True): 'gssg',
+                    (False, False): 'baseline'}[(self.use_lssg, self.use_gssg)]
+        return name + ('_map' if self.use_map else '')
 
     @classmethod
     def for_variant(cls, variant: str, **kw) -> PolicyConfig:
-        """The config of a variant name (``kw``: the other fields); raises ValueError for an unknown one."""
+        """The config of a variant name (``kw``: the other fields); raises ValueError for an unknown one.
+        ``<variant>_map``: the variant with the egocentric map as well."""
+        base, use_map = (variant[:-4], True) if variant.endswith('_map') else (variant, False)
         flags = {'lssg_gssg': (True, True, False), 'lssg': (True, False, False), 'gssg': (False, True, False),
                  'baseline': (False, False, False), 'lstm_act_pose': (False, False, True)}
-        if variant not in flags:
-            raise ValueError(f'unknown policy variant {variant!r}; one of {sorted(flags)}')
-        lssg, gssg, pose = flags[variant]
-        return cls(use_lssg=lssg, use_gssg=gssg, use_pose=pose, **kw)
+        if base not in flags:
+            raise ValueError(f'unknown policy variant {variant!r}; one of {sorted(flags)} (each also + _map)')
+        lssg, gssg, pose = flags[base]
+        return cls(use_lssg=lssg, use_gssg=gssg, use_pose=pose, use_map=use_map, **kw)

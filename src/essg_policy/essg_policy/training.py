@@ -24,9 +24,9 @@ from essg_common.files import atomic_path
 from essg_policy.episode import CachedEpisode
 from essg_policy.expert import Demonstration, expert_action
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
-from essg_policy.policies import observation_vectors
+from essg_policy.policies import EpisodeInputs
 
-KEYS = ('feature', 'lssg', 'gssg', 'pose', 'prev_action')
+KEYS = ('feature', 'lssg', 'gssg', 'pose', 'prev_action', 'map')   # 'map': with the egocentric map only
 
 
 @dataclass
@@ -40,7 +40,8 @@ class Sequence_:
 def save_sequences(path: Path, seqs: Sequence[Sequence_]) -> Path:
     """Write sequences as one .npz of plain arrays (steps concatenated, ``lengths`` to split them), atomically."""
     lengths = np.array([len(s.actions) for s in seqs], np.int64)
-    arrays = {f'input_{k}': np.concatenate([s.inputs[k] for s in seqs]) if seqs else np.zeros(0) for k in KEYS}
+    arrays = {f'input_{k}': np.concatenate([s.inputs[k] for s in seqs]) if seqs else np.zeros(0)
+              for k in common_keys(seqs)}
     with atomic_path(path) as tmp:
         np.savez(tmp, lengths=lengths, actions=np.concatenate([s.actions for s in seqs]) if seqs else np.zeros(0),
                  **arrays)
@@ -51,22 +52,28 @@ def load_sequences(path: Path) -> list[Sequence_]:
     """The sequences of save_sequences (np.load without pickles: reading a file runs no code)."""
     with np.load(path, allow_pickle=False) as z:
         bounds = np.concatenate([[0], np.cumsum(z['lengths'])])
-        inputs = {k: z[f'input_{k}'] for k in KEYS}
+        inputs = {k: z[f'input_{k}'] for k in KEYS if f'input_{k}' in z}
         actions = z['actions'].astype(np.int64)
     return [Sequence_({k: v[a:b] for k, v in inputs.items()}, actions[a:b]) for a, b in zip(bounds, bounds[1:])]
 
 
+def common_keys(seqs: Sequence[Sequence_]) -> list[str]:
+    """The input names every one of ``seqs`` has (a demonstration has the map, a map-less model's rollout not)."""
+    return [k for k in KEYS if all(k in s.inputs for s in seqs)]
+
+
 def demo_sequence(env: CachedEpisode, demo: Demonstration) -> Sequence_:
-    """Replay a demonstration through the cached episode and record the inputs of every step."""
+    """Replay a demonstration through the cached episode and record the inputs of every step (the map too:
+    the demonstrations' inputs are computed once for every variant)."""
     obs = env.reset(demo.start)
-    start = (obs.position, obs.yaw)
+    inputs_of = EpisodeInputs(use_map=True)
     steps = []
     for action in demo.actions:
-        steps.append(observation_vectors(obs, start))
+        steps.append(inputs_of(obs))
         obs, _, done = env.step(action)
         if done:
             break
-    inputs = {k: np.stack([s[k] for s in steps]) for k in KEYS}
+    inputs = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
     return Sequence_(inputs, np.asarray(demo.actions[:len(steps)], np.int64))
 
 
@@ -74,7 +81,7 @@ def collate(seqs: Sequence[Sequence_]) -> tuple[dict[str, torch.Tensor], torch.T
     """Pad to the longest sequence; mask (B, T) marks real steps."""
     T = max(len(s.actions) for s in seqs)
     batch = {}
-    for k in KEYS:
+    for k in common_keys(seqs):
         first = seqs[0].inputs[k]
         out = np.zeros((len(seqs), T) + first.shape[1:], first.dtype)
         for i, s in enumerate(seqs):
@@ -237,8 +244,9 @@ def evaluate_imitation(model: PolicyNet, seqs: list[Sequence_], batch: int = 64)
 
 @dataclass
 class RLConfig:
-    """How a policy is trained by REINFORCE (updates, episodes per update, SGD settings, discount,
-    entropy bonus, seed, step budget)."""
+    """How a policy is fine-tuned by reinforcement: REINFORCE (the paper's: SGD with momentum) or PPO
+    (Adam, GAE, a clipped surrogate; issue 15), its updates, episodes per update, discount, entropy
+    bonus, seed and step budget."""
 
     updates: int = 200
     episodes_per_update: int = 16
@@ -248,6 +256,16 @@ class RLConfig:
     entropy: float = 0.01
     seed: int = 0
     max_steps: int = 40
+    algorithm: str = 'reinforce'   # or 'ppo'
+    ppo_lr: float = 1e-4        # Adam; small, for a policy that starts from imitation
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    ppo_epochs: int = 4         # passes over each update's episodes
+    value_coef: float = 0.5
+
+    def __post_init__(self):
+        if self.algorithm not in ('reinforce', 'ppo'):
+            raise ValueError(f"algorithm must be 'reinforce' or 'ppo', got {self.algorithm!r}")
 
 
 def discounted_returns(rewards: Sequence[float], gamma: float) -> np.ndarray:
@@ -271,11 +289,11 @@ def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.G
     """
     model.eval()
     obs = env.reset(start)
-    origin = (obs.position, obs.yaw)
+    inputs_of = EpisodeInputs(model.config.use_map)
     steps, actions, rewards, state, done = [], [], [], None, False
     with torch.no_grad():
         while not done:
-            vec = observation_vectors(obs, origin)
+            vec = inputs_of(obs)
             logits, state = model({k: torch.as_tensor(v)[None, None] for k, v in vec.items()}, state)
             probs = torch.softmax(logits[0, -1], 0)
             action = int(probs.argmax()) if greedy else int(torch.multinomial(probs, 1, generator=generator))
@@ -286,7 +304,7 @@ def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.G
             actions.append(label)
             obs, reward, done = env.step(action)
             rewards.append(reward)
-    inputs = {k: np.stack([s[k] for s in steps]) for k in KEYS}
+    inputs = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
     return Sequence_(inputs, np.asarray(actions, np.int64)), rewards
 
 
@@ -312,9 +330,92 @@ class ExpertLabeler:
 Sampler = Callable[[PolicyNet, int, random.Random], list[tuple[Sequence_, list[float]]]]
 
 
+def gae(rewards: Sequence[float], values: np.ndarray, gamma: float, lam: float) -> np.ndarray:
+    """Generalised advantage estimates (Schulman et al. 2016) of one episode; the value after its last
+    step is 0 (the episode ends there: a stop or the budget)."""
+    out = np.zeros(len(rewards))
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        after = values[t + 1] if t + 1 < len(rewards) else 0.0
+        running = rewards[t] + gamma * after - values[t] + gamma * lam * running
+        out[t] = running
+    return out
+
+
+class Critic(nn.Module):
+    """PPO's state value from the policy's core output, detached: the critic learns beside the imitated
+    policy without changing its features."""
+
+    def __init__(self, hidden: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(hidden, 128), nn.ReLU(), nn.Linear(128, 1))
+
+    def forward(self, core: torch.Tensor) -> torch.Tensor:
+        """(B, T, hidden) -> (B, T) values."""
+        return self.net(core.detach())[..., 0]
+
+
+def _padded(rows: Sequence[np.ndarray], like: torch.Tensor) -> torch.Tensor:
+    out = torch.zeros_like(like)
+    for i, r in enumerate(rows):
+        out[i, :len(r)] = torch.as_tensor(np.asarray(r), dtype=out.dtype)
+    return out
+
+
+def _reinforce_step(model: PolicyNet, seqs: list, rewards: list, rc: RLConfig, optimizer) -> float:
+    """One REINFORCE update (eq. 5's returns, normalised per batch as the baseline, an entropy bonus)."""
+    model.train()
+    batch, actions, mask = collate(seqs)
+    logits, _ = model(batch)
+    log_pi = torch.log_softmax(logits, -1)
+    logp = log_pi.gather(-1, actions[..., None])[..., 0]
+    entropy = -(log_pi.exp() * log_pi).sum(-1)
+    R = _padded([discounted_returns(r, rc.gamma) for r in rewards], logp)
+    flat = R[mask]
+    adv = (R - flat.mean()) / (flat.std() + 1e-8)
+    loss = -((logp * adv + rc.entropy * entropy) * mask).sum() / mask.sum()
+    optimizer.zero_grad()
+    loss.backward()
+    nn.utils.clip_grad_norm_(model.parameters(), 5.0)
+    optimizer.step()
+    return loss.item()
+
+
+def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: RLConfig, optimizer) -> float:
+    """One PPO update: GAE advantages from the critic, then ``ppo_epochs`` passes of the clipped surrogate,
+    the value loss and the entropy bonus over the update's episodes."""
+    batch, actions, mask = collate(seqs)
+    model.eval()
+    with torch.no_grad():
+        core, _ = model.trunk(batch)
+        old_logp = torch.log_softmax(model.head(core), -1).gather(-1, actions[..., None])[..., 0]
+        values = critic(core)
+    adv = _padded([gae(r, values[i, :len(r)].numpy(), rc.gamma, rc.gae_lambda) for i, r in enumerate(rewards)],
+                  old_logp)
+    returns = adv + values
+    flat = adv[mask]
+    adv = (adv - flat.mean()) / (flat.std() + 1e-8)
+    n = mask.sum()
+    model.train()
+    for _ in range(rc.ppo_epochs):
+        core, _ = model.trunk(batch)
+        log_pi = torch.log_softmax(model.head(core), -1)
+        ratio = torch.exp(log_pi.gather(-1, actions[..., None])[..., 0] - old_logp)
+        surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1 - rc.clip, 1 + rc.clip) * adv)
+        entropy = -(log_pi.exp() * log_pi).sum(-1)
+        value_loss = (critic(core) - returns) ** 2
+        loss = (-(surrogate + rc.entropy * entropy) * mask).sum() / n + rc.value_coef * (value_loss * mask).sum() / n
+        optimizer.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(list(model.parameters()) + list(critic.parameters()), 5.0)
+        optimizer.step()
+    return loss.item()
+
+
 def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None = None, name: str = '',
               validate: Callable[[PolicyNet], dict] | None = None, validate_every: int = 25) -> Path:
-    """REINFORCE with the reward of eqs. 2-5 (normalised advantages, an entropy bonus).
+    """Reinforcement fine-tuning with the reward of eqs. 2-5: REINFORCE (normalised advantages, an entropy
+    bonus; the paper's) or PPO (``rc.algorithm``).
 
     ``sample(model, update, rng)`` plays the update's ``rc.episodes_per_update`` episodes with the
     current model (their starts drawn from ``rng``, seeded per update so that a resumed run goes on
@@ -324,37 +425,27 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _seed(rc.seed)
-    optimizer = torch.optim.SGD(model.parameters(), lr=rc.lr, momentum=rc.momentum)
-    done_updates = _resume(out, model, optimizer)
+    if rc.algorithm == 'ppo':
+        critic = Critic(model.config.hidden)
+        learner: nn.Module = nn.ModuleDict({'policy': model, 'critic': critic})
+        optimizer = torch.optim.Adam(learner.parameters(), lr=rc.ppo_lr)
+    else:
+        learner = model
+        optimizer = torch.optim.SGD(model.parameters(), lr=rc.lr, momentum=rc.momentum)
+    done_updates = _resume(out, learner, optimizer)
     curves = Curves(out / 'rl_curves.csv')
     pick = random.Random(rc.seed * 7919 + done_updates)
     best = max((r.get('val_score', -math.inf) for r in curves.rows), default=-math.inf)
     for update in tqdm(range(done_updates, rc.updates), desc=f'RL {name or model.config.variant}',
                        initial=done_updates, total=rc.updates, unit='update'):
-        seqs, returns, totals, lengths = [], [], [], []
-        for seq, rewards in sample(model, update, pick):
-            seqs.append(seq)
-            returns.append(discounted_returns(rewards, rc.gamma))
-            totals.append(sum(rewards))
-            lengths.append(len(rewards))
-        model.train()
-        batch, actions, mask = collate(seqs)
-        logits, _ = model(batch)
-        log_pi = torch.log_softmax(logits, -1)
-        logp = log_pi.gather(-1, actions[..., None])[..., 0]
-        entropy = -(log_pi.exp() * log_pi).sum(-1)
-        R = torch.zeros_like(logp)
-        for i, r in enumerate(returns):
-            R[i, :len(r)] = torch.from_numpy(r).float()
-        flat = R[mask]
-        adv = (R - flat.mean()) / (flat.std() + 1e-8)
-        loss = -((logp * adv + rc.entropy * entropy) * mask).sum() / mask.sum()
-        optimizer.zero_grad()
-        loss.backward()
-        nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        optimizer.step()
-        row = {'update': update + 1, 'return': float(np.mean(totals)), 'steps': float(np.mean(lengths)),
-               'loss': loss.item()}
+        episodes = sample(model, update, pick)
+        seqs, rewards = [seq for seq, _ in episodes], [r for _, r in episodes]
+        if rc.algorithm == 'ppo':
+            loss = _ppo_step(model, critic, seqs, rewards, rc, optimizer)
+        else:
+            loss = _reinforce_step(model, seqs, rewards, rc, optimizer)
+        row = {'update': update + 1, 'return': float(np.mean([sum(r) for r in rewards])),
+               'steps': float(np.mean([len(r) for r in rewards])), 'loss': loss}
         if validate is not None and ((update + 1) % validate_every == 0 or update + 1 == rc.updates):
             row.update(validate(model))
             if row.get('val_score', -math.inf) > best:
@@ -362,9 +453,9 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
                 save_policy(model, out / 'rl_best.pt', name=name or model.config.variant, stage='rl',
                             update=update + 1, **{k: v for k, v in row.items() if k.startswith('val_')})
         curves.add(**{k: row.get(k, math.nan) for k in ('update', 'return', 'steps', 'loss', 'val_score')})
-        _save_state(out, model, optimizer, update + 1)
+        _save_state(out, learner, optimizer, update + 1)
     save_policy(model, out / 'rl_last.pt', name=name or model.config.variant, stage='rl', update=rc.updates)
-    curves.plot('update', ['return', 'steps', 'val_score'], f'REINFORCE: {name or model.config.variant}')
+    curves.plot('update', ['return', 'steps', 'val_score'], f'{rc.algorithm.upper()}: {name or model.config.variant}')
     return out / 'rl_best.pt' if (out / 'rl_best.pt').is_file() else out / 'rl_last.pt'
 
 

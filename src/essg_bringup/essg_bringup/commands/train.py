@@ -8,7 +8,7 @@ from essg_common.engine import add_engine_arguments
 
 HELP = 'train: viewpoint cache, visual encoder, LSSG GCN, demonstrations, policies (IL / RL / IL+RL)'
 STAGES = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'all')
-VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose')
+VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -16,10 +16,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('stage', choices=STAGES, help='which stage (all: every stage in order)')
     parser.add_argument('--data', type=Path, default=Path('data'), help='data directory (default: data/)')
     parser.add_argument('--scenes', nargs='*', help='scenes of the cache/features/edges stages (default: all iTHOR)')
-    parser.add_argument('--variant', choices=VARIANTS, default='lssg_gssg', help='policy inputs (Table 2)')
+    parser.add_argument('--variant', choices=VARIANTS, default='lssg_gssg',
+                        help='policy inputs (Table 2; lssg_gssg_map: with the egocentric map, ours v2)')
     parser.add_argument('--paradigm', choices=('il', 'rl', 'il_rl'), default='il_rl', help='training (Table 3)')
     parser.add_argument('--il-epochs', type=int, default=30)
     parser.add_argument('--rl-updates', type=int, default=150)
+    parser.add_argument('--rl-algorithm', choices=('reinforce', 'ppo'), default='reinforce',
+                        help="policy: the reinforcement fine-tune, the paper's REINFORCE or PPO (Adam, GAE; "
+                             'stages ..._ppo)')
     parser.add_argument('--dagger-rounds', type=int, default=0,
                         help='policy: after behaviour cloning, this many DAgger rounds (stages dagger / dagger_rl)')
     parser.add_argument('--encoder-epochs', type=int, default=3)
@@ -74,4 +78,5 @@ def _stages(args: argparse.Namespace, engine) -> None:
         elif stage == 'policy':
             p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
                            il_epochs=args.il_epochs, rl_updates=args.rl_updates,
-                           dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine)
+                           dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine,
+                           rl_algorithm=args.rl_algorithm)
