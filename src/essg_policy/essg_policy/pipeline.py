@@ -362,7 +362,8 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
 @timed
 def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
-                 seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce') -> Path:
+                 seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce',
+                 rl_step_cost: float = 0.0) -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
@@ -370,11 +371,12 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     ``tag`` names the DAgger checkpoints instead ('dagger3': policy_<variant>_dagger3[_rl].pt; its rounds
     are the first rounds of every run of the variant, kept once in runs/policy_<variant>/dagger/).
     ``engine`` plays the DAgger and REINFORCE episodes (here by default, or on Ray). ``rl_algorithm`` 'ppo':
-    the fine-tune is PPO instead of REINFORCE, stage names ..._ppo / ppo.
+    the fine-tune is PPO instead of REINFORCE, stage names ..._ppo / ppo; ``rl_step_cost`` > 0: each action
+    costs that much more in the fine-tune than the paper's rho (stage name + _c<cost>).
     """
     engine = engine or LocalEngine()
     imitated = (tag or 'dagger') if dagger_rounds else 'il'
-    rl_name = 'ppo' if rl_algorithm == 'ppo' else 'rl'
+    rl_name = ('ppo' if rl_algorithm == 'ppo' else 'rl') + (f'_c{rl_step_cost:g}' if rl_step_cost else '')
     stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
@@ -398,7 +400,7 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             model, _ = load_policy(il_out)
         if not rl:
             return il_out
-    rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm)
+    rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost)
     best = reinforce(model, rl_sampler(train, paths, engine, rc), run / stage, rc, name=f'{variant}:{stage}',
                      validate=validation_fn(val, paths, engine))
     model, meta = load_policy(best)

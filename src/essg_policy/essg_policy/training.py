@@ -262,6 +262,7 @@ class RLConfig:
     clip: float = 0.2
     ppo_epochs: int = 4         # passes over each update's episodes
     value_coef: float = 0.5
+    step_cost: float = 0.0      # charged per action on top of the paper's rho: a price for not stopping
 
     def __post_init__(self):
         if self.algorithm not in ('reinforce', 'ppo'):
@@ -439,7 +440,8 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
     for update in tqdm(range(done_updates, rc.updates), desc=f'RL {name or model.config.variant}',
                        initial=done_updates, total=rc.updates, unit='update'):
         episodes = sample(model, update, pick)
-        seqs, rewards = [seq for seq, _ in episodes], [r for _, r in episodes]
+        seqs = [seq for seq, _ in episodes]
+        rewards = [[x - rc.step_cost for x in r] for _, r in episodes]
         if rc.algorithm == 'ppo':
             loss = _ppo_step(model, critic, seqs, rewards, rc, optimizer)
         else:

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rl-algorithm', choices=('reinforce', 'ppo'), default='reinforce',
                         help="policy: the reinforcement fine-tune, the paper's REINFORCE or PPO (Adam, GAE; "
                              'stages ..._ppo)')
+    parser.add_argument('--rl-step-cost', type=float, default=0.0,
+                        help="policy: charge each action this much more than the paper's rho in the fine-tune "
+                             '(a price for not stopping; stages ..._c<cost>)')
     parser.add_argument('--dagger-rounds', type=int, default=0,
                         help='policy: after behaviour cloning, this many DAgger rounds (stages dagger / dagger_rl)')
     parser.add_argument('--encoder-epochs', type=int, default=3)
@@ -79,4 +82,4 @@ def _stages(args: argparse.Namespace, engine) -> None:
             p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
                            il_epochs=args.il_epochs, rl_updates=args.rl_updates,
                            dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine,
-                           rl_algorithm=args.rl_algorithm)
+                           rl_algorithm=args.rl_algorithm, rl_step_cost=args.rl_step_cost)
