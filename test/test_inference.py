@@ -16,6 +16,7 @@ from essg_policy.vectorize import GSSG_DIM, LSSG_DIM
 from essg_sim_bridge.actions import NUM_ACTIONS
 
 SHIPPED_POLICY = 'policy_lssg_gssg_dagger_rl'
+CANDIDATE_POLICY = 'policy_lssg_gssg_map_dagger_ppo_c0.01'   # ours v2's candidate (docs/policy.md)
 
 
 def random_steps(rng: np.random.Generator, steps: int) -> list[dict]:
@@ -67,8 +68,8 @@ def test_a_stale_policy_export_is_not_used(tmp_path):
 
 def test_the_committed_exports_are_of_the_committed_checkpoints():
     models = default_models_dir()
-    assert load_inference_policy(models / f'{SHIPPED_POLICY}.pt').source_sha256 == \
-        file_sha256(models / f'{SHIPPED_POLICY}.pt')
+    for name in (SHIPPED_POLICY, CANDIDATE_POLICY):
+        assert load_inference_policy(models / f'{name}.pt').source_sha256 == file_sha256(models / f'{name}.pt')
     encoder = load_inference_encoder(models / 'encoder.pt')
     assert encoder.source_sha256 == file_sha256(models / 'encoder.pt')
 

@@ -8,7 +8,7 @@ from essg_common.engine import add_engine_arguments
 
 HELP = 'train: viewpoint cache, visual encoder, LSSG GCN, demonstrations, policies (IL / RL / IL+RL)'
 STAGES = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'all')
-VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map')
+VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map', 'baseline_map')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--data', type=Path, default=Path('data'), help='data directory (default: data/)')
     parser.add_argument('--scenes', nargs='*', help='scenes of the cache/features/edges stages (default: all iTHOR)')
     parser.add_argument('--variant', choices=VARIANTS, default='lssg_gssg',
-                        help='policy inputs (Table 2; lssg_gssg_map: with the egocentric map, ours v2)')
+                        help='policy inputs (Table 2; lssg_gssg_map: with the egocentric map, ours v2; '
+                             'baseline_map: PPO+Map)')
     parser.add_argument('--paradigm', choices=('il', 'rl', 'il_rl'), default='il_rl', help='training (Table 3)')
     parser.add_argument('--il-epochs', type=int, default=30)
     parser.add_argument('--rl-updates', type=int, default=150)
