@@ -64,22 +64,14 @@ class EgoMap:
             grid.reset(origin=tuple(position[:2]))
             self.visited = np.zeros_like(grid.grid, bool)
             self._started = True
-        if scan is not None and K is not None:
-            grid.observe(position, yaw, scan, K, width)
-        else:
-            grid._mark_footprint(position)
-            grid._update_frontier_cells()
-        n = grid.grid.shape[0]
-        radius = self.params.grid.agent_radius                # the footprint: symmetric about the agent
-        lo = np.clip(grid._cells(np.asarray(position[:2], float) - radius), 0, n - 1)
-        hi = np.clip(grid._cells(np.asarray(position[:2], float) + radius), 0, n - 1)
-        self.visited[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1] = True
+        grid.observe(position, yaw, scan, K, width)
+        self.visited[grid.footprint(position)] = True         # symmetric about the agent
         return self.render(position, yaw, graph)
 
     def render(self, position, yaw: float, graph: SceneGraph) -> np.ndarray:
         """The map of the current grid around ``position``, turned to ``yaw`` (MAP_SHAPE) uint8."""
         grid = self.occupancy
-        layers = np.stack([grid.grid == OCCUPIED, grid.grid == FREE, grid._frontier, self.visited])
+        layers = np.stack([grid.grid == OCCUPIED, grid.grid == FREE, grid.frontier, self.visited])
         cell = grid._cells(np.asarray(position[:2], float))
         heading = int(round(yaw / (math.pi / 2))) % 4
         centres = _node_centres(graph) - np.asarray(position[:2], float)

@@ -86,12 +86,16 @@ class OccupancyGrid:
                 if (hit >= 0).all() and (hit < n).all():
                     self.grid[hit[0], hit[1]] = OCCUPIED
 
-    def _mark_footprint(self, position) -> None:
-        """The agent stands here: the cells under it are free."""
+    def footprint(self, position) -> tuple[slice, slice]:
+        """The grid cells under the agent at ``position`` (within ``agent_radius``), clipped to the grid."""
         n = self.grid.shape[0]
         lo = np.clip(self._cells(np.asarray(position[:2]) - self.p.agent_radius), 0, n - 1)
         hi = np.clip(self._cells(np.asarray(position[:2]) + self.p.agent_radius), 0, n - 1)
-        window = self.grid[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1]
+        return slice(lo[0], hi[0] + 1), slice(lo[1], hi[1] + 1)
+
+    def _mark_footprint(self, position) -> None:
+        """The agent stands here: the cells under it are free."""
+        window = self.grid[self.footprint(position)]
         window[window == UNKNOWN] = FREE
 
     def _update_frontier_cells(self) -> None:
@@ -108,10 +112,17 @@ class OccupancyGrid:
         touch[:, :-1] |= free[:, 1:]
         self._frontier = (self.grid == UNKNOWN) & touch
 
-    def observe(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> None:
-        """One step's update: the agent's footprint free, the scan integrated, the frontier recomputed."""
+    @property
+    def frontier(self) -> np.ndarray:
+        """(n, n) bool: the frontier cells of the last ``observe``."""
+        return self._frontier
+
+    def observe(self, position, yaw: float, scan: np.ndarray | None, K: np.ndarray | None, width: int) -> None:
+        """One step's update: the agent's footprint free, the scan integrated (none: the footprint only), the
+        frontier recomputed."""
         self._mark_footprint(position)
-        self.integrate(position, yaw, scan, K, width)
+        if scan is not None and K is not None:
+            self.integrate(position, yaw, scan, K, width)
         self._update_frontier_cells()
 
 

@@ -363,14 +363,18 @@ def _padded(rows: Sequence[np.ndarray], like: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def _action_log_probs(logits: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """log pi(a_t) (B, T) of ``actions`` under ``logits`` (B, T, 27), and the policy's entropy (B, T)."""
+    log_pi = torch.log_softmax(logits, -1)
+    return log_pi.gather(-1, actions[..., None])[..., 0], -(log_pi.exp() * log_pi).sum(-1)
+
+
 def _reinforce_step(model: PolicyNet, seqs: list, rewards: list, rc: RLConfig, optimizer) -> float:
     """One REINFORCE update (eq. 5's returns, normalised per batch as the baseline, an entropy bonus)."""
     model.train()
     batch, actions, mask = collate(seqs)
     logits, _ = model(batch)
-    log_pi = torch.log_softmax(logits, -1)
-    logp = log_pi.gather(-1, actions[..., None])[..., 0]
-    entropy = -(log_pi.exp() * log_pi).sum(-1)
+    logp, entropy = _action_log_probs(logits, actions)
     R = _padded([discounted_returns(r, rc.gamma) for r in rewards], logp)
     flat = R[mask]
     adv = (R - flat.mean()) / (flat.std() + 1e-8)
@@ -389,7 +393,7 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
     model.eval()
     with torch.no_grad():
         core, _ = model.trunk(batch)
-        old_logp = torch.log_softmax(model.head(core), -1).gather(-1, actions[..., None])[..., 0]
+        old_logp, _ = _action_log_probs(model.head(core), actions)
         values = critic(core)
     adv = _padded([gae(r, values[i, :len(r)].numpy(), rc.gamma, rc.gae_lambda) for i, r in enumerate(rewards)],
                   old_logp)
@@ -400,10 +404,9 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
     model.train()
     for _ in range(rc.ppo_epochs):
         core, _ = model.trunk(batch)
-        log_pi = torch.log_softmax(model.head(core), -1)
-        ratio = torch.exp(log_pi.gather(-1, actions[..., None])[..., 0] - old_logp)
+        logp, entropy = _action_log_probs(model.head(core), actions)
+        ratio = torch.exp(logp - old_logp)
         surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1 - rc.clip, 1 + rc.clip) * adv)
-        entropy = -(log_pi.exp() * log_pi).sum(-1)
         value_loss = (critic(core) - returns) ** 2
         loss = (-(surrogate + rc.entropy * entropy) * mask).sum() / n + rc.value_coef * (value_loss * mask).sum() / n
         optimizer.zero_grad()
