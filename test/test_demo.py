@@ -13,7 +13,7 @@ from bagcheck import mcap_messages
 from matplotlib.image import imread
 
 from essg_bringup.bags import read_messages, read_stats, summarize
-from essg_bringup.demo import DemoConfig, DemoError, choose_policy, prepare_out, run_demo
+from essg_bringup.demo import POLICY_FILES, DemoConfig, DemoError, choose_policy, prepare_out, run_demo
 from essg_bringup.episodes import read_episodes
 from essg_bringup.testing import isolated_domain
 
@@ -103,7 +103,7 @@ def test_auto_policy_is_the_trained_model_once_its_checkpoints_exist(tmp_path):
     models = tmp_path / 'models'
     models.mkdir()
     assert choose_policy('auto', models).value == 'frontier'
-    (models / 'policy_lssg_gssg_dagger_rl.pt').write_bytes(b'')
+    (models / POLICY_FILES[0]).write_bytes(b'')             # ours' checkpoint
     chosen = choose_policy('auto', models)
     assert chosen.value == 'frontier' and 'encoder.pt' in chosen.why
     (models / 'encoder.pt').write_bytes(b'')

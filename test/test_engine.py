@@ -7,6 +7,7 @@ episode), each built once here and once on Ray, and compared array by array.
 import json
 import random
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache, write_edges
 from essg_policy.evaluation import evaluate
 from essg_policy.models import PolicyConfig, PolicyNet
+from essg_policy.policies import OURS, policy_checkpoint
 from essg_policy.training import RLConfig
 
 SCENE = 'FloorPlan25'   # the smallest iTHOR kitchen (37 reachable cells)
@@ -50,7 +52,8 @@ def _prepared(root, engine):
     paths.models.mkdir(parents=True, exist_ok=True)
     # the checkpoints with their exports (essg_policy.inference), as essg train leaves them: nothing is
     # converted, and nothing is written to ~/.cache
-    for name in ('encoder.pt', 'encoder.onnx', 'policy_lssg_gssg_dagger_rl.pt', 'policy_lssg_gssg_dagger_rl.npz'):
+    ours = policy_checkpoint(Path(), *OURS)
+    for name in ('encoder.pt', 'encoder.onnx', ours.name, ours.with_suffix('.npz').name):
         shutil.copy(SHIPPED / name, paths.models / name)
     p.stage_features([SCENE], paths)
     write_edges(SceneCache.open(paths.cache, SCENE), make_predictor('gcn'), 'gcn')

@@ -1,6 +1,7 @@
 """Acting without torch: the encoder's ONNX export and the policy's numpy forward pass give torch's outputs."""
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,12 +12,13 @@ from essg_policy.egomap import MAP_SHAPE
 from essg_policy.encoder import VisualEncoder, load_encoder, save_encoder
 from essg_policy.inference import load_inference_encoder, load_inference_policy
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
+from essg_policy.policies import OURS, OURS_V1, policy_checkpoint
 from essg_policy.policy_node import default_models_dir
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM
 from essg_sim_bridge.actions import NUM_ACTIONS
 
-SHIPPED_POLICY = 'policy_lssg_gssg_dagger_rl'
-CANDIDATE_POLICY = 'policy_lssg_gssg_map_dagger_ppo_c0.01'   # ours v2's candidate (docs/policy.md)
+SHIPPED_POLICIES = [policy_checkpoint(Path(), *OURS).stem, policy_checkpoint(Path(), *OURS_V1).stem,
+                    'policy_lssg_gssg_map_dagger_ppo_c0.01']   # ours with a lower step cost (docs/policy.md)
 
 
 def random_steps(rng: np.random.Generator, steps: int) -> list[dict]:
@@ -34,7 +36,8 @@ def torch_logits(model: PolicyNet, steps: list[dict]) -> np.ndarray:
         return model(batch)[0][0].numpy()
 
 
-@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map'])
+@pytest.mark.parametrize('variant', ['lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map',
+                                     'lssg_gssg_map_fact'])
 def test_the_numpy_policy_steps_give_the_torch_networks_logits(variant, tmp_path):
     torch.manual_seed(1)
     model = PolicyNet(PolicyConfig.for_variant(variant)).eval()
@@ -47,6 +50,18 @@ def test_the_numpy_policy_steps_give_the_torch_networks_logits(variant, tmp_path
         out, state = net.step(s, state)
         logits.append(out)
     assert np.allclose(np.stack(logits), torch_logits(model, steps), atol=1e-4)
+
+
+def test_the_factorised_head_is_a_move_distribution_times_a_rotation_distribution():
+    torch.manual_seed(4)
+    model = PolicyNet(PolicyConfig.for_variant('lssg_gssg_map_fact')).eval()
+    assert model.config.variant == 'lssg_gssg_map_fact' and model.head[-1].out_features == 9 + 3
+    with torch.no_grad():
+        joint = torch.softmax(torch.as_tensor(torch_logits(model, random_steps(np.random.default_rng(5), 4))), -1)
+    grid = joint.reshape(4, 9, 3)                       # action index = move * 3 + rotation + 1
+    moves, rotations = grid.sum(-1), grid.sum(-2)
+    assert torch.allclose(grid, moves[:, :, None] * rotations[:, None, :], atol=1e-6)
+    assert not torch.allclose(moves[0], torch.full((9,), 1 / 9), atol=1e-3)   # the heads are not uniform
 
 
 def test_a_stale_policy_export_is_not_used(tmp_path):
@@ -68,7 +83,7 @@ def test_a_stale_policy_export_is_not_used(tmp_path):
 
 def test_the_committed_exports_are_of_the_committed_checkpoints():
     models = default_models_dir()
-    for name in (SHIPPED_POLICY, CANDIDATE_POLICY):
+    for name in SHIPPED_POLICIES:
         assert load_inference_policy(models / f'{name}.pt').source_sha256 == file_sha256(models / f'{name}.pt')
     encoder = load_inference_encoder(models / 'encoder.pt')
     assert encoder.source_sha256 == file_sha256(models / 'encoder.pt')

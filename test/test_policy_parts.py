@@ -147,10 +147,10 @@ def _bandit_sampler(rewarded: int, steps: int = 6, episodes: int = 8):
     return sample
 
 
-@pytest.mark.parametrize('algorithm', ['ppo', 'reinforce'])
-def test_reinforcement_makes_the_rewarded_action_likelier(algorithm, tmp_path):
+@pytest.mark.parametrize(('algorithm', 'factorised'), [('ppo', False), ('reinforce', False), ('ppo', True)])
+def test_reinforcement_makes_the_rewarded_action_likelier(algorithm, factorised, tmp_path):
     torch.manual_seed(0)
-    model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
+    model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16, factorised=factorised))
     sample = _bandit_sampler(rewarded=7)
 
     def p_rewarded() -> float:

@@ -60,14 +60,14 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
 
     assert make_policy('lssg_gssg:dagger', paths.models).name == 'lssg_gssg:dagger'
 
-    table, rollouts = evaluate(['random', 'frontier', 'ours'], [SCENE], paths.cache, paths.models, starts=2,
+    table, rollouts = evaluate(['random', 'frontier', 'ours_v1'], [SCENE], paths.cache, paths.models, starts=2,
                                captions=True)
     rows = table.summary()
-    assert set(rows) == {'random', 'frontier', 'ours', 'traverse'} and rows['ours']['episodes'] == 2
+    assert set(rows) == {'random', 'frontier', 'ours_v1', 'traverse'} and rows['ours_v1']['episodes'] == 2
     assert all(r.steps <= 40 for r in rollouts)
     assert all(r.caption for r in rollouts if r.metrics.tp_node)    # the streaming caption of each episode
     captions = caption_table(rollouts, paths.cache).splitlines()
-    assert [line.split()[0] for line in captions[2:]] == ['random', 'frontier', 'ours']
+    assert [line.split()[0] for line in captions[2:]] == ['random', 'frontier', 'ours_v1']
     assert rows['traverse']['NoS'] == cache.num_viewpoints
     t = traverse(env)
     assert t.metrics.r_node >= max(r.metrics.r_node for r in rollouts) - 1e-9   # nothing sees more than all

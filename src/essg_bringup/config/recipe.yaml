@@ -18,7 +18,12 @@ stages:
   - {name: edges, run: edges, splits: [train, val, test], predictors: [gcn, geometric]}
   - {name: demos, run: demos, splits: [train, val], per_scene: 10}
   # policies: ours, the baselines, the Table 2 inputs and the Table 3 training variants
-  - {name: ours, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
+  # ours (v2): + the egocentric map, 15 epochs of cloning, 5 DAgger rounds, 75 PPO updates with a step cost;
+  # ours_c0.01 the same with a lower step cost (more steps, higher F1; committed beside it)
+  - {name: ours, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
+  - {name: ours_c0.01, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.01}
+  - {name: ours_fact, run: policy, variant: lssg_gssg_map_fact, il: true, rl: false, il_epochs: 15, dagger_rounds: 5}
+  - {name: ours_v1, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
   - {name: ours_dagger3, run: policy, variant: lssg_gssg, tag: dagger3, il: true, rl: true, il_epochs: 30, dagger_rounds: 3, rl_updates: 150}
   - {name: ours_dagger5, run: policy, variant: lssg_gssg, tag: dagger5, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 150}
   - {name: lssg_gssg_il_rl, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
@@ -33,10 +38,12 @@ stages:
   - {name: detector_dataset, run: detector_dataset, splits: [train, val], frames_train: 80, frames_val: 30, size: 300}
   - {name: detector, run: detector, frame_stride: 2, segment_stride: 1, epochs_merge: 15, epochs_class: 8, class_models: 3}
   - {name: detector_nodes, run: detector_nodes, splits: [val, test], predictors: [gcn, geometric]}
-  - {name: verifier, run: verifier, splits: [val], policies: [frontier, ours], starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
+  - {name: verifier, run: verifier, splits: [val], policies: [frontier, ours_v1], min_steps: 35, starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
 
 tables:
-  # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index
+  # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index.
+  # The tables of ours (v2) use the default acting rules (no forced minimum); the rows measured for ours v1
+  # and the policies trained with it use its rules (min_steps: 35, no stop before step 35).
   - name: table1_relcls
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls}
@@ -44,10 +51,18 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
-      LSTM+Act+Pose: lstm_act_pose
-      ours (LSSG+GSSG, IL + DAgger + RL): ours
-      LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
+      ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
+      expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table1_relcls_v1
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      LSTM+Act+Pose: lstm_act_pose
+      'ours v1 (LSSG+GSSG, IL + DAgger + RL), no stop before step 35': ours_v1
+      'ours, no stop before step 35': ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
   - name: table1_relcls_plain
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls, min_steps: 0, repeat_blocked: true, traverse: false}
@@ -55,6 +70,7 @@ tables:
     rows:
       LSTM+Act+Pose, plain argmax: lstm_act_pose
       ours, plain argmax: ours
+      ours v1, plain argmax: ours_v1
   - name: table1_sggen
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: sggen}
@@ -63,17 +79,23 @@ tables:
       Random: random
       Frontier-based: frontier
       fixed path (40 steps): fixed
-      ours (LSSG+GSSG, IL + DAgger + RL): ours
+      ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
       Traverse (oracle): traverse
+  - name: table1_sggen_v1
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
+    rows:
+      'ours v1 (LSSG+GSSG, IL + DAgger + RL), no stop before step 35': ours_v1
   - name: table1_sggen_plain
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: sggen, min_steps: 0, repeat_blocked: true, traverse: false}
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
-      ours, plain argmax: ours
+      ours v1, plain argmax: ours_v1
   - name: table2
     readme: Table 2
-    evaluate: {split: test, starts: 3, detector: relcls, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       baseline (RGB + action): baseline
@@ -82,9 +104,11 @@ tables:
       + LSSG + GSSG: lssg_gssg
       baseline (RGB + action), IL + 5 DAgger rounds: baseline:dagger
       + LSSG + GSSG, IL + 5 DAgger rounds: lssg_gssg:dagger5
+      + LSSG + GSSG + map, IL + 5 DAgger rounds (ours v2 before PPO): lssg_gssg_map:dagger
+      + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table3
     readme: Table 3
-    evaluate: {split: test, starts: 3, detector: relcls, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       IL (behaviour cloning): lssg_gssg:il
@@ -95,7 +119,7 @@ tables:
       IL + DAgger (5 rounds): lssg_gssg:dagger5
       'IL + DAgger (5 rounds) + RL (best of 150 updates: 50)': lssg_gssg:dagger5_rl
       IL + DAgger (8 rounds): lssg_gssg:dagger
-      'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours)': ours
+      'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: captions
     readme: Captions
     evaluate: {split: test, starts: 3, detector: relcls, captions: true, traverse: false}
@@ -103,8 +127,14 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
-      LSTM+Act+Pose: lstm_act_pose
       ours: ours
+  - name: captions_v1
+    readme: Captions
+    evaluate: {split: test, starts: 3, detector: relcls, captions: true, min_steps: 35, traverse: false}
+    columns: {BLEU: 1, object_recall: 2, relation_recall: 3}
+    rows:
+      LSTM+Act+Pose (no stop before step 35): lstm_act_pose
+      ours v1 (no stop before step 35): ours_v1
   - name: budgets
     readme: Budget curves
     evaluate: {split: test, starts: 3, detector: relcls, budgets: [10, 20, 30, 40]}

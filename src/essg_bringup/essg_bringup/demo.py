@@ -47,9 +47,10 @@ from essg_common.share import package_root, share_dir
 from essg_graph.conversions import graph_key_from_cdr
 from essg_interfaces.msg import EpisodeStatus, SceneGraph
 from essg_interfaces.srv import ResetEpisode
+from essg_policy.policies import OURS, policy_checkpoint
 from essg_sim_bridge.scenes import SceneError, load_scene
 
-POLICY_FILES = ('policy_lssg_gssg_dagger_rl.pt', 'encoder.pt')   # 'ours' (essg_policy.policies.OURS)
+POLICY_FILES = (policy_checkpoint(Path(), *OURS).name, 'encoder.pt')   # what 'ours' needs
 # (topic, node) subscriptions that must exist before the episode starts: the lock-step loop ...
 LOOP = [('/essg/frame', 'perception'), ('/essg/frame', 'policy'), ('/essg/local_graph', 'global_graph'),
         ('/essg/local_graph', 'policy'), ('/essg/global_graph', 'policy'), ('/essg/action', 'sim_bridge'),
@@ -122,7 +123,7 @@ def choose_policy(requested: str = 'auto', models: Path | None = None) -> Choice
     models = models or models_dir('essg_policy')
     missing = [name for name in POLICY_FILES if not (models / name).is_file()]
     if not missing:
-        return Choice('ours', f'the trained LSSG+GSSG policy (IL + DAgger + RL) of {models}')
+        return Choice('ours', f'the trained policy (LSSG + GSSG + map, IL + DAgger + PPO) of {models}')
     return Choice('frontier', f'the frontier baseline: no trained policy installed yet '
                               f'({", ".join(missing)} not in {models})')
 

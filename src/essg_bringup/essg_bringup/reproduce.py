@@ -276,7 +276,8 @@ class Reproduction:
         out = stage_policy(s['variant'], sc['train'], sc['val'], self.paths, il=s['il'], rl=s['rl'],
                            il_epochs=s.get('il_epochs', 30), rl_updates=s.get('rl_updates', 150),
                            dagger_rounds=s.get('dagger_rounds', 0), seed=s.get('seed', 0), engine=self.engine,
-                           tag=s.get('tag', ''))
+                           tag=s.get('tag', ''), rl_algorithm=s.get('rl_algorithm', 'reinforce'),
+                           rl_step_cost=s.get('rl_step_cost', 0.0))
         print(f'checkpoint: {out}')
 
     @property
@@ -319,11 +320,13 @@ class Reproduction:
         return self.paths.models / 'node_verifier_segments.npz'
 
     def _run_verifier(self, s: dict) -> None:
+        from essg_policy.policies import ActingRules  # noqa: PLC0415  heavy: numpy
         from essg_policy.verifier_data import collect_samples, fit_on  # noqa: PLC0415  heavy: torch
         scenes = self.recipe.split_scenes(s['splits'])
         samples = collect_samples(self.paths.cache, self.paths.models, scenes, self.paths.root / 'verifier' / 'samples',
-                                  policies=s.get('policies', ['frontier', 'ours']), starts=s.get('starts', 2),
-                                  every=s.get('every', 5), engine=self.engine)
+                                  policies=s.get('policies', ['frontier', 'ours_v1']), starts=s.get('starts', 2),
+                                  every=s.get('every', 5), engine=self.engine,
+                                  rules=ActingRules(s.get('min_steps', 35), avoid_blocked=True))
         fit_on(samples, scenes, l2=s.get('l2', 1.0), traverse_weight=s.get('traverse_weight', 0.2),
                detector='sggen').save(self.verifier_weights)
         print(f'node verifier of {len(samples.labels)} samples: {self.verifier_weights}')

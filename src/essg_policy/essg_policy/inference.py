@@ -20,6 +20,7 @@ import numpy as np
 from essg_common.files import file_sha256, load_export, plain_arrays, read_arrays, write_arrays
 from essg_common.onnx_models import cpu_session, session_metadata
 from essg_policy.policy_config import PolicyConfig
+from essg_sim_bridge.actions import NUM_MOVES
 
 POLICY_FORMAT = 'essg-policy-numpy-1'
 FEATURE_DIM = 128
@@ -142,7 +143,10 @@ class NumpyPolicyNet:
             parts.append(_map_features(vectors['map'], self.map))
         out, new_state['core'] = _lstm_step(np.concatenate(parts).astype(np.float32), self.core, state.get('core'))
         (w1, b1), (w2, b2) = self.head
-        return np.maximum(out @ w1 + b1, 0.0) @ w2 + b2, new_state
+        logits = np.maximum(out @ w1 + b1, 0.0) @ w2 + b2
+        if self.config.factorised:   # move + rotation logits, as PolicyNet.forward
+            logits = (logits[:NUM_MOVES, None] + logits[None, NUM_MOVES:]).ravel()
+        return logits, new_state
 
     @classmethod
     def load(cls, path: str | Path) -> NumpyPolicyNet:

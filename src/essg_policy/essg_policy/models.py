@@ -19,7 +19,7 @@ from essg_policy.egomap import MAP_SHAPE
 from essg_policy.inference import export_policy
 from essg_policy.policy_config import PolicyConfig
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM, POSE_DIM
-from essg_sim_bridge.actions import NUM_ACTIONS
+from essg_sim_bridge.actions import NUM_ACTIONS, NUM_MOVES, NUM_ROTATIONS
 
 
 class PolicyNet(nn.Module):
@@ -44,13 +44,21 @@ class PolicyNet(nn.Module):
             self.map_net = map_encoder(c.map_hidden)
             width += c.map_hidden
         self.core = nn.LSTM(width, c.hidden, num_layers=2, batch_first=True)
-        self.head = nn.Sequential(nn.Linear(c.hidden, 128), nn.ReLU(), nn.Linear(128, NUM_ACTIONS))
+        outputs = NUM_MOVES + NUM_ROTATIONS if c.factorised else NUM_ACTIONS
+        self.head = nn.Sequential(nn.Linear(c.hidden, 128), nn.ReLU(), nn.Linear(128, outputs))
 
     def forward(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
         """``inputs``: feature (B,T,128), prev_action (B,T) long, lssg (B,T,·), gssg (B,T,·), pose (B,T,4),
         map (B,T,10,16,16) uint8."""
         out, new_state = self.trunk(inputs, state)
-        return self.head(out), new_state
+        return self.logits(out), new_state
+
+    def logits(self, core: torch.Tensor) -> torch.Tensor:
+        """The 27 action logits of the core output (B, T, hidden)."""
+        logits = self.head(core)
+        if self.config.factorised:   # move + rotation logits: the joint softmax is the product of the two
+            logits = (logits[..., :NUM_MOVES, None] + logits[..., None, NUM_MOVES:]).flatten(-2)
+        return logits
 
     def trunk(self, inputs: dict[str, torch.Tensor], state: dict | None = None) -> tuple[torch.Tensor, dict]:
         """The core LSTM's output (B, T, hidden) before the action head (PPO's critic reads it too)."""

@@ -149,9 +149,13 @@ class ActingRules:
 
 
 PLAIN = ActingRules()
-# Chosen on the val floorplans (docs/policy.md, "Acting rules"): F1_edge .607 plain, .615 with
-# avoid_blocked alone, .622 / .624 / .627 / .629 / .627 with min_steps 20 / 25 / 30 / 35 / 40 as well.
-DEFAULT_RULES = ActingRules(min_steps=35, avoid_blocked=True)
+# The default: the policy decides when to stop (ours learns it from a step cost in its fine-tune);
+# only a move it was just blocked in is not repeated. docs/policy.md, "Acting rules".
+DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True)
+# The documented option, and the rules of ours v1's tables: no stop before step 35 as well (chosen for v1 on
+# the val floorplans: F1_edge .607 plain, .615 with avoid_blocked alone, .622 / .624 / .627 / .629 / .627
+# with min_steps 20 / 25 / 30 / 35 / 40 as well).
+FORCED_MINIMUM_RULES = ActingRules(min_steps=35, avoid_blocked=True)
 
 
 class LearnedPolicy(Policy):
@@ -232,8 +236,11 @@ def heading(yaw: float) -> int:
     return int(round(yaw / (math.pi / 2))) % 4
 
 
-# 'ours': the shipped policy, LSSG+GSSG inputs, behaviour cloning + DAgger, then REINFORCE
-OURS = ('lssg_gssg', 'dagger_rl')
+# 'ours': the shipped policy (v2), LSSG+GSSG + the egocentric map, behaviour cloning + 5 DAgger rounds, then
+# PPO with a step cost; 'ours_v1' the first one, LSSG+GSSG, behaviour cloning + 8 DAgger rounds + REINFORCE
+OURS = ('lssg_gssg_map', 'dagger_ppo_c0.015')
+OURS_V1 = ('lssg_gssg', 'dagger_rl')
+SHIPPED = {'ours': OURS, 'ours_v1': OURS_V1}   # names for a (variant, stage); 'ours:il' is the variant's il stage
 
 
 def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
@@ -242,7 +249,7 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
 
 
 def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= OURS), <variant>[:<stage>], or a .pt path.
+    """A policy by name: random, frontier, fixed, ours (= OURS), ours_v1, <variant>[:<stage>], or a .pt path.
 
     ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
     """
@@ -255,8 +262,8 @@ def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> 
     if name.endswith(('.pt', '.npz')):
         return LearnedPolicy.from_checkpoint(name, rules=rules)
     variant, _, stage = name.partition(':')
-    if variant == 'ours':
-        variant, stage = OURS[0], stage or OURS[1]
+    if variant in SHIPPED:
+        variant, stage = SHIPPED[variant][0], stage or SHIPPED[variant][1]
     path = policy_checkpoint(models, variant, stage or 'il_rl')
     if not path.is_file():
         raise PolicyError(f'no checkpoint for policy {name!r} at {path}; train it with essg train')

@@ -393,7 +393,7 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
     model.eval()
     with torch.no_grad():
         core, _ = model.trunk(batch)
-        old_logp, _ = _action_log_probs(model.head(core), actions)
+        old_logp, _ = _action_log_probs(model.logits(core), actions)
         values = critic(core)
     adv = _padded([gae(r, values[i, :len(r)].numpy(), rc.gamma, rc.gae_lambda) for i, r in enumerate(rewards)],
                   old_logp)
@@ -404,7 +404,7 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
     model.train()
     for _ in range(rc.ppo_epochs):
         core, _ = model.trunk(batch)
-        logp, entropy = _action_log_probs(model.head(core), actions)
+        logp, entropy = _action_log_probs(model.logits(core), actions)
         ratio = torch.exp(logp - old_logp)
         surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1 - rc.clip, 1 + rc.clip) * adv)
         value_loss = (critic(core) - returns) ** 2

@@ -22,6 +22,7 @@ from essg_graph.fusion import FusionParams
 from essg_graph.node_verifier import NodeVerifier, fit_verifier
 from essg_policy.episode import CachedEpisode, run_episode, start_points
 from essg_policy.evaluation import EpisodeSetting, cached_policy
+from essg_policy.policies import FORCED_MINIMUM_RULES, ActingRules
 from essg_policy.rollouts import num_viewpoints, one_thread, scene_env
 
 SOURCES = ('policy', 'traverse')
@@ -111,13 +112,17 @@ def scene_samples(setting: EpisodeSetting, scene: str, policies: Sequence[str], 
 
 
 def collect_samples(cache_root: Path, models: Path, scenes: Sequence[str], out: Path, *, detector: str = 'sggen',
-                    policies: Sequence[str] = ('frontier', 'ours'), starts: int = 2, seed: int = 0, every: int = 5,
+                    policies: Sequence[str] = ('frontier', 'ours_v1'), starts: int = 2, seed: int = 0, every: int = 5,
                     traverse_points: int = 10, predictor: str = 'gcn', fusion: FusionParams | None = None,
-                    engine: Engine | None = None) -> Samples:
-    """Every scene's samples (``out/<scene>.npz``, kept when present), concatenated."""
+                    rules: ActingRules = FORCED_MINIMUM_RULES, engine: Engine | None = None) -> Samples:
+    """Every scene's samples (``out/<scene>.npz``, kept when present), concatenated.
+
+    The defaults are those of the shipped verifier: its episodes were ours v1's, under v1's acting rules.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    setting = EpisodeSetting(Path(cache_root), Path(models), predictor=predictor, detector=detector, fusion=fusion)
+    setting = EpisodeSetting(Path(cache_root), Path(models), predictor=predictor, detector=detector, fusion=fusion,
+                             rules=rules)
     todo = [(s, policies, starts, seed, every, traverse_points) for s in scenes if not (out / f'{s}.npz').is_file()]
     engine = engine or LocalEngine()
     for (scene, *_), samples in zip(todo, engine.map(scene_samples, todo, shared=setting, desc='verifier samples',

@@ -91,7 +91,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     vf.add_argument('--data', type=Path, default=Path('data'), help='data directory (cache/, models/)')
     vf.add_argument('--scenes', nargs='*', default=None, help='default: the validation floorplans')
     vf.add_argument('--name', default='sggen', help="the cache's detector nodes (nodes_<name>.npz)")
-    vf.add_argument('--policies', nargs='+', default=['frontier', 'ours'])
+    vf.add_argument('--policies', nargs='+', default=['frontier', 'ours_v1'],
+                    help="whose episodes give the samples (default: the shipped verifier's)")
+    vf.add_argument('--min-steps', type=int, default=35,
+                    help="learned policies: no stop before this step (default 35: the shipped verifier's, ours v1's "
+                         'rules)')
     vf.add_argument('--starts', type=int, default=2)
     vf.add_argument('--every', type=int, default=5, help='sample the published nodes every n-th step of an episode')
     vf.add_argument('--samples', type=Path, default=Path('data/verifier/samples'), help='per-scene sample files')
@@ -307,6 +311,7 @@ def _verifier(args) -> int:
     from essg_common.engine import make_engine
     from essg_graph.node_verifier import FEATURES
     from essg_policy.cache import complete_scenes
+    from essg_policy.policies import ActingRules
     from essg_policy.verifier_data import collect_samples, fit_on, held_out_report, scene_folds
     from essg_sim_bridge.scenes import scene_names
     cache = args.data / 'cache'
@@ -316,7 +321,8 @@ def _verifier(args) -> int:
         return 1
     with make_engine(args.ray, args.ray_workers) as engine:
         samples = collect_samples(cache, args.data / 'models', scenes, args.samples, detector=args.name,
-                                  policies=args.policies, starts=args.starts, every=args.every, engine=engine)
+                                  policies=args.policies, starts=args.starts, every=args.every,
+                                  rules=ActingRules(args.min_steps, avoid_blocked=True), engine=engine)
     print(f'{len(samples.labels)} samples of {len(scenes)} scenes, {samples.real.mean():.3f} of them real')
     for k, fold in enumerate(scene_folds(scenes, args.folds) if args.folds > 1 else []):
         model = fit_on(samples, [s for s in scenes if s not in fold], l2=args.l2,

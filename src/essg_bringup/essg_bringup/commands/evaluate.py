@@ -20,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--complete-only', action='store_true',
                         help='--bags: leave out episodes the recording cut short')
     parser.add_argument('--policies', nargs='+', default=['random', 'frontier', 'lstm_act_pose', 'ours'],
-                        help='random, frontier, ours, <variant>[:il|rl|il_rl|dagger|dagger_rl], or checkpoint paths')
+                        help='random, frontier, fixed, expert, ours, ours_v1, <variant>[:<stage>] (stages il, rl, '
+                             'il_rl, dagger, dagger_rl, dagger_ppo_c0.01, ...), or checkpoint paths')
     parser.add_argument('--data', type=Path, default=Path('data'))
     parser.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     parser.add_argument('--scenes', nargs='*', help='instead of --split')
@@ -38,8 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with a node verifier: the smallest probability of a published node (default: "
                              "global_graph's, 0.15)")
     parser.add_argument('--min-steps', type=int,
-                        help='learned policies: a stop before this step is not taken (default 35; 0: the paper\'s '
-                             'plain argmax); see docs/policy.md, "Acting rules"')
+                        help='learned policies: a stop before this step is not taken (default 0: the policy '
+                             'decides; 35: the rules of ours v1\'s tables); see docs/policy.md, "Acting rules"')
     parser.add_argument('--repeat-blocked', action='store_true',
                         help='learned policies: may repeat a move that was just blocked (the paper\'s plain argmax)')
     parser.add_argument('--max-steps', type=int, default=40,

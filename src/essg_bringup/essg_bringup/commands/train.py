@@ -8,7 +8,8 @@ from essg_common.engine import add_engine_arguments
 
 HELP = 'train: viewpoint cache, visual encoder, LSSG GCN, demonstrations, policies (IL / RL / IL+RL)'
 STAGES = ('cache', 'encoder', 'features', 'gcn', 'edges', 'demos', 'policy', 'all')
-VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map', 'baseline_map')
+VARIANTS = ('lssg_gssg', 'lssg', 'gssg', 'baseline', 'lstm_act_pose', 'lssg_gssg_map', 'baseline_map',
+            'lssg_gssg_map_fact')   # _fact: a move head x a rotation head
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
