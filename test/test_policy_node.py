@@ -29,15 +29,20 @@ def graph(episode, step, n=2):
     return graph_to_msg(g)
 
 
+def _policy_topics(probe, timeout: float):
+    """The policy's actions (subscribed once it publishes them) and publishers of its three inputs."""
+    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=timeout)
+    return (actions, probe.publisher('/essg/frame', RGBDFrame, 5),
+            probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE),
+            probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED))
+
+
 def test_policy_acts_once_per_step_and_stops_at_the_budget(nodes, probe):
     obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
     proc = nodes.start('essg_policy', 'policy', param_files=[PARAMS], params={'policy': 'frontier', 'max_steps': 3})
-    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=60)
+    actions, frames, locals_, globals_ = _policy_topics(probe, timeout=60)
     goals = probe.subscribe('/essg/goal', PoseStamped, 10, wait_for_publishers=1)
     stop = probe.subscribe('/essg/stop', Bool, LATCHED, wait_for_publishers=1)
-    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
-    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
-    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
 
     for step in range(4):
         frames.publish(frame_msg(obs, episode=1, step=step))
@@ -77,10 +82,7 @@ def test_the_learned_policy_neither_stops_early_nor_repeats_a_blocked_move(nodes
     obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
     nodes.start('essg_policy', 'policy', param_files=[PARAMS],
                 params={'policy': 'ours', 'max_steps': 7, 'min_steps': 8, 'avoid_blocked': True})
-    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=90)
-    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
-    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
-    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    actions, frames, locals_, globals_ = _policy_topics(probe, timeout=90)
     status = probe.publisher('/essg/episode', EpisodeStatus, LATCHED)
     for step in range(8):   # the same pose every step: whatever the policy moves, it stays (blocked)
         status.publish(EpisodeStatus(episode=1, step=step, state=EpisodeStatus.RUNNING, last_move_blocked=step > 0))
@@ -107,10 +109,7 @@ def test_a_policy_with_the_egocentric_map_acts_on_the_node_s_frames(nodes, probe
     obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
     proc = nodes.start('essg_policy', 'policy', param_files=[PARAMS],
                        params={'policy': str(path.with_suffix('.npz')), 'max_steps': 3, 'min_steps': 0})
-    actions = probe.subscribe('/essg/action', NavAction, RELIABLE, wait_for_publishers=1, timeout=90)
-    frames = probe.publisher('/essg/frame', RGBDFrame, 5)
-    locals_ = probe.publisher('/essg/local_graph', SceneGraphMsg, RELIABLE)
-    globals_ = probe.publisher('/essg/global_graph', SceneGraphMsg, LATCHED)
+    actions, frames, locals_, globals_ = _policy_topics(probe, timeout=90)
     for step in range(3):
         frames.publish(frame_msg(obs, episode=1, step=step))
         locals_.publish(graph(1, step))

@@ -25,6 +25,7 @@ import numpy as np
 
 from essg_graph.scene_graph import SceneGraph
 from essg_policy.frontier import FREE, OCCUPIED, FrontierParams, OccupancyGrid
+from essg_sim_bridge.navigation import heading_of_yaw
 
 CHANNELS = ('occupied', 'free', 'frontier', 'visited', 'objects')
 SIZE = 16                   # map cells across, per scale
@@ -72,8 +73,8 @@ class EgoMap:
         """The map of the current grid around ``position``, turned to ``yaw`` (MAP_SHAPE) uint8."""
         grid = self.occupancy
         layers = np.stack([grid.grid == OCCUPIED, grid.grid == FREE, grid.frontier, self.visited])
-        cell = grid._cells(np.asarray(position[:2], float))
-        heading = int(round(yaw / (math.pi / 2))) % 4
+        cell = grid.cell_of(position)
+        heading = heading_of_yaw(yaw)
         centres = _node_centres(graph) - np.asarray(position[:2], float)
         out = np.empty(MAP_SHAPE, np.float32)
         for k, (factor, scale) in enumerate(zip(self._factors, SCALES)):

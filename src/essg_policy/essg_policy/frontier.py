@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from essg_policy.scan import ScanParams, bin_bearings
+from essg_sim_bridge.navigation import heading_of_yaw
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 # agent-frame (forward, left) offsets of the 9 moves, NavAction order
@@ -85,6 +86,10 @@ class OccupancyGrid:
                 hit = self._cells(start + rng * direction)
                 if (hit >= 0).all() and (hit < n).all():
                     self.grid[hit[0], hit[1]] = OCCUPIED
+
+    def cell_of(self, position) -> np.ndarray:
+        """The (2,) grid cell of ``position`` (x, y in metres; may lie outside the grid)."""
+        return self._cells(np.asarray(position[:2], float))
 
     def footprint(self, position) -> tuple[slice, slice]:
         """The grid cells under the agent at ``position`` (within ``agent_radius``), clipped to the grid."""
@@ -201,7 +206,7 @@ class FrontierExplorer(OccupancyGrid):
     def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> int:
         """The next action for the pose and scan of this step (the stop when no frontier is reachable)."""
         cell = self._agent_cell(position)
-        heading = int(round(yaw / (math.pi / 2))) % 4
+        heading = heading_of_yaw(yaw)
         if self.last is not None and self.last[0] == cell and self.last[1] != 0:
             forward, left = MOVE_OFFSETS[self.last[1]]
             self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
@@ -235,7 +240,7 @@ class FrontierExplorer(OccupancyGrid):
 
 
 def _offset_cell(cell, yaw: float, forward: int, left: int) -> tuple[int, int]:
-    heading = int(round(yaw / (math.pi / 2))) % 4
+    heading = heading_of_yaw(yaw)
     fx, fy = ((1, 0), (0, 1), (-1, 0), (0, -1))[heading]
     return cell[0] + forward * fx - left * fy, cell[1] + forward * fy + left * fx
 
