@@ -102,8 +102,8 @@ def test_a_local_ray_with_two_workers_gives_what_one_process_gives(tmp_path):
     assert len(d_here) == 4 and len(rl_here) == 4
     for x, y in zip(d_here, d_ray):
         assert np.array_equal(x.actions, y.actions) and all(np.array_equal(x.inputs[k], y.inputs[k]) for k in x.inputs)
-    for (sx, rx), (sy, ry) in zip(rl_here, rl_ray):
-        assert np.array_equal(sx.actions, sy.actions) and rx == ry
+    for (sx, rx, bx), (sy, ry, by) in zip(rl_here, rl_ray):
+        assert np.array_equal(sx.actions, sy.actions) and rx == ry and bx == by == 40   # a room's budget
     assert t_here == t_ray and set(t_here) == {'random', 'frontier', 'ours', 'expert', 'traverse'}
     assert r_here == r_ray and len(r_here) == 12
     # the budgets cut the episode: at most that many steps, and never more than the whole episode's graph

@@ -144,3 +144,15 @@ def test_no_ground_truth_relation_through_a_wall(generated):
     assert graph.edges and not any(crosses_any(walls, np.asarray(graph.nodes[s].box.center[:2]),
                                                np.asarray(graph.nodes[o].box.center[:2])) for s, o in graph.edges)
     assert floor_walls(load_scene('FloorPlan26')) is None              # one iTHOR room: nothing to cross
+
+
+def test_house_demonstrations_get_the_house_budget(generated, tmp_path):
+    """Training's episodes in a house run to HOUSE_STEPS, not to a room's 40 (essg train policy --houses)."""
+    from essg_policy import pipeline as p
+    from essg_policy.rollouts import HOUSE_STEPS, ROOM_STEPS, scene_budget
+    assert (scene_budget(NAME), scene_budget('FloorPlan26')) == (HOUSE_STEPS, ROOM_STEPS)
+    paths = p.Paths(tmp_path)
+    p.stage_cache([NAME], paths, width=48, height=48)
+    p.stage_demos([NAME], paths, per_scene=3)
+    lengths = [len(d.actions) for d in p.load_demos(paths, [NAME])]
+    assert len(lengths) == 3 and max(lengths) > ROOM_STEPS and max(lengths) <= HOUSE_STEPS, lengths

@@ -12,12 +12,13 @@ from essg_policy.egomap import MAP_SHAPE
 from essg_policy.encoder import VisualEncoder, load_encoder, save_encoder
 from essg_policy.inference import load_inference_encoder, load_inference_policy
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
-from essg_policy.policies import OURS, OURS_V1, policy_checkpoint
+from essg_policy.policies import OURS, OURS_HOUSES, OURS_V1, policy_checkpoint
 from essg_policy.policy_node import default_models_dir
 from essg_policy.vectorize import GSSG_DIM, LSSG_DIM
 from essg_sim_bridge.actions import NUM_ACTIONS
 
 SHIPPED_POLICIES = [policy_checkpoint(Path(), *OURS).stem, policy_checkpoint(Path(), *OURS_V1).stem,
+                    policy_checkpoint(Path(), *OURS_HOUSES).stem,
                     'policy_lssg_gssg_map_dagger_ppo_c0.01']   # ours with a lower step cost (docs/policy.md)
 
 

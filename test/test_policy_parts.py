@@ -43,6 +43,38 @@ def test_waypoint_is_the_closest_viewpoint_with_unseen_objects():
     assert bfs(corridor(), 5, reverse=True).tolist() == [5, 4, 3, 2, 1, 0]
 
 
+def queue_bfs(transitions, source, reverse=False):
+    """The textbook breadth-first search, for reference."""
+    from collections import deque
+    n = len(transitions)
+    edges = [[] for _ in range(n)]
+    for v in range(n):
+        for w in transitions[v].tolist():
+            if w != v:
+                (edges[w].append(v) if reverse else edges[v].append(w))
+    dist, queue = [-1] * n, deque([source])
+    dist[source] = 0
+    while queue:
+        v = queue.popleft()
+        for w in edges[v]:
+            if dist[w] < 0:
+                dist[w] = dist[v] + 1
+                queue.append(w)
+    return dist
+
+
+def test_bfs_gives_the_distances_of_a_queue_search_both_ways():
+    rng = np.random.default_rng(0)
+    for n in (1, 7, 60, 300):
+        t = rng.integers(0, n, size=(n, 27))
+        stay = rng.random((n, 27)) < 0.7          # most moves are blocked; some viewpoints reach nothing
+        t[stay] = np.repeat(np.arange(n)[:, None], 27, axis=1)[stay]
+        t[: n // 5] = np.arange(n // 5)[:, None]
+        for source in rng.integers(0, n, 4).tolist():
+            for reverse in (False, True):
+                assert bfs(t, source, reverse).tolist() == queue_bfs(t, source, reverse)
+
+
 def test_beam_search_prefers_the_path_that_sees_more():
     # two 2-step routes 0 -> 3: via 1 (sees x) or via 2 (sees nothing)
     t = np.tile(np.arange(4)[:, None], (1, 27))
@@ -164,6 +196,24 @@ def test_reinforcement_makes_the_rewarded_action_likelier(algorithm, factorised,
     reinforce(model, sample, tmp_path, rc)
     assert p_rewarded() > 2 * before
     assert (tmp_path / 'rl_last.pt').is_file() and (tmp_path / 'last.pt').is_file()
+
+
+def test_the_step_cost_scaled_to_the_budget_charges_a_long_episode_less_per_action(tmp_path):
+    model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
+    bandit = _bandit_sampler(rewarded=-1, steps=5, episodes=2)     # no reward: the return is the cost alone
+
+    def returns(budget: int | None, step_cost_budget: int) -> float:
+        def sample(m, update, pick):
+            return [(seq, rewards) if budget is None else (seq, rewards, budget)
+                    for seq, rewards in bandit(m, update, pick)]
+        out = tmp_path / f'{budget}_{step_cost_budget}'
+        reinforce(model, sample, out, RLConfig(updates=1, step_cost=0.01, step_cost_budget=step_cost_budget,
+                                               lr=0.0))
+        return float((out / 'rl_curves.csv').read_text().splitlines()[1].split(',')[1])
+
+    assert returns(40, 40) == pytest.approx(-0.05)                  # a room: 5 actions at the full cost
+    assert returns(200, 40) == pytest.approx(-0.01)                 # a house's budget: a fifth per action
+    assert returns(200, 0) == returns(None, 40) == pytest.approx(-0.05)   # unscaled, or no budget given
 
 
 def _egomap_of(yaw: float, forward: float, left: float) -> np.ndarray:

@@ -14,7 +14,6 @@ viewpoint shows anything new, or when the step budget is spent.
 """
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -36,25 +35,49 @@ class Demonstration:
 
 
 def bfs(transitions: np.ndarray, source: int, reverse: bool = False) -> np.ndarray:
-    """Steps from ``source`` to every viewpoint (to ``source`` when ``reverse``); -1 = unreachable."""
-    n = len(transitions)
-    if reverse:
-        preds: list[list[int]] = [[] for _ in range(n)]
-        for v in range(n):
-            for w in set(transitions[v].tolist()):
-                if w != v:
-                    preds[w].append(v)
-    dist = np.full(n, -1, np.int64)
+    """Steps from ``source`` to every viewpoint (to ``source`` when ``reverse``); -1 = unreachable.
+
+    Level by level in numpy (a house has thousands of viewpoints and the expert asks for two of these
+    per step); the distances are those of a plain queue-based search.
+    """
+    dist = np.full(len(transitions), -1, np.int64)
     dist[source] = 0
-    queue = deque([source])
-    while queue:
-        v = queue.popleft()
-        nexts = preds[v] if reverse else set(transitions[v].tolist())
-        for w in nexts:
-            if dist[w] < 0:
-                dist[w] = dist[v] + 1
-                queue.append(w)
+    frontier = np.array([source], np.int64)
+    ptr, preds = _predecessors(transitions) if reverse else (None, None)
+    level = 0
+    while len(frontier):
+        level += 1
+        if reverse:
+            counts = ptr[frontier + 1] - ptr[frontier]
+            offsets = np.repeat(ptr[frontier] - np.cumsum(counts) + counts, counts)
+            reached = preds[offsets + np.arange(int(counts.sum()))]
+        else:
+            reached = transitions[frontier].ravel()
+        frontier = np.unique(reached[dist[reached] < 0])
+        dist[frontier] = level
     return dist
+
+
+_PREDECESSORS: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _predecessors(transitions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reverse graph as (ptr, preds): the viewpoints one action before w are preds[ptr[w]:ptr[w + 1]]
+    (kept for the last few transition arrays: the entry holds its array, so its id stays its own)."""
+    entry = _PREDECESSORS.get(id(transitions))
+    if entry is None or entry[0] is not transitions:
+        n, actions = transitions.shape
+        src = np.repeat(np.arange(n, dtype=np.int64), actions)
+        dst = np.asarray(transitions, np.int64).ravel()
+        moved = dst != src
+        order = np.argsort(dst[moved], kind='stable')
+        ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(dst[moved], minlength=n), out=ptr[1:])
+        entry = (transitions, ptr, src[moved][order])
+        if len(_PREDECESSORS) >= 8:
+            _PREDECESSORS.pop(next(iter(_PREDECESSORS)))
+        _PREDECESSORS[id(transitions)] = entry
+    return entry[1], entry[2]
 
 
 def next_waypoint(transitions: np.ndarray, visible: Sequence[frozenset], current: int,

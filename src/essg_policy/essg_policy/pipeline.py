@@ -35,17 +35,20 @@ from essg_perception.train_gcn import GCNTrainConfig, predict_classes, score_pre
 from essg_policy.cache import SceneCache, build_scene, read_scene_files, write_edges, write_scene_files
 from essg_policy.encoder import save_encoder
 from essg_policy.episode import CachedEpisode, start_points, start_viewpoints
+from essg_policy.errors import EssgPolicyError
 from essg_policy.expert import Demonstration, expert_demonstration
 from essg_policy.inference import load_inference_encoder
 from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
 from essg_policy.policies import policy_checkpoint
 from essg_policy.rollouts import (
     MIN_PIXELS,
+    ROOM_STEPS,
     PolicyWeights,
     dagger_episode,
     episode_seed,
     num_viewpoints,
     policy_episode,
+    scene_budget,
     visible_sets,
 )
 from essg_policy.train_encoder import train_encoder
@@ -59,7 +62,10 @@ from essg_policy.training import (
     save_sequences,
 )
 from essg_sim_bridge.backend import SimConfig
+from essg_sim_bridge.houses import house_names
 from essg_sim_bridge.simulator import EmbeddedSimulator
+
+VAL_HOUSES = 5   # the validation houses a policy trained with houses is validated on (House_val_0 .. 4)
 
 
 @dataclass
@@ -261,7 +267,7 @@ def stage_demos(scenes: Sequence[str], paths: Paths, per_scene: int = 10, seed: 
             continue
         c = SceneCache.open(paths.cache, s)
         starts = start_viewpoints(c, per_scene, seed + hash_scene(s))
-        done[s] = [d.__dict__ for d in scene_demos(c, starts)]
+        done[s] = [d.__dict__ for d in scene_demos(c, starts, scene_budget(s))]
         out.write_text(json.dumps(done))
     return out
 
@@ -279,8 +285,9 @@ def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
 
 # policies ---------------------------------------------------------------------------------------------
 def environments(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn'):
-    """One CachedEpisode per scene of ``scenes``, with the local edges of ``predictor``."""
-    return [CachedEpisode(SceneCache.open(paths.cache, s), predictor=predictor) for s in scenes]
+    """One CachedEpisode per scene of ``scenes``, with the local edges of ``predictor`` and the scene's budget."""
+    return [CachedEpisode(SceneCache.open(paths.cache, s), predictor=predictor, max_steps=scene_budget(s))
+            for s in scenes]
 
 
 def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') -> list:
@@ -301,7 +308,7 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
 
 def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_per_scene: int = 2, seed: int = 1):
     """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end."""
-    plan = [(paths.cache, scene, start, 0, True) for scene in scenes
+    plan = [(paths.cache, scene, start, 0, True, scene_budget(scene)) for scene in scenes
             for start in start_points(num_viewpoints(paths.cache, scene), starts_per_scene, seed)]
 
     def validate(model) -> dict:
@@ -312,7 +319,8 @@ def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_pe
 
 
 def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig):
-    """REINFORCE's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode."""
+    """The fine-tune's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode;
+    each as (inputs and actions, rewards, its step budget)."""
     counts = [num_viewpoints(paths.cache, s) for s in scenes]
 
     def sample(model, update: int, pick) -> list:
@@ -320,9 +328,9 @@ def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig
         for j in range(rc.episodes_per_update):
             i = pick.randrange(len(scenes))
             tasks.append((paths.cache, scenes[i], pick.randrange(counts[i]), episode_seed(rc.seed, update, j),
-                          False, rc.max_steps))
-        return [(r.sequence, r.rewards) for r in engine.map(policy_episode, tasks, shared=PolicyWeights.of(model),
-                                                             progress=False)]
+                          False, scene_budget(scenes[i], rc.max_steps)))
+        results = engine.map(policy_episode, tasks, shared=PolicyWeights.of(model), progress=False)
+        return [(r.sequence, r.rewards, task[-1]) for r, task in zip(results, tasks)]
     return sample
 
 
@@ -343,14 +351,16 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
 
 
 def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, model, *, rounds: int,
-           starts_per_scene: int = 5, epochs: int = 5, seed: int = 0, engine: Engine | None = None):
+           starts_per_scene: int = 5, epochs: int = 5, seed: int = 0, engine: Engine | None = None,
+           run: Path | None = None):
     """Imitation with DAgger (Ross et al. 2011) after behaviour cloning: each round rolls the
     current model out on the training floorplans, labels every visited state with the expert's
     action (the expert is defined for any state, §5.2.1), adds those episodes to the
     demonstrations and continues eq. 1's training. Returns the last round's best model."""
     demos, val_seqs, extra = demo_sequences(train, paths), demo_sequences(val, paths), []
+    run = run or paths.runs / f'policy_{variant}'
     for r in range(rounds):
-        out = paths.runs / f'policy_{variant}' / 'dagger' / f'round{r + 1}'
+        out = run / 'dagger' / f'round{r + 1}'
         extra += dagger_sequences(model, train, paths, out / 'sequences.npz', starts_per_scene=starts_per_scene,
                                   beta=0.5 ** (r + 1), seed=seed * 1000 + r, engine=engine)
         best = imitation(demos + extra, val_seqs, model.config, out, TrainConfig(epochs=epochs, seed=seed + r),
@@ -363,7 +373,8 @@ def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths,
 def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, *, il: bool = True,
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
                  seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce',
-                 rl_step_cost: float = 0.0) -> Path:
+                 rl_step_cost: float = 0.0, houses: int = 0, val_houses: int = VAL_HOUSES,
+                 init: Path | None = None, rl_cost_per_budget: bool = False) -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
@@ -372,35 +383,53 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     are the first rounds of every run of the variant, kept once in runs/policy_<variant>/dagger/).
     ``engine`` plays the DAgger and REINFORCE episodes (here by default, or on Ray). ``rl_algorithm`` 'ppo':
     the fine-tune is PPO instead of REINFORCE, stage names ..._ppo / ppo; ``rl_step_cost`` > 0: each action
-    costs that much more in the fine-tune than the paper's rho (stage name + _c<cost>).
+    costs that much more in the fine-tune than the paper's rho (stage name + _c<cost>); ``rl_cost_per_budget``:
+    that cost x ROOM_STEPS / the episode's budget (a house's action costs a fifth; + _per40). ``houses`` > 0: the
+    training scenes also hold House_train_0 .. <houses - 1> and the validation scenes the ``val_houses`` first
+    validation houses, each episode with its scene's budget (scene_budget); every stage name, the plain
+    cloning's included, gets _h<houses> (il_h10, dagger_h10_ppo_c0.015) and its runs are kept apart.
+    ``init``: a trained checkpoint of the variant that DAgger starts from instead of behaviour cloning (name
+    the run with ``tag``; its rounds are kept in runs/policy_<variant>[_h<houses>]/from_<checkpoint>/).
     """
     engine = engine or LocalEngine()
-    imitated = (tag or 'dagger') if dagger_rounds else 'il'
+    suffix = f'_h{houses}' if houses else ''
+    if houses:
+        train, val = [*train, *house_names('train', houses)], [*val, *house_names('val', val_houses)]
+        stage_demos([*train, *val], paths, seed=seed)   # the houses' demonstrations (the rooms' are kept)
+    imitated = (tag or 'dagger') + suffix if dagger_rounds else 'il' + suffix
     rl_name = ('ppo' if rl_algorithm == 'ppo' else 'rl') + (f'_c{rl_step_cost:g}' if rl_step_cost else '')
-    stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name)
+    if rl_step_cost and rl_cost_per_budget:
+        rl_name += f'_per{ROOM_STEPS}'
+    stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name + suffix)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
         return target
     config = PolicyConfig.for_variant(variant)
-    run = paths.runs / f'policy_{variant}'
+    run = paths.runs / f'policy_{variant}{suffix}'
     model = PolicyNet(config)
+    if init is not None:   # DAgger continues from a trained policy instead of a cloning run
+        if not Path(init).is_file():
+            raise EssgPolicyError(f'no policy checkpoint at {init} to start DAgger from')
+        run = run / f'from_{Path(init).stem}'
     if il:
-        il_out = policy_checkpoint(paths.models, variant, 'il')
+        il_out = Path(init) if init is not None else policy_checkpoint(paths.models, variant, 'il' + suffix)
         if not il_out.is_file():
             best = imitation(demo_sequences(train, paths), demo_sequences(val, paths), config, run / 'il',
-                             TrainConfig(epochs=il_epochs, seed=seed), name=f'{variant}:il')
+                             TrainConfig(epochs=il_epochs, seed=seed), name=f'{variant}:il{suffix}')
             model, meta = load_policy(best)
-            save_policy(model, il_out, **{**meta, 'name': f'{variant}:il'})
+            save_policy(model, il_out, **{**meta, 'name': f'{variant}:il{suffix}'})
         model, _ = load_policy(il_out)
         if dagger_rounds:
             il_out = policy_checkpoint(paths.models, variant, imitated)
             if not il_out.is_file():
-                model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed, engine=engine)
+                model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed, engine=engine,
+                               run=run)
                 save_policy(model, il_out, name=f'{variant}:{imitated}', stage=imitated, rounds=dagger_rounds)
             model, _ = load_policy(il_out)
         if not rl:
             return il_out
-    rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost)
+    rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost,
+                  step_cost_budget=ROOM_STEPS if rl_cost_per_budget else 0)
     best = reinforce(model, rl_sampler(train, paths, engine, rc), run / stage, rc, name=f'{variant}:{stage}',
                      validate=validation_fn(val, paths, engine))
     model, meta = load_policy(best)

@@ -237,10 +237,13 @@ def heading(yaw: float) -> int:
 
 
 # 'ours': the shipped policy (v2), LSSG+GSSG + the egocentric map, behaviour cloning + 5 DAgger rounds, then
-# PPO with a step cost; 'ours_v1' the first one, LSSG+GSSG, behaviour cloning + 8 DAgger rounds + REINFORCE
+# PPO with a step cost; 'ours_v1' the first one, LSSG+GSSG, behaviour cloning + 8 DAgger rounds + REINFORCE;
+# 'ours_houses' ours v2 trained on with 10 multi-room houses: 3 DAgger rounds, then PPO with the step cost
+# scaled to each episode's budget (the option for houses, docs/houses.md)
 OURS = ('lssg_gssg_map', 'dagger_ppo_c0.015')
 OURS_V1 = ('lssg_gssg', 'dagger_rl')
-SHIPPED = {'ours': OURS, 'ours_v1': OURS_V1}   # names for a (variant, stage); 'ours:il' is the variant's il stage
+OURS_HOUSES = ('lssg_gssg_map', 'v2dagger3_h10_ppo_c0.015_per40')
+SHIPPED = {'ours': OURS, 'ours_v1': OURS_V1, 'ours_houses': OURS_HOUSES}   # names for a (variant, stage)
 
 
 def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
@@ -249,7 +252,8 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
 
 
 def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= OURS), ours_v1, <variant>[:<stage>], or a .pt path.
+    """A policy by name: random, frontier, fixed, ours (= OURS), ours_v1, ours_houses, <variant>[:<stage>], or a
+    .pt path (``ours:il``: the il stage of ours's variant).
 
     ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
     """

@@ -21,9 +21,17 @@ from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode
 from essg_policy.models import PolicyConfig, PolicyNet
 from essg_policy.training import ExpertLabeler, Sequence_, rollout
+from essg_sim_bridge.houses import is_house_name
 
 MIN_PIXELS = 50   # RelCls: the detector's smallest instance, also the expert's notion of "seen"
 MAX_OPEN_SCENES = 128
+ROOM_STEPS = 40     # the paper's budget in a single room
+HOUSE_STEPS = 200   # a multi-room house's budget (chosen on the validation houses, docs/houses.md)
+
+
+def scene_budget(scene: str, room_steps: int = ROOM_STEPS) -> int:
+    """The step budget of a training or validation episode in ``scene``: HOUSE_STEPS in a house."""
+    return HOUSE_STEPS if is_house_name(scene) else room_steps
 
 
 @dataclass
@@ -124,7 +132,7 @@ def one_thread() -> Iterator[None]:
 def dagger_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, beta: float,
                    seed: int) -> Sequence_:
     """One DAgger episode: the model acts (the expert with probability ``beta``), the expert labels every step."""
-    env = scene_env(cache_root, scene)
+    env = scene_env(cache_root, scene, max_steps=scene_budget(scene))
     label = ExpertLabeler(env.cache.transitions, scene_visible(env.cache))
     with one_thread():
         return rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), expert=label, beta=beta)[0]

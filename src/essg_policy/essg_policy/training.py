@@ -263,6 +263,7 @@ class RLConfig:
     ppo_epochs: int = 4         # passes over each update's episodes
     value_coef: float = 0.5
     step_cost: float = 0.0      # charged per action on top of the paper's rho: a price for not stopping
+    step_cost_budget: int = 0   # > 0: the cost per action is step_cost x this / the episode's step budget
 
     def __post_init__(self):
         if self.algorithm not in ('reinforce', 'ppo'):
@@ -443,8 +444,8 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
     for update in tqdm(range(done_updates, rc.updates), desc=f'RL {name or model.config.variant}',
                        initial=done_updates, total=rc.updates, unit='update'):
         episodes = sample(model, update, pick)
-        seqs = [seq for seq, _ in episodes]
-        rewards = [[x - rc.step_cost for x in r] for _, r in episodes]
+        seqs = [episode[0] for episode in episodes]
+        rewards = [[x - _step_price(rc, episode) for x in episode[1]] for episode in episodes]
         if rc.algorithm == 'ppo':
             loss = _ppo_step(model, critic, seqs, rewards, rc, optimizer)
         else:
@@ -462,6 +463,15 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
     save_policy(model, out / 'rl_last.pt', name=name or model.config.variant, stage='rl', update=rc.updates)
     curves.plot('update', ['return', 'steps', 'val_score'], f'{rc.algorithm.upper()}: {name or model.config.variant}')
     return out / 'rl_best.pt' if (out / 'rl_best.pt').is_file() else out / 'rl_last.pt'
+
+
+def _step_price(rc: RLConfig, episode: tuple) -> float:
+    """What one action of a sampled (sequence, rewards[, step budget]) episode costs beyond rho: the step
+    cost, or with ``step_cost_budget`` that cost scaled to the episode's budget (a house's 200 steps cost
+    what a room's 40 do, so a long budget is not a reason to stop early)."""
+    if rc.step_cost_budget and len(episode) > 2:
+        return rc.step_cost * rc.step_cost_budget / episode[2]
+    return rc.step_cost
 
 
 def write_json(path: Path, data: dict) -> None:

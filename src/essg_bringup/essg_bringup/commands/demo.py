@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=0, help='seed of the random start (default 0)')
     parser.add_argument('--policy', default='auto',
                         help='auto (the trained model when installed, else frontier), ours, frontier, random, '
-                             'ours_v1, <variant>[:<stage>] or a checkpoint path')
+                             'ours_v1, ours_houses, <variant>[:<stage>] or a checkpoint path')
     parser.add_argument('--predictor', default='auto', choices=('auto', 'gcn', 'geometric', 'none'),
                         help='predicate predictor: auto (the GCN when its checkpoint is installed, else geometric)')
     parser.add_argument('--detector', default='relcls',

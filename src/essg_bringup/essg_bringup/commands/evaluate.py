@@ -20,8 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--complete-only', action='store_true',
                         help='--bags: leave out episodes the recording cut short')
     parser.add_argument('--policies', nargs='+', default=['random', 'frontier', 'lstm_act_pose', 'ours'],
-                        help='random, frontier, fixed, expert, ours, ours_v1, <variant>[:<stage>] (stages il, rl, '
-                             'il_rl, dagger, dagger_rl, dagger_ppo_c0.01, ...), or checkpoint paths')
+                        help='random, frontier, fixed, expert, ours, ours_v1, ours_houses, <variant>[:<stage>] '
+                             '(stages il, rl, il_rl, dagger, dagger_rl, dagger_ppo_c0.01, ...), or checkpoint paths')
     parser.add_argument('--data', type=Path, default=Path('data'))
     parser.add_argument('--split', default='test', choices=('train', 'val', 'test'))
     parser.add_argument('--scenes', nargs='*', help='instead of --split')

@@ -31,6 +31,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '(a price for not stopping; stages ..._c<cost>)')
     parser.add_argument('--dagger-rounds', type=int, default=0,
                         help='policy: after behaviour cloning, this many DAgger rounds (stages dagger / dagger_rl)')
+    parser.add_argument('--rl-cost-per-budget', action='store_true',
+                        help="policy: the step cost scaled to each episode's budget (x 40 / budget: a house's "
+                             "200-step action costs a fifth of a room's; stages ..._c<cost>_per40)")
+    parser.add_argument('--houses', type=int, default=0,
+                        help='policy: also train on House_train_0 .. N-1 and validate on the first 5 validation '
+                             'houses, 200 steps per house episode (stage names get _h<N>; docs/houses.md)')
+    parser.add_argument('--init', type=Path,
+                        help='policy: DAgger starts from this checkpoint of the variant instead of behaviour cloning')
+    parser.add_argument('--tag', default='',
+                        help="policy: the DAgger stage's name instead of 'dagger' (e.g. v2dagger3 with --init)")
     parser.add_argument('--encoder-epochs', type=int, default=3)
     parser.add_argument('--encoder-stride', type=int, default=4,
                         help='train the encoder on every n-th viewpoint of the training scenes')
@@ -47,14 +57,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen training stage (or every stage in order); return 0 (1 when Ray cannot start)."""
+    """Run the chosen training stage (or every stage in order); return 0 (1 when Ray cannot start or a stage's
+    input is missing)."""
     import sys
 
     from essg_common.engine import EngineError, make_engine
+    from essg_policy.errors import EssgPolicyError
     try:
         with make_engine(args.ray, args.ray_workers) as engine:
             _stages(args, engine)
-    except EngineError as exc:
+    except (EngineError, EssgPolicyError) as exc:
         print(f'essg train: {exc}', file=sys.stderr)
         return 1
     return 0
@@ -84,4 +96,5 @@ def _stages(args: argparse.Namespace, engine) -> None:
             p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
                            il_epochs=args.il_epochs, rl_updates=args.rl_updates,
                            dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine,
-                           rl_algorithm=args.rl_algorithm, rl_step_cost=args.rl_step_cost)
+                           rl_algorithm=args.rl_algorithm, rl_step_cost=args.rl_step_cost, houses=args.houses,
+                           init=args.init, tag=args.tag, rl_cost_per_budget=args.rl_cost_per_budget)
