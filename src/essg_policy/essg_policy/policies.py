@@ -231,11 +231,6 @@ class EpisodeInputs:
         return vectors
 
 
-def heading(yaw: float) -> int:
-    """The heading of ``yaw`` (radians) in quarter turns, 0..3 (0 = +x, counter-clockwise)."""
-    return int(round(yaw / (math.pi / 2))) % 4
-
-
 # 'ours': the shipped policy (v2), LSSG+GSSG + the egocentric map, behaviour cloning + 5 DAgger rounds, then
 # PPO with a step cost; 'ours_v1' the first one, LSSG+GSSG, behaviour cloning + 8 DAgger rounds + REINFORCE;
 # 'ours_houses' ours v2 trained on with 10 multi-room houses: 3 DAgger rounds, then PPO with the step cost

@@ -329,7 +329,8 @@ class ExpertLabeler:
         return expert_action(self.transitions, self.visible, env.v, self.seen)
 
 
-Sampler = Callable[[PolicyNet, int, random.Random], list[tuple[Sequence_, list[float]]]]
+# an update's episodes: (inputs and actions, rewards) or (inputs and actions, rewards, the episode's step budget)
+Sampler = Callable[[PolicyNet, int, random.Random], list[tuple]]
 
 
 def gae(rewards: Sequence[float], values: np.ndarray, gamma: float, lam: float) -> np.ndarray:
