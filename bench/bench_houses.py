@@ -3,7 +3,7 @@
     source env.sh && python bench/bench_houses.py [--split val] [--houses 5] [--start 0] [--frames 200]
 
 Generates ``--houses`` houses of ``--split`` into a temporary houses dir, each as ``essg scene
-generate`` does (a child process per house, validation on the navigation grid included), and prints
+generate`` does (a fork of a generator process per house, validation on the navigation grid included), and prints
 each house's seconds, rooms and viewpoints, then the median, mean and max. Then renders ``--frames``
 viewpoints (an even sample) of the largest of them and of the iTHOR room FloorPlan26, interleaved, at
 300x300, and prints frames per second for both: the ratio is what to compare on a noisy machine.

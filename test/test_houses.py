@@ -42,7 +42,9 @@ def generated(house_dir):
 def test_names_and_bad_names():
     assert houses.is_house_name('House_val_12') and scene_split('House_val_12') == 'val'
     assert houses.house_names('train', 2, 5) == ['House_train_5', 'House_train_6']
-    for bad in ('House_robothor_1', 'House_val_x', 'house_val_1'):
+    assert houses.house_names('train', 1, 2, seed=7) == ['House_train_2_s7']
+    assert houses.parse_house_name('House_train_2_s7') == ('train', 2, 7) and scene_split('House_test_1_s3') == 'test'
+    for bad in ('House_robothor_1', 'House_val_x', 'house_val_1', 'House_val_1_s', 'House_val_1_x2'):
         with pytest.raises(SceneNotFoundError):
             load_scene(bad)
 
@@ -60,6 +62,26 @@ def test_generation_is_fixed_by_the_name_and_resumable(house_dir, generated):
     recorded, looked_up = houses.house_scene(NAME, on_disk), houses.house_scene(NAME, bare)
     assert [(o.object_id, o.label, o.box) for o in recorded.objects] == \
         [(o.object_id, o.label, o.box) for o in looked_up.objects]
+
+
+def test_draws_in_one_process_do_not_change_each_other_and_a_dead_generator_is_replaced(generated):
+    """Each house is drawn in a fork of a server that has drawn nothing: another house drawn first by
+    the same server leaves the next one as it is, and a killed server is started again."""
+    _, on_disk = generated
+    houses.generate_house('House_test_6', write=False)
+    server = houses._HouseServer.shared()
+    after_another, _ = houses.generate_house(NAME, write=False)
+    assert houses._HouseServer.shared() is server
+    assert json.loads(json.dumps(after_another)) == on_disk
+    server.process.kill()
+    server.process.wait()
+    again, _ = houses.generate_house(NAME, write=False)
+    assert houses._HouseServer.shared() is not server
+    assert json.loads(json.dumps(again)) == on_disk
+    with pytest.raises(SceneNotFoundError):
+        houses.generate_house('House_val_x')
+    other_family, _ = houses.generate_house(f'{NAME}_s1', write=False)   # essg scene generate --seed 1
+    assert other_family['metadata']['essg']['seed'] != on_disk['metadata']['essg']['seed']
 
 
 def test_house_scene_rooms_walls_and_objects(generated):

@@ -314,9 +314,11 @@ def _free_spot(size: dict, top: tuple[float, float, float, float], taken: list, 
 
 
 # the house --------------------------------------------------------------------------------------------
-def house_seed(split: str, index: int, attempt: int = 0) -> int:
-    """The seed of house ``index`` of a split (and of its ``attempt``-th redraw): fixed by the name."""
-    digest = hashlib.sha256(f'essg-house|{split}|{index}|{attempt}'.encode()).digest()
+def house_seed(split: str, index: int, attempt: int = 0, family: int = 0) -> int:
+    """The seed of house ``index`` of a split (and of its ``attempt``-th redraw) in the seed family
+    ``family`` (``essg scene generate --seed``; 0 is the default family): fixed by the name."""
+    key = f'essg-house|{split}|{index}|{attempt}' + (f'|{family}' if family else '')
+    digest = hashlib.sha256(key.encode()).digest()
     return int.from_bytes(digest[:4], 'little')
 
 

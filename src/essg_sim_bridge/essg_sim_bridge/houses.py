@@ -17,6 +17,7 @@ The conversion (Unity -> map as for the iTHOR floorplans, scenes.unity_to_map):
 """
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import json
 import os
@@ -39,8 +40,8 @@ from essg_sim_bridge.scenes import (
 )
 
 HOUSES_ENV = 'ESSG_HOUSES_DIR'
-CHILD_ENV = 'ESSG_HOUSE_GENERATOR'   # set in the child process that draws one house (generate_house)
-HOUSE_NAME = re.compile(r'^House_(train|val|test)_(\d{1,6})$')
+CHILD_ENV = 'ESSG_HOUSE_GENERATOR'   # set in the process that draws houses (generate_house, _HouseServer)
+HOUSE_NAME = re.compile(r'^House_(train|val|test)_(\d{1,6})(?:_s(\d{1,9}))?$')   # _s<seed>: another family
 WALL_THICKNESS = 0.1              # metres (the iTHOR rooms' walls are as thick, render.WALL_THICKNESS)
 MAX_ATTEMPTS = 8                  # seeds drawn for one house name until one is valid
 ROOM_TYPES = {'Kitchen': 'kitchen', 'LivingRoom': 'living_room', 'Bedroom': 'bedroom', 'Bathroom': 'bathroom'}
@@ -51,17 +52,20 @@ def is_house_name(name: str) -> bool:
     return bool(HOUSE_NAME.match(str(name)))
 
 
-def house_name(split: str, index: int) -> str:
-    """The name of house ``index`` of ``split``."""
-    return f'House_{split}_{index}'
+def house_name(split: str, index: int, seed: int = 0) -> str:
+    """The name of house ``index`` of ``split`` in the seed family ``seed`` (0: the default family, no suffix)."""
+    if seed < 0:
+        raise ValueError(f'a seed family is 0 or more, not {seed}')
+    return f'House_{split}_{index}' + (f'_s{seed}' if seed else '')
 
 
-def parse_house_name(name: str) -> tuple[str, int]:
-    """(split, index) of a house name; SceneNotFoundError for anything else."""
+def parse_house_name(name: str) -> tuple[str, int, int]:
+    """(split, index, seed family) of a house name; SceneNotFoundError for anything else."""
     match = HOUSE_NAME.match(str(name))
     if not match:
-        raise SceneNotFoundError(f'unknown scene {name!r}: a house is named House_<train|val|test>_<index>')
-    return match.group(1), int(match.group(2))
+        raise SceneNotFoundError(f'unknown scene {name!r}: a house is named House_<train|val|test>_<index>'
+                                 ' or House_<train|val|test>_<index>_s<seed>')
+    return match.group(1), int(match.group(2)), int(match.group(3) or 0)
 
 
 def houses_dir() -> Path:
@@ -78,9 +82,9 @@ def house_path(name: str) -> Path:
     return houses_dir() / f'{name}.json'
 
 
-def house_names(split: str, count: int, start: int = 0) -> list[str]:
-    """``count`` house names of ``split`` from index ``start``."""
-    return [house_name(split, i) for i in range(start, start + count)]
+def house_names(split: str, count: int, start: int = 0, seed: int = 0) -> list[str]:
+    """``count`` house names of ``split`` (of the seed family ``seed``) from index ``start``."""
+    return [house_name(split, i, seed) for i in range(start, start + count)]
 
 
 def generated_house_names(split: str | None = None) -> list[str]:
@@ -96,22 +100,23 @@ def generate_house(name: str, *, write: bool = True):
     """The house dict of ``name`` and its GenerationStats: drawn from the name's seeds until every room
     is reachable on the navigation grid (our replacement of procthor's Unity validation).
 
-    The drawing always runs in a fresh child process with PYTHONHASHSEED 0 (about 1.5 s more per house):
+    Every house is drawn in a process of its own that has drawn nothing before, with PYTHONHASHSEED 0:
     procthor iterates over sets of strings, whose order changes with Python's hash seed, and its first
     draw in a process leaves state that changes the next ones. Either way the same name gave another
-    house in another process.
+    house in another process. That process is forked from a server that has imported procthor once
+    (``_HouseServer``), which saves the 1.5-3.5 s of imports that a fresh interpreter costs per house.
     """
+    split, index, family = parse_house_name(name)
     if os.environ.get(CHILD_ENV) != '1':
-        return _generate_in_child(name, write)
+        return _HouseServer.shared().generate(name, write)
     from essg_common.files import atomic_write  # noqa: PLC0415
     from essg_sim_bridge.house_generation import GenerationStats, HouseGenerationError, draw_house, house_seed  # noqa: PLC0415
 
-    split, index = parse_house_name(name)
     failures: list[str] = []
     for attempt in range(MAX_ATTEMPTS):
         stats = GenerationStats(attempts=attempt + 1, failed_draws=list(failures))
         try:
-            house = draw_house(house_seed(split, index, attempt), split, stats)
+            house = draw_house(house_seed(split, index, attempt, family), split, stats)
         except HouseGenerationError as exc:
             failures.append(str(exc))
             continue
@@ -124,22 +129,77 @@ def generate_house(name: str, *, write: bool = True):
     raise SceneError(f'{name}: no valid house in {MAX_ATTEMPTS} draws: ' + '; '.join(failures))
 
 
-def _generate_in_child(name: str, write: bool):
-    from essg_sim_bridge.house_generation import GenerationStats  # noqa: PLC0415
-    command = [sys.executable, '-m', 'essg_sim_bridge.houses', name] + (['--write'] if write else [])
-    done = subprocess.run(command, capture_output=True, text=True, check=False,
-                          env={**os.environ, 'PYTHONHASHSEED': '0', CHILD_ENV: '1'})
-    if done.returncode != 0:
-        tail = done.stderr.strip().splitlines()[-1:] or ['no output']
-        raise SceneError(f'{name}: house generation failed: {tail[0]}')
-    out = json.loads(done.stdout)
-    return out['house'], GenerationStats(**out['stats'])
+class _HouseServer:
+    """A child interpreter (PYTHONHASHSEED 0, procthor imported, nothing drawn) that forks one fresh copy
+    of itself per house (``_serve``). Requests and answers are JSON lines on its stdin and stdout; the
+    house itself comes back in a temporary file. One per process, started on first use."""
+
+    _shared: _HouseServer | None = None
+
+    def __init__(self) -> None:
+        env = {**os.environ, 'PYTHONHASHSEED': '0', CHILD_ENV: '1',
+               'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
+        self.process = subprocess.Popen([sys.executable, '-m', 'essg_sim_bridge.houses', '--serve'],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+
+    @classmethod
+    def shared(cls) -> _HouseServer:
+        if cls._shared is None or cls._shared.process.poll() is not None:
+            cls._shared = cls()
+            atexit.register(cls._shared.close)
+        return cls._shared
+
+    def generate(self, name: str, write: bool):
+        import tempfile  # noqa: PLC0415
+
+        from essg_sim_bridge.house_generation import GenerationStats  # noqa: PLC0415
+        with tempfile.TemporaryDirectory(prefix='essg-house-') as folder:
+            out = Path(folder) / 'house.json'
+            try:
+                self.process.stdin.write(json.dumps({'name': name, 'write': write, 'out': str(out)}) + '\n')
+                self.process.stdin.flush()
+                answer = self.process.stdout.readline()
+            except (BrokenPipeError, OSError):
+                answer = ''
+            if not answer:
+                raise SceneError(f'{name}: house generation failed: its generator process exited '
+                                 f'(code {self.process.poll()})')
+            result = json.loads(out.read_text()) if out.exists() else {'error': json.loads(answer)['error']}
+        if 'error' in result:
+            raise SceneError(f'{name}: house generation failed: {result["error"]}')
+        return result['house'], GenerationStats(**result['stats'])
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.stdin.close()
+            self.process.wait(timeout=30)
 
 
-def _main(argv: list[str]) -> int:
-    """``python -m essg_sim_bridge.houses NAME [--write]``: the house and its stats as JSON on stdout."""
-    house, stats = generate_house(argv[0], write='--write' in argv[1:])
-    json.dump({'house': house, 'stats': dataclasses.asdict(stats)}, sys.stdout, separators=(',', ':'))
+def _serve() -> int:
+    """The loop of ``_HouseServer``'s child: import once, then fork per request and wait for it."""
+    from essg_sim_bridge.house_generation import procthor_generation  # noqa: PLC0415
+    procthor_generation()
+    for line in sys.stdin:
+        request = json.loads(line)
+        pid = os.fork()
+        if pid == 0:
+            os._exit(_draw_one(request))
+        _, status = os.waitpid(pid, 0)
+        code = os.waitstatus_to_exitcode(status)
+        error = None if code == 0 else f'the drawing process exited with code {code}'
+        print(json.dumps({'error': error}), flush=True)
+    return 0
+
+
+def _draw_one(request: dict) -> int:
+    """In the forked child: generate one house into request['out'] (or the error there); the exit code."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)   # stdout is the server's answer channel: keep prints off it
+    try:
+        house, stats = generate_house(request['name'], write=request['write'])
+        result = {'house': house, 'stats': dataclasses.asdict(stats)}
+    except Exception as exc:   # any failure goes to the parent, which raises it as a SceneError
+        result = {'error': f'{type(exc).__name__}: {exc}'}
+    Path(request['out']).write_text(json.dumps(result, separators=(',', ':')))
     return 0
 
 
@@ -281,7 +341,7 @@ def _window_metadata(item: dict, a: np.ndarray, b: np.ndarray, bottom: float, to
 
 def house_scene(name: str, house: dict) -> Scene:
     """The Scene of a procthor house dict."""
-    split, _ = parse_house_name(name)
+    split = parse_house_name(name)[0]
     assets = _asset_sizes(house)
     metadata = [_object_metadata(obj, assets, parent) for obj, parent in walk_objects(house.get('objects', []))
                 if obj['assetId'] in assets]
@@ -339,5 +399,5 @@ def generate_task(name: str, overwrite: bool = False) -> dict:
     return out
 
 
-if __name__ == '__main__':
-    sys.exit(_main(sys.argv[1:]))
+if __name__ == '__main__' and sys.argv[1:] == ['--serve']:
+    sys.exit(_serve())

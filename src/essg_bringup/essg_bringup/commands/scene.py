@@ -44,6 +44,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="the split (procthor's asset split too: test houses use test assets)")
     gen.add_argument('--start', type=int, default=0, metavar='K',
                      help='first house index: House_<split>_<K> .. (the name fixes the seed, docs/houses.md)')
+    gen.add_argument('--seed', type=int, default=0, metavar='S',
+                     help='seed family: 0 (default) gives House_<split>_<K>, S > 0 others: House_<split>_<K>_s<S>')
     gen.add_argument('--overwrite', action='store_true', help='generate again the houses that are there')
     gen.add_argument('--json', action='store_true', help='print one JSON summary per house')
     add_engine_arguments(gen)
@@ -218,7 +220,7 @@ def _generate(args) -> int:
     import statistics
 
     from essg_sim_bridge.houses import generate_task, house_names, houses_dir
-    names = house_names(args.split, args.houses, args.start)
+    names = house_names(args.split, args.houses, args.start, args.seed)
     print(f'essg scene generate: {len(names)} houses in {houses_dir()}', file=sys.stderr)
     with make_engine(args.ray, args.ray_workers) as engine:
         rows = list(engine.map(generate_task, [(n, args.overwrite) for n in names], desc='houses', unit='house'))
