@@ -2,9 +2,12 @@
 the trained policy and the baselines evaluate through the same cached episodes."""
 import json
 
+import pytest
+
 from essg_policy import pipeline as p
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode, run_episode, traverse
+from essg_policy.errors import EssgPolicyError
 from essg_policy.evaluation import caption_table, evaluate
 from essg_policy.policies import ReplayPolicy, make_policy
 
@@ -31,7 +34,11 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
     report = p.stage_gcn([SCENE], [SCENE], paths, epochs=1, stride=4)
     assert 0 <= report['gcn']['f1'] <= 1 and report['geometric']['pairs'] == report['gcn']['pairs']
     p.stage_edges([SCENE], paths)
+    with pytest.raises(EssgPolicyError, match='essg train demos'):         # none made yet: a clear error
+        p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=1)
     p.stage_demos([SCENE], paths, per_scene=2)
+    with pytest.raises(EssgPolicyError, match='no demonstrations of 1 scene'):
+        p.load_demos(paths, [SCENE, 'FloorPlan26'])
     demos = p.load_demos(paths, [SCENE])
     assert len(demos) == 2 and all(len(d.actions) <= 40 for d in demos)
 

@@ -279,8 +279,16 @@ def hash_scene(name: str) -> int:
 
 def load_demos(paths: Paths, scenes: Sequence[str]) -> list[Demonstration]:
     """The stored demonstrations of ``scenes`` (from ``<root>/demos.json``), in scene order."""
-    data = json.loads((paths.root / 'demos.json').read_text())
-    return [Demonstration(**d) for s in scenes for d in data.get(s, [])]
+    path = paths.root / 'demos.json'
+    if not path.is_file():
+        raise EssgPolicyError(f'no demonstrations at {path}: make them first with '
+                              f'essg train demos --data {paths.root}')
+    data = json.loads(path.read_text())
+    missing = [s for s in scenes if s not in data]
+    if missing:
+        raise EssgPolicyError(f'{path} has no demonstrations of {len(missing)} scene(s) ({", ".join(missing[:3])}'
+                              f'{" ..." if len(missing) > 3 else ""}): essg train demos --data {paths.root} adds them')
+    return [Demonstration(**d) for s in scenes for d in data[s]]
 
 
 # policies ---------------------------------------------------------------------------------------------
