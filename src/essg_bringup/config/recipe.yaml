@@ -4,10 +4,13 @@
 # outputs are kept under --data and skipped when present), and `--only NAME` runs one of them.
 # `--quick` applies the `quick:` section: a few scenes and tiny budgets, to prove the chain runs.
 
-scenes:                 # a split of essg_sim_bridge.scenes, or a list of scene names
+scenes:                 # a split of essg_sim_bridge.scenes, a list of scene names, or generated houses
   train: train
   val: val
   test: test
+  train_houses: {houses: train, count: 10}   # House_train_0 .. 9 (docs/houses.md)
+  val_houses: {houses: val, count: 5}
+  test_houses: {houses: test, count: 5}
 
 stages:
   # viewpoint cache, encoder, GCN, demonstrations (docs/policy.md, "Training on this machine")
@@ -17,11 +20,18 @@ stages:
   - {name: gcn, run: gcn, epochs: 6, stride: 3}
   - {name: edges, run: edges, splits: [train, val, test], predictors: [gcn, geometric]}
   - {name: demos, run: demos, splits: [train, val], per_scene: 10}
+  # multi-room houses (docs/houses.md): generated, then cached as the rooms are
+  - {name: houses, run: houses, splits: [train_houses, val_houses, test_houses]}
+  - {name: house_cache, run: cache, splits: [train_houses, val_houses, test_houses], render_threads: 0, size: 300}
+  - {name: house_features, run: features, splits: [train_houses, val_houses, test_houses]}
+  - {name: house_edges, run: edges, splits: [train_houses, val_houses, test_houses], predictors: [gcn, geometric]}
   # policies: ours, the baselines, the Table 2 inputs and the Table 3 training variants
   # ours (v2): + the egocentric map, 15 epochs of cloning, 5 DAgger rounds, 75 PPO updates with a step cost;
   # ours_c0.01 the same with a lower step cost (more steps, higher F1; committed beside it)
   - {name: ours, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
   - {name: ours_c0.01, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.01}
+  # ours_houses: ours + 3 DAgger rounds and 75 PPO updates on the rooms and the 10 train houses, the step cost per budget
+  - {name: ours_houses, run: policy, variant: lssg_gssg_map, init: policy_lssg_gssg_map_dagger_ppo_c0.015.pt, tag: v2dagger3, houses: train_houses, val_houses: val_houses, il: true, rl: true, dagger_rounds: 3, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015, rl_cost_per_budget: true}
   - {name: ours_fact, run: policy, variant: lssg_gssg_map_fact, il: true, rl: false, il_epochs: 15, dagger_rounds: 5}
   - {name: ours_v1, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
   - {name: ours_dagger3, run: policy, variant: lssg_gssg, tag: dagger3, il: true, rl: true, il_epochs: 30, dagger_rounds: 3, rl_updates: 150}
@@ -30,6 +40,9 @@ stages:
   - {name: lssg_gssg_rl, run: policy, variant: lssg_gssg, il: false, rl: true, rl_updates: 200}
   - {name: lstm_act_pose, run: policy, variant: lstm_act_pose, il: true, rl: true, il_epochs: 30, rl_updates: 200}
   - {name: lstm_act_pose_dagger, run: policy, variant: lstm_act_pose, il: true, rl: false, il_epochs: 30, dagger_rounds: 5}
+  # the baselines with ours v2's fine-tune: LSTM+Act+Pose after its 5 DAgger rounds; PPO+Map (the paper's: RGB + action + map, PPO alone)
+  - {name: lstm_act_pose_ppo, run: policy, variant: lstm_act_pose, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
+  - {name: ppo_map, run: policy, variant: baseline_map, il: false, rl: true, rl_updates: 300, rl_algorithm: ppo}
   - {name: baseline, run: policy, variant: baseline, il: true, rl: true, il_epochs: 30, rl_updates: 200}
   - {name: baseline_dagger, run: policy, variant: baseline, il: true, rl: false, il_epochs: 30, dagger_rounds: 5}
   - {name: gssg, run: policy, variant: gssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
@@ -145,10 +158,25 @@ tables:
       ours: ours
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table_houses
+    readme: Houses
+    evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200]}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7, F1_node@50: 8, F1_edge@50: 9, F1_node@100: 10, F1_edge@100: 11}
+    rows:
+      Random: random
+      Frontier-based: frontier
+      ours (trained on iTHOR rooms): ours
+      ours v1 (trained on iTHOR rooms): ours_v1
+      ours_houses (+ 10 train houses): stage:ours_houses
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO: lstm_act_pose:dagger_ppo_c0.015
+      PPO+Map (300 updates): baseline_map:ppo
+      expert (privileged): expert
+      Traverse (oracle): traverse
 
 # --quick: the whole chain on a few small scenes with tiny budgets (a test of the suite runs it)
 quick:
-  scenes: {train: [FloorPlan25, FloorPlan26], val: [FloorPlan25], test: [FloorPlan26]}
+  scenes: {train: [FloorPlan25, FloorPlan26], val: [FloorPlan25], test: [FloorPlan26], train_houses: [],
+           val_houses: [], test_houses: [House_test_7]}
   stages:
     cache: {size: 64}
     encoder: {epochs: 1, stride: 8}
@@ -158,4 +186,4 @@ quick:
     detector_dataset: {frames_train: 3, frames_val: 2, size: 64}
     detector: {epochs_merge: 1, epochs_class: 1, class_models: 1, hidden: 16}
     verifier: {starts: 1}
-  tables: {starts: 1}
+  tables: {starts: 1, max_steps: 20}   # caps of the tables that have them
