@@ -48,7 +48,8 @@ def _reproduce(data, *extra, timeout=900):
 
 
 @pytest.mark.timeout(1500)
-def test_reproduce_quick_runs_the_whole_chain_and_resumes_after_a_kill(tmp_path):
+def test_reproduce_quick_runs_the_whole_chain_and_resumes_after_a_kill(tmp_path, monkeypatch):
+    monkeypatch.setenv('ESSG_HOUSES_DIR', str(tmp_path / 'houses'))   # the quick house, not in the user's cache
     recipe = Recipe.load(default_recipe(), quick=True)
     data = tmp_path / 'data'
     # killed part-way (wherever that is: a stage, a scene, an epoch), then run again to the end
@@ -70,6 +71,7 @@ def test_reproduce_quick_runs_the_whole_chain_and_resumes_after_a_kill(tmp_path)
     models = data / 'models'
     assert (models / 'policy_lssg_gssg_dagger_rl.pt').is_file() and (models / 'sggen_segments.npz').is_file()
     assert all((models / f'policy_{name}.pt').is_file() for name in ('lstm_act_pose_dagger', 'lssg_gssg_dagger5_rl'))
+    assert [p.name for p in (tmp_path / 'houses').glob('*.json')] == [f'{recipe.scenes["test_houses"][0]}.json']
     test_scene = recipe.scenes['test'][0]
     assert (data / 'cache' / test_scene / 'nodes_sggen.npz').is_file()
     from essg_graph.node_verifier import NodeVerifier
