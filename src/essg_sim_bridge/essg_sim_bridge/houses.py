@@ -24,6 +24,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -135,19 +136,23 @@ class _HouseServer:
     house itself comes back in a temporary file. One per process, started on first use."""
 
     _shared: _HouseServer | None = None
+    _starting = threading.Lock()
 
     def __init__(self) -> None:
         env = {**os.environ, 'PYTHONHASHSEED': '0', CHILD_ENV: '1',
                'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
         self.process = subprocess.Popen([sys.executable, '-m', 'essg_sim_bridge.houses', '--serve'],
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        self.lock = threading.Lock()   # one request at a time on the pipes (threads of one process share it)
 
     @classmethod
     def shared(cls) -> _HouseServer:
-        if cls._shared is None or cls._shared.process.poll() is not None:
-            cls._shared = cls()
-            atexit.register(cls._shared.close)
-        return cls._shared
+        """This process's generator, started (again) when there is none or it has exited."""
+        with cls._starting:
+            if cls._shared is None or cls._shared.process.poll() is not None:
+                cls._shared = cls()
+                atexit.register(cls._shared.close)
+            return cls._shared
 
     def generate(self, name: str, write: bool):
         import tempfile  # noqa: PLC0415
@@ -156,9 +161,10 @@ class _HouseServer:
         with tempfile.TemporaryDirectory(prefix='essg-house-') as folder:
             out = Path(folder) / 'house.json'
             try:
-                self.process.stdin.write(json.dumps({'name': name, 'write': write, 'out': str(out)}) + '\n')
-                self.process.stdin.flush()
-                answer = self.process.stdout.readline()
+                with self.lock:
+                    self.process.stdin.write(json.dumps({'name': name, 'write': write, 'out': str(out)}) + '\n')
+                    self.process.stdin.flush()
+                    answer = self.process.stdout.readline()
             except (BrokenPipeError, OSError):
                 answer = ''
             if not answer:
