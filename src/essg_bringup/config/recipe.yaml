@@ -43,6 +43,11 @@ stages:
   # the baselines with ours v2's fine-tune: LSTM+Act+Pose after its 5 DAgger rounds; PPO+Map (the paper's: RGB + action + map, PPO alone)
   - {name: lstm_act_pose_ppo, run: policy, variant: lstm_act_pose, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
   - {name: ppo_map, run: policy, variant: baseline_map, il: false, rl: true, rl_updates: 300, rl_algorithm: ppo}
+  # the Table 2 inputs with ours v2's recipe (their DAgger checkpoints are those of baseline_dagger / ours_dagger5)
+  - {name: baseline_ppo, run: policy, variant: baseline, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
+  - {name: gssg_ppo, run: policy, variant: gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
+  - {name: lssg_ppo, run: policy, variant: lssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
+  - {name: lssg_gssg_ppo, run: policy, variant: lssg_gssg, tag: dagger5, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015}
   - {name: baseline, run: policy, variant: baseline, il: true, rl: true, il_epochs: 30, rl_updates: 200}
   - {name: baseline_dagger, run: policy, variant: baseline, il: true, rl: false, il_epochs: 30, dagger_rounds: 5}
   - {name: gssg, run: policy, variant: gssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
@@ -158,6 +163,18 @@ tables:
       ours: ours
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: baselines_v2
+    readme: Every learned baseline trained with ours v2's recipe
+    evaluate: {split: test, starts: 10, detector: relcls, budgets: [10, 20], traverse: false}
+    columns: {NoS: 2, F1_node: 3, F1_edge: 4, F1_edge@20: 5}
+    rows:
+      baseline (RGB + action): baseline:dagger_ppo_c0.015
+      + GSSG: gssg:dagger_ppo_c0.015
+      + LSSG: lssg:dagger_ppo_c0.015
+      + LSSG + GSSG (ours without the map): lssg_gssg:dagger5_ppo_c0.015
+      LSTM+Act+Pose: lstm_act_pose:dagger_ppo_c0.015
+      PPO+Map (PPO alone, 300 updates): baseline_map:ppo
+      ours (+ LSSG + GSSG + map): ours
   - name: table_houses
     readme: Houses
     evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200]}
