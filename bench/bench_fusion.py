@@ -6,7 +6,8 @@ A synthetic room holds G global nodes (boxes 0.2-0.6 m on a 0.8 m grid, so the d
 that of a furnished room whatever G is). Each timed step fuses one local graph seen from a
 random place: 20 objects, 15 of them re-observations of nodes in view (shifted a little,
 partial) and 5 new ones, with 30 edges. The state is copied before every timed step so G
-stays fixed. Printed: median and best time per step; the issue-16 row (100 nodes, 20k points
+stays fixed, and the garbage collector runs after the copy, outside the timing (a collection
+of the copy's objects inside a step would be the bench's cost, not the step's). Printed: median and best time per step; the issue-16 row (100 nodes, 20k points
 per frame; target <= 1.5 ms); the per-point cost when the points per frame grow; what the
 global_graph node adds around the fusion (message conversions); and the markers of a run of
 steps, the full array every step (as before issue 16) beside the update from the step's
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import gc
 import hashlib
 import math
 import pickle
@@ -93,6 +95,7 @@ def time_steps(fusion: GlobalGraphFusion, boxes, trials: int, **frame) -> list[f
     for t in range(trials):
         local = local_graph(boxes, rng, step=1000 + t, **frame)
         state = copy.deepcopy(fusion)
+        gc.collect()   # the copy's garbage is the bench's, not the step's: no collection of it inside the timing
         start = time.perf_counter()
         state.fuse(local, step=1000 + t)
         times.append(time.perf_counter() - start)
@@ -166,6 +169,7 @@ def versus_baseline(baseline, trials: int) -> None:
         results = {}
         for name, fusion in (('baseline', old), ('current', current))[::1 if t % 2 else -1]:
             state = copy.deepcopy(fusion)
+            gc.collect()
             start = time.perf_counter()
             step = state.fuse(local, step=1000 + t)
             times[name].append(time.perf_counter() - start)

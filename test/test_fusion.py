@@ -340,6 +340,39 @@ def test_box_index_matches_brute_force():
         index.insert(1, (0, 0, 0), (-1, 0, 0))
 
 
+@pytest.mark.parametrize('brute_force_pairs', [60_000, 0])   # the pairs tested at once, and the walk of cells
+def test_box_index_batch_calls_match_single_ones(monkeypatch, brute_force_pairs):
+    """insert_many (moves within and across cells, new keys, an oversize box) and query_many give what insert
+    and query give one by one; a bad box in a batch is refused."""
+    import essg_graph.box_index as box_index
+    monkeypatch.setattr(box_index, '_BRUTE_FORCE_PAIRS', brute_force_pairs)
+    rng = np.random.default_rng(5)
+    batched, single = BoxIndex(cell=0.5), BoxIndex(cell=0.5)
+    for round_ in range(6):
+        keys = sorted({int(k) for k in rng.integers(0, 120, 40)})
+        lo = rng.uniform(-4, 4, (len(keys), 3))
+        hi = lo + rng.uniform(0.0, 0.6 if round_ % 2 else 0.02, (len(keys), 3))  # odd rounds: most change cells
+        if round_ == 3:
+            hi[0] = lo[0] + (5000.0, 1.0, 1.0)   # more cells than _MAX_CELLS_PER_BOX: the oversize list
+        batched.insert_many(keys, lo, hi)
+        for key, a, b in zip(keys, lo, hi):
+            single.insert(key, a, b)
+        for key in keys[::9]:
+            batched.remove(key)
+            single.remove(key)
+        q_lo = rng.uniform(-5, 5, (15, 3))
+        q_hi = q_lo + rng.uniform(0, 2, (15, 3))
+        query, found, found_lo, found_hi = batched.query_many(q_lo, q_hi)
+        for q in range(15):
+            mine = found[query == q].tolist()
+            assert mine == single.query(q_lo[q], q_hi[q])
+            assert [batched.box(k) for k in mine] == [(tuple(a), tuple(b)) for a, b in
+                                                       zip(found_lo[query == q].tolist(), found_hi[query == q].tolist())]
+    assert len(batched) == len(single)
+    with pytest.raises(BoxIndexError, match='box 7'):
+        batched.insert_many([6, 7], np.zeros((2, 3)), np.array([[1.0, 1, 1], [np.nan, 1, 1]]))
+
+
 # existence belief ------------------------------------------------------------------------------------
 def camera_view(depth_m: float, binning: int = 6):
     """A 300 x 300 camera at the origin looking along +x (optical z), every pixel seeing a surface at depth_m."""

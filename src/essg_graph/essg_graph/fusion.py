@@ -22,7 +22,9 @@ No ROS here; the global_graph node, training and replay all run this module.
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
+import operator
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -235,11 +237,21 @@ _AXIS_MASK = (1 << _KEY_BITS) - 1
 _VOXEL_BITS = 3 * _KEY_BITS                    # the object's index in the frame goes above
 _VOXEL_MASK = (1 << _VOXEL_BITS) - 1
 _MAX_OBJECTS = (1 << (63 - _VOXEL_BITS)) - 1   # 4095 objects per frame
-_BOX_SAMPLE = 256                              # robust boxes are computed on this many points per set
+_BOX_SAMPLE_BITS = 8
+_BOX_SAMPLE = 1 << _BOX_SAMPLE_BITS            # robust boxes are computed on this many points per set
+_BOX_RANKS = np.arange(_BOX_SAMPLE)
 _VISIBILITY_SAMPLES = 48                       # points per node tested against a frame's depth view
 _NEAR = 0.1                                    # m: points nearer to the camera than this are not tested
 _NO_POINTS = np.zeros((0, 3))
 _NO_POINTS.flags.writeable = False
+
+
+def _columns(point_sets: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(N_i, 3) point sets as the columns of one C-contiguous (3, sum N_i) array, and the (K + 1,) starts."""
+    starts = np.array(list(itertools.accumulate(map(len, point_sets), initial=0)), np.int64)
+    out = np.empty((3, int(starts[-1])))
+    np.concatenate([s.T for s in point_sets], axis=1, out=out)
+    return out, starts
 
 
 def _voxel_keys(points: np.ndarray, inv_voxel) -> np.ndarray:
@@ -292,35 +304,35 @@ def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarra
     ``keys``: sorted, unique int64 voxel keys (each at its store's voxel) with the store's index
     in ``stores`` above _VOXEL_BITS; the point of ``keys[j]`` is ``source[:, index[j]]``. A store
     keeps its own point of a voxel it has already. Each store's keys are sorted and its index is
-    above them, so the stores' keys laid end to end are sorted too: one searchsorted merges them
-    all, and each store gathers its merged columns with one np.take (no sort, no fancy indexing).
+    above them, so the stores' keys laid end to end are one sorted run and ``keys`` another: a
+    stable argsort of the two merges them in linear time (timsort finds the runs), the stores' own
+    keys first where both have a voxel, and each store gathers its merged columns with one np.take.
     """
     sizes = np.fromiter((len(s.keys) for s in stores), np.int64, len(stores))
     m = int(sizes.sum())
-    if m:
-        old_keys = np.concatenate([s.keys for s in stores])
-        old_keys |= np.repeat(np.arange(len(stores), dtype=np.int64) << _VOXEL_BITS, sizes)
-        pos = np.searchsorted(old_keys, keys)
-        new = np.flatnonzero(old_keys[np.minimum(pos, m - 1)] != keys)
-        at = pos[new] + np.arange(len(new))          # the new keys' places among the merged ones
-    else:
-        old_keys, new = np.zeros(0, np.int64), np.arange(len(keys))
-        at = new
-    old = np.ones(m + len(new), bool)
-    old[at] = False
-    merged_keys = np.empty(len(old), np.int64)
-    merged_keys[at], merged_keys[old] = keys[new], old_keys
-    order = np.empty(len(old), np.int64)                # merged column -> column of ``points`` below
-    order[at], order[old] = index[new] + m, np.arange(m)
+    if not m + len(keys):
+        return [False] * len(stores)
+    old_keys = np.concatenate([s.keys for s in stores])
+    old_keys |= np.repeat(np.arange(len(stores), dtype=np.int64) << _VOXEL_BITS, sizes)
+    both = np.concatenate([old_keys, keys])
+    order = np.argsort(both, kind='stable')
+    ordered = both[order]
+    first = np.empty(len(ordered), bool)
+    first[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    merged_keys, picked = ordered[first], order[first]
+    # the merged columns in ``points`` below: a store's own column, or the new point's in ``source``
+    columns = np.concatenate([np.arange(m), index + m])[picked]
     points = np.concatenate([*(s.points for s in stores), source], axis=1)
-    added = np.bincount(keys[new] >> _VOXEL_BITS, minlength=len(stores))
-    ends = np.cumsum(sizes + added).tolist()
-    out = (added > 0).tolist()
+    total = np.bincount(merged_keys >> _VOXEL_BITS, minlength=len(stores))
+    ends, out = np.cumsum(total).tolist(), (total > sizes).tolist()
+    total = total.tolist()
     for i, store in enumerate(stores):
         if out[i]:
-            a, b = ends[i] - int(sizes[i] + added[i]), ends[i]
-            store.keys, store.points = merged_keys[a:b] & _VOXEL_MASK, np.take(points, order[a:b], axis=1)
-            store.bound(max_points)
+            a, b = ends[i] - total[i], ends[i]
+            store.keys, store.points = merged_keys[a:b] & _VOXEL_MASK, np.take(points, columns[a:b], axis=1)
+            if b - a > max_points:
+                store.bound(max_points)
     return out
 
 
@@ -375,7 +387,7 @@ def _robust_bounds(points: np.ndarray, starts: np.ndarray, counts: np.ndarray,
     k = int(percentile / 100.0 * (n - 1))
     if k <= 0:  # exact extremes: no resampling
         return np.minimum.reduceat(points, starts, axis=1).T, np.maximum.reduceat(points, starts, axis=1).T
-    idx = starts[:, None] + (np.arange(n)[None, :] * counts[:, None]) // n
+    idx = starts[:, None] + (_BOX_RANKS[None, :] * counts[:, None] >> _BOX_SAMPLE_BITS)   # // n: n = 2 ** bits
     sample = np.take(points, idx, axis=1)  # (3, K, n); np.take: a third of the time of points[:, idx]
     # in place, one kth at a time: together a half of the time of one partition with both kths
     sample.partition(k, axis=2)
@@ -396,12 +408,16 @@ def _fraction_inside(points: np.ndarray, lo, hi) -> float:
     return np.count_nonzero(inside) / max(points.shape[1], 1)
 
 
-def _fractions(point_sets: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(P,) fraction of point set i (a non-empty (3, n_i) array) inside box lo[i]..hi[i], in one pass."""
-    counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
+def _fractions(point_sets: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
+               counts: np.ndarray | None = None) -> np.ndarray:
+    """(P,) fraction of point set i (a non-empty (3, n_i) array) inside box lo[i]..hi[i], in one pass
+    (``counts``: the sets' sizes, when the caller knows them)."""
+    if counts is None:
+        counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
     points = np.concatenate(point_sets, axis=1)
-    inside = points >= np.repeat(lo, counts, axis=0).T
-    inside &= points <= np.repeat(hi, counts, axis=0).T
+    # the corners repeated as (3, n) rows (not an (n, 3) array's transpose: contiguous rows compare 4x faster)
+    inside = points >= np.repeat(lo.T, counts, axis=1)
+    inside &= points <= np.repeat(hi.T, counts, axis=1)
     inside = inside.all(axis=0)
     starts = np.zeros(len(counts), np.int64)
     np.cumsum(counts[:-1], out=starts[1:])
@@ -414,6 +430,21 @@ def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
     if keep in scores and scores[keep] >= best:
         return keep
     return min(k for k, v in scores.items() if v >= best)
+
+
+def _corners(box: Box3D) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """``(box.min, box.max)`` in plain floats: the same IEEE arithmetic without numpy's cost per small call."""
+    (cx, cy, cz), (sx, sy, sz) = box.center, box.size
+    return (cx - sx / 2, cy - sy / 2, cz - sz / 2), (cx + sx / 2, cy + sy / 2, cz + sz / 2)
+
+
+def _relation(subject: int, obj: int, predicate: str, score: float) -> Relation:
+    """``Relation(subject, obj, predicate, score)`` without the frozen dataclass's ``__init__`` (a third of the
+    time): the fields go into the instance dict in field order, as ``__init__`` puts them."""
+    rel = object.__new__(Relation)
+    fields = rel.__dict__
+    fields['subject'], fields['object'], fields['predicate'], fields['score'] = subject, obj, predicate, score
+    return rel
 
 
 def _copy_node(node: ObjectNode) -> ObjectNode:
@@ -442,11 +473,6 @@ class _Frame:
     box_lo: np.ndarray        # (K, 3): robust box of each object's probe, grown by the margin
     box_hi: np.ndarray
 
-    def probe_of(self, k: int) -> np.ndarray:
-        return self.probe[:, self.probe_starts[k]:self.probe_starts[k + 1]]
-
-    def points_of(self, k: int) -> np.ndarray:
-        return self.points[:, self.starts[k]:self.starts[k + 1]]
 
 
 class GlobalGraphFusion:
@@ -609,36 +635,45 @@ class GlobalGraphFusion:
             if not (math.isfinite(rel.score) and rel.score >= 0):
                 raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
         ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], dict(dropped)
-        for node_id in sorted(graph.nodes):
+        nodes, given, limit, probe_limit = graph.nodes, local.points, p.max_points_per_object, p.alignment_points
+        arrays, total = {}, np.add.reduce   # (no concatenation of all points: a large new array costs page faults)
+        for node_id in sorted(nodes):
             if node_id in dropped:
                 continue
-            node = graph.nodes[node_id]
-            pts = np.asarray(local.points.get(node_id, _NO_POINTS), float)
+            pts = given.get(node_id, _NO_POINTS)
+            if type(pts) is not np.ndarray or pts.dtype != np.float64:
+                pts = np.asarray(pts, float)
             if pts.ndim != 2 or pts.shape[1] != 3:
                 raise FusionError(f'node {node_id}: points must be (N, 3), got shape {pts.shape}')
-            if not math.isfinite(float(pts.sum())):  # a NaN or infinity anywhere makes the sum one
+            if not math.isfinite(total(pts, None)):  # a NaN or infinity anywhere makes the sum one
                 raise FusionError(f'node {node_id}: points contain NaN or infinite values')
-            if not len(pts):
+            arrays[node_id] = pts
+        for node_id, pts in arrays.items():
+            node = nodes[node_id]
+            n = len(pts)
+            if not n:
                 skipped[node_id] = 'no points'
                 continue
-            weight = node.num_points if node.num_points > 0 else len(pts)
+            weight = node.num_points if node.num_points > 0 else n
             vote = {k: v * weight for k, v in node.class_scores.items() if v > 0} or {node.label: float(weight)}
-            sample = pts[::_stride(len(pts), p.max_points_per_object)]
+            sample = pts[::-(-n // limit)] if limit and n > limit else pts   # _stride, inline
+            m = len(sample)
             ids.append(node_id)
             labels.append(node.label)
             scores.append(min(max(float(node.score), 0.0), 1.0))
-            counts.append(len(pts))
+            counts.append(n)
             votes.append(vote)
             samples.append(sample)
-            probes.append(sample[::_stride(len(sample), p.alignment_points)])
+            probes.append(sample[::-(-m // probe_limit)] if probe_limit and m > probe_limit else sample)
         if not ids:
             empty = np.zeros((3, 0))
             return _Frame([], [], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
                           np.zeros((0, 3)), np.zeros((0, 3))), skipped
-        points = np.ascontiguousarray(np.concatenate(samples).T)
-        probe = np.ascontiguousarray(np.concatenate(probes).T)
-        starts = np.concatenate([[0], np.cumsum([len(s) for s in samples])])
-        probe_starts = np.concatenate([[0], np.cumsum([len(s) for s in probes])])
+        points, starts = _columns(samples)
+        if all(map(operator.is_, probes, samples)):   # every object's sample is small enough to be its probe
+            probe, probe_starts = points, starts
+        else:
+            probe, probe_starts = _columns(probes)
         box_lo, box_hi = _robust_bounds(probe, probe_starts[:-1], np.diff(probe_starts), p.box_percentile)
         box_lo -= p.box_margin
         box_hi += p.box_margin
@@ -647,13 +682,15 @@ class GlobalGraphFusion:
 
     def _check_scores(self, node: ObjectNode) -> str | None:
         """Why the node is left out (an unknown label, ``validate_labels``), else None; FusionError for bad scores."""
-        labels = [node.label, *node.class_scores]
+        scores = node.class_scores
         if self.params.validate_labels:
-            bad = [lab for lab in labels if lab not in CLASS_INDEX]
-            if bad:
-                return f'unknown label {bad[0]!r}'
-        for label, value in node.class_scores.items():
-            if not (math.isfinite(value) and value >= 0):
+            if node.label not in CLASS_INDEX:
+                return f'unknown label {node.label!r}'
+            for label in scores:
+                if label not in CLASS_INDEX:
+                    return f'unknown label {label!r}'
+        for label, value in scores.items():
+            if not (value >= 0 and math.isfinite(value)):
                 raise FusionError(f'node {node.id}: class score {label}={value} is not finite and >= 0')
         return None
 
@@ -661,31 +698,30 @@ class GlobalGraphFusion:
     def _align(self, frame: _Frame) -> dict[int, int]:
         """Object index -> global node id: one-to-one, best pairs first (the bidirectional rule)."""
         p = self.params
-        pair_obj, pair_node = [], []
-        if not frame.ids:
+        if not frame.ids or not len(self._index):
             return {}
         # the boxes the probes span, all objects at once: which node boxes may hold their points
-        lows = np.minimum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
-        highs = np.maximum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T.tolist()
-        for k in range(len(frame.ids)):
-            for node_id in self._index.query(lows[k], highs[k]):
-                pair_obj.append(k)
-                pair_node.append(node_id)
-        if not pair_obj:
+        lows = np.minimum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T
+        highs = np.maximum.reduceat(frame.probe, frame.probe_starts[:-1], axis=1).T
+        objs, nodes, node_lo, node_hi = self._index.query_many(lows, highs)
+        if not len(objs):
             return {}
-        boxes = [self._index.box(n) for n in pair_node]
-        f_obj = _fractions([frame.probe_of(k) for k in pair_obj],
-                           np.array([b[0] for b in boxes]), np.array([b[1] for b in boxes]))
+        pair_obj, pair_node = objs.tolist(), nodes.tolist()
+        bounds = frame.probe_starts.tolist()
+        probes = [frame.probe[:, a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        f_obj = _fractions([probes[k] for k in pair_obj], node_lo, node_hi,
+                           np.diff(frame.probe_starts)[objs])
         if p.alignment == 'symmetric':
-            f_node = _fractions([_sample(self._stores[n].points, p.alignment_points) for n in pair_node],
-                                frame.box_lo[pair_obj], frame.box_hi[pair_obj])
+            stores, limit = self._stores, p.alignment_points
+            f_node = _fractions([_sample(stores[n].points, limit) for n in pair_node],
+                                frame.box_lo[objs], frame.box_hi[objs])
             ok = (np.maximum(f_obj, f_node) >= p.alignment_threshold) & \
                 (np.minimum(f_obj, f_node) >= p.min_reverse_fraction)
             score = f_obj * f_node
         else:
             ok, score = f_obj >= p.alignment_threshold, f_obj
         ok &= f_obj > 0
-        objs, nodes = np.asarray(pair_obj)[ok], np.asarray(pair_node)[ok]
+        objs, nodes = objs[ok], nodes[ok]
         order = np.lexsort((nodes, objs, -f_obj[ok], -score[ok]))  # best score first; ties: ids
         matched: dict[int, int] = {}
         taken: set[int] = set()
@@ -707,14 +743,14 @@ class GlobalGraphFusion:
         if not node_ids:
             return
         p = self.params
-        los, his = _robust_bounds_many([self._stores[n].points for n in node_ids], p.box_percentile)
+        stores, nodes = self._stores, self._graph.nodes
+        los, his = _robust_bounds_many([stores[n].points for n in node_ids], p.box_percentile)
         centers, sizes = ((los + his) / 2).tolist(), (his - los).tolist()
-        grown_lo, grown_hi = (los - p.box_margin).tolist(), (his + p.box_margin).tolist()
         for i, node_id in enumerate(node_ids):
-            node = self._graph.nodes[node_id]
+            node = nodes[node_id]
             node.box = Box3D.trusted(tuple(centers[i]), tuple(sizes[i]))   # finite; size >= 0: hi >= lo
-            node.num_points = self._stores[node_id].points.shape[1]
-            self._index.insert(node_id, grown_lo[i], grown_hi[i])
+            node.num_points = stores[node_id].points.shape[1]
+        self._index.insert_many(node_ids, los - p.box_margin, his + p.box_margin)
 
     @staticmethod
     def _relabel(node: ObjectNode) -> None:
@@ -729,9 +765,14 @@ class GlobalGraphFusion:
         objs = sorted(targets)
         stores = [self._stores[targets[k]] for k in objs]
         lengths = np.diff(frame.starts)
-        inv_voxel = np.zeros(len(frame.ids))
-        inv_voxel[objs] = [1.0 / s.voxel for s in stores]
-        keys = _voxel_keys(frame.points, np.repeat(inv_voxel, lengths))
+        voxels = {s.voxel for s in stores}
+        if len(voxels) == 1 and len(objs) == len(frame.ids):   # one voxel size for all points: a scalar
+            inv_voxel = 1.0 / voxels.pop()
+        else:
+            inv_voxel = np.zeros(len(frame.ids))
+            inv_voxel[objs] = [1.0 / s.voxel for s in stores]
+            inv_voxel = np.repeat(inv_voxel, lengths)
+        keys = _voxel_keys(frame.points, inv_voxel)
         slot = np.full(len(frame.ids), -1, np.int64)   # object index -> its store's index in ``stores``
         slot[objs] = np.arange(len(objs))
         keys |= np.repeat(slot, lengths) << _VOXEL_BITS
@@ -759,7 +800,7 @@ class GlobalGraphFusion:
         label = _argmax_label(scores, keep=frame.labels[k])
         self._stores[node_id] = _PointStore(self.params.voxel_size)
         self._graph.add_node(ObjectNode(
-            id=node_id, label=label, box=Box3D((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+            id=node_id, label=label, box=Box3D.trusted((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
             score=scores[label] / sum(scores.values()), class_scores=scores,
             viewpoints={viewpoint}, observed_steps=[step]))
         self._node_before[node_id] = None
@@ -800,7 +841,7 @@ class GlobalGraphFusion:
     def _containment_partner(self, node_id: int) -> int | None:
         nodes, p = self._graph.nodes, self.params
         node = nodes[node_id]
-        lo, hi = node.box.min, node.box.max
+        lo, hi = _corners(node.box)
         steps = set(node.observed_steps)
         for other in self._index.query(lo, hi):
             cand = nodes[other]
@@ -809,8 +850,7 @@ class GlobalGraphFusion:
             threshold = p.merge_co_observed if steps.intersection(cand.observed_steps) else p.merge_containment
             if threshold <= 0:
                 continue
-            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points),
-                                      cand.box.min, cand.box.max)
+            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points), *_corners(cand.box))
             b_in_a = _fraction_inside(_sample(self._stores[other].points, p.alignment_points), lo, hi)
             if max(a_in_b, b_in_a) >= threshold:
                 return other
@@ -922,21 +962,37 @@ class GlobalGraphFusion:
         dist = self._edge_votes.setdefault(key, {})
         for predicate, vote in votes.items():
             dist[predicate] = dist.get(predicate, 0.0) + vote
+        self._set_edge(key, dist)
+
+    def _set_edge(self, key: tuple[int, int], dist: dict[str, float]) -> None:
+        """The edge of ``key`` from its predicate votes: their argmax (the current predicate wins ties), its share."""
         current = self._graph.edges.get(key)
-        predicate = _argmax_label(dist, keep=current.predicate if current else '')
-        total = sum(dist.values())
-        score = dist[predicate] / total if total > 0 else 1.0
-        self._graph.edges[key] = Relation(key[0], key[1], predicate, float(score))
+        if len(dist) == 1:   # most edges: one predicate (the same values as the general case, sooner)
+            (predicate, value), = dist.items()
+            total = value
+        else:
+            predicate = _argmax_label(dist, keep=current.predicate if current else '')
+            value, total = dist[predicate], sum(dist.values())
+        self._graph.edges[key] = _relation(key[0], key[1], predicate, float(value / total if total > 0 else 1.0))
 
     def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
         unit = self.params.edge_vote == 'unit'
-        for (ls, lo), rel in sorted(local.edges.items()):
-            gs, go = alignment.get(ls), alignment.get(lo)
+        edges, before, votes, get = local.edges, self._edge_before, self._edge_votes, alignment.get
+        for ls, lo in sorted(edges):
+            gs, go = get(ls), get(lo)
             if gs is None or go is None or gs == go:
                 continue
+            rel = edges[(ls, lo)]
             vote = 1.0 if unit else float(rel.score)
             if vote > 0:  # a zero-score edge is no evidence
-                self._vote_edge((gs, go), {rel.predicate: vote})
+                key = (gs, go)
+                if key not in before:
+                    before[key] = self._graph.edges.get(key)
+                dist = votes.get(key)
+                if dist is None:
+                    votes[key] = dist = {}
+                dist[rel.predicate] = dist.get(rel.predicate, 0.0) + vote
+                self._set_edge(key, dist)
 
     # operations -------------------------------------------------------------------------------------
     def _node_ops(self) -> list[NodeOp]:
