@@ -7,8 +7,9 @@ that of a furnished room whatever G is). Each timed step fuses one local graph s
 random place: 20 objects, 15 of them re-observations of nodes in view (shifted a little,
 partial) and 5 new ones, with 30 edges. The state is copied before every timed step so G
 stays fixed, and the garbage collector runs after the copy, outside the timing (a collection
-of the copy's objects inside a step would be the bench's cost, not the step's). Printed: median and best time per step; the issue-16 row (100 nodes, 20k points
-per frame; target <= 1.5 ms); the per-point cost when the points per frame grow; what the
+of the copy's objects inside a step would be the bench's cost, not the step's). Printed:
+median and best time per step; the issue-16 row (100 nodes, 20k points per frame; target
+<= 1.5 ms); the per-point cost when the points per frame grow; what the
 global_graph node adds around the fusion (message conversions); and the markers of a run of
 steps, the full array every step (as before issue 16) beside the update from the step's
 operations (what graph_markers carries now), both built and serialised.

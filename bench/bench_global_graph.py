@@ -93,6 +93,8 @@ def instrument_modules(timers: Timers) -> None:
         if hasattr(ggn, name):
             setattr(ggn, name, timers.wrap(name, getattr(ggn, name)))
     GlobalGraphFusion.fuse = timers.wrap('fuse', GlobalGraphFusion.fuse)
+    if hasattr(ggn, 'Journal'):   # the local graphs between snapshots (since the journal)
+        ggn.Journal.append = timers.wrap('Journal.append', ggn.Journal.append)
     if hasattr(markers, 'MarkerBatch'):
         markers.MarkerBatch.to_cdr = timers.wrap('MarkerBatch.to_cdr', markers.MarkerBatch.to_cdr)
 

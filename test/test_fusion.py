@@ -366,8 +366,8 @@ def test_box_index_batch_calls_match_single_ones(monkeypatch, brute_force_pairs)
         for q in range(15):
             mine = found[query == q].tolist()
             assert mine == single.query(q_lo[q], q_hi[q])
-            assert [batched.box(k) for k in mine] == [(tuple(a), tuple(b)) for a, b in
-                                                       zip(found_lo[query == q].tolist(), found_hi[query == q].tolist())]
+            corners = zip(found_lo[query == q].tolist(), found_hi[query == q].tolist())
+            assert [batched.box(k) for k in mine] == [(tuple(a), tuple(b)) for a, b in corners]
     assert len(batched) == len(single)
     with pytest.raises(BoxIndexError, match='box 7'):
         batched.insert_many([6, 7], np.zeros((2, 3)), np.array([[1.0, 1, 1], [np.nan, 1, 1]]))

@@ -7,7 +7,8 @@
     queue_depth: 5                # local graphs held while fusing (reliable, keep-last)
     state_dir: ''                 # snapshot of the graph, resumed at start ('' = $ESSG_STATE_DIR/<node> when set,
                                   # as essg launch does, else none); docs/fusion.md, Persistence
-    state_every: 1                # snapshot after every N fused local graphs (before publishing) and at shutdown
+    state_every: 20               # whole snapshot after every N fused local graphs, at a new graph and at shutdown
+    journal: true                 # ... and each fused local graph in between on a journal (before publishing)
     publish_period: 0.0           # s; >0: global_graph + graph_markers at most this often (every step is still
                                   # fused and its graph_update sent); 0: after every step (lock-step)
     markers:

@@ -1,7 +1,9 @@
 """The global graph's snapshot (essg_graph.persistence): exact continuation, and bad files refused.
 
 A fusion restored from its snapshot continues bit for bit as the uninterrupted one (real frames
-of the simulator through the perception of the nodes, with existence beliefs and candidates);
+of the simulator through the perception of the nodes, with existence beliefs and candidates), and
+so does one that fuses the local graphs of its journal again (a torn last record and the journal
+of another snapshot are left out);
 a file that is not a snapshot, holds pickles, is cut short, is of format version 1, was made with
 other parameters or holds arrays that do not fit together is refused with a SnapshotError (a
 FusionError from ``GlobalGraphFusion.from_state``) and never executed.
@@ -11,8 +13,19 @@ import json
 import numpy as np
 import pytest
 
+from essg_graph.conversions import graph_to_cdr, local_graph_from_cdr
 from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
-from essg_graph.persistence import FORMAT, VERSION, Snapshot, SnapshotError, load_snapshot, save_snapshot
+from essg_graph.persistence import (
+    FORMAT,
+    VERSION,
+    Journal,
+    Snapshot,
+    SnapshotError,
+    load_snapshot,
+    new_generation,
+    read_journal,
+    save_snapshot,
+)
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
 from essg_perception.factory import PerceptionParams, perception_from_params
 from essg_perception.frame import Frame
@@ -98,6 +111,48 @@ def test_a_restored_fusion_continues_exactly(local_graphs, tmp_path):
         assert restored.fuse(local_graphs[t], t) == live.fuse(local_graphs[t], t), t   # every operation
     same_state(live, restored)
     assert restored.graph.nodes and restored.snapshot() == live.snapshot()
+
+
+def test_a_snapshot_and_its_journal_restore_the_state_exactly(local_graphs, tmp_path):
+    """The node's way: a snapshot, then each local graph's message bytes on the journal; fused again from the
+    bytes they give the same state as the live fusion. A record cut short (a kill mid-append) ends the journal;
+    the journal of another snapshot is not used."""
+    data = [graph_to_cdr(g.graph, frame_id='map', local=g) for g in local_graphs]
+    live = GlobalGraphFusion()
+    live.reset(scene='FloorPlan26', episode=1)
+    for t in range(6):
+        live.fuse(local_graph_from_cdr(data[t])[1], t)
+    generation = new_generation()
+    path = save_snapshot(tmp_path / 'fusion_state.npz', Snapshot(live, 1, set(range(6)), journal=generation))
+    journal = Journal(tmp_path / 'fusion_journal.bin', generation)
+    for t in range(6, 12):
+        live.fuse(local_graph_from_cdr(data[t])[1], t)
+        journal.append(data[t])
+    journal.close()
+
+    snap = load_snapshot(path, FusionParams())
+    assert snap.journal == generation
+    records, note = read_journal(tmp_path / 'fusion_journal.bin', snap.journal)
+    assert records == data[6:12] and note == ''
+    for record in records:
+        head, local = local_graph_from_cdr(record)
+        snap.fusion.fuse(local, head.step)
+    same_state(live, snap.fusion)
+
+    with open(tmp_path / 'fusion_journal.bin', 'ab') as f:   # a kill in the middle of the next append
+        f.write(b'\x10\x00\x00\x00\x01\x02')
+    records, note = read_journal(tmp_path / 'fusion_journal.bin', generation)
+    assert records == data[6:12] and 'cut short' in note
+    flipped = bytearray((tmp_path / 'fusion_journal.bin').read_bytes())
+    flipped[-200] ^= 0xFF                                       # a damaged last whole record: its CRC fails
+    (tmp_path / 'damaged.bin').write_bytes(bytes(flipped))
+    records, note = read_journal(tmp_path / 'damaged.bin', generation)
+    assert records == data[6:11] and 'CRC' in note
+    assert read_journal(tmp_path / 'fusion_journal.bin', generation + 2) == \
+        ([], 'the journal is of another snapshot (its local graphs are in this one)')
+    assert read_journal(tmp_path / 'missing.bin', generation) == ([], 'no journal')
+    Journal(tmp_path / 'fusion_journal.bin', generation + 2).close()   # a new journal replaces the old one
+    assert read_journal(tmp_path / 'fusion_journal.bin', generation + 2) == ([], '')
 
 
 def test_bad_snapshots_are_refused(tmp_path):

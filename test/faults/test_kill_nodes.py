@@ -2,7 +2,8 @@
 
 - `essg launch`: every death is reported (name, signal, what was done); a node with ``respawn``
   comes back until its respawns run out; a required node's death ends the launch with 128 + signal.
-- global_graph: SIGKILLed and started again, it continues the graph it persisted (all its nodes,
+- global_graph: SIGKILLed and started again, it continues the graph it persisted (its snapshot and the local
+  graphs of its journal fused again: all its nodes,
   then exactly the graph an uninterrupted node builds).
 - recorder: SIGKILLed under `essg launch`, its death ends a launch that requires it, and its bag
   reads without recovery up to its last flushed chunk.
@@ -161,6 +162,8 @@ def test_a_killed_global_graph_continues_its_graph(nodes, probe, tmp_path):
     resumed = graphs_after(probe, 4)          # the respawned node's latched graph: the one it had
     same_graph(resumed, before)
     assert 'resumed the global graph of episode 1 (TestRoom) at step 4' in proc.output()
+    # the snapshot of step 0 (a new graph) and steps 1-4 on the journal (state_every 20)
+    assert '4 local graphs fused again from the journal' in proc.output()
     reply = probe.call('/essg/get_graph', GetGraph, GetGraph.Request())
     assert len(reply.graph.nodes) == len(before.nodes)
     wait_until(lambda: pub.get_subscription_count() >= 1, 20, 'the new node to subscribe')

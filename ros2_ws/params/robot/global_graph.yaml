@@ -9,6 +9,6 @@
     publish_period: 0.5
     # hold up to 2 s of a 15 Hz camera while a fusion step or the machine is slow: nothing is skipped
     queue_depth: 30
-    # the snapshot of the graph (docs/fusion.md, Persistence) about once a second at 15 Hz: a crash
-    # loses at most the last 14 local graphs
-    state_every: 15
+    # the whole snapshot of the graph (docs/fusion.md, Persistence) about every 2 s at 15 Hz; the local
+    # graphs in between go on the journal (journal: true, the default), so a crash loses none
+    state_every: 30

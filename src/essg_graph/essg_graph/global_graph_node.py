@@ -21,8 +21,10 @@ parameters are ROS parameters ``fusion.<name>``.
 
 Persistence (docs/fusion.md): with a state directory (``state_dir``, or ``$ESSG_STATE_DIR/<node>``
 that `essg launch` sets) the whole fusion state is written after every ``state_every`` fused
-local graphs, before their graph is published, and at shutdown (essg_graph.persistence); a node
-that starts and finds a snapshot continues its graph, so a respawn after a crash loses nothing.
+local graphs, when a new graph starts and at shutdown, and each local graph fused in between is
+appended to a journal (``journal``), always before its graph is published (essg_graph.persistence);
+a node that starts and finds a snapshot continues its graph and fuses the journal's local graphs
+again, so a respawn after a crash loses nothing.
 """
 from __future__ import annotations
 
@@ -63,7 +65,17 @@ from essg_graph.errors import EssgGraphError
 from essg_graph.fusion import FusionParams, GlobalGraphFusion, Op
 from essg_graph.labels import CLASS_INDEX, OBJECT_CLASSES
 from essg_graph.markers import MarkerBuilder
-from essg_graph.persistence import SNAPSHOT_FILE, Snapshot, SnapshotError, load_snapshot, save_snapshot
+from essg_graph.persistence import (
+    JOURNAL_FILE,
+    SNAPSHOT_FILE,
+    Journal,
+    Snapshot,
+    SnapshotError,
+    load_snapshot,
+    new_generation,
+    read_journal,
+    save_snapshot,
+)
 from essg_interfaces.msg import GraphStats, SceneGraphUpdate
 from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 from essg_interfaces.srv import GetGraph, SaveGraph
@@ -86,8 +98,12 @@ class GlobalGraphParams(Config):
     state_dir: str = param('', "directory of the graph's snapshot (docs/fusion.md, Persistence): a node that starts "
                            "and finds one continues its graph; '' = $ESSG_STATE_DIR/<node name> when set (essg launch "
                            'gives each launch its own), else no persistence')
-    state_every: int = param(1, 'write the snapshot after every this many fused local graphs (before their graph is '
-                             'published) and at shutdown; 0 = at shutdown only', low=0)
+    state_every: int = param(20, 'write the whole snapshot after every this many fused local graphs (before their '
+                             'graph is published), when a new graph starts, and at shutdown; 0 = at shutdown only',
+                             low=0)
+    journal: bool = param(True, 'between snapshots, append each fused local graph (its message bytes) to a journal '
+                          'before its graph is published; a resumed node fuses them again, so a crash loses none '
+                          'whatever state_every is (false: the local graphs since the last snapshot are lost)')
 
 
 @dataclass(frozen=True)
@@ -162,6 +178,9 @@ class GlobalGraphNode(Node):
         self._last_msg: SceneGraphMsg | None = None
         self.state_file = self._state_file(p.state_dir)
         self.state_every = p.state_every
+        self.journal_enabled = p.journal
+        self._journal: Journal | None = None      # the local graphs fused since the snapshot (journal_enabled)
+        self._journal_episode: int | None = None  # the episode of the snapshot the journal continues
         self._unsaved = 0                         # fused local graphs not yet in the snapshot
         self._resumed: Snapshot | None = None     # until the first local graph after a resume
         self.fused = self.dropped = 0
@@ -212,11 +231,11 @@ class GlobalGraphNode(Node):
                 if line is not None:
                     self.get_logger().error(line)
                 return
-        self._on_local_graph(_source_msg(head), local, error)
+        self._on_local_graph(_source_msg(head), local, error, data)
 
-    def _on_local_graph(self, msg: SceneGraphMsg, local, error: str | None) -> None:
+    def _on_local_graph(self, msg: SceneGraphMsg, local, error: str | None, data: bytes | None = None) -> None:
         """Fuse ``local`` of ``msg`` (its header, (episode, step), scene and camera pose only), or reject it
-        with ``error`` (its bytes did not read as a local graph)."""
+        with ``error`` (its bytes did not read as a local graph); ``data``: the message's bytes (the journal's)."""
         log = self.get_logger()
         where = f'local graph (episode {msg.episode}, step {msg.step})'
         new_episode = self._episode is None or msg.episode != self._episode
@@ -264,8 +283,7 @@ class GlobalGraphNode(Node):
         self._last_msg = msg
         self.fused += 1
         self._unsaved += 1
-        if self.state_every and self._unsaved >= self.state_every:
-            self.save_state()     # before the graph goes out: what others act on is on disk
+        self._persist(data)       # before the graph goes out: what others act on is on disk
         self.pub_update.publish(fusion_step_to_cdr(result, stamp=msg.header.stamp, frame_id=self.frame_id))
         self._pending = msg
         self._publish_pending()
@@ -385,8 +403,9 @@ class GlobalGraphNode(Node):
         """Continue the graph of the snapshot in the state directory, if there is a usable one."""
         log = self.get_logger()
         if not self.state_file.is_file():
+            journal = ', each local graph in between on a journal' if self.journal_enabled else ''
             log.info(f'persisting the global graph to {self.state_file} (every {self.state_every} fused local '
-                     f'graphs and at shutdown)' if self.state_every else
+                     f'graphs{journal} and at shutdown)' if self.state_every else
                      f'persisting the global graph to {self.state_file} at shutdown')
             return
         try:
@@ -408,14 +427,59 @@ class GlobalGraphNode(Node):
                 p, q = source.camera_pose.position, source.camera_pose.orientation
                 p.x, p.y, p.z, q.x, q.y, q.z, q.w = (float(v) for v in pose)
             self._last_msg = source
+        written = max(0.0, time.time() - snap.saved_at)
+        journal = f'; {self._replay_journal(snap)}' if snap.journal and snap.episode is not None else ''
         g = self.fusion.graph
         log.warning(f'resumed the global graph of episode {snap.episode} ({g.scene or "no scene"}) at step '
-                    f'{snap.last_step} from {self.state_file} (written {max(0.0, time.time() - snap.saved_at):.1f} s '
-                    f'ago): {len(g.nodes)} nodes, {len(g.edges)} edges, '
+                    f'{snap.last_step} from {self.state_file} (written {written:.1f} s ago{journal}): '
+                    f'{len(g.nodes)} nodes, {len(g.edges)} edges, '
                     f'{len(self.fusion.candidates.nodes) - len(g.nodes)} candidates')
+        if self.journal_enabled and self.state_every and snap.episode is not None:
+            self.save_state()   # the re-fused local graphs into a snapshot of their own, and a new journal
+
+    def _persist(self, data: bytes | None) -> None:
+        """After a fusion step: the whole snapshot when one is due (every state_every fused local graphs, and
+        when a new graph started), else the local graph's bytes on the journal (journal_enabled)."""
+        if self.state_file is None or not self.state_every:
+            return
+        if not self.journal_enabled:
+            if self._unsaved >= self.state_every:
+                self.save_state()
+            return
+        if self._unsaved >= self.state_every or self._journal is None or data is None \
+                or self._episode != self._journal_episode:
+            self.save_state()
+            return
+        try:
+            self._journal.append(data)
+        except SnapshotError as exc:
+            self.get_logger().error(f'{exc}; writing the whole snapshot instead', throttle_duration_sec=10.0)
+            self.save_state()
+
+    def _replay_journal(self, snap: Snapshot) -> str:
+        """Fuse again the local graphs the journal of ``snap`` holds (after ``_resume`` took its state); a note
+        on what was re-fused and left out."""
+        records, note = read_journal(self.state_file.with_name(JOURNAL_FILE), snap.journal)
+        fused = 0
+        for data in records:
+            try:
+                head, local = local_graph_from_cdr(data)
+                if head.episode != self._episode or head.step in self._fused_steps:
+                    continue
+                self.fusion.fuse(local, head.step)
+            except EssgError as exc:
+                note = f'a journal record could not be fused again ({exc}); the rest was left out'
+                break
+            self._fused_steps.add(head.step)
+            self._last_msg = _source_msg(head)
+            self.fused += 1
+            fused += 1
+        snap.fused_steps = set(self._fused_steps)
+        text = f'{fused} local graphs fused again from the journal'
+        return f'{text}; {note}' if note and note != 'no journal' else text
 
     def save_state(self) -> None:
-        """Write the snapshot now (atomically); an error is logged, never fatal."""
+        """Write the snapshot now (atomically) and start its journal; an error is logged, never fatal."""
         if self.state_file is None:
             return
         extra = {'fused': self.fused, 'dropped': self.dropped, 'node': self.get_fully_qualified_name()}
@@ -424,18 +488,34 @@ class GlobalGraphNode(Node):
             stamp = (self._last_msg.header.stamp.sec, self._last_msg.header.stamp.nanosec)
             p, q = self._last_msg.camera_pose.position, self._last_msg.camera_pose.orientation
             extra['camera_pose'] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
-        snap = Snapshot(self.fusion, self._episode, set(self._fused_steps), stamp=stamp, extra=extra)
+        generation = new_generation() if self.journal_enabled else 0
+        snap = Snapshot(self.fusion, self._episode, set(self._fused_steps), stamp=stamp, extra=extra,
+                        journal=generation)
         try:
             save_snapshot(self.state_file, snap)
             self._unsaved = 0
-        except SnapshotError as exc:
+        except SnapshotError as exc:   # the previous snapshot and its journal stay: consistent, only older
             self.get_logger().error(f'{exc}; the graph goes on unpersisted', throttle_duration_sec=10.0)
+            return
+        self._close_journal()
+        if generation:
+            try:
+                self._journal = Journal(self.state_file.with_name(JOURNAL_FILE), generation)
+                self._journal_episode = self._episode
+            except SnapshotError as exc:   # the next step writes the whole snapshot again
+                self.get_logger().error(f'{exc}; the next step writes the snapshot again', throttle_duration_sec=10.0)
+
+    def _close_journal(self) -> None:
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
 
     def on_shutdown(self) -> None:
         """The last snapshot (a clean stop leaves the graph on disk for the next start)."""
         if self.state_file is not None and (self._unsaved or not self.state_file.exists()) \
                 and self._episode is not None:
             self.save_state()
+        self._close_journal()
 
     # services -------------------------------------------------------------------------------------
     def on_get_graph(self, request, response):
@@ -475,7 +555,9 @@ class GlobalGraphNode(Node):
         self._resumed, self._unsaved = None, 0
         self._markers_full = True
         if self.state_file is not None:
+            self._close_journal()
             self.state_file.unlink(missing_ok=True)   # a respawn must not bring the old graph back
+            self.state_file.with_name(JOURNAL_FILE).unlink(missing_ok=True)
         self._publish_graph(None)
         response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
         self.get_logger().info(response.message)

@@ -18,14 +18,28 @@ one uncompressed ``.npz`` file with no pickles, format version 2:
   write, and is refused.
 
 It is written with ``essg_common.files.atomic_path``: a kill mid-write leaves the previous
-snapshot, never half a file. No ROS here.
+snapshot, never half a file.
+
+Between two snapshots the node appends each local graph it fuses, as the message bytes it received, to
+a **journal** (``Journal``, ``read_journal``; file ``fusion_journal.bin``) before the step's graph goes
+out: a few hundred kB written per step instead of the whole state. A node that resumes loads the
+snapshot and fuses the journal's local graphs again; the fusion is deterministic, so it reaches the
+state it had. The journal names the snapshot it continues (``Snapshot.journal``, a random 63-bit
+number written in both): a journal of another snapshot (the node died between writing a snapshot and
+starting its journal) is ignored, its local graphs being in the snapshot already. Layout: the 8 bytes
+``ESSGJRN1``, the generation (uint64, little-endian), then records of (length uint32, CRC-32 uint32,
+the bytes); a record cut short or failing its CRC (a kill mid-append) ends the journal. No ROS here.
 """
 from __future__ import annotations
 
 import json
 import math
+import os
+import secrets
+import struct
 import time
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,6 +53,10 @@ from essg_graph.fusion import FusionError, FusionParams, GlobalGraphFusion
 FORMAT = 'essg-global-graph-state'
 VERSION = 2                      # 2: the fusion's values as arrays (1: as JSON)
 SNAPSHOT_FILE = 'fusion_state.npz'
+JOURNAL_FILE = 'fusion_journal.bin'
+_JOURNAL_MAGIC = b'ESSGJRN1'
+_JOURNAL_HEAD = struct.Struct('<8sQ')     # magic, generation
+_RECORD_HEAD = struct.Struct('<II')       # length, CRC-32 of the bytes
 
 
 class SnapshotError(EssgGraphError):
@@ -55,6 +73,7 @@ class Snapshot:
     stamp: tuple[int, int] = (0, 0)            # (sec, nanosec) of the last fused local graph
     saved_at: float = 0.0                      # wall time of the write (time.time())
     extra: dict[str, Any] = field(default_factory=dict)
+    journal: int = 0                           # the generation of the journal that continues it (0: none)
 
     @property
     def last_step(self) -> int:
@@ -69,7 +88,7 @@ def save_snapshot(path: str | Path, snapshot: Snapshot) -> Path:
     layout, blocks = _pack(arrays, path)
     doc = {'format': FORMAT, 'version': VERSION, 'saved_at': time.time(), 'fusion': meta, 'arrays': layout,
            'episode': snapshot.episode, 'fused_steps': sorted(snapshot.fused_steps),
-           'stamp': list(snapshot.stamp), 'extra': snapshot.extra}
+           'stamp': list(snapshot.stamp), 'extra': snapshot.extra, 'journal': int(snapshot.journal)}
     try:
         with atomic_path(path) as tmp, open(tmp, 'wb') as stream:
             # uncompressed, as np.savez writes it: no deflate on every write; no array needs a pickle
@@ -108,9 +127,78 @@ def load_snapshot(path: str | Path, params: FusionParams) -> Snapshot:
         return Snapshot(fusion=fusion, episode=None if episode is None else int(episode),
                         fused_steps={int(s) for s in doc['fused_steps']},
                         stamp=(int(doc['stamp'][0]), int(doc['stamp'][1])), saved_at=float(doc['saved_at']),
-                        extra=dict(doc.get('extra') or {}))
+                        extra=dict(doc.get('extra') or {}), journal=int(doc.get('journal') or 0))
     except (FusionError, KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
         raise SnapshotError(f'{path}: {exc}') from exc
+
+
+def new_generation() -> int:
+    """A journal generation: a random positive 63-bit number (a snapshot and its journal carry the same)."""
+    return secrets.randbits(63) | 1
+
+
+class Journal:
+    """The journal of one snapshot: local graphs' message bytes appended as they are fused (see the module doc)."""
+
+    def __init__(self, path: str | Path, generation: int):
+        """Start an empty journal of ``generation`` at ``path`` (atomically replacing any older one)."""
+        self.path, self.generation = Path(path), generation
+        try:
+            with atomic_path(self.path) as tmp:
+                tmp.write_bytes(_JOURNAL_HEAD.pack(_JOURNAL_MAGIC, generation))
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        except OSError as exc:
+            raise SnapshotError(f'cannot start the graph journal {self.path}: {exc}') from exc
+        self.records = 0
+
+    def append(self, data: bytes) -> None:
+        """Append one record (its bytes reach the OS before this returns; a kill leaves them on disk)."""
+        head = _RECORD_HEAD.pack(len(data), zlib.crc32(data))
+        try:
+            written = os.writev(self._fd, [head, data])   # one system call, no copy of the bytes
+            if written < len(head) + len(data):           # a short write (rare): the rest, in order
+                rest = memoryview(head + bytes(data))[written:]
+                while rest:
+                    rest = rest[os.write(self._fd, rest):]
+        except OSError as exc:
+            raise SnapshotError(f'cannot append to the graph journal {self.path}: {exc}') from exc
+        self.records += 1
+
+    def close(self) -> None:
+        """Close the file (the records stay on disk)."""
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def read_journal(path: str | Path, generation: int) -> tuple[list[bytes], str]:
+    """The records of the journal at ``path`` if it is ``generation``'s, and a note on what was left out ('' if
+    nothing): no file, another snapshot's journal, or a last record cut short or failing its CRC."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return [], 'no journal'
+    except OSError as exc:
+        return [], f'the journal {path} is unreadable: {exc}'
+    if len(data) < _JOURNAL_HEAD.size:
+        return [], f'the journal {path} is cut short'
+    magic, found = _JOURNAL_HEAD.unpack_from(data)
+    if magic != _JOURNAL_MAGIC:
+        return [], f'{path} is not a graph journal'
+    if found != generation:
+        return [], 'the journal is of another snapshot (its local graphs are in this one)'
+    records, at = [], _JOURNAL_HEAD.size
+    while at < len(data):
+        if at + _RECORD_HEAD.size > len(data):
+            return records, f'a record cut short at byte {at} was left out'
+        length, crc = _RECORD_HEAD.unpack_from(data, at)
+        body = data[at + _RECORD_HEAD.size:at + _RECORD_HEAD.size + length]
+        if len(body) != length or zlib.crc32(body) != crc:
+            return records, f'a record cut short or failing its CRC at byte {at} was left out'
+        records.append(body)
+        at += _RECORD_HEAD.size + length
+    return records, ''
 
 
 # A member of an .npz file costs ~0.15 ms to write and ~0.4 ms to read whatever its size: the ~35
