@@ -7,7 +7,7 @@ import pytest
 
 from essg_graph.labels import OBJECT_CLASSES
 from essg_graph.scene_graph import Box3D
-from essg_sim_bridge.layout import counter_pieces
+from essg_sim_bridge.layout import counter_pieces, square_dilation, square_erosion
 from essg_sim_bridge.scenes import (
     SceneError,
     SceneNotFoundError,
@@ -103,6 +103,21 @@ def test_l_shaped_counter_leaves_the_corner_free():
                  key=lambda o: abs(o.box.center[0]) + abs(o.box.center[1]))
     pieces = counter_pieces(load_scene('FloorPlan1'), island)
     assert len(pieces) == 1 and np.allclose(pieces[0].size[:2], island.box.size[:2], atol=0.06)
+
+
+def test_square_morphology_is_scipys():
+    """The counters' closing and carcass erosion in numpy give scipy.ndimage's masks (border False), cell for
+    cell, on random masks of every density and square size: the layout is unchanged without scipy's import."""
+    from scipy import ndimage
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        mask = rng.random(tuple(rng.integers(1, 40, 2))) < rng.uniform(0.05, 0.95)
+        r = int(rng.integers(0, 9))
+        square = np.ones((2 * r + 1, 2 * r + 1), bool)
+        assert np.array_equal(square_dilation(mask, r), ndimage.binary_dilation(mask, structure=square))
+        assert np.array_equal(square_erosion(mask, r), ndimage.binary_erosion(mask, structure=square))
+        closed = ndimage.binary_closing(mask, structure=square)
+        assert np.array_equal(square_erosion(square_dilation(mask, r), r), closed)
 
 
 def test_the_per_scene_metadata_cache_gives_the_same_scene_without_the_whole_file(tmp_path, monkeypatch):

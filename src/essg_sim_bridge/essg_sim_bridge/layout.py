@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from essg_sim_bridge.scenes import OrientedBox, Scene, SceneObject
 
@@ -42,6 +41,29 @@ KEEP_FULL = 0.85          # keep the whole box when the rebuilt footprint covers
 SUPPORTER_LABELS = frozenset({'Cabinet', 'Drawer', 'Sink', 'SinkBasin', 'StoveBurner', 'StoveKnob', 'Dresser'})
 HOLE_LABELS = frozenset({'Sink'})
 BODY_INSET = 0.06         # metres: the carcass under a counter stays this far behind its edges
+
+
+def _window_counts(mask: np.ndarray, r: int) -> np.ndarray:
+    """Per cell, the True cells of ``mask`` in the (2r+1) x (2r+1) square around it (outside the array: False),
+    as two 1-D running sums (the square is separable)."""
+    counts = mask.astype(np.int32)
+    for axis in (0, 1):
+        padded = np.pad(counts, [(r + 1, r) if a == axis else (0, 0) for a in (0, 1)])
+        csum = np.cumsum(padded, axis=axis)
+        n = counts.shape[axis]
+        counts = np.take(csum, np.arange(2 * r + 1, n + 2 * r + 1), axis=axis) - np.take(csum, np.arange(n), axis=axis)
+    return counts
+
+
+def square_dilation(mask: np.ndarray, r: int) -> np.ndarray:
+    """``scipy.ndimage.binary_dilation`` of a 2-D bool mask by a (2r+1)-square, border False, in numpy (scipy's
+    import alone is ~0.3 s of a node's start-up)."""
+    return _window_counts(mask, r) > 0
+
+
+def square_erosion(mask: np.ndarray, r: int) -> np.ndarray:
+    """``scipy.ndimage.binary_erosion`` of a 2-D bool mask by a (2r+1)-square, border False, in numpy."""
+    return _window_counts(mask, r) == (2 * r + 1) ** 2
 
 
 def _rect_mask(xs: np.ndarray, ys: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -125,9 +147,8 @@ def _counter_mask(scene: Scene, counter: SceneObject, holes: bool):
             seed |= (xs[:, None] >= olo[0] - OVERHANG) & (xs[:, None] <= ohi[0] + OVERHANG) & \
                     (ys[None, :] >= olo[1] - OVERHANG) & (ys[None, :] <= ohi[1] + OVERHANG)
         r = int(round(CLOSING / CELL))
-        structure = np.ones((2 * r + 1, 2 * r + 1), bool)
         padded = np.pad(seed, r + 1)
-        closed = ndimage.binary_closing(padded, structure=structure)[r + 1:-r - 1, r + 1:-r - 1]
+        closed = square_erosion(square_dilation(padded, r), r)[r + 1:-r - 1, r + 1:-r - 1]   # a closing
         if closed.mean() < KEEP_FULL:
             mask = closed
     if holes:
@@ -170,7 +191,7 @@ def counter_bodies(scene: Scene) -> list[OrientedBox]:
             continue
         mask, lo, cell = _counter_mask(scene, counter, True)
         r = max(1, int(round(BODY_INSET / CELL)))
-        inner = ndimage.binary_erosion(np.pad(mask, 1), structure=np.ones((2 * r + 1, 2 * r + 1), bool))[1:-1, 1:-1]
+        inner = square_erosion(np.pad(mask, 1), r)[1:-1, 1:-1]
         out += _mask_boxes(inner, lo, cell, scene.floor_z, bottom - 0.002)
     return out
 
