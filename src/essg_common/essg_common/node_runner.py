@@ -17,6 +17,13 @@ from essg_common.errors import ConfigError
 N = TypeVar('N', bound=Node)
 
 
+def _preload_lazy_modules() -> None:
+    """Import now what numpy imports on first use: numpy.ma, at the first np.median (its NaN check), took
+    20-60 ms inside the first step of sim_bridge, perception and policy (it came with scipy before the nodes
+    dropped scipy); at start-up it is ~10 ms beside the other imports."""
+    import numpy.ma  # noqa: F401, PLC0415
+
+
 def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[BaseException], ...] = (),
              on_exit: Callable[[N], None] | None = None, args: list[str] | None = None) -> int:
     """Spin the node ``make()`` until Ctrl-C / SIGTERM / shutdown; return the process exit code.
@@ -27,6 +34,7 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
     traceback.
     ``on_exit`` runs before the node is destroyed (final counts, closing files).
     """
+    _preload_lazy_modules()
     rclpy.init(args=sys.argv if args is None else args)
     try:
         node = make()
