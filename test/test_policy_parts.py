@@ -8,7 +8,7 @@ import torch
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_policy.egomap import CHANNELS, MAP_SHAPE, SIZE, EgoMap
 from essg_policy.expert import STOP_ACTION, bfs, expert_action, expert_demonstration, interpolate, next_waypoint
-from essg_policy.frontier import FREE, OCCUPIED, UNKNOWN, FrontierExplorer, FrontierParams
+from essg_policy.frontier import FREE, OCCUPIED, UNKNOWN, FrontierExplorer, FrontierParams, OccupancyGrid
 from essg_policy.models import PolicyConfig, PolicyNet
 from essg_policy.observation import PolicyObservation
 from essg_policy.policies import PLAIN, STOP, ActingRules
@@ -252,6 +252,44 @@ def test_frontier_marks_free_and_occupied_and_stops_when_known():
     assert explorer.grid[cell[0], cell[1]] == FREE and explorer.grid[wall[0], wall[1]] == OCCUPIED
     action = explorer.act((0.0, 0.0, 1.5), 0.0, scan, K, 300)
     assert action != 1                       # unknown all around: it looks or moves, it does not stop
+
+
+def test_scan_integration_marks_the_cells_bearing_after_bearing_marking_gives():
+    """integrate (all bearings at once) leaves the grid the first version's loop over bearings left: free up to
+    each range, obstacles occupied whichever ray crossed them, cells occupied before never freed."""
+    import math
+
+    from essg_policy.scan import bin_bearings
+
+    def by_bearing(grid: OccupancyGrid, position, yaw, scan):
+        n = grid.grid.shape[0]
+        for bearing, rng in zip(grid._bearings, scan):
+            direction = np.array([math.cos(yaw + bearing), math.sin(yaw + bearing)])
+            reach = min(float(rng), grid.scan_params.max_range)
+            steps = np.arange(0.0, reach, grid.p.resolution / 2)
+            cells = grid._cells(np.asarray(position[:2], float) + steps[:, None] * direction)
+            cells = cells[(cells >= 0).all(axis=1) & (cells < n).all(axis=1)]
+            free = grid.grid[cells[:, 0], cells[:, 1]] != OCCUPIED
+            grid.grid[cells[free, 0], cells[free, 1]] = FREE
+            if math.isfinite(rng) and rng < grid.scan_params.max_range:
+                hit = grid._cells(np.asarray(position[:2], float) + rng * direction)
+                if (hit >= 0).all() and (hit < n).all():
+                    grid.grid[hit[0], hit[1]] = OCCUPIED
+
+    rng = np.random.default_rng(4)
+    K = np.array([[150.0, 0, 149.5], [0, 150.0, 149.5], [0, 0, 1]])
+    mine, reference = OccupancyGrid(FrontierParams(size=8.0)), OccupancyGrid(FrontierParams(size=8.0))
+    reference._bearings = bin_bearings(K, 300, 60)
+    for step in range(30):
+        position = (*rng.uniform(-3, 3, 2), 1.5)            # near the border too: rays leave the grid
+        yaw = float(rng.uniform(-math.pi, math.pi))
+        scan = rng.uniform(0.0, 8.0, 60).astype(np.float32)  # beyond max_range (6 m): free to 6 m, no obstacle
+        scan[rng.random(60) < 0.2] = np.inf
+        scan[:3] = (0.0, 6.0, 0.05)
+        mine.integrate(position, yaw, scan, K, 300)
+        by_bearing(reference, position, yaw, scan)
+        assert np.array_equal(mine.grid, reference.grid), step
+    assert (mine.grid == OCCUPIED).sum() > 100 and (mine.grid == FREE).sum() > 1000
 
 
 def test_frontier_plans_across_unseen_gaps_between_scan_rays():

@@ -69,23 +69,33 @@ class OccupancyGrid:
 
     def integrate(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> None:
         """Mark the occupancy cells along each bearing of ``scan`` free up to its range (at most
-        ``max_range``), and the obstacle's cell occupied when the range is below ``max_range``."""
+        ``max_range``), and the obstacle's cell occupied when the range is below ``max_range``.
+
+        All bearings at once. The grid is the one marking bearing after bearing gives: a cell occupied before
+        stays occupied (no ray frees it), an obstacle's cell is occupied whichever bearing passed it free, and
+        every other cell a ray crossed is free.
+        """
         if self._bearings is None or len(self._bearings) != len(scan):
             self._bearings = bin_bearings(K, width, len(scan))
         start = np.asarray(position[:2], float)
         n = self.grid.shape[0]
-        for bearing, rng in zip(self._bearings, scan):
-            direction = np.array([math.cos(yaw + bearing), math.sin(yaw + bearing)])
-            reach = min(float(rng), self.scan_params.max_range)
-            steps = np.arange(0.0, reach, self.p.resolution / 2)
-            cells = self._cells(start + steps[:, None] * direction)
+        angles = (yaw + self._bearings).tolist()
+        directions = np.array([[math.cos(a), math.sin(a)] for a in angles]).reshape(-1, 2)   # math: as before
+        ranges = np.asarray(scan, np.float64)
+        half_cell, max_range = self.p.resolution / 2, self.scan_params.max_range
+        # np.arange(0, reach, half_cell) of each bearing: i * half_cell for i < ceil(reach / half_cell)
+        counts = [max(0, math.ceil(min(r, max_range) / half_cell)) for r in ranges.tolist()]
+        ray = np.repeat(np.arange(len(counts)), counts)
+        steps = (np.arange(len(ray)) - np.repeat(np.cumsum(counts) - counts, counts)) * half_cell
+        cells = self._cells(start + steps[:, None] * directions[ray])
+        cells = cells[(cells >= 0).all(axis=1) & (cells < n).all(axis=1)]
+        free = self.grid[cells[:, 0], cells[:, 1]] != OCCUPIED
+        self.grid[cells[free, 0], cells[free, 1]] = FREE
+        hit = np.isfinite(ranges) & (ranges < max_range)
+        if hit.any():
+            cells = self._cells(start + ranges[hit][:, None] * directions[hit])
             cells = cells[(cells >= 0).all(axis=1) & (cells < n).all(axis=1)]
-            free = self.grid[cells[:, 0], cells[:, 1]] != OCCUPIED
-            self.grid[cells[free, 0], cells[free, 1]] = FREE
-            if math.isfinite(rng) and rng < self.scan_params.max_range:
-                hit = self._cells(start + rng * direction)
-                if (hit >= 0).all() and (hit < n).all():
-                    self.grid[hit[0], hit[1]] = OCCUPIED
+            self.grid[cells[:, 0], cells[:, 1]] = OCCUPIED
 
     def cell_of(self, position) -> np.ndarray:
         """The (2,) grid cell of ``position`` (x, y in metres; may lie outside the grid)."""
