@@ -432,12 +432,6 @@ def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
     return min(k for k, v in scores.items() if v >= best)
 
 
-def _corners(box: Box3D) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """``(box.min, box.max)`` in plain floats: the same IEEE arithmetic without numpy's cost per small call."""
-    (cx, cy, cz), (sx, sy, sz) = box.center, box.size
-    return (cx - sx / 2, cy - sy / 2, cz - sz / 2), (cx + sx / 2, cy + sy / 2, cz + sz / 2)
-
-
 def _relation(subject: int, obj: int, predicate: str, score: float) -> Relation:
     """``Relation(subject, obj, predicate, score)`` without the frozen dataclass's ``__init__`` (a third of the
     time): the fields go into the instance dict in field order, as ``__init__`` puts them."""
@@ -841,7 +835,7 @@ class GlobalGraphFusion:
     def _containment_partner(self, node_id: int) -> int | None:
         nodes, p = self._graph.nodes, self.params
         node = nodes[node_id]
-        lo, hi = _corners(node.box)
+        lo, hi = node.box.bounds()
         steps = set(node.observed_steps)
         for other in self._index.query(lo, hi):
             cand = nodes[other]
@@ -850,7 +844,7 @@ class GlobalGraphFusion:
             threshold = p.merge_co_observed if steps.intersection(cand.observed_steps) else p.merge_containment
             if threshold <= 0:
                 continue
-            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points), *_corners(cand.box))
+            a_in_b = _fraction_inside(_sample(self._stores[node_id].points, p.alignment_points), *cand.box.bounds())
             b_in_a = _fraction_inside(_sample(self._stores[other].points, p.alignment_points), lo, hi)
             if max(a_in_b, b_in_a) >= threshold:
                 return other

@@ -212,9 +212,8 @@ class MarkerBuilder:
         cached = self._nodes.get(node_id)
         if cached is not None and cached[0] == shown:
             return cached
-        lo, hi = node.box.min, node.box.max
-        corners = [(float((hi if i & 1 else lo)[0]), float((hi if i & 2 else lo)[1]), float((hi if i & 4 else lo)[2]))
-                   for i in range(8)]
+        lo, hi = node.box.bounds()
+        corners = [((hi if i & 1 else lo)[0], (hi if i & 2 else lo)[1], (hi if i & 4 else lo)[2]) for i in range(8)]
         box = MarkerSpec('boxes', node_id, Marker.LINE_LIST, scale=(self.line_width, 0.0, 0.0),
                          rgba=(*label_color(node.label), 1.0),
                          points=tuple(corners[i] for edge in _BOX_EDGES for i in edge))

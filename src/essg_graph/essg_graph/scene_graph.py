@@ -73,6 +73,12 @@ class Box3D:
         """The maximum corner (x, y, z)."""
         return np.asarray(self.center) + np.asarray(self.size) / 2
 
+    def bounds(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(``min``, ``max``) as tuples of floats: the same IEEE arithmetic without numpy's cost per small call
+        (for hot paths: fusion's merge tests, the markers' corners)."""
+        (cx, cy, cz), (sx, sy, sz) = self.center, self.size
+        return (cx - sx / 2, cy - sy / 2, cz - sz / 2), (cx + sx / 2, cy + sy / 2, cz + sz / 2)
+
     @property
     def volume(self) -> float:
         """Volume in cubic metres (x * y * z: np.prod's product in its order, without its ~4 µs a call)."""
