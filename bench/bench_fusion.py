@@ -14,8 +14,8 @@ global_graph node adds around the fusion (message conversions); and the markers 
 steps, the full array every step (as before issue 16) beside the update from the step's
 operations (what graph_markers carries now), both built and serialised.
 
-``--baseline REV`` also loads essg_graph/fusion.py as it was at git revision REV and times it
-on the same frames, interleaved with the current one (one run: the ratio is what counts on
+``--baseline REV`` also loads essg_graph/fusion.py and box_index.py as they were at git revision
+REV and times that fusion on the same frames, interleaved with the current one (one run: the ratio is what counts on
 these noisy machines), and checks that both give bit-identical results (operations, graph,
 every stored point).
 """
@@ -108,8 +108,11 @@ def fmt(times: list[float]) -> str:
 
 
 def load_baseline(rev: str):
-    """essg_graph.fusion as it was at git revision ``rev``, as a module of its own."""
-    return module_at(rev, 'src/essg_graph/essg_graph/fusion.py', 'fusion_baseline')
+    """essg_graph.fusion as it was at git revision ``rev``, as a module of its own, with the spatial index
+    (box_index) of that revision too; scene_graph stays the current one."""
+    fusion = module_at(rev, 'src/essg_graph/essg_graph/fusion.py', 'fusion_baseline')
+    fusion.BoxIndex = module_at(rev, 'src/essg_graph/essg_graph/box_index.py', 'box_index_baseline').BoxIndex
+    return fusion
 
 
 def digest(fusion, step) -> str:
