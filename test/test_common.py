@@ -1,4 +1,6 @@
-"""essg_common pieces that every node relies on: per-reason log throttling."""
+"""essg_common pieces that every node relies on: per-reason log throttling, atomic checkpoint writes."""
+import pytest
+
 from essg_common.throttle import ReasonThrottle
 
 
@@ -55,3 +57,18 @@ def test_the_path_writer_writes_what_rclpy_writes_for_the_same_path():
         assert deserialize_message(writer.to_cdr(expected.header.stamp), Path) == expected
     assert writer.poses == 4 and deserialize_message(PathWriter('map').to_cdr(Time()), Path) == Path(
         header=Header(frame_id='map'))
+
+
+def test_a_checkpoint_write_that_fails_leaves_the_previous_file_and_no_half_one(tmp_path):
+    """atomic_torch_save: a write that dies part-way (here: an object that cannot be pickled, after the tensors)
+    leaves the last good checkpoint, readable, and no other file: a resumed training never loads half a file."""
+    import threading
+
+    import torch
+
+    from essg_common.files import atomic_torch_save
+    path = atomic_torch_save({'w': torch.ones(3)}, tmp_path / 'models' / 'policy.pt')
+    with pytest.raises(Exception):   # noqa: B017  whatever pickle raises for a lock
+        atomic_torch_save({'w': torch.zeros(1000), 'lock': threading.Lock()}, path)
+    assert torch.equal(torch.load(path)['w'], torch.ones(3))
+    assert [p.name for p in path.parent.iterdir()] == ['policy.pt']

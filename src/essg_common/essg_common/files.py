@@ -40,6 +40,16 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
             tmp.unlink()
 
 
+def atomic_torch_save(obj, target: str | Path) -> Path:
+    """``torch.save(obj, target)`` atomically (parents created): a kill in the middle of the write leaves the
+    previous file or none, never a truncated checkpoint that a resumed run would take for a finished one."""
+    import torch  # noqa: PLC0415  heavy, and only the training side has it
+    target = Path(target)
+    with atomic_path(target) as tmp:
+        torch.save(obj, tmp)
+    return target
+
+
 def atomic_write(target: str | Path, data: bytes | str) -> Path:
     """Write ``data`` (text as UTF-8) to ``target`` atomically; returns ``target``."""
     with atomic_path(target) as tmp:

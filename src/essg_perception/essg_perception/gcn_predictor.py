@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from essg_common.files import file_sha256, load_export, plain_arrays
+from essg_common.files import atomic_torch_save, file_sha256, load_export, plain_arrays
 from essg_graph.labels import NO_RELATION, OBJECT_CLASSES, PREDICATES
 from essg_graph.scene_graph import ObjectNode, Relation
 from essg_perception.gcn_features import make_sample
@@ -23,11 +23,9 @@ from essg_perception.predicates import PredicatePredictor, candidate_pairs
 
 def save_gcn(model, path: str | Path, **meta) -> Path:
     """Weights + config + the label and predicate sets they were trained with; the numpy export beside it."""
-    import torch  # noqa: PLC0415  heavy: torch (training only)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({'config': asdict(model.config), 'state_dict': model.state_dict(),
-                'classes': list(OBJECT_CLASSES), 'predicates': list(PREDICATES), 'meta': meta}, path)
+    atomic_torch_save({'config': asdict(model.config), 'state_dict': model.state_dict(),
+                       'classes': list(OBJECT_CLASSES), 'predicates': list(PREDICATES), 'meta': meta}, path)
     export_gcn(model.state_dict(), model.config.layers, path.with_suffix('.npz'), file_sha256(path))
     return path
 

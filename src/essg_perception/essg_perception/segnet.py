@@ -16,6 +16,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from essg_common.files import atomic_torch_save
 from essg_graph.labels import OBJECT_CLASSES
 from essg_perception.errors import EssgPerceptionError
 
@@ -143,7 +144,7 @@ def count_parameters(model: nn.Module) -> int:
 def save_checkpoint(model: SegNet, path, **extra) -> None:
     """Weights as float16 (half the size; the network runs in float32) with the config."""
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    torch.save({'config': model.config.to_dict(), 'state_dict': state, **extra}, path)
+    atomic_torch_save({'config': model.config.to_dict(), 'state_dict': state, **extra}, path)
 
 
 def load_segnet(path) -> tuple[SegNet, dict]:

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from essg_common.files import atomic_path, file_sha256
+from essg_common.files import atomic_path, atomic_torch_save, file_sha256
 from essg_common.onnx_models import add_metadata
 from essg_graph.labels import OBJECT_CLASSES
 
@@ -105,7 +105,7 @@ def save_encoder(model: VisualEncoder, path: str | Path, **meta) -> Path:
     their ONNX export beside it (essg_policy.inference: what the policy node and the feature cache run)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({'state_dict': model.state_dict(), 'classes': list(OBJECT_CLASSES), 'meta': meta}, path)
+    atomic_torch_save({'state_dict': model.state_dict(), 'classes': list(OBJECT_CLASSES), 'meta': meta}, path)
     export_encoder(model, path.with_suffix('.onnx'), file_sha256(path))
     return path
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from essg_common.files import file_sha256
+from essg_common.files import atomic_torch_save, file_sha256
 from essg_policy.egomap import MAP_SHAPE
 from essg_policy.inference import export_policy
 from essg_policy.policy_config import PolicyConfig
@@ -95,7 +95,7 @@ def save_policy(model: PolicyNet, path: str | Path, *, half: bool = False, **met
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.half() if half and v.is_floating_point() else v for k, v in model.state_dict().items()}
-    torch.save({'config': asdict(model.config), 'state_dict': state, 'meta': meta}, path)
+    atomic_torch_save({'config': asdict(model.config), 'state_dict': state, 'meta': meta}, path)
     export_policy(state, model.config, path.with_suffix('.npz'), file_sha256(path), **meta)
     return path
 
