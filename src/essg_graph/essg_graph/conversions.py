@@ -699,6 +699,7 @@ def _read_edges(graph: SceneGraph, data: bytes, pos: int, n: int) -> int:
     """``n`` Relations from ``pos`` (4-byte aligned: a Relation is 4-byte aligned throughout) into ``graph``;
     returns the position after them. The hot loop of a room's graph: 700 edges."""
     unpack_head, unpack_score, nodes, edges = _EDGE_HEAD.unpack_from, _F32.unpack_from, graph.nodes, graph.edges
+    trusted = Relation.trusted
     for _ in range(n):
         subject, obj, length = unpack_head(data, pos)
         predicate = _decode(data[pos + 12:pos + 11 + length])
@@ -708,7 +709,7 @@ def _read_edges(graph: SceneGraph, data: bytes, pos: int, n: int) -> int:
         pos += 4
         if subject not in nodes or obj not in nodes or subject == obj:
             graph.add_edge(Relation(subject, obj, predicate, score))   # raises the GraphError that names it
-        edges[(subject, obj)] = Relation(subject, obj, predicate, score)
+        edges[(subject, obj)] = trusted(subject, obj, predicate, score)
     return pos
 
 

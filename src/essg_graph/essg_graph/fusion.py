@@ -432,15 +432,6 @@ def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
     return min(k for k, v in scores.items() if v >= best)
 
 
-def _relation(subject: int, obj: int, predicate: str, score: float) -> Relation:
-    """``Relation(subject, obj, predicate, score)`` without the frozen dataclass's ``__init__`` (a third of the
-    time): the fields go into the instance dict in field order, as ``__init__`` puts them."""
-    rel = object.__new__(Relation)
-    fields = rel.__dict__
-    fields['subject'], fields['object'], fields['predicate'], fields['score'] = subject, obj, predicate, score
-    return rel
-
-
 def _copy_node(node: ObjectNode) -> ObjectNode:
     """A copy of the node that shares nothing mutable with it (the box is frozen)."""
     state = node.__dict__.copy()   # without the dataclass __init__: a third of the time
@@ -967,7 +958,8 @@ class GlobalGraphFusion:
         else:
             predicate = _argmax_label(dist, keep=current.predicate if current else '')
             value, total = dist[predicate], sum(dist.values())
-        self._graph.edges[key] = _relation(key[0], key[1], predicate, float(value / total if total > 0 else 1.0))
+        self._graph.edges[key] = Relation.trusted(key[0], key[1], predicate,
+                                                 float(value / total if total > 0 else 1.0))
 
     def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
         unit = self.params.edge_vote == 'unit'
@@ -1325,20 +1317,16 @@ def _relations(a: dict[str, np.ndarray], prefix: str, predicates: list[str],
     """The edges of arrays ``<prefix>_subject / _object / _predicate / _score`` by (subject, object), in order.
 
     An edge equal to the one of its key in ``same`` is that object (a published edge is the graph's
-    edge, as in the live fusion). The others are made without the frozen dataclass's ``__init__`` (a
-    third of the time; a state has thousands): their fields go into the instance dict in field order,
-    as ``__init__`` puts them.
+    edge, as in the live fusion). The others are made by ``Relation.trusted`` (a state has thousands).
     """
     subjects, objects = a[f'{prefix}_subject'].tolist(), a[f'{prefix}_object'].tolist()
     names = _names_at(a[f'{prefix}_predicate'], predicates, f'{prefix}_predicate')
-    same, new = same or {}, object.__new__
+    same, trusted = same or {}, Relation.trusted
     edges = {}
     for s, o, p, score in zip(subjects, objects, names, a[f'{prefix}_score'].tolist()):
         rel = same.get((s, o))
         if rel is None or rel.predicate != p or rel.score != score:
-            rel = new(Relation)
-            fields = rel.__dict__
-            fields['subject'], fields['object'], fields['predicate'], fields['score'] = s, o, p, score
+            rel = trusted(s, o, p, score)
         edges[(s, o)] = rel
     if len(edges) != len(subjects):
         raise ValueError(f'an edge appears twice in {prefix}_subject / _object')

@@ -158,6 +158,16 @@ class Relation:
     predicate: str
     score: float = 1.0
 
+    @classmethod
+    def trusted(cls, subject: int, obj: int, predicate: str, score: float) -> Relation:
+        """``Relation(subject, obj, predicate, score)`` without the frozen dataclass's ``__init__`` (a third of the
+        time; the hot loops of fusion and of reading a graph's bytes): the fields go into the instance dict in
+        field order, as ``__init__`` puts them."""
+        rel = object.__new__(cls)
+        fields = rel.__dict__
+        fields['subject'], fields['object'], fields['predicate'], fields['score'] = subject, obj, predicate, score
+        return rel
+
 
 @dataclass
 class SceneGraph:
