@@ -459,7 +459,6 @@ class _Frame:
     box_hi: np.ndarray
 
 
-
 class GlobalGraphFusion:
     """The global scene graph of one episode, grown by ``fuse`` one local scene graph at a time."""
 
@@ -620,36 +619,32 @@ class GlobalGraphFusion:
             if not (math.isfinite(rel.score) and rel.score >= 0):
                 raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
         ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], dict(dropped)
-        nodes, given, limit, probe_limit = graph.nodes, local.points, p.max_points_per_object, p.alignment_points
-        arrays, total = {}, np.add.reduce   # (no concatenation of all points: a large new array costs page faults)
-        for node_id in sorted(nodes):
+        for node_id in sorted(graph.nodes):
             if node_id in dropped:
                 continue
-            pts = given.get(node_id, _NO_POINTS)
+            node = graph.nodes[node_id]
+            pts = local.points.get(node_id, _NO_POINTS)
             if type(pts) is not np.ndarray or pts.dtype != np.float64:
                 pts = np.asarray(pts, float)
             if pts.ndim != 2 or pts.shape[1] != 3:
                 raise FusionError(f'node {node_id}: points must be (N, 3), got shape {pts.shape}')
-            if not math.isfinite(total(pts, None)):  # a NaN or infinity anywhere makes the sum one
+            if not math.isfinite(np.add.reduce(pts, None)):  # a NaN or infinity anywhere makes the sum one
                 raise FusionError(f'node {node_id}: points contain NaN or infinite values')
-            arrays[node_id] = pts
-        for node_id, pts in arrays.items():
-            node = nodes[node_id]
             n = len(pts)
             if not n:
                 skipped[node_id] = 'no points'
                 continue
             weight = node.num_points if node.num_points > 0 else n
             vote = {k: v * weight for k, v in node.class_scores.items() if v > 0} or {node.label: float(weight)}
-            sample = pts[::-(-n // limit)] if limit and n > limit else pts   # _stride, inline
-            m = len(sample)
+            sample = pts[::_stride(n, p.max_points_per_object)]
             ids.append(node_id)
             labels.append(node.label)
             scores.append(min(max(float(node.score), 0.0), 1.0))
             counts.append(n)
             votes.append(vote)
             samples.append(sample)
-            probes.append(sample[::-(-m // probe_limit)] if probe_limit and m > probe_limit else sample)
+            stride = _stride(len(sample), p.alignment_points)
+            probes.append(sample if stride == 1 else sample[::stride])   # the sample itself: reused below
         if not ids:
             empty = np.zeros((3, 0))
             return _Frame([], [], [], [], [], empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
@@ -963,22 +958,13 @@ class GlobalGraphFusion:
 
     def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
         unit = self.params.edge_vote == 'unit'
-        edges, before, votes, get = local.edges, self._edge_before, self._edge_votes, alignment.get
-        for ls, lo in sorted(edges):
-            gs, go = get(ls), get(lo)
+        for (ls, lo), rel in sorted(local.edges.items()):
+            gs, go = alignment.get(ls), alignment.get(lo)
             if gs is None or go is None or gs == go:
                 continue
-            rel = edges[(ls, lo)]
             vote = 1.0 if unit else float(rel.score)
             if vote > 0:  # a zero-score edge is no evidence
-                key = (gs, go)
-                if key not in before:
-                    before[key] = self._graph.edges.get(key)
-                dist = votes.get(key)
-                if dist is None:
-                    votes[key] = dist = {}
-                dist[rel.predicate] = dist.get(rel.predicate, 0.0) + vote
-                self._set_edge(key, dist)
+                self._vote_edge((gs, go), {rel.predicate: vote})
 
     # operations -------------------------------------------------------------------------------------
     def _node_ops(self) -> list[NodeOp]:

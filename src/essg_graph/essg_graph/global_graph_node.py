@@ -177,6 +177,7 @@ class GlobalGraphNode(Node):
         self._fused_steps: set[int] = set()
         self._last_msg: SceneGraphMsg | None = None
         self.state_file = self._state_file(p.state_dir)
+        self.journal_file = self.state_file.with_name(JOURNAL_FILE) if self.state_file is not None else None
         self.state_every = p.state_every
         self.journal_enabled = p.journal
         self._journal: Journal | None = None      # the local graphs fused since the snapshot (journal_enabled)
@@ -459,7 +460,7 @@ class GlobalGraphNode(Node):
     def _replay_journal(self, snap: Snapshot) -> str:
         """Fuse again the local graphs the journal of ``snap`` holds (after ``_resume`` took its state); a note
         on what was re-fused and left out."""
-        records, note = read_journal(self.state_file.with_name(JOURNAL_FILE), snap.journal)
+        records, note = read_journal(self.journal_file, snap.journal)
         fused = 0
         for data in records:
             try:
@@ -500,7 +501,7 @@ class GlobalGraphNode(Node):
         self._close_journal()
         if generation:
             try:
-                self._journal = Journal(self.state_file.with_name(JOURNAL_FILE), generation)
+                self._journal = Journal(self.journal_file, generation)
                 self._journal_episode = self._episode
             except SnapshotError as exc:   # the next step writes the whole snapshot again
                 self.get_logger().error(f'{exc}; the next step writes the snapshot again', throttle_duration_sec=10.0)
@@ -557,7 +558,7 @@ class GlobalGraphNode(Node):
         if self.state_file is not None:
             self._close_journal()
             self.state_file.unlink(missing_ok=True)   # a respawn must not bring the old graph back
-            self.state_file.with_name(JOURNAL_FILE).unlink(missing_ok=True)
+            self.journal_file.unlink(missing_ok=True)
         self._publish_graph(None)
         response.success, response.message = True, f'global graph reset ({n} nodes dropped)'
         self.get_logger().info(response.message)

@@ -142,14 +142,13 @@ class Journal:
 
     def __init__(self, path: str | Path, generation: int):
         """Start an empty journal of ``generation`` at ``path`` (atomically replacing any older one)."""
-        self.path, self.generation = Path(path), generation
+        self.path = Path(path)
         try:
             with atomic_path(self.path) as tmp:
                 tmp.write_bytes(_JOURNAL_HEAD.pack(_JOURNAL_MAGIC, generation))
             self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
         except OSError as exc:
             raise SnapshotError(f'cannot start the graph journal {self.path}: {exc}') from exc
-        self.records = 0
 
     def append(self, data: bytes) -> None:
         """Append one record (its bytes reach the OS before this returns; a kill leaves them on disk)."""
@@ -162,7 +161,6 @@ class Journal:
                     rest = rest[os.write(self._fd, rest):]
         except OSError as exc:
             raise SnapshotError(f'cannot append to the graph journal {self.path}: {exc}') from exc
-        self.records += 1
 
     def close(self) -> None:
         """Close the file (the records stay on disk)."""
