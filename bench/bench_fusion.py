@@ -7,7 +7,12 @@ that of a furnished room whatever G is). Each timed step fuses one local graph s
 random place: 20 objects, 15 of them re-observations of nodes in view (shifted a little,
 partial) and 5 new ones, with 30 edges. The state is copied before every timed step so G
 stays fixed, and the garbage collector runs after the copy, outside the timing (a collection
-of the copy's objects inside a step would be the bench's cost, not the step's). Printed:
+of the copy's objects inside a step would be the bench's cost, not the step's). The bench also
+keeps glibc from handing freed heap back to the OS (``mallopt``; ``--heap-trim`` leaves the default):
+freeing the previous copy before every step shrank the heap, and the step then took ~170 page
+faults (~1 ms on these VMs) to grow it again. A running global_graph node has no such gap: a
+GlobalGraphNode fed the demo bag's local graphs takes a median of 0 page faults per fusion step.
+The minor page faults per step are printed beside each time. Printed:
 median and best time per step; the issue-16 row (100 nodes, 20k points per frame; target
 <= 1.5 ms); the per-point cost when the points per frame grow; what the
 global_graph node adds around the fusion (message conversions); and the markers of a run of
@@ -23,11 +28,13 @@ from __future__ import annotations
 
 import argparse
 import copy
+import ctypes
 import dataclasses
 import gc
 import hashlib
 import math
 import pickle
+import resource
 import statistics
 import sys
 import time
@@ -90,21 +97,47 @@ def build(num_nodes: int, params: FusionParams, fusion_cls=GlobalGraphFusion) ->
     return fusion, boxes
 
 
-def time_steps(fusion: GlobalGraphFusion, boxes, trials: int, **frame) -> list[float]:
+def hold_heap() -> bool:
+    """Keep freed memory in this process's heap (glibc: no trimming, no mmap below 32 MB), as a running node's
+    heap stays grown; False where the C library has no ``mallopt``."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3   # glibc's malloc.h
+    return bool(mallopt(m_trim_threshold, 1 << 30)) and bool(mallopt(m_mmap_threshold, 32 << 20))
+
+
+def minor_faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+class Steps(list):
+    """Times of timed steps (s), with the minor page faults each took in ``faults``."""
+
+    def __init__(self):
+        super().__init__()
+        self.faults: list[int] = []
+
+
+def time_steps(fusion: GlobalGraphFusion, boxes, trials: int, **frame) -> Steps:
     rng = np.random.default_rng(7)
-    times = []
+    times = Steps()
     for t in range(trials):
         local = local_graph(boxes, rng, step=1000 + t, **frame)
         state = copy.deepcopy(fusion)
         gc.collect()   # the copy's garbage is the bench's, not the step's: no collection of it inside the timing
-        start = time.perf_counter()
+        faults, start = minor_faults(), time.perf_counter()
         state.fuse(local, step=1000 + t)
         times.append(time.perf_counter() - start)
+        times.faults.append(minor_faults() - faults)
     return times
 
 
 def fmt(times: list[float]) -> str:
-    return f'median {statistics.median(times) * 1e3:7.2f} ms   best {min(times) * 1e3:7.2f} ms'
+    faults = getattr(times, 'faults', None)
+    tail = f'   {statistics.median(faults):4.0f} page faults' if faults else ''
+    return f'median {statistics.median(times) * 1e3:7.2f} ms   best {min(times) * 1e3:7.2f} ms{tail}'
 
 
 def load_baseline(rev: str):
@@ -232,11 +265,15 @@ def main(argv=None) -> int:
     parser.add_argument('--trials', type=int, default=30)
     parser.add_argument('--quick', action='store_true', help='fewer trials and sizes (a smoke run)')
     parser.add_argument('--baseline', metavar='REV', help='also time essg_graph/fusion.py of this git revision')
+    parser.add_argument('--heap-trim', action='store_true',
+                        help="glibc's default heap trimming (the bench before it held the heap)")
     args = parser.parse_args(argv)
     trials = 5 if args.quick else args.trials
     params = FusionParams()
+    held = not args.heap_trim and hold_heap()
     print(f'fusion step, 20 objects x 1000 points (20k points), 30 edges; {trials} trials each; '
-          f'defaults: {params.alignment} alignment, max {params.max_points_per_object} points per object')
+          f'defaults: {params.alignment} alignment, max {params.max_points_per_object} points per object; '
+          f'heap {"held (mallopt)" if held else "trimmed (C library default)"}')
     base = {}
     for g in (10, 100, 300):
         fusion, boxes = build(g, params)

@@ -296,6 +296,13 @@ def test_bad_local_graphs_are_rejected_without_changes():
                          [(2, 1, 'levitates')], step=1)
     with pytest.raises(FusionError, match='levitates'):
         fusion.fuse(bad_predicate, step=1)
+    for score in (float('nan'), float('inf'), -0.5):   # one bad edge score among good ones names its edge
+        bad_score = lssg([('Sofa', (0, 0, 0), (2, 0.9, 0.8)), ('Pillow', (0, 0, 0.8), (0.4, 0.3, 1)),
+                          ('Book', (1, 0, 0.8), (1.2, 0.3, 0.9))], [(2, 1, 'on'), (3, 1, 'on'), (2, 3, 'next_to')],
+                         step=1)
+        bad_score.graph.edges[(3, 1)] = Relation(3, 1, 'on', score)
+        with pytest.raises(FusionError, match=r'edge 3->1: score .* is not finite and >= 0'):
+            fusion.fuse(bad_score, step=1)
     assert fusion.graph.to_node_link() == before
 
 

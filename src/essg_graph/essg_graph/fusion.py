@@ -25,6 +25,7 @@ import bisect
 import itertools
 import math
 import operator
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -286,8 +287,7 @@ class _PointStore:
         self.voxel = voxel
 
     def add_points(self, points: np.ndarray, max_points: int) -> bool:
-        keys, first = _unique_first(_voxel_keys(points, 1.0 / self.voxel))
-        return _merge_points([self], keys, points, first, max_points)[0]
+        return _merge_points([self], _voxel_keys(points, 1.0 / self.voxel), points, max_points)[0]
 
     def bound(self, max_points: int) -> None:
         """Coarsen the voxel by 1.5x until at most ``max_points`` points remain."""
@@ -297,16 +297,18 @@ class _PointStore:
             self.points = np.take(self.points, first, axis=1)
 
 
-def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarray, index: np.ndarray,
-                  max_points: int) -> list[bool]:
+def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarray, max_points: int,
+                  index: np.ndarray | None = None) -> list[bool]:
     """Add points to several stores at once; per store, whether any of its points was new.
 
-    ``keys``: sorted, unique int64 voxel keys (each at its store's voxel) with the store's index
-    in ``stores`` above _VOXEL_BITS; the point of ``keys[j]`` is ``source[:, index[j]]``. A store
-    keeps its own point of a voxel it has already. Each store's keys are sorted and its index is
-    above them, so the stores' keys laid end to end are one sorted run and ``keys`` another: a
-    stable argsort of the two merges them in linear time (timsort finds the runs), the stores' own
-    keys first where both have a voxel, and each store gathers its merged columns with one np.take.
+    ``keys``: int64 voxel keys (each at its store's voxel) with the store's index in ``stores``
+    above _VOXEL_BITS, in any order, repeats allowed; the point of ``keys[j]`` is ``source[:, j]``
+    (``source[:, index[j]]`` with an ascending ``index``). A store keeps its own point of a voxel
+    it has already, else a new voxel takes its first point in ``keys``. Each store's keys are
+    sorted and its index is above them, so the stores' keys laid end to end are one sorted run:
+    one stable argsort of them and the new keys (timsort sorts the new ones and merges the run in
+    linear time) puts each voxel's points together, the store's own first, then the new ones in
+    order, and each store gathers its merged columns with one np.take.
     """
     sizes = np.fromiter((len(s.keys) for s in stores), np.int64, len(stores))
     m = int(sizes.sum())
@@ -320,9 +322,9 @@ def _merge_points(stores: list[_PointStore], keys: np.ndarray, source: np.ndarra
     first = np.empty(len(ordered), bool)
     first[0] = True
     np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
-    merged_keys, picked = ordered[first], order[first]
-    # the merged columns in ``points`` below: a store's own column, or the new point's in ``source``
-    columns = np.concatenate([np.arange(m), index + m])[picked]
+    merged_keys, columns = ordered[first], order[first]
+    if index is not None:   # the merged columns in ``points`` below: a store's own column, or the new point's
+        columns = np.concatenate([np.arange(m), index + m])[columns]
     points = np.concatenate([*(s.points for s in stores), source], axis=1)
     total = np.bincount(merged_keys >> _VOXEL_BITS, minlength=len(stores))
     ends, out = np.cumsum(total).tolist(), (total > sizes).tolist()
@@ -352,13 +354,12 @@ def _stride(n: int, limit: int) -> int:
     return math.ceil(n / limit) if limit and n > limit else 1
 
 
-def _nearest_depth(view: DepthView, points: np.ndarray) -> np.ndarray:
-    """The nearest depth of (3, S) map ``points`` in each pixel of ``view`` (inf where none falls)."""
-    nearest = np.full(view.depth.shape, np.inf, np.float64)
-    if points.shape[1]:
-        row, col, z = view.project(points.T)
-        hit = row >= 0
-        np.minimum.at(nearest, (row[hit], col[hit]), z[hit])
+def _nearest_depth(shape: tuple[int, int], row: np.ndarray, col: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The nearest depth ``z`` of points in each (row, col) of an image of ``shape`` (row -1: none; inf where
+    no point falls)."""
+    nearest = np.full(shape, np.inf, np.float64)
+    hit = row >= 0
+    np.minimum.at(nearest, (row[hit], col[hit]), z[hit])
     return nearest
 
 
@@ -611,13 +612,14 @@ class GlobalGraphFusion:
             reason = self._check_scores(node)
             if reason is not None:
                 dropped[node_id] = reason
-        for rel in graph.edges.values():
-            if rel.subject in dropped or rel.object in dropped:
-                continue
-            if p.validate_labels and rel.predicate not in PREDICATE_INDEX:
-                raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
-            if not (math.isfinite(rel.score) and rel.score >= 0):
-                raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
+        if dropped or not self._edges_valid(graph.edges.values()):   # else the loop finds nothing: skip it
+            for rel in graph.edges.values():
+                if rel.subject in dropped or rel.object in dropped:
+                    continue
+                if p.validate_labels and rel.predicate not in PREDICATE_INDEX:
+                    raise FusionError(f'edge {rel.subject}->{rel.object}: unknown predicate {rel.predicate!r}')
+                if not (math.isfinite(rel.score) and rel.score >= 0):
+                    raise FusionError(f'edge {rel.subject}->{rel.object}: score {rel.score} is not finite and >= 0')
         ids, labels, scores, counts, votes, samples, probes, skipped = [], [], [], [], [], [], [], dict(dropped)
         for node_id in sorted(graph.nodes):
             if node_id in dropped:
@@ -659,6 +661,14 @@ class GlobalGraphFusion:
         box_hi += p.box_margin
         return _Frame(ids, labels, scores, counts, votes, points, starts, probe, probe_starts, box_lo,
                       box_hi), skipped
+
+    def _edges_valid(self, relations) -> bool:
+        """Every edge's predicate is known (``validate_labels``) and its score finite and >= 0, in two passes: the
+        scores' sum is finite when they all are (NaN propagates; an overflow only sends it to the per-edge checks)."""
+        scores = [rel.score for rel in relations]
+        if scores and not (min(scores) >= 0 and math.isfinite(sum(scores))):
+            return False
+        return not self.params.validate_labels or all(rel.predicate in PREDICATE_INDEX for rel in relations)
 
     def _check_scores(self, node: ObjectNode) -> str | None:
         """Why the node is left out (an unknown label, ``validate_labels``), else None; FusionError for bad scores."""
@@ -756,11 +766,11 @@ class GlobalGraphFusion:
         slot = np.full(len(frame.ids), -1, np.int64)   # object index -> its store's index in ``stores``
         slot[objs] = np.arange(len(objs))
         keys |= np.repeat(slot, lengths) << _VOXEL_BITS
-        keys, first = _unique_first(keys)
-        if len(objs) < len(frame.ids):   # objects without a target (too few points) sort first (slot -1)
-            keep = keys >= 0
-            keys, first = keys[keep], first[keep]
-        added = _merge_points(stores, keys, frame.points, first, self.params.max_points_per_node)
+        index = None
+        if len(objs) < len(frame.ids):   # objects without a target (too few points) have slot -1: left out
+            index = np.flatnonzero(keys >= 0)
+            keys = keys[index]
+        added = _merge_points(stores, keys, frame.points, self.params.max_points_per_node, index)
         return [targets[k] for k, new in zip(objs, added) if new]
 
     def _observe(self, node_id: int, votes: dict[str, float], step: int, viewpoint) -> None:
@@ -853,12 +863,14 @@ class GlobalGraphFusion:
         self._stores[keep].add_points(self._stores[gone].points, self.params.max_points_per_node)
         survivor.viewpoints |= absorbed.viewpoints
         survivor.observed_steps = sorted(set(survivor.observed_steps) | set(absorbed.observed_steps))
+        moved = []   # the votes of gone's edges, onto keep's
         for key in [k for k in self._edge_votes if gone in k]:
             self._touch_edge(key)
             votes = self._edge_votes.pop(key)
             new_key = tuple(keep if n == gone else n for n in key)
             if new_key[0] != new_key[1]:
-                self._vote_edge(new_key, votes)
+                moved.extend((new_key, predicate, vote) for predicate, vote in votes.items())
+        self._vote_edges(moved)
         self._evidence[keep] = min(self._evidence[keep] + self._evidence[gone], self.params.existence_max)
         self._forget(gone)
         self._redirect[gone] = keep
@@ -894,15 +906,17 @@ class GlobalGraphFusion:
             return []
         node_ids, samples = [n for n, _ in pairs], [s for _, s in pairs]
         counts = np.fromiter((s.shape[1] for s in samples), np.int64, len(samples))
-        points = np.concatenate(samples, axis=1).T
-        u, v, z = view.pixels(points)
+        m = int(counts.sum())
+        # the nodes' samples and the detected points projected in one pass, then split
+        u, v, z = view.pixels(np.concatenate([*samples, detected], axis=1).T)
         row, col = view.cells(u, v, z)
+        front = _nearest_depth(view.depth.shape, row[m:], col[m:], z[m:])
+        u, v, z, row, col = u[:m], v[:m], z[:m], row[:m], col[:m]
         inside = (row >= 0) & (z > _NEAR) & (z < p.visibility_max_depth)
         seen = np.full(len(z), np.nan, np.float32)
         seen[inside] = view.depth[row[inside], col[inside]]
         # occluded: the view saw a surface nearer than the point, beyond the tolerance (no return: free)
         occluded = np.isfinite(seen) & (seen < z - (p.visibility_tolerance + 0.03 * z))
-        front = _nearest_depth(view, detected)
         occluded |= front[np.maximum(row, 0), np.maximum(col, 0)] < z - p.visibility_detected_tolerance
         visible = inside & ~occluded
         starts = np.concatenate([[0], np.cumsum(counts[:-1])])
@@ -937,34 +951,44 @@ class GlobalGraphFusion:
         if key not in self._edge_before:
             self._edge_before[key] = self._graph.edges.get(key)
 
-    def _vote_edge(self, key: tuple[int, int], votes: dict[str, float]) -> None:
-        self._touch_edge(key)
-        dist = self._edge_votes.setdefault(key, {})
-        for predicate, vote in votes.items():
+    def _vote_edges(self, votes: Iterable[tuple[tuple[int, int], str, float]]) -> None:
+        """Add the votes (edge key, predicate, vote); each edge voted for becomes the argmax of its votes (its
+        current predicate wins ties) with that predicate's share as its score."""
+        edges, edge_before, edge_votes = self._graph.edges, self._edge_before, self._edge_votes
+        voted: dict[tuple[int, int], Relation | None] = {}   # the edges voted for, as they were, in vote order
+        for key, predicate, vote in votes:
+            if key not in voted:
+                voted[key] = current = edges.get(key)
+                if key not in edge_before:
+                    edge_before[key] = current
+            dist = edge_votes.get(key)
+            if dist is None:
+                dist = edge_votes[key] = {}
             dist[predicate] = dist.get(predicate, 0.0) + vote
-        self._set_edge(key, dist)
-
-    def _set_edge(self, key: tuple[int, int], dist: dict[str, float]) -> None:
-        """The edge of ``key`` from its predicate votes: their argmax (the current predicate wins ties), its share."""
-        current = self._graph.edges.get(key)
-        if len(dist) == 1:   # most edges: one predicate (the same values as the general case, sooner)
-            (predicate, value), = dist.items()
-            total = value
-        else:
-            predicate = _argmax_label(dist, keep=current.predicate if current else '')
-            value, total = dist[predicate], sum(dist.values())
-        self._graph.edges[key] = Relation.trusted(key[0], key[1], predicate,
-                                                 float(value / total if total > 0 else 1.0))
+        for key, current in voted.items():
+            dist = edge_votes[key]
+            if len(dist) == 1:   # most edges: one predicate (the same values as the general case, sooner)
+                (predicate, value), = dist.items()
+                total = value
+            else:
+                predicate = _argmax_label(dist, keep=current.predicate if current else '')
+                value, total = dist[predicate], sum(dist.values())
+            score = float(value / total if total > 0 else 1.0)
+            # an edge voted for again with its one predicate keeps its value: the frozen Relation can stay
+            if current is None or current.predicate != predicate or current.score != score:
+                edges[key] = Relation.trusted(key[0], key[1], predicate, score)
 
     def _fuse_edges(self, local: SceneGraph, alignment: dict[int, int]) -> None:
         unit = self.params.edge_vote == 'unit'
+        votes = []
         for (ls, lo), rel in sorted(local.edges.items()):
             gs, go = alignment.get(ls), alignment.get(lo)
             if gs is None or go is None or gs == go:
                 continue
             vote = 1.0 if unit else float(rel.score)
             if vote > 0:  # a zero-score edge is no evidence
-                self._vote_edge((gs, go), {rel.predicate: vote})
+                votes.append(((gs, go), rel.predicate, vote))
+        self._vote_edges(votes)
 
     # operations -------------------------------------------------------------------------------------
     def _node_ops(self) -> list[NodeOp]:
@@ -1000,25 +1024,25 @@ class GlobalGraphFusion:
 
     def _edge_ops(self, node_ops: list[NodeOp]) -> list[EdgeOp]:
         """The step's operations on the published edges: an edge is published while both its ends are."""
-        public, nodes = self._public.edges, self._public.nodes
-        keys = set(self._edge_before)
-        for op in node_ops:   # a node published or withdrawn publishes or withdraws its edges
-            if op.op == Op.ADD:
-                keys.update(k for k in self._graph.edges if op.node_id in k)
-            elif op.op == Op.REMOVE:
-                keys.update(k for k in public if op.node_id in k)
+        public, nodes, edges, touched = self._public.edges, self._public.nodes, self._graph.edges, self._edge_before
+        keys = set(touched)
+        # a node published or withdrawn publishes or withdraws its edges (one pass over the edges for each kind)
+        for kind, pool in ((Op.ADD, edges), (Op.REMOVE, public)):
+            ends = {op.node_id for op in node_ops if op.op == kind}
+            if ends:
+                keys.update(k for k in pool if k[0] in ends or k[1] in ends)
         ops = []
         for key in sorted(keys):
-            rel = self._graph.edges.get(key)
+            rel = edges.get(key)
             after = rel if rel is not None and key[0] in nodes and key[1] in nodes else None
             before = public.get(key)
-            if before is None and after is None:
-                continue
             if before is None:
+                if after is None:
+                    continue
                 op = Op.ADD
             elif after is None:
                 op = Op.REMOVE
-            elif key in self._edge_before:
+            elif key in touched:
                 op = Op.REPLACE if after.predicate != before.predicate else Op.UPDATE
             else:
                 continue
