@@ -8,6 +8,7 @@
 #   2. a virtual environment in .venv with the pinned requirements (requirements/)
 #   3. the fix the ROS 2 PyPI wheels need (scripts/fix_ros_wheels.py)
 #   4. colcon build of src/ into ros2_ws/{build,install,log}
+#   5. bytecode of src/ (a symlink install leaves none, and PYTHONDONTWRITEBYTECODE may forbid caching it)
 # Any failing step stops the script with a message saying which step failed.
 set -euo pipefail
 
@@ -103,6 +104,12 @@ build() {
 }
 mkdir -p "$ROOT/ros2_ws/log"
 step "building the workspace with colcon (log: ros2_ws/log/colcon-build.txt)" build
+
+# 5. byte-compile the workspace's Python ------------------------------------------------------
+# --symlink-install leaves src/'s packages without bytecode, and where PYTHONDONTWRITEBYTECODE=1
+# (as on these machines) Python never caches it: every node process compiled our sources again at
+# start (~0.1 s each). A plain colcon install compiles at install; this does the same, in place.
+step "byte-compiling the workspace's Python packages" "$VENV/bin/python" -m compileall -q -j 0 "$ROOT/src"
 
 set +u; source "$ROOT/env.sh"; set -u
 step "checking that the environment imports" python -c \
