@@ -390,11 +390,10 @@ def _robust_bounds(points: np.ndarray, starts: np.ndarray, counts: np.ndarray,
         return np.minimum.reduceat(points, starts, axis=1).T, np.maximum.reduceat(points, starts, axis=1).T
     idx = starts[:, None] + (_BOX_RANKS[None, :] * counts[:, None] >> _BOX_SAMPLE_BITS)   # // n: n = 2 ** bits
     sample = np.take(points, idx, axis=1)  # (3, K, n); np.take: a third of the time of points[:, idx]
-    # in place, one kth at a time: together a half of the time of one partition with both kths
-    sample.partition(k, axis=2)
-    lo = sample[:, :, k].T.copy()
-    sample.partition(n - 1 - k, axis=2)
-    return lo, sample[:, :, n - 1 - k].T.copy()
+    # a whole sort in place: numpy's SIMD sort of these short rows takes half the time of two partitions
+    # (one kth each), which took half the time of one partition with both kths
+    sample.sort(axis=2)
+    return sample[:, :, k].T.copy(), sample[:, :, n - 1 - k].T.copy()
 
 
 def _fraction_inside(points: np.ndarray, lo, hi) -> float:
