@@ -14,15 +14,18 @@ faults (~1 ms on these VMs) to grow it again. A running global_graph node has no
 GlobalGraphNode fed the demo bag's local graphs takes a median of 0 page faults per fusion step.
 The minor page faults per step are printed beside each time. Printed:
 median and best time per step; the issue-16 row (100 nodes, 20k points per frame; target
-<= 1.5 ms); the per-point cost when the points per frame grow; what the
+<= 1.5 ms); a recorded episode's local graphs fused in order (``--bag``, default the latest
+demo's: real perception output, ~15 objects and ~140 edges per frame, each with its depth view,
+so the edges and the miss test weigh more than in the synthetic frames); the per-point cost when
+the points per frame grow; what the
 global_graph node adds around the fusion (message conversions); and the markers of a run of
 steps, the full array every step (as before issue 16) beside the update from the step's
 operations (what graph_markers carries now), both built and serialised.
 
 ``--baseline REV`` also loads essg_graph/fusion.py and box_index.py as they were at git revision
-REV and times that fusion on the same frames, interleaved with the current one (one run: the ratio is what counts on
-these noisy machines), and checks that both give bit-identical results (operations, graph,
-every stored point).
+REV and times that fusion on the same frames (synthetic and recorded), interleaved with the current
+one (one run: the ratio is what counts on these noisy machines), and checks that both give
+bit-identical results (operations, graph, every stored point).
 """
 from __future__ import annotations
 
@@ -38,12 +41,15 @@ import resource
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from revision import module_at
 
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
 from essg_graph.scene_graph import Box3D, LocalSceneGraph, ObjectNode, Relation, SceneGraph
+
+ROOT = Path(__file__).resolve().parents[1]
 
 LABELS = ('Chair', 'Book', 'Mug', 'Pillow', 'Vase', 'Box', 'Laptop', 'Bowl', 'Plate', 'Cup')
 
@@ -222,6 +228,46 @@ def versus_baseline(baseline, trials: int) -> None:
           f'results bit-identical: {same}')
 
 
+def recorded_episode(bag: Path, baseline, repeats: int) -> None:
+    """The local graphs of a recorded episode (real perception: ~15 objects, ~140 edges, a depth view per frame)
+    fused in order from an empty graph, ``repeats`` times; with ``baseline`` also through its fusion, the two
+    alternating episode by episode, each step's results compared."""
+    from essg_bringup.bags import read_raw_messages
+    from essg_graph.conversions import local_graph_from_cdr
+    frames = [local_graph_from_cdr(bytes(m.data)) for m in read_raw_messages(bag, ['/essg/local_graph'])]
+    if not frames:
+        print(f'  {bag}: no /essg/local_graph messages')
+        return
+    arms = [('current', GlobalGraphFusion, same_as(baseline.FusionParams()) if baseline else FusionParams())]
+    if baseline:
+        arms.insert(0, ('baseline', baseline.GlobalGraphFusion, baseline.FusionParams()))
+    times: dict[str, list[float]] = {name: [] for name, _, _ in arms}
+    same = True
+    for r in range(repeats):
+        digests = {}
+        for name, fusion_cls, params in arms[::1 if r % 2 else -1]:
+            fusion, steps = fusion_cls(params), []
+            gc.collect()
+            for head, local in frames:
+                start = time.perf_counter()
+                step = fusion.fuse(local, head.step)
+                times[name].append(time.perf_counter() - start)
+                if r < 2:
+                    steps.append(digest(fusion, step))
+            digests[name] = steps
+        same &= len(set(map(tuple, digests.values()))) == 1
+    objects = statistics.mean(len(local.graph.nodes) for _, local in frames)
+    edges = statistics.mean(len(local.graph.edges) for _, local in frames)
+    print(f'recorded episode {bag} ({len(frames)} local graphs, {objects:.0f} objects and {edges:.0f} edges each), '
+          f'{repeats} runs:')
+    for name, values in times.items():
+        print(f'  {name:9s} per step: median {statistics.median(values) * 1e3:6.2f} ms   '
+              f'mean {statistics.mean(values) * 1e3:6.2f} ms')
+    if baseline:
+        ratio = statistics.mean(times['current']) / statistics.mean(times['baseline'])
+        print(f'  current / baseline (mean) x{ratio:.2f}   results bit-identical: {same}')
+
+
 def markers_per_step(steps: int) -> None:
     """The markers of ``steps`` fusion steps at G = 100: the full array every step vs the update from the ops,
     each as the node sends it (CDR bytes written by ``MarkerBatch.to_cdr``) and as rclpy messages serialised
@@ -265,6 +311,9 @@ def main(argv=None) -> int:
     parser.add_argument('--trials', type=int, default=30)
     parser.add_argument('--quick', action='store_true', help='fewer trials and sizes (a smoke run)')
     parser.add_argument('--baseline', metavar='REV', help='also time essg_graph/fusion.py of this git revision')
+    parser.add_argument('--bag', type=Path, default=ROOT / 'out' / 'demo' / 'latest' / 'bag',
+                        help="a recorded episode whose local graphs are fused too (default: the latest demo's; "
+                             'skipped when absent)')
     parser.add_argument('--heap-trim', action='store_true',
                         help="glibc's default heap trimming (the bench before it held the heap)")
     args = parser.parse_args(argv)
@@ -286,6 +335,9 @@ def main(argv=None) -> int:
         print(f'G = 100, 20k points: essg_graph/fusion.py of {args.baseline} beside the current one, '
               f'{trials * 3} frames interleaved:')
         versus_baseline(load_baseline(args.baseline), trials)
+    if args.bag.exists():
+        recorded_episode(args.bag, load_baseline(args.baseline) if args.baseline else None,
+                         2 if args.quick else max(4, trials // 3))
 
     fusion, boxes = build(100, params)
     for cap in (params.max_points_per_object, 0):
