@@ -349,6 +349,13 @@ def _unique_first(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ordered[starts], np.minimum.reduceat(order, starts)
 
 
+def _starts(counts: np.ndarray) -> np.ndarray:
+    """Where each of the sets of ``counts`` (int64 sizes) begins when they are laid end to end."""
+    starts = np.zeros(len(counts), np.int64)
+    np.cumsum(counts[:-1], out=starts[1:])
+    return starts
+
+
 def _stride(n: int, limit: int) -> int:
     """The step of an every-k-th subsample leaving at most ``limit`` of ``n`` items (0: all)."""
     return math.ceil(n / limit) if limit and n > limit else 1
@@ -372,9 +379,7 @@ def _robust_bounds_many(point_sets: list[np.ndarray], percentile: float) -> tupl
     """(K, 3) robust min and max corners of K non-empty (3, n_i) point sets, in one pass."""
     counts = np.fromiter((s.shape[1] for s in point_sets), np.int64, len(point_sets))
     points = np.concatenate(point_sets, axis=1) if len(point_sets) > 1 else point_sets[0]
-    starts = np.zeros(len(counts), np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    return _robust_bounds(points, starts, counts, percentile)
+    return _robust_bounds(points, _starts(counts), counts, percentile)
 
 
 def _robust_bounds(points: np.ndarray, starts: np.ndarray, counts: np.ndarray,
@@ -419,9 +424,7 @@ def _fractions(point_sets: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
     inside = points >= np.repeat(lo.T, counts, axis=1)
     inside &= points <= np.repeat(hi.T, counts, axis=1)
     inside = inside.all(axis=0)
-    starts = np.zeros(len(counts), np.int64)
-    np.cumsum(counts[:-1], out=starts[1:])
-    return np.add.reduceat(inside, starts, dtype=np.int64) / counts
+    return np.add.reduceat(inside, _starts(counts), dtype=np.int64) / counts
 
 
 def _argmax_label(scores: dict[str, float], keep: str = '') -> str:
@@ -806,10 +809,8 @@ class GlobalGraphFusion:
         grow, changed = self.params.voxel_size, set(changed)
 
         def grew(before: ObjectNode, node: ObjectNode) -> bool:
-            # Box3D.min / .max in plain floats (the same IEEE arithmetic; numpy's per-call cost is 40x this)
-            (bc, bs), (nc, ns) = (before.box.center, before.box.size), (node.box.center, node.box.size)
-            return any((bc[i] - bs[i] / 2) - (nc[i] - ns[i] / 2) > grow or
-                       (nc[i] + ns[i] / 2) - (bc[i] + bs[i] / 2) > grow for i in range(3))
+            (b_lo, b_hi), (n_lo, n_hi) = before.box.bounds(), node.box.bounds()
+            return any(b_lo[i] - n_lo[i] > grow or n_hi[i] - b_hi[i] > grow for i in range(3))
 
         return sorted(node_id for node_id, before in self._node_before.items()
                       if before is None or before.label != self._graph.nodes[node_id].label
@@ -918,7 +919,7 @@ class GlobalGraphFusion:
         occluded = np.isfinite(seen) & (seen < z - (p.visibility_tolerance + 0.03 * z))
         occluded |= front[np.maximum(row, 0), np.maximum(col, 0)] < z - p.visibility_detected_tolerance
         visible = inside & ~occluded
-        starts = np.concatenate([[0], np.cumsum(counts[:-1])])
+        starts = _starts(counts)
         fraction = np.add.reduceat(visible.astype(np.int64), starts) / counts
         # the visible part's extent in full-resolution pixels (binned cells would round a 40 px burner up to 144)
         u0 = np.minimum.reduceat(np.where(visible, u, np.inf), starts)
