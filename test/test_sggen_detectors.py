@@ -229,6 +229,15 @@ def test_factory_rejects_unknown_names_and_devices(random_checkpoint):
     assert OBJECT_CLASSES[CHAIR - 1] == 'Chair'
 
 
+def test_dataset_scenes_of_a_split_include_the_named_houses_of_that_split():
+    from essg_bringup.commands.detector import split_scenes
+    floorplans = ['FloorPlan1', 'FloorPlan2']
+    assert split_scenes('train', None, floorplans) == floorplans
+    wanted = ['FloorPlan2', 'House_train_3', 'House_val_0', 'House_train_1_s7', 'FloorPlan21']
+    assert split_scenes('train', wanted, floorplans) == ['FloorPlan2', 'House_train_3', 'House_train_1_s7']
+    assert split_scenes('val', wanted, ['FloorPlan21']) == ['FloorPlan21', 'House_val_0']
+
+
 def test_dataset_resumes_and_training_checkpoints_and_resumes(tmp_path):
     import json
 

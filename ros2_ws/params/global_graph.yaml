@@ -78,9 +78,9 @@
       # size and label, fitted for one detector: essg detector verifier) gives it at least
       # verifier_threshold. '' = none (the default, for RelCls: ground-truth masks); segments = the
       # shipped verifier of the learned (segment) detector: set it with detector: learned (essg demo and
-      # essg evaluate do: on held-out validation floorplans +0.034 SGGen F1_node; docs/fusion.md); or a .npz file
+      # essg evaluate do: on held-out validation floorplans +0.03 SGGen F1_node; docs/fusion.md); or a .npz file
       node_verifier: ''
-      verifier_threshold: 0.15       # 0.15: the best SGGen F1; 0.5: far fewer false nodes, less recall
+      verifier_threshold: 0.25       # 0.25: the best SGGen F1 (detector v3); 0.5: far fewer false nodes, less recall
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08

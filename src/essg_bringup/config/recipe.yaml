@@ -11,6 +11,7 @@ scenes:                 # a split of essg_sim_bridge.scenes, a list of scene nam
   train_houses: {houses: train, count: 10}   # House_train_0 .. 9 (docs/houses.md)
   val_houses: {houses: val, count: 5}
   test_houses: {houses: test, count: 5}
+  detector_houses: {houses: train, count: 60}  # House_train_0 .. 59: the detector v3's class models (docs/sggen.md)
 
 stages:
   # viewpoint cache, encoder, GCN, demonstrations (docs/policy.md, "Training on this machine")
@@ -21,7 +22,7 @@ stages:
   - {name: edges, run: edges, splits: [train, val, test], predictors: [gcn, geometric]}
   - {name: demos, run: demos, splits: [train, val], per_scene: 10}
   # multi-room houses (docs/houses.md): generated, then cached as the rooms are
-  - {name: houses, run: houses, splits: [train_houses, val_houses, test_houses]}
+  - {name: houses, run: houses, splits: [train_houses, val_houses, test_houses, detector_houses]}
   - {name: house_cache, run: cache, splits: [train_houses, val_houses, test_houses], render_threads: 0, size: 300}
   - {name: house_features, run: features, splits: [train_houses, val_houses, test_houses]}
   - {name: house_edges, run: edges, splits: [train_houses, val_houses, test_houses], predictors: [gcn, geometric]}
@@ -54,7 +55,11 @@ stages:
   - {name: lssg, run: policy, variant: lssg, il: true, rl: true, il_epochs: 30, rl_updates: 200}
   # the SGGen detector and its cached nodes (docs/sggen.md)
   - {name: detector_dataset, run: detector_dataset, splits: [train, val], frames_train: 80, frames_val: 30, size: 300}
-  - {name: detector, run: detector, frame_stride: 2, segment_stride: 1, epochs_merge: 15, epochs_class: 8, class_models: 3}
+  # v2: the merge model and class models on 80 frames per training floorplan
+  - {name: detector, run: detector, frame_stride: 2, segment_stride: 1, epochs_merge: 15, epochs_class: 8, class_models: 3, hidden: 256, merge_threshold: 0.5}
+  # v3 (shipped): v2's merge model; class models on 240 frames per training floorplan and of 60 training houses
+  - {name: detector_dataset_v3, run: detector_dataset, dataset: detector3, splits: [train, val], train_houses: [detector_houses], frames_train: 240, frames_val: 30, size: 300}
+  - {name: detector_v3, run: detector, dataset: detector3, merge_from: detector, merge_threshold: 0.5, detect_merge_threshold: 0.8, segment_stride: 1, epochs_class: 3, class_models: 3, hidden: 256}
   - {name: detector_nodes, run: detector_nodes, splits: [val, test], predictors: [gcn, geometric]}
   - {name: verifier, run: verifier, splits: [val], policies: [frontier, ours_v1], min_steps: 35, starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
 
@@ -193,7 +198,7 @@ tables:
 # --quick: the whole chain on a few small scenes with tiny budgets (a test of the suite runs it)
 quick:
   scenes: {train: [FloorPlan25, FloorPlan26], val: [FloorPlan25], test: [FloorPlan26], train_houses: [],
-           val_houses: [], test_houses: [House_test_7]}
+           val_houses: [], test_houses: [House_test_7], detector_houses: []}
   stages:
     cache: {size: 64}
     encoder: {epochs: 1, stride: 8}

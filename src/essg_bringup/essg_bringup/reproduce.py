@@ -14,7 +14,6 @@ import contextlib
 import hashlib
 import json
 import re
-import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -320,14 +319,13 @@ class Reproduction:
             raise PolicyError(f'stage {stage!r} has not written a checkpoint yet')
         return checkpoint
 
-    @property
-    def detector_data(self) -> Path:
-        """The detector dataset: ``<data>/detector``."""
-        return self.paths.root / 'detector'
+    def detector_data(self, s: dict) -> Path:
+        """A detector stage's dataset: ``<data>/<s['dataset']>`` (default ``<data>/detector``)."""
+        return self.paths.root / s.get('dataset', 'detector')
 
     @property
     def detector_weights(self) -> Path:
-        """The segment detector the recipe trains: ``<data>/models/sggen_segments.npz``."""
+        """The segment detector the recipe ships: ``<data>/models/sggen_segments.npz`` (its last detector stage's)."""
         return self.paths.models / 'sggen_segments.npz'
 
     def _run_detector_dataset(self, s: dict) -> None:
@@ -335,17 +333,32 @@ class Reproduction:
         config = DatasetConfig(frames_train=s['frames_train'], frames_val=s['frames_val'], width=s['size'],
                                height=s['size'], seed=s.get('seed', 0))
         splits = {split: self.recipe.split_scenes([split]) for split in s['splits']}
-        counts = build_dataset(self.detector_data, splits, config, render_threads=1, engine=self.engine)
+        splits['train'] = splits.get('train', []) + self.recipe.split_scenes(s.get('train_houses', []))
+        counts = build_dataset(self.detector_data(s), splits, config, render_threads=1, engine=self.engine)
         print(', '.join(f'{split}: {n} frames' for split, n in counts.items()))
 
     def _run_detector(self, s: dict) -> None:
+        """Train the segment detector; with ``merge_from`` (an earlier detector stage) only its class models,
+        on the regions that stage's merge model makes at ``merge_threshold`` (docs/sggen.md, v3)."""
+        from essg_perception.segment_detector import SegmentDetector, SegmentDetectorConfig  # noqa: PLC0415
         from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector  # noqa: PLC0415
         keys = ('frame_stride', 'segment_stride', 'epochs_merge', 'epochs_class', 'class_models', 'hidden', 'seed')
         config = SegmentTrainConfig(**{k: s[k] for k in keys if k in s})
-        weights = train_segment_detector(self.detector_data, self.paths.runs / 'sggen_segments', config)
+        detector_config = SegmentDetectorConfig(**({'merge_threshold': s['merge_threshold']}
+                                                   if 'merge_threshold' in s else {}))
+        merge = SegmentDetector.load(self._detector_run(s['merge_from']) / 'detector.npz').merge \
+            if s.get('merge_from') else None
+        weights = train_segment_detector(self.detector_data(s), self._detector_run(s['name']), config,
+                                         detector_config, merge)
+        detector = SegmentDetector.load(weights, **({'merge_threshold': s['detect_merge_threshold']}
+                                                   if 'detect_merge_threshold' in s else {}))
         self.paths.models.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(weights, self.detector_weights)
+        detector.save(self.detector_weights)
         print(f'segment detector: {self.detector_weights}')
+
+    def _detector_run(self, stage: str) -> Path:
+        """The run directory of a detector stage (``detector``: runs/sggen_segments, as before)."""
+        return self.paths.runs / ('sggen_segments' if stage == 'detector' else f'sggen_segments_{stage}')
 
     def _run_detector_nodes(self, s: dict) -> None:
         from essg_perception.factory import make_detector  # noqa: PLC0415  heavy: torch

@@ -131,9 +131,9 @@ class FusionParams(Config):
         "detections, votes, size and label fitted for one detector) gives it at least verifier_threshold: '' = "
         "none, a name = the shipped node_verifier_<name>.npz (segments: the segment detector's), or a file")
     verifier_threshold: float = param(
-        0.15, "the smallest verifier probability of a published node (with node_verifier; 0.15: the best SGGen "
-        "F1 of the policies on held-out validation floorplans, docs/fusion.md; 0.5 for far fewer false nodes at "
-        'some recall)', low=0.0, high=1.0)
+        0.25, "the smallest verifier probability of a published node (with node_verifier; 0.25: the best SGGen "
+        "F1 of the policies on held-out validation floorplans with the detector v3, docs/fusion.md; 0.5 for far "
+        'fewer false nodes at some recall)', low=0.0, high=1.0)
     existence_remove: float = param(
         -1.0, 'a node whose evidence falls to this is removed (REMOVE on the wire when it was published)',
         high=0.0)

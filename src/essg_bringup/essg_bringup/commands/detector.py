@@ -160,12 +160,22 @@ def _dataset(args) -> int:
     from essg_sim_bridge.scenes import scene_names
     config = DatasetConfig(frames_train=args.frames_train, frames_val=args.frames_val, width=args.size,
                            height=args.size, seed=args.seed)
-    splits = {s: [n for n in scene_names(s) if not args.scenes or n in args.scenes] for s in args.splits}
+    splits = {s: split_scenes(s, args.scenes, scene_names(s)) for s in args.splits}
     with make_engine(args.ray, args.ray_workers) as engine:
         counts = build_dataset(args.out, splits, config, render_threads=args.render_threads, engine=engine)
     for split, n in counts.items():
         print(f'{split}: {len(splits[split])} scenes, {n} frames in {args.out / split}')
     return 0
+
+
+def split_scenes(split: str, wanted: list[str] | None, floorplans: list[str]) -> list[str]:
+    """The scenes of ``split`` in a dataset: its floorplans (those of ``wanted``, if given), then the
+    multi-room houses of ``wanted`` that belong to it (docs/houses.md)."""
+    from essg_sim_bridge.houses import is_house_name
+    from essg_sim_bridge.scenes import scene_split
+    if not wanted:
+        return floorplans
+    return [n for n in floorplans if n in wanted] + [n for n in wanted if is_house_name(n) and scene_split(n) == split]
 
 
 def _train(args) -> int:
