@@ -14,6 +14,7 @@ import contextlib
 import hashlib
 import json
 import re
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -333,27 +334,24 @@ class Reproduction:
         config = DatasetConfig(frames_train=s['frames_train'], frames_val=s['frames_val'], width=s['size'],
                                height=s['size'], seed=s.get('seed', 0))
         splits = {split: self.recipe.split_scenes([split]) for split in s['splits']}
-        splits['train'] = splits.get('train', []) + self.recipe.split_scenes(s.get('train_houses', []))
+        if s.get('train_houses'):   # generated houses' frames for training (detector v3)
+            splits['train'] = splits.get('train', []) + self.recipe.split_scenes(s['train_houses'])
         counts = build_dataset(self.detector_data(s), splits, config, render_threads=1, engine=self.engine)
         print(', '.join(f'{split}: {n} frames' for split, n in counts.items()))
 
     def _run_detector(self, s: dict) -> None:
         """Train the segment detector; with ``merge_from`` (an earlier detector stage) only its class models,
         on the regions that stage's merge model makes at ``merge_threshold`` (docs/sggen.md, v3)."""
-        from essg_perception.segment_detector import SegmentDetector, SegmentDetectorConfig  # noqa: PLC0415
-        from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector  # noqa: PLC0415
+        from essg_perception.segment_detector import SegmentDetectorConfig  # noqa: PLC0415
+        from essg_perception.train_segments import SegmentTrainConfig, train_detector_file  # noqa: PLC0415
         keys = ('frame_stride', 'segment_stride', 'epochs_merge', 'epochs_class', 'class_models', 'hidden', 'seed')
         config = SegmentTrainConfig(**{k: s[k] for k in keys if k in s})
-        detector_config = SegmentDetectorConfig(**({'merge_threshold': s['merge_threshold']}
-                                                   if 'merge_threshold' in s else {}))
-        merge = SegmentDetector.load(self._detector_run(s['merge_from']) / 'detector.npz').merge \
-            if s.get('merge_from') else None
-        weights = train_segment_detector(self.detector_data(s), self._detector_run(s['name']), config,
-                                         detector_config, merge)
-        detector = SegmentDetector.load(weights, **({'merge_threshold': s['detect_merge_threshold']}
-                                                   if 'detect_merge_threshold' in s else {}))
+        detector_config = SegmentDetectorConfig(**{k: s[k] for k in ('merge_threshold',) if k in s})
+        merge_from = self._detector_run(s['merge_from']) / 'detector.npz' if s.get('merge_from') else None
+        weights = train_detector_file(self.detector_data(s), self._detector_run(s['name']), config, detector_config,
+                                      merge_from, s.get('detect_merge_threshold'))
         self.paths.models.mkdir(parents=True, exist_ok=True)
-        detector.save(self.detector_weights)
+        shutil.copyfile(weights, self.detector_weights)
         print(f'segment detector: {self.detector_weights}')
 
     def _detector_run(self, stage: str) -> Path:

@@ -219,6 +219,20 @@ def train_segment_detector(data: Path, run: Path, config: SegmentTrainConfig | N
     return out
 
 
+def train_detector_file(data: Path, run: Path, config: SegmentTrainConfig | None = None,
+                        detector_config: SegmentDetectorConfig | None = None, merge_from: Path | None = None,
+                        detect_merge_threshold: float | None = None) -> Path:
+    """train_segment_detector with the merge model of the detector file ``merge_from`` (if given); with
+    ``detect_merge_threshold`` it also writes ``run/detector_merge<t>.npz``, the same models merging at that
+    threshold. Returns the weights file to use (`essg detector train-segments` and `essg reproduce`)."""
+    merge = SegmentDetector.load(merge_from).merge if merge_from else None
+    out = train_segment_detector(data, run, config, detector_config, merge)
+    if detect_merge_threshold is None:
+        return out
+    detector = SegmentDetector.load(out, merge_threshold=detect_merge_threshold)
+    return detector.save(Path(run) / f'detector_merge{detect_merge_threshold:g}.npz')
+
+
 def _train_merge(data: Path, run: Path, tc: SegmentTrainConfig, dc: SegmentDetectorConfig, mlp: dict
                  ) -> tuple[Mlp, dict[str, int]]:
     """The merge model of the two pair passes, and their pair counts."""

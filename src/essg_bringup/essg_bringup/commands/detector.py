@@ -190,18 +190,14 @@ def _train(args) -> int:
 
 
 def _train_segments(args) -> int:
-    from essg_perception.segment_detector import SegmentDetector, SegmentDetectorConfig
-    from essg_perception.train_segments import SegmentTrainConfig, train_segment_detector
+    from essg_perception.segment_detector import SegmentDetectorConfig
+    from essg_perception.train_segments import SegmentTrainConfig, train_detector_file
     config = SegmentTrainConfig(frame_stride=args.frame_stride, segment_stride=args.segment_stride,
                                 hidden=args.hidden, epochs_merge=args.epochs_merge, epochs_class=args.epochs_class,
                                 class_models=args.class_models, min_purity=args.min_purity, min_iou=args.min_iou,
                                 threads=args.threads, seed=args.seed)
-    detector_config = SegmentDetectorConfig(merge_threshold=args.merge_threshold)
-    merge = SegmentDetector.load(args.merge_from).merge if args.merge_from else None
-    out = train_segment_detector(args.data, args.run, config, detector_config, merge)
-    if args.detect_merge_threshold is not None:
-        detector = SegmentDetector.load(out, merge_threshold=args.detect_merge_threshold)
-        out = detector.save(args.run / f'detector_merge{args.detect_merge_threshold:g}.npz')
+    out = train_detector_file(args.data, args.run, config, SegmentDetectorConfig(merge_threshold=args.merge_threshold),
+                              args.merge_from, args.detect_merge_threshold)
     print(f'segment detector: {out} ({out.stat().st_size / 1e6:.1f} MB); report: {args.run / "report.json"}')
     _install(out, args.install)
     return 0
