@@ -231,6 +231,27 @@ def test_the_node_verifier_withholds_nodes_it_doubts_and_publishes_them_once_it_
             GlobalGraphFusion(FusionParams(node_verifier=str(bad)))
 
 
+def test_the_verifier_sees_how_long_the_graph_has_been_mapping(tmp_path):
+    from essg_graph.node_verifier import FEATURES, MAX_FRAMES, NodeVerifier
+    # a verifier that doubts whatever first appears late in a long run (false nodes pile up as views accumulate)
+    n = len(FEATURES)
+    weights = np.zeros(n)
+    weights[FEATURES.index('log_frames')] = -6.0              # bias 8: log(1 + 1) x 6 = 4.2, log(1 + 22) x 6 = 18.8
+    flat = np.array([[0.0] * 4, [1.0] * 4])
+    path = NodeVerifier(np.zeros(n), np.ones(n), weights, 8.0, {}, 0.0, {}, flat, 'test').save(tmp_path / 'v.npz')
+    fusion = GlobalGraphFusion(FusionParams(node_verifier=str(path), verifier_threshold=0.25))
+    sofa, chair = ('Sofa', (0, 0, 0), (1.4, 0.9, 0.8)), ('Chair', (3, 0, 0), (3.5, 0.5, 0.9))
+    assert ops(fusion.fuse(lssg([sofa]), step=0)) == [(Op.ADD, 1)]
+    assert fusion.verifier_features([1])[0, FEATURES.index('log_frames')] == pytest.approx(np.log(2))
+    for step in range(1, 21):
+        fusion.fuse(lssg([], step=step), step=step)
+    late = fusion.fuse(lssg([chair], step=21), step=21)
+    assert ops(late) == [] and sorted(fusion.candidates.nodes) == [1, 2] and list(fusion.graph.nodes) == [1]
+    assert fusion.verifier_features([2])[0, FEATURES.index('log_frames')] == pytest.approx(np.log(23))
+    fusion.steps_fused = 10 * MAX_FRAMES                     # held beyond the longest runs it was fitted on
+    assert fusion.verifier_features([2])[0, FEATURES.index('log_frames')] == pytest.approx(np.log1p(MAX_FRAMES))
+
+
 def test_a_fitted_verifier_separates_real_from_false_nodes():
     from essg_graph.node_verifier import FEATURES, fit_verifier
     rng = np.random.default_rng(0)

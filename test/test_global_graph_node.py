@@ -247,7 +247,7 @@ def test_fusion_parameters_are_ros_parameters(nodes, probe):
     verified = nodes.start('essg_graph', 'global_graph', name='gg_verified', param_files=[str(PARAMS)],
                            params={'fusion.node_verifier': 'segments'})    # the shipped file, from share/
     probe.wait_for_node('gg_verified')
-    wait_until(lambda: 'node verifier segments at 0.25' in verified.output(), 20, 'the node to name its verifier')
+    wait_until(lambda: 'node verifier segments at 0.3' in verified.output(), 20, 'the node to name its verifier')
     missing = nodes.start('essg_graph', 'global_graph', name='gg_no_verifier', param_files=[str(PARAMS)],
                           params={'fusion.node_verifier': 'no_such_detector'})
     wait_until(lambda: missing.poll() is not None, 30, 'the node without its verifier file to exit')

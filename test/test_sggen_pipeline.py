@@ -155,13 +155,20 @@ def test_sggen_nodes_of_a_viewpoint_cache_round_trip(tmp_path):
         sggen_env.step(0)
     assert sggen_env.fusion.graph.nodes and sggen_env.metrics.p_node <= relcls_env.metrics.p_node
     # the node verifier's samples of that scene: published nodes, each marked right or wrong by the metric
+    from essg_graph.node_verifier import FEATURES, LABEL_FEATURES
     from essg_policy.verifier_data import Samples, collect_samples
     out = tmp_path / 'samples'
     samples = collect_samples(tmp_path, tmp_path / 'models', ['FloorPlan1'], out, policies=['frontier'],
                               starts=1, every=1, traverse_points=2, predictor='geometric')
     assert (out / 'FloorPlan1.npz').is_file() and len(samples.labels) == len(samples.real) > 0
-    assert samples.features.shape == (len(samples.labels), 15) and set(samples.scenes) == {'FloorPlan1'}
+    assert samples.features.shape == (len(samples.labels), len(FEATURES) - LABEL_FEATURES)
+    assert set(samples.scenes) == {'FloorPlan1'}
     assert set(samples.source.tolist()) == {0, 1}                      # a policy episode and Traverse
+    stale = Samples(samples.features[:, :-1], samples.labels, samples.real, samples.source, samples.scenes)
+    stale.save(out / 'FloorPlan1.npz')                                 # samples of an older verifier's features
+    again = collect_samples(tmp_path, tmp_path / 'models', ['FloorPlan1'], out, policies=['frontier'],
+                            starts=1, every=1, traverse_points=2, predictor='geometric')
+    assert np.array_equal(again.features, samples.features)           # collected again, not mixed in
     env = CachedEpisode(cache, predictor='geometric', detector='sggen')
     env.fuse_viewpoints(range(cache.num_viewpoints))
     matched = env.gt.match_nodes(env.fusion.graph)

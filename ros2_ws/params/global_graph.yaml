@@ -80,7 +80,7 @@
       # shipped verifier of the learned (segment) detector: set it with detector: learned (essg demo and
       # essg evaluate do: on held-out validation floorplans +0.03 SGGen F1_node; docs/fusion.md); or a .npz file
       node_verifier: ''
-      verifier_threshold: 0.25       # 0.25: the best SGGen F1 (detector v3); 0.5: far fewer false nodes, less recall
+      verifier_threshold: 0.3        # 0.3: the best SGGen F1 (detector v3); 0.5: far fewer false nodes, less recall
       visibility_min_pixels: 100
       visibility_min_fraction: 0.5
       visibility_tolerance: 0.08

@@ -131,9 +131,9 @@ class FusionParams(Config):
         "detections, votes, size and label fitted for one detector) gives it at least verifier_threshold: '' = "
         "none, a name = the shipped node_verifier_<name>.npz (segments: the segment detector's), or a file")
     verifier_threshold: float = param(
-        0.25, "the smallest verifier probability of a published node (with node_verifier; 0.25: the best SGGen "
-        "F1 of the policies on held-out validation floorplans with the detector v3, docs/fusion.md; 0.5 for far "
-        'fewer false nodes at some recall)', low=0.0, high=1.0)
+        0.3, "the smallest verifier probability of a published node (with node_verifier; 0.3: the best SGGen "
+        "F1 of the policies on held-out validation floorplans with the detector v3 and the run-length feature, "
+        "docs/fusion.md; 0.5 for far fewer false nodes at some recall)", low=0.0, high=1.0)
     existence_remove: float = param(
         -1.0, 'a node whose evidence falls to this is removed (REMOVE on the wire when it was published)',
         high=0.0)
@@ -506,7 +506,7 @@ class GlobalGraphFusion:
     def verifier_features(self, node_ids: list[int]) -> np.ndarray:
         """The node verifier's features (node_features) of candidate nodes, one row each."""
         rows = [node_features(self._graph.nodes[n], self._evidence[n], self._stores[n].points.shape[1],
-                              *self._containment(n)) for n in node_ids]
+                              *self._containment(n), frames=self.steps_fused) for n in node_ids]
         return np.asarray(rows, float).reshape(len(node_ids), -1)
 
     def _containment(self, node_id: int) -> tuple[float, float]:

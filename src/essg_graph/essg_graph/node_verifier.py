@@ -44,10 +44,12 @@ FEATURES = (
     'bottom_height',
     'contained_any',       # the largest share of its box inside another confirmed node's box
     'contained_similar',   # ... inside one whose label is its own or whose class votes overlap its own
+    'log_frames',          # log(1 + local graphs fused so far, at most MAX_FRAMES): false nodes pile up in long runs
     'label_prior',         # log-odds that a node of this label is right, fitted per label
     'size_misfit',         # mean log(1 + z^2) of the box's log extents against real nodes of its label
     'height_misfit',       # log(1 + z^2) of its centre height against real nodes of its label
 )
+MAX_FRAMES = 2500          # the run length is held beyond the longest runs fitted (Traverse: 2304 local graphs)
 LABEL_FEATURES = 3         # the last three: from the label and the fitted per-label tables
 GEOMETRY = (8, 9, 10, 11)  # node_features indices of the label geometry: log extents (3), centre height
 
@@ -57,10 +59,11 @@ class NodeVerifierError(EssgGraphError, ValueError):
 
 
 def node_features(node: ObjectNode, evidence: float, stored_points: int, contained_any: float = 0.0,
-                  contained_similar: float = 0.0) -> list[float]:
+                  contained_similar: float = 0.0, frames: int = 0) -> list[float]:
     """The verifier's features of one node that do not need its fitted tables (FEATURES[:-LABEL_FEATURES]).
 
-    ``contained_*``: what the fusion measures of the node's box against the other confirmed nodes.
+    ``contained_*``: what the fusion measures of the node's box against the other confirmed nodes; ``frames``: the
+    local graphs fused since the graph began.
     """
     votes = np.fromiter(node.class_scores.values(), float, len(node.class_scores))
     total = float(votes.sum())
@@ -75,7 +78,7 @@ def node_features(node: ObjectNode, evidence: float, stored_points: int, contain
     return [float(evidence), float(node.score), entropy, math.log1p(observations), math.log1p(len(node.viewpoints)),
             math.log1p(stored_points), math.log1p(total), math.log1p(total / observations),
             math.log(0.01 + sizes[0]), math.log(0.01 + sizes[1]), math.log(0.01 + sizes[2]), cz, cz - hz,
-            float(contained_any), float(contained_similar)]
+            float(contained_any), float(contained_similar), math.log1p(min(frames, MAX_FRAMES))]
 
 
 @dataclass

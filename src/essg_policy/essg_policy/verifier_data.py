@@ -19,7 +19,7 @@ import numpy as np
 from essg_common.engine import Engine, LocalEngine
 from essg_common.files import atomic_path
 from essg_graph.fusion import FusionParams
-from essg_graph.node_verifier import NodeVerifier, fit_verifier
+from essg_graph.node_verifier import FEATURES, LABEL_FEATURES, NodeVerifier, fit_verifier
 from essg_policy.episode import CachedEpisode, run_episode, start_points
 from essg_policy.evaluation import EpisodeSetting, cached_policy
 from essg_policy.policies import FORCED_MINIMUM_RULES, ActingRules
@@ -115,7 +115,7 @@ def collect_samples(cache_root: Path, models: Path, scenes: Sequence[str], out: 
                     policies: Sequence[str] = ('frontier', 'ours_v1'), starts: int = 2, seed: int = 0, every: int = 5,
                     traverse_points: int = 10, predictor: str = 'gcn', fusion: FusionParams | None = None,
                     rules: ActingRules = FORCED_MINIMUM_RULES, engine: Engine | None = None) -> Samples:
-    """Every scene's samples (``out/<scene>.npz``, kept when present), concatenated.
+    """Every scene's samples (``out/<scene>.npz``, kept when present with today's features), concatenated.
 
     The defaults are those of the shipped verifier: its episodes were ours v1's, under v1's acting rules.
     """
@@ -123,12 +123,21 @@ def collect_samples(cache_root: Path, models: Path, scenes: Sequence[str], out: 
     out.mkdir(parents=True, exist_ok=True)
     setting = EpisodeSetting(Path(cache_root), Path(models), predictor=predictor, detector=detector, fusion=fusion,
                              rules=rules)
-    todo = [(s, policies, starts, seed, every, traverse_points) for s in scenes if not (out / f'{s}.npz').is_file()]
+    todo = [(s, policies, starts, seed, every, traverse_points) for s in scenes if not _current(out / f'{s}.npz')]
     engine = engine or LocalEngine()
     for (scene, *_), samples in zip(todo, engine.map(scene_samples, todo, shared=setting, desc='verifier samples',
                                                      unit='scene')):
         samples.save(out / f'{scene}.npz')
     return Samples.concat([Samples.load(out / f'{s}.npz') for s in scenes])
+
+
+def _current(path: Path) -> bool:
+    """A scene's samples are kept when present and of today's features (a file of other features is redone)."""
+    if not path.is_file():
+        return False
+    with np.load(path, allow_pickle=False) as f:
+        rows = f['features']
+        return len(rows) == 0 or rows.shape[1:] == (len(FEATURES) - LABEL_FEATURES,)
 
 
 def scene_folds(scenes: Sequence[str], folds: int) -> list[list[str]]:

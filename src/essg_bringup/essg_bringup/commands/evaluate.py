@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "docs/fusion.md")
     parser.add_argument('--verifier-threshold', type=float, default=None,
                         help="with a node verifier: the smallest probability of a published node (default: "
-                             "global_graph's, 0.25)")
+                             "global_graph's, 0.3)")
     parser.add_argument('--min-steps', type=int,
                         help='learned policies: a stop before this step is not taken (default 0: the policy '
                              'decides; 35: the rules of ours v1\'s tables); see docs/policy.md, "Acting rules"')
