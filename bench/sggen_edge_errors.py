@@ -85,12 +85,18 @@ def report(title: str, counts: Counter) -> None:
         print(f'    {k:<32} {n:>7}  {n / max(total, 1):6.1%}')
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+def validation_parser(doc: str) -> argparse.ArgumentParser:
+    """The arguments of the SGGen error benches: the data, a split that is not test, its scenes, the cached nodes."""
+    parser = argparse.ArgumentParser(description=doc.split('\n')[0])
     parser.add_argument('--data', type=Path, default=Path('data'))
     parser.add_argument('--split', default='val', choices=['train', 'val'])
     parser.add_argument('--scenes', nargs='*', help='only these scenes of the split')
     parser.add_argument('--name', default='sggen', help='cached detector nodes (nodes_<name>.npz)')
+    return parser
+
+
+def main() -> None:
+    parser = validation_parser(__doc__)
     parser.add_argument('--policy', default='ours')
     parser.add_argument('--starts', type=int, default=2)
     parser.add_argument('--predictors', nargs='+', default=['gcn', 'geometric'])

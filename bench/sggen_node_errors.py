@@ -18,12 +18,11 @@ Printed per scene and pooled. Validation only: it informs choices, so never poin
 """
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
+from sggen_edge_errors import validation_parser
 
 from essg_graph.fusion import FusionParams
 from essg_graph.metrics import GroundTruthIndex, MatchRule
@@ -67,11 +66,7 @@ def classify(graph: SceneGraph, gt: SceneGraph, rule: MatchRule | None = None) -
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--data', type=Path, default=Path('data'))
-    parser.add_argument('--split', default='val', choices=['train', 'val'])
-    parser.add_argument('--scenes', nargs='*', help='only these scenes of the split')
-    parser.add_argument('--name', default='sggen', help='cached detector nodes (nodes_<name>.npz)')
+    parser = validation_parser(__doc__)
     parser.add_argument('--params', default='{"node_verifier": "segments"}', help='FusionParams fields as JSON')
     args = parser.parse_args()
     params = FusionParams(**json.loads(args.params))

@@ -110,12 +110,15 @@ tables:
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
       'ours v1 (LSSG+GSSG, IL + DAgger + RL), no stop before step 35': ours_v1
+      LSTM+Act+Pose: lstm_act_pose
+      LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
   - name: table1_sggen_plain
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: sggen, min_steps: 0, repeat_blocked: true, traverse: false}
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
       ours v1, plain argmax: ours_v1
+      LSTM+Act+Pose, plain argmax: lstm_act_pose
   - name: table2
     readme: Table 2
     evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
