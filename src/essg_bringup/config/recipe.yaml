@@ -75,6 +75,7 @@ tables:
       Random: random
       Frontier-based: frontier
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
       expert (privileged): expert
       Traverse (oracle): traverse
   - name: table1_relcls_v1
@@ -103,6 +104,7 @@ tables:
       Frontier-based: frontier
       fixed path (40 steps): fixed
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
       Traverse (oracle): traverse
   - name: table1_sggen_v1
     readme: Table 1
