@@ -148,6 +148,42 @@ tables:
       'IL + DAgger (5 rounds) + RL (best of 150 updates: 50)': lssg_gssg:dagger5_rl
       IL + DAgger (8 rounds): lssg_gssg:dagger
       'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
+  - name: table2_sggen
+    readme: Table 2 (SGGen)
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, F1_edge: 5}
+    rows:
+      baseline (RGB + action): baseline
+      + GSSG: gssg
+      + LSSG: lssg
+      + LSSG + GSSG: lssg_gssg
+  - name: table2_sggen_relcls
+    readme: Table 2 (SGGen)
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    columns: {F1_node: 6, F1_edge: 7}
+    rows:
+      baseline (RGB + action): baseline
+      + GSSG: gssg
+      + LSSG: lssg
+      + LSSG + GSSG: lssg_gssg
+  - name: table3_sggen
+    readme: Table 3 (SGGen)
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, F1_edge: 5}
+    rows:
+      IL (behaviour cloning): lssg_gssg:il
+      RL (200 updates from scratch): lssg_gssg:rl
+      IL + RL (200 updates): lssg_gssg:il_rl
+      'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
+  - name: table3_sggen_relcls
+    readme: Table 3 (SGGen)
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    columns: {F1_node: 6, F1_edge: 7}
+    rows:
+      IL (behaviour cloning): lssg_gssg:il
+      RL (200 updates from scratch): lssg_gssg:rl
+      IL + RL (200 updates): lssg_gssg:il_rl
+      'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: captions
     readme: Captions
     evaluate: {split: test, starts: 3, detector: relcls, captions: true, traverse: false}
