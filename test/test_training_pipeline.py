@@ -67,6 +67,26 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
 
     assert make_policy('lssg_gssg:dagger', paths.models).name == 'lssg_gssg:dagger'
 
+    # SGGen: DAgger and the fine-tune on a detector's cached graphs (a strict RelCls stands in for the learned
+    # detector here: it sees only large objects); cloning is shared, the rounds are kept apart
+    from essg_perception.factory import make_detector
+    from essg_policy.detector_nodes import write_scene_nodes
+    from essg_policy.models import load_policy
+    from essg_policy.rollouts import PolicyWeights, policy_episode
+    write_scene_nodes(paths.cache, [SCENE], make_detector('relcls', min_pixels=400), predictors=('gcn',))
+    with pytest.raises(EssgPolicyError, match='behaviour cloning alone'):
+        p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl=False, detector='sggen')
+    sggen = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl_updates=1, dagger_rounds=1,
+                           detector='sggen')
+    assert sggen.name == 'policy_lssg_gssg_dagger_sggen_rl.pt' and sggen.is_file()
+    assert (paths.runs / 'policy_lssg_gssg' / 'detector_sggen' / 'dagger' / 'round1' / 'sequences.npz').is_file()
+    played = policy_episode(PolicyWeights.of(load_policy(sggen)[0]), paths.cache, SCENE, 0, 0, greedy=True,
+                            detector='sggen')
+    actions = ReplayPolicy(played.sequence.actions)
+    on_sggen = run_episode(CachedEpisode(cache, predictor='gcn', detector='sggen'), actions, 0).metrics
+    on_relcls = run_episode(CachedEpisode(cache, predictor='gcn'), ReplayPolicy(played.sequence.actions), 0).metrics
+    assert played.f1_node == pytest.approx(on_sggen.f1_node) and on_sggen.r_node < on_relcls.r_node
+
     table, rollouts = evaluate(['random', 'frontier', 'ours_v1'], [SCENE], paths.cache, paths.models, starts=2,
                                captions=True)
     rows = table.summary()

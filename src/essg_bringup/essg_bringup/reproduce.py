@@ -304,7 +304,8 @@ class Reproduction:
                            tag=s.get('tag', ''), rl_algorithm=s.get('rl_algorithm', 'reinforce'),
                            rl_step_cost=s.get('rl_step_cost', 0.0), houses=houses,
                            val_houses=len(self.recipe.split_scenes([s['val_houses']])) if houses else 0,
-                           init=init, rl_cost_per_budget=s.get('rl_cost_per_budget', False))
+                           init=init, rl_cost_per_budget=s.get('rl_cost_per_budget', False),
+                           detector=s.get('detector', 'relcls'))
         print(f'checkpoint: {out}')
         return out
 

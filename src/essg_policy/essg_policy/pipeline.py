@@ -314,9 +314,10 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
     return out
 
 
-def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_per_scene: int = 2, seed: int = 1):
-    """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end."""
-    plan = [(paths.cache, scene, start, 0, True, scene_budget(scene)) for scene in scenes
+def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_per_scene: int = 2, seed: int = 1,
+                  detector: str = 'relcls'):
+    """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end (of ``detector``'s graphs)."""
+    plan = [(paths.cache, scene, start, 0, True, scene_budget(scene), detector) for scene in scenes
             for start in start_points(num_viewpoints(paths.cache, scene), starts_per_scene, seed)]
 
     def validate(model) -> dict:
@@ -326,9 +327,9 @@ def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_pe
     return validate
 
 
-def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig):
-    """The fine-tune's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode;
-    each as (inputs and actions, rewards, its step budget)."""
+def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig, detector: str = 'relcls'):
+    """The fine-tune's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode,
+    on ``detector``'s graphs; each as (inputs and actions, rewards, its step budget)."""
     counts = [num_viewpoints(paths.cache, s) for s in scenes]
 
     def sample(model, update: int, pick) -> list:
@@ -336,19 +337,19 @@ def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig
         for j in range(rc.episodes_per_update):
             i = pick.randrange(len(scenes))
             tasks.append((paths.cache, scenes[i], pick.randrange(counts[i]), episode_seed(rc.seed, update, j),
-                          False, scene_budget(scenes[i], rc.max_steps)))
+                          False, scene_budget(scenes[i], rc.max_steps), detector))
         results = engine.map(policy_episode, tasks, shared=PolicyWeights.of(model), progress=False)
-        return [(r.sequence, r.rewards, task[-1]) for r, task in zip(results, tasks)]
+        return [(r.sequence, r.rewards, task[-2]) for r, task in zip(results, tasks)]
     return sample
 
 
 def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, starts_per_scene: int,
-                     beta: float, seed: int, engine: Engine | None = None) -> list:
-    """One DAgger round's data: the model's own episodes on ``scenes``, every step labelled by the
-    expert (written once to ``out``, then read: a round is resumable). One task per episode."""
+                     beta: float, seed: int, engine: Engine | None = None, detector: str = 'relcls') -> list:
+    """One DAgger round's data: the model's own episodes on ``scenes`` (seeing ``detector``'s graphs), every
+    step labelled by the expert (written once to ``out``, then read: a round is resumable). One task per episode."""
     if out.is_file():
         return load_sequences(out)
-    tasks = [(paths.cache, scene, start, beta, episode_seed(seed, hash_scene(scene), k))
+    tasks = [(paths.cache, scene, start, beta, episode_seed(seed, hash_scene(scene), k), detector)
              for scene in scenes
              for k, start in enumerate(start_points(num_viewpoints(paths.cache, scene), starts_per_scene,
                                                     seed + hash_scene(scene)))]
@@ -360,17 +361,19 @@ def dagger_sequences(model, scenes: Sequence[str], paths: Paths, out: Path, *, s
 
 def dagger(variant: str, train: Sequence[str], val: Sequence[str], paths: Paths, model, *, rounds: int,
            starts_per_scene: int = 5, epochs: int = 5, seed: int = 0, engine: Engine | None = None,
-           run: Path | None = None):
+           run: Path | None = None, detector: str = 'relcls'):
     """Imitation with DAgger (Ross et al. 2011) after behaviour cloning: each round rolls the
     current model out on the training floorplans, labels every visited state with the expert's
     action (the expert is defined for any state, §5.2.1), adds those episodes to the
-    demonstrations and continues eq. 1's training. Returns the last round's best model."""
+    demonstrations and continues eq. 1's training. Returns the last round's best model.
+    ``detector``: the graphs the model sees in its episodes ('sggen': the learned detector's cached nodes;
+    the demonstrations keep the RelCls inputs they were recorded with)."""
     demos, val_seqs, extra = demo_sequences(train, paths), demo_sequences(val, paths), []
     run = run or paths.runs / f'policy_{variant}'
     for r in range(rounds):
         out = run / 'dagger' / f'round{r + 1}'
         extra += dagger_sequences(model, train, paths, out / 'sequences.npz', starts_per_scene=starts_per_scene,
-                                  beta=0.5 ** (r + 1), seed=seed * 1000 + r, engine=engine)
+                                  beta=0.5 ** (r + 1), seed=seed * 1000 + r, engine=engine, detector=detector)
         best = imitation(demos + extra, val_seqs, model.config, out, TrainConfig(epochs=epochs, seed=seed + r),
                          name=f'{variant}:dagger{r + 1}', init=model)
         model, _ = load_policy(best)
@@ -382,7 +385,7 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
                  seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce',
                  rl_step_cost: float = 0.0, houses: int = 0, val_houses: int = VAL_HOUSES,
-                 init: Path | None = None, rl_cost_per_budget: bool = False) -> Path:
+                 init: Path | None = None, rl_cost_per_budget: bool = False, detector: str = 'relcls') -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
@@ -398,16 +401,26 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     cloning's included, gets _h<houses> (il_h10, dagger_h10_ppo_c0.015) and its runs are kept apart.
     ``init``: a trained checkpoint of the variant that DAgger starts from instead of behaviour cloning (name
     the run with ``tag``; its rounds are kept in runs/policy_<variant>[_h<houses>]/from_<checkpoint>/).
+    ``detector`` other than 'relcls' (SGGen: 'sggen', the learned detector's cached nodes of ``essg detector
+    nodes``): the DAgger and fine-tune episodes and the validation see, and are scored on, that detector's
+    graphs; their stage names get _<detector> (v2dagger3_sggen_ppo_c0.015) and their rounds are kept in
+    .../detector_<detector>/. Behaviour cloning stays on the demonstrations' RelCls inputs.
     """
     engine = engine or LocalEngine()
     suffix = f'_h{houses}' if houses else ''
     if houses:
         train, val = [*train, *house_names('train', houses)], [*val, *house_names('val', val_houses)]
         stage_demos([*train, *val], paths, seed=seed)   # the houses' demonstrations (the rooms' are kept)
-    imitated = (tag or 'dagger') + suffix if dagger_rounds else 'il' + suffix
+    seen = f'_{detector}' if detector != 'relcls' else ''
+    if seen and not (rl or dagger_rounds):
+        raise EssgPolicyError(f'detector {detector!r}: behaviour cloning alone never sees a detector\'s graphs; '
+                              'add DAgger rounds or the fine-tune')
+    imitated = (tag or 'dagger') + suffix + seen if dagger_rounds else 'il' + suffix
     rl_name = ('ppo' if rl_algorithm == 'ppo' else 'rl') + (f'_c{rl_step_cost:g}' if rl_step_cost else '')
     if rl_step_cost and rl_cost_per_budget:
         rl_name += f'_per{ROOM_STEPS}'
+    if seen and not dagger_rounds:
+        rl_name += seen
     stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name + suffix)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
@@ -431,15 +444,15 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             il_out = policy_checkpoint(paths.models, variant, imitated)
             if not il_out.is_file():
                 model = dagger(variant, train, val, paths, model, rounds=dagger_rounds, seed=seed, engine=engine,
-                               run=run)
+                               run=run / f'detector_{detector}' if seen else run, detector=detector)
                 save_policy(model, il_out, name=f'{variant}:{imitated}', stage=imitated, rounds=dagger_rounds)
             model, _ = load_policy(il_out)
         if not rl:
             return il_out
     rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost,
                   step_cost_budget=ROOM_STEPS if rl_cost_per_budget else 0)
-    best = reinforce(model, rl_sampler(train, paths, engine, rc), run / stage, rc, name=f'{variant}:{stage}',
-                     validate=validation_fn(val, paths, engine))
+    best = reinforce(model, rl_sampler(train, paths, engine, rc, detector), run / stage, rc,
+                     name=f'{variant}:{stage}', validate=validation_fn(val, paths, engine, detector=detector))
     model, meta = load_policy(best)
     save_policy(model, target, **{**meta, 'name': f'{variant}:{stage}'})
     return target

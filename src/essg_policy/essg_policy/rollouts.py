@@ -130,18 +130,20 @@ def one_thread() -> Iterator[None]:
 
 
 def dagger_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, beta: float,
-                   seed: int) -> Sequence_:
-    """One DAgger episode: the model acts (the expert with probability ``beta``), the expert labels every step."""
-    env = scene_env(cache_root, scene, max_steps=scene_budget(scene))
+                   seed: int, detector: str = 'relcls') -> Sequence_:
+    """One DAgger episode: the model acts (the expert with probability ``beta``), the expert labels every step.
+    ``detector``: whose graphs the model sees (the expert's labels come from the ground truth either way)."""
+    env = scene_env(cache_root, scene, max_steps=scene_budget(scene), detector=detector)
     label = ExpertLabeler(env.cache.transitions, scene_visible(env.cache))
     with one_thread():
         return rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), expert=label, beta=beta)[0]
 
 
 def policy_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, seed: int,
-                   greedy: bool = False, max_steps: int = 40) -> EpisodeResult:
-    """One episode of the model (sampled, or greedy for validation): inputs, actions, rewards, final F1s."""
-    env = scene_env(cache_root, scene, max_steps=max_steps)
+                   greedy: bool = False, max_steps: int = 40, detector: str = 'relcls') -> EpisodeResult:
+    """One episode of the model (sampled, or greedy for validation): inputs, actions, rewards, final F1s,
+    on the graphs of ``detector`` (its rewards and F1s scored on them too)."""
+    env = scene_env(cache_root, scene, max_steps=max_steps, detector=detector)
     with one_thread():
         seq, rewards = rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), greedy=greedy)
     return EpisodeResult(seq, rewards, env.metrics.f1_node, env.metrics.f1_edge)

@@ -41,6 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='policy: DAgger starts from this checkpoint of the variant instead of behaviour cloning')
     parser.add_argument('--tag', default='',
                         help="policy: the DAgger stage's name instead of 'dagger' (e.g. v2dagger3 with --init)")
+    parser.add_argument('--train-scenes', nargs='+',
+                        help='policy: its training floorplans (default: the train split), e.g. those whose '
+                             'cache holds the --detector nodes')
+    parser.add_argument('--detector', default='relcls',
+                        help="policy: whose graphs the DAgger and fine-tune episodes see and are scored on: relcls "
+                             "(ground-truth masks) or sggen, the learned detector's cached nodes (essg detector "
+                             'nodes; stage names get _sggen)')
     parser.add_argument('--encoder-epochs', type=int, default=3)
     parser.add_argument('--encoder-stride', type=int, default=4,
                         help='train the encoder on every n-th viewpoint of the training scenes')
@@ -93,8 +100,9 @@ def _stages(args: argparse.Namespace, engine) -> None:
         elif stage == 'demos':
             p.stage_demos(train + val, paths, per_scene=args.demos_per_scene, seed=args.seed)
         elif stage == 'policy':
-            p.stage_policy(args.variant, train, val, paths, il='il' in args.paradigm, rl='rl' in args.paradigm,
-                           il_epochs=args.il_epochs, rl_updates=args.rl_updates,
+            p.stage_policy(args.variant, args.train_scenes or train, val, paths, il='il' in args.paradigm,
+                           rl='rl' in args.paradigm, il_epochs=args.il_epochs, rl_updates=args.rl_updates,
                            dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine,
                            rl_algorithm=args.rl_algorithm, rl_step_cost=args.rl_step_cost, houses=args.houses,
-                           init=args.init, tag=args.tag, rl_cost_per_budget=args.rl_cost_per_budget)
+                           init=args.init, tag=args.tag, rl_cost_per_budget=args.rl_cost_per_budget,
+                           detector=args.detector)
