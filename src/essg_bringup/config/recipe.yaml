@@ -157,6 +157,10 @@ tables:
       + GSSG: gssg
       + LSSG: lssg
       + LSSG + GSSG: lssg_gssg
+      baseline (RGB + action), IL + 5 DAgger rounds: baseline:dagger
+      + LSSG + GSSG, IL + 5 DAgger rounds: lssg_gssg:dagger5
+      + LSSG + GSSG + map, IL + 5 DAgger rounds (ours v2 before PPO): lssg_gssg_map:dagger
+      + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table2_sggen_relcls
     readme: Table 2 (SGGen)
     evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
@@ -166,6 +170,10 @@ tables:
       + GSSG: gssg
       + LSSG: lssg
       + LSSG + GSSG: lssg_gssg
+      baseline (RGB + action), IL + 5 DAgger rounds: baseline:dagger
+      + LSSG + GSSG, IL + 5 DAgger rounds: lssg_gssg:dagger5
+      + LSSG + GSSG + map, IL + 5 DAgger rounds (ours v2 before PPO): lssg_gssg_map:dagger
+      + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table3_sggen
     readme: Table 3 (SGGen)
     evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
@@ -174,6 +182,11 @@ tables:
       IL (behaviour cloning): lssg_gssg:il
       RL (200 updates from scratch): lssg_gssg:rl
       IL + RL (200 updates): lssg_gssg:il_rl
+      IL + DAgger (3 rounds): lssg_gssg:dagger3
+      IL + DAgger (3 rounds) + RL (150 updates): lssg_gssg:dagger3_rl
+      IL + DAgger (5 rounds): lssg_gssg:dagger5
+      'IL + DAgger (5 rounds) + RL (best of 150 updates: 150)': lssg_gssg:dagger5_rl
+      IL + DAgger (8 rounds): lssg_gssg:dagger
       'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: table3_sggen_relcls
     readme: Table 3 (SGGen)
@@ -183,6 +196,11 @@ tables:
       IL (behaviour cloning): lssg_gssg:il
       RL (200 updates from scratch): lssg_gssg:rl
       IL + RL (200 updates): lssg_gssg:il_rl
+      IL + DAgger (3 rounds): lssg_gssg:dagger3
+      IL + DAgger (3 rounds) + RL (150 updates): lssg_gssg:dagger3_rl
+      IL + DAgger (5 rounds): lssg_gssg:dagger5
+      'IL + DAgger (5 rounds) + RL (best of 150 updates: 150)': lssg_gssg:dagger5_rl
+      IL + DAgger (8 rounds): lssg_gssg:dagger
       'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: captions
     readme: Captions
