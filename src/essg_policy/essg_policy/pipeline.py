@@ -333,13 +333,14 @@ def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig
     counts = [num_viewpoints(paths.cache, s) for s in scenes]
 
     def sample(model, update: int, pick) -> list:
-        tasks = []
+        tasks, budgets = [], []
         for j in range(rc.episodes_per_update):
             i = pick.randrange(len(scenes))
+            budgets.append(scene_budget(scenes[i], rc.max_steps))
             tasks.append((paths.cache, scenes[i], pick.randrange(counts[i]), episode_seed(rc.seed, update, j),
-                          False, scene_budget(scenes[i], rc.max_steps), detector))
+                          False, budgets[-1], detector))
         results = engine.map(policy_episode, tasks, shared=PolicyWeights.of(model), progress=False)
-        return [(r.sequence, r.rewards, task[-2]) for r, task in zip(results, tasks)]
+        return [(r.sequence, r.rewards, budget) for r, budget in zip(results, budgets)]
     return sample
 
 
