@@ -117,3 +117,19 @@ def test_a_policy_with_the_egocentric_map_acts_on_the_node_s_frames(nodes, probe
         wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
     assert sorted(a.step for a in actions) == [0, 1, 2] and proc.alive()
     assert 'cannot act' not in proc.output()
+
+
+def test_the_frontier_hand_over_gets_the_scans_it_plans_on(nodes, probe):
+    """frontier_handover makes a policy without the map read the obstacle scans: the node must compute them, or
+    every step after the patience would fail ('cannot act'). Same frame and graph each step: no progress."""
+    obs = EmbeddedSimulator(SimConfig(width=96, height=96)).reset('FloorPlan1', start=(2, 4, 2))
+    proc = nodes.start('essg_policy', 'policy', param_files=[PARAMS],
+                       params={'policy': 'ours_v1', 'max_steps': 6, 'min_steps': 7, 'frontier_handover': 2})
+    actions, frames, locals_, globals_ = _policy_topics(probe, timeout=90)
+    for step in range(5):
+        frames.publish(frame_msg(obs, episode=1, step=step))
+        locals_.publish(graph(1, step))
+        globals_.publish(graph(1, step))
+        wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
+    assert sorted(a.step for a in actions) == [0, 1, 2, 3, 4] and proc.alive()
+    assert 'cannot act' not in proc.output()

@@ -340,3 +340,44 @@ def test_episode_rules_end_on_stop_or_when_the_budget_is_spent():
     assert not rules.budget_spent(2) and rules.budget_spent(3)    # at step 3 only the stop is left
     with pytest.raises(ActionError):
         EpisodeRules(max_steps=0)
+
+
+def _handover_obs(step: int, nodes: int, scan=None) -> PolicyObservation:
+    graph = SceneGraph()
+    for i in range(1, nodes + 1):
+        graph.add_node(ObjectNode(i, 'Chair', Box3D((float(i), 0.0, 0.5), (0.4, 0.4, 0.8))))
+    K = np.array([[150.0, 0, 149.5], [0, 150.0, 149.5], [0, 0, 1]])
+    return PolicyObservation(step=step, position=(0.0, 0.0, 1.5), yaw=0.0, feature=None, local_graph=SceneGraph(),
+                             global_graph=graph, scan=np.full(60, 2.0, np.float32) if scan is None else scan, K=K)
+
+
+def test_frontier_hand_over_drives_after_the_patience_and_hands_back_on_a_new_node():
+    from essg_policy.handover import FrontierHandover, HandoverError, HandoverParams
+    back = action_index(5, 0)                # the learned policy only steps back (where it stands: the pose is fixed)
+    handover = FrontierHandover(HandoverParams(patience=3, max_drive=5))
+    assert [handover.act(_handover_obs(t, nodes=2), back) for t in range(3)] == [back] * 3
+    assert handover.handovers == 0           # step 0 found nodes and cells; steps 1, 2: no progress
+    driven = handover.act(_handover_obs(3, nodes=2), back)
+    assert handover.handovers == 1 and driven not in (back, STOP)   # the third quiet step: the explorer's action
+    assert handover.act(_handover_obs(4, nodes=2), STOP) == STOP    # the policy's stop is always taken
+    assert handover.act(_handover_obs(5, nodes=3), back) == back    # a new node: back to the policy
+    assert handover.driving == 0 and handover.quiet == 0
+    taken = [handover.act(_handover_obs(t, nodes=3), back) for t in range(6, 14)]
+    assert taken[:2] == [back] * 2 and back not in taken[2:7] and taken[7] == back   # max_drive 5, then back
+    assert handover.handovers == 2 and handover.driven == 6
+    with pytest.raises(HandoverError):
+        handover.act(PolicyObservation(step=0, position=(0.0, 0.0, 1.5), yaw=0.0, feature=None,
+                                       local_graph=SceneGraph(), global_graph=SceneGraph()), back)
+    with pytest.raises(HandoverError):
+        HandoverParams(patience=0)
+    handover.reset()
+    assert handover.act(_handover_obs(0, nodes=0), back) == back and handover.handovers == 0
+
+
+def test_frontier_hand_over_is_an_acting_rule_of_every_learned_policy():
+    rules = ActingRules(avoid_blocked=True, handover=10)
+    assert rules.describe() == 'no blocked move repeated, frontier hand-over after 10 steps without progress'
+    assert rules.handover_for_episode() is not rules.handover_for_episode()   # one per episode
+    assert PLAIN.handover_for_episode() is None
+    with pytest.raises(ValueError):
+        ActingRules(handover=-1)

@@ -65,8 +65,9 @@ stages:
 
 tables:
   # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index.
-  # The tables of ours (v2) use the default acting rules (no forced minimum); the rows measured for ours v1
-  # and the policies trained with it use its rules (min_steps: 35, no stop before step 35).
+  # The tables of ours (v2) use the default acting rules (no forced minimum, the frontier hand-over after 5
+  # steps without progress); the rows measured for ours v1 and the policies trained with it use its rules
+  # (min_steps: 35, no stop before step 35); handover: 0 marks the tables measured before the hand-over.
   - name: table1_relcls
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls}
@@ -75,12 +76,18 @@ tables:
       Random: random
       Frontier-based: frontier
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
-      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table1_relcls_no_handover
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: relcls, handover: 0, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      ours, without the frontier hand-over: ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
   - name: table1_relcls_v1
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       LSTM+Act+Pose: lstm_act_pose
@@ -89,7 +96,7 @@ tables:
       LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
   - name: table1_relcls_plain
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 0, repeat_blocked: true, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 0, repeat_blocked: true, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       LSTM+Act+Pose, plain argmax: lstm_act_pose
@@ -104,11 +111,17 @@ tables:
       Frontier-based: frontier
       fixed path (40 steps): fixed
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
-      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
       Traverse (oracle): traverse
+  - name: table1_sggen_no_handover
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: sggen, handover: 0, traverse: false}
+    columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
+    rows:
+      ours, without the frontier hand-over: ours
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO (ours v2's recipe): lstm_act_pose:dagger_ppo_c0.015
   - name: table1_sggen_v1
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false, handover: 0}
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
       'ours v1 (LSSG+GSSG, IL + DAgger + RL), no stop before step 35': ours_v1
@@ -116,14 +129,14 @@ tables:
       LSTM+Act+Pose, IL + 5 DAgger rounds (no RL): lstm_act_pose:dagger
   - name: table1_sggen_plain
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 0, repeat_blocked: true, traverse: false}
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 0, repeat_blocked: true, traverse: false, handover: 0}
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
       ours v1, plain argmax: ours_v1
       LSTM+Act+Pose, plain argmax: lstm_act_pose
   - name: table2
     readme: Table 2
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       baseline (RGB + action): baseline
@@ -136,7 +149,7 @@ tables:
       + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table3
     readme: Table 3
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
       IL (behaviour cloning): lssg_gssg:il
@@ -150,7 +163,7 @@ tables:
       'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: table2_sggen
     readme: Table 2 (SGGen)
-    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, F1_edge: 5}
     rows:
       baseline (RGB + action): baseline
@@ -163,7 +176,7 @@ tables:
       + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table2_sggen_relcls
     readme: Table 2 (SGGen)
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false, handover: 0}
     columns: {F1_node: 6, F1_edge: 7}
     rows:
       baseline (RGB + action): baseline
@@ -176,7 +189,7 @@ tables:
       + LSSG + GSSG + map, factorised head, IL + 5 DAgger rounds: lssg_gssg_map_fact:dagger
   - name: table3_sggen
     readme: Table 3 (SGGen)
-    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: sggen, min_steps: 35, traverse: false, handover: 0}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, F1_edge: 5}
     rows:
       IL (behaviour cloning): lssg_gssg:il
@@ -190,7 +203,7 @@ tables:
       'IL + DAgger (8 rounds) + RL (best of 150 updates: 150; ours v1)': ours_v1
   - name: table3_sggen_relcls
     readme: Table 3 (SGGen)
-    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, min_steps: 35, traverse: false, handover: 0}
     columns: {F1_node: 6, F1_edge: 7}
     rows:
       IL (behaviour cloning): lssg_gssg:il
@@ -212,7 +225,7 @@ tables:
       ours: ours
   - name: captions_v1
     readme: Captions
-    evaluate: {split: test, starts: 3, detector: relcls, captions: true, min_steps: 35, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, captions: true, min_steps: 35, traverse: false, handover: 0}
     columns: {BLEU: 1, object_recall: 2, relation_recall: 3}
     rows:
       LSTM+Act+Pose (no stop before step 35): lstm_act_pose
@@ -229,7 +242,7 @@ tables:
       Traverse (oracle): traverse
   - name: baselines_v2
     readme: Every learned baseline trained with ours v2's recipe
-    evaluate: {split: test, starts: 10, detector: relcls, budgets: [10, 20], traverse: false}
+    evaluate: {split: test, starts: 10, detector: relcls, budgets: [10, 20], traverse: false, handover: 0}
     columns: {NoS: 2, F1_node: 3, F1_edge: 4, F1_edge@20: 5}
     rows:
       baseline (RGB + action): baseline:dagger_ppo_c0.015
@@ -249,10 +262,17 @@ tables:
       ours (trained on iTHOR rooms): ours
       ours v1 (trained on iTHOR rooms): ours_v1
       ours_houses (+ 10 train houses): stage:ours_houses
-      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO: lstm_act_pose:dagger_ppo_c0.015
-      PPO+Map (300 updates): baseline_map:ppo
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table_houses_no_handover
+    readme: Houses
+    evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover: 0, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7, F1_node@50: 8, F1_edge@50: 9, F1_node@100: 10, F1_edge@100: 11}
+    rows:
+      ours, without the frontier hand-over: ours
+      ours_houses, without the frontier hand-over: stage:ours_houses
+      LSTM+Act+Pose, IL + 5 DAgger rounds + PPO: lstm_act_pose:dagger_ppo_c0.015
+      PPO+Map (300 updates): baseline_map:ppo
 
 # --quick: the whole chain on a few small scenes with tiny budgets (a test of the suite runs it)
 quick:

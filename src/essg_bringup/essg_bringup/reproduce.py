@@ -391,7 +391,8 @@ class Reproduction:
         e = {**t['evaluate'], **{k: min(v, t['evaluate'][k]) for k, v in self.recipe.table_overrides.items()
                                  if k in t['evaluate']}}   # quick's caps, on the settings a table has
         scenes = self.recipe.scenes[e.get('split', 'test')]
-        rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'))
+        rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'),
+                            handover=e.get('handover', DEFAULT_RULES.handover))
         wanted = [p for p in dict.fromkeys(t['rows'].values()) if p != 'traverse']
         policies, named = [], {}   # named: a row's policy -> the name evaluated (stage:NAME -> its checkpoint)
         for p in wanted:

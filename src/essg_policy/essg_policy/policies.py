@@ -17,6 +17,7 @@ import numpy as np
 from essg_policy.egomap import EgoMap
 from essg_policy.errors import EssgPolicyError
 from essg_policy.frontier import FrontierExplorer
+from essg_policy.handover import FrontierHandover, HandoverParams
 from essg_policy.inference import NumpyPolicyNet, WeightsError, load_inference_policy
 from essg_policy.observation import PolicyObservation
 from essg_policy.vectorize import gssg_vector, lssg_vector, pose_vector
@@ -130,12 +131,23 @@ class ActingRules:
 
     min_steps: int = 0            # a stop at a step before this one is not taken
     avoid_blocked: bool = False   # after a blocked move, not the same action again
+    handover: int = 0             # after this many steps without progress the frontier explorer drives (0: never;
+                                  # essg_policy.handover)
+
+    def __post_init__(self):
+        if self.min_steps < 0 or self.handover < 0:
+            raise PolicyError(f'acting rules need min_steps >= 0 and handover >= 0, got {self}')
 
     def describe(self) -> str:
         """The rules in words, for tables and logs ('plain argmax' when there are none)."""
         parts = ([f'no stop before step {self.min_steps}'] if self.min_steps > 0 else []) \
-            + (['no blocked move repeated'] if self.avoid_blocked else [])
+            + (['no blocked move repeated'] if self.avoid_blocked else []) \
+            + ([f'frontier hand-over after {self.handover} steps without progress'] if self.handover else [])
         return ', '.join(parts) or 'plain argmax'
+
+    def handover_for_episode(self) -> FrontierHandover | None:
+        """A fresh hand-over of these rules for one episode (None: no hand-over)."""
+        return FrontierHandover(HandoverParams(self.handover)) if self.handover else None
 
     def mask(self, logits: np.ndarray, obs: PolicyObservation) -> np.ndarray:
         """``logits`` (27,) with the actions the rules forbid at this step set to -inf (a copy when changed)."""
@@ -149,9 +161,10 @@ class ActingRules:
 
 
 PLAIN = ActingRules()
-# The default: the policy decides when to stop (ours learns it from a step cost in its fine-tune);
-# only a move it was just blocked in is not repeated. docs/policy.md, "Acting rules".
-DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True)
+# The default: the policy decides when to stop (ours learns it from a step cost in its fine-tune); a move it
+# was just blocked in is not repeated; after 5 steps without progress the frontier explorer drives until the
+# graph gains a node (chosen on the val rooms and houses: docs/policy.md, "Frontier hand-over").
+DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True, handover=5)
 # The documented option, and the rules of ours v1's tables: no stop before step 35 as well (chosen for v1 on
 # the val floorplans: F1_edge .607 plain, .615 with avoid_blocked alone, .622 / .624 / .627 / .629 / .627
 # with min_steps 20 / 25 / 30 / 35 / 40 as well).
@@ -170,7 +183,8 @@ class LearnedPolicy(Policy):
         self.sample = sample
         self.rules = rules
         self.name = name or net.config.variant
-        self.uses_scan = net.config.use_map      # the map is drawn from the obstacle scans
+        # the map is drawn from the obstacle scans, and the frontier hand-over plans on them
+        self.uses_scan = net.config.use_map or rules.handover > 0
         self.reset(seed)
 
     @classmethod
@@ -187,16 +201,20 @@ class LearnedPolicy(Policy):
         """Start a new episode: no recurrent state, no start pose or map, the sampler seeded with ``seed``."""
         self.state: dict | None = None
         self.inputs = EpisodeInputs(self.net.config.use_map)
+        self.handover = self.rules.handover_for_episode()
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: PolicyObservation) -> int:
-        """The action the network chooses (argmax, or drawn when sampling) after the acting rules."""
+        """The action the network chooses (argmax, or drawn when sampling) after the acting rules; while the
+        frontier hand-over drives, the explorer's (the network still reads the step)."""
         logits, self.state = self.net.step(self.inputs(obs), self.state)
         logits = self.rules.mask(logits, obs)
         if self.sample:
             p = np.exp(logits - logits.max())
-            return int(self.rng.choice(len(p), p=p / p.sum()))
-        return int(np.argmax(logits))
+            action = int(self.rng.choice(len(p), p=p / p.sum()))
+        else:
+            action = int(np.argmax(logits))
+        return action if self.handover is None else self.handover.act(obs, action)
 
 
 def observation_vectors(obs: PolicyObservation, start: tuple) -> dict[str, np.ndarray]:

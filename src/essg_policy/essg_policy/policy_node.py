@@ -57,6 +57,9 @@ class PolicyParams(Config):
                            '(0: plain argmax)', low=0)
     avoid_blocked: bool = param(DEFAULT_RULES.avoid_blocked, 'learned policies: after a move the simulator '
                                 'reports as blocked (essg/episode), not the same action again')
+    frontier_handover: int = param(DEFAULT_RULES.handover, 'learned policies: after this many steps without progress '
+                                   '(no new node, little newly seen space) the frontier explorer drives until the '
+                                   'graph gains a node (0: never; docs/policy.md, "Frontier hand-over")', low=0)
     input_timeout: float = param(5.0, "s: warn (at most every 10 s per kind) when a step's inputs stay incomplete "
                                  'this long, naming the missing topics, or when no frame follows an action; '
                                  '0: never', low=0.0)
@@ -98,7 +101,8 @@ class PolicyNode(Node):
         # a checkpoint is a user's file: whatever is wrong with it (torch's unpickler raises any of several
         # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
         try:
-            self.policy = load_named_policy(p.policy, models, p.sample, ActingRules(p.min_steps, p.avoid_blocked))
+            rules = ActingRules(p.min_steps, p.avoid_blocked, p.frontier_handover)
+            self.policy = load_named_policy(p.policy, models, p.sample, rules)
         except Exception as exc:   # see above
             raise ConfigError(f'parameter policy={p.policy!r} (models_dir={str(models)!r}): cannot load it: '
                               f'{exc}') from None

@@ -41,6 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--min-steps', type=int,
                         help='learned policies: a stop before this step is not taken (default 0: the policy '
                              'decides; 35: the rules of ours v1\'s tables); see docs/policy.md, "Acting rules"')
+    parser.add_argument('--handover', type=int, metavar='STEPS',
+                        help='learned policies: after this many steps without progress the frontier explorer drives '
+                             'until the graph gains a node (default: the default rules\'; 0: never); docs/policy.md, '
+                             '"Frontier hand-over"')
     parser.add_argument('--repeat-blocked', action='store_true',
                         help='learned policies: may repeat a move that was just blocked (the paper\'s plain argmax)')
     parser.add_argument('--max-steps', type=int, default=40,
@@ -102,7 +106,12 @@ def _cache(args: argparse.Namespace) -> int:
     paths = Paths(args.data)
     scenes = args.scenes or scene_names(args.split)
     min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
-    rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked)
+    handover = DEFAULT_RULES.handover if args.handover is None else args.handover
+    try:
+        rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked, handover=handover)
+    except PolicyError as exc:
+        print(f'essg evaluate: {exc}', file=sys.stderr)
+        return 1
     fusion = None
     verifier = verifier_for(args.detector, args.node_verifier)
     if verifier:

@@ -1,0 +1,62 @@
+"""Learned policies with and without the frontier hand-over (essg_policy.handover), paired start by start.
+
+Both arms are `essg evaluate` runs from the same seeded starts; the second one's rows are renamed
+'<policy>, no hand-over', so the table's paired differences (scenes resampled) say whether the
+hand-over's gain is beyond the noise of the episodes.
+
+    source env.sh && python bench/handover_ab.py --data data --split val --policies ours ours_houses --handover 5
+    python bench/handover_ab.py --data data --scenes House_val_0 ... House_val_4 --max-steps 200 --starts 3 ...
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from essg_common.engine import add_engine_arguments, make_engine
+from essg_graph.metrics import ResultsTable
+from essg_policy.evaluation import evaluate
+from essg_policy.pipeline import Paths
+from essg_policy.policies import DEFAULT_RULES
+from essg_sim_bridge.scenes import scene_names
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--data', type=Path, default=Path('data'))
+    parser.add_argument('--split', default='val')
+    parser.add_argument('--scenes', nargs='+', help='scene names (default: the split)')
+    parser.add_argument('--policies', nargs='+', default=['ours'])
+    parser.add_argument('--handover', type=int, default=5, help='the patience of the hand-over arm (default 5)')
+    parser.add_argument('--starts', type=int, default=10)
+    parser.add_argument('--max-steps', type=int, default=40)
+    add_engine_arguments(parser)
+    parser.add_argument('--csv', type=Path, help='the merged table as CSV')
+    args = parser.parse_args()
+    paths, scenes = Paths(args.data), args.scenes or scene_names(args.split)
+    merged = ResultsTable()
+    with make_engine(args.ray, args.ray_workers) as engine:
+        for handover, suffix in ((args.handover, ''), (0, ', no hand-over')):
+            rules = dataclasses.replace(DEFAULT_RULES, handover=handover)
+            table, _ = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
+                                with_traverse=False, max_steps=args.max_steps, rules=rules, engine=engine)
+            for r in table.results:
+                merged.results.append(dataclasses.replace(r, method=r.method + suffix))
+    title = (f'{len(scenes)} scenes x {args.starts} starts, {args.max_steps} steps; hand-over after {args.handover} '
+             'steps without progress, against none (paired: "a - b")')
+    print(merged.to_text(title))
+    for policy in args.policies:
+        print()
+        print(_pair(merged, policy).intervals_text(versus=f'{policy}, no hand-over'))
+    if args.csv:
+        merged.to_csv(args.csv)
+    return 0
+
+
+def _pair(table: ResultsTable, policy: str) -> ResultsTable:
+    """The rows of one policy, with and without the hand-over."""
+    return ResultsTable(r for r in table.results if r.method in (policy, f'{policy}, no hand-over'))
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""The frontier hand-over: the frontier explorer drives a learned policy that makes no progress.
+
+A learned policy explores the room it starts in well, then circles in it: in a multi-room house
+ours v2 stays in its start room for 200 steps (docs/houses.md). Frontier exploration is what
+finds the next room. So when the learned policy has gone ``patience`` steps without progress
+(no new node in the global graph and fewer than ``min_cells`` occupancy cells newly seen), the
+frontier explorer (essg_policy.frontier) takes over: it drives towards the nearest frontier until
+the global graph gains a node, or for at most ``max_drive`` steps, and then hands back. The
+learned network keeps reading every step meanwhile, so it resumes with its memory and map up to
+date. Its stop is always taken: the hand-over never overrides when the policy decides it is done.
+When the explorer finds no frontier left, it never takes over again in that episode.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from essg_policy.errors import EssgPolicyError
+from essg_policy.frontier import UNKNOWN, FrontierExplorer
+from essg_policy.observation import PolicyObservation
+from essg_sim_bridge.actions import STOP
+
+
+class HandoverError(EssgPolicyError, ValueError):
+    """The hand-over was asked to act without an obstacle scan, or with bad settings."""
+
+
+@dataclass(frozen=True)
+class HandoverParams:
+    """When the explorer takes over and for how long (steps; occupancy cells of FrontierParams.resolution)."""
+
+    patience: int                 # steps without progress before the explorer takes over (> 0)
+    max_drive: int = 30           # the explorer hands back after this many steps at most
+    min_cells: int = 16           # newly seen occupancy cells that count as progress (16: 0.25 m^2)
+
+    def __post_init__(self):
+        if self.patience <= 0 or self.max_drive <= 0 or self.min_cells < 0:
+            raise HandoverError(f'hand-over needs patience > 0, max_drive > 0 and min_cells >= 0, got {self}')
+
+
+class FrontierHandover:
+    """Per episode: given each step's observation and the learned policy's action, the action to take."""
+
+    def __init__(self, params: HandoverParams):
+        self.params = params
+        self.explorer = FrontierExplorer()
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: no map, no progress yet, the learned policy in control."""
+        self.started = False
+        self.exhausted = False    # the explorer found no frontier: it takes over no more
+        self.driving = 0          # steps the explorer has driven in the current hand-over (0: not driving)
+        self.quiet = 0            # steps since the last progress
+        self.nodes = 0            # most global graph nodes seen so far
+        self.known = 0            # known occupancy cells after the last step
+        self.handovers = 0        # hand-overs so far this episode
+        self.driven = 0           # steps the explorer chose this episode
+
+    def act(self, obs: PolicyObservation, proposed: int) -> int:
+        """The action of this step: ``proposed`` (the learned policy's), or the explorer's while it drives."""
+        if obs.scan is None or obs.K is None:
+            raise HandoverError('the frontier hand-over needs the obstacle scan and intrinsics of each frame')
+        if not self.started:
+            self.explorer.reset(origin=obs.position[:2])
+            self.started = True
+        nodes = len(obs.global_graph.nodes)
+        found = nodes > self.nodes
+        self.nodes = max(self.nodes, nodes)
+        if proposed == STOP:   # the policy's stop is always taken
+            return STOP
+        if self.driving:
+            if found or self.driving >= self.params.max_drive:
+                self._hand_back()
+            else:
+                return self._drive(obs, proposed)
+        self.explorer.observe(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
+        self.explorer.last = None   # the explorer did not choose the last move: no blocked move to infer
+        known = int(np.count_nonzero(self.explorer.grid != UNKNOWN))
+        progressed = found or known - self.known >= self.params.min_cells
+        self.known = known
+        self.quiet = 0 if progressed else self.quiet + 1
+        if self.exhausted or self.quiet < self.params.patience:
+            return proposed
+        self.handovers += 1
+        return self._drive(obs, proposed)
+
+    def _drive(self, obs: PolicyObservation, proposed: int) -> int:
+        """The explorer's action (it integrates this step's scan itself); ``proposed`` when it finds no frontier."""
+        action = self.explorer.act(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
+        self.known = int(np.count_nonzero(self.explorer.grid != UNKNOWN))
+        if action == STOP:      # no frontier reachable: the learned policy goes on alone
+            self.exhausted = True
+            self._hand_back()
+            return proposed
+        self.driving += 1
+        self.driven += 1
+        return action
+
+    def _hand_back(self) -> None:
+        self.driving = 0
+        self.quiet = 0
