@@ -381,3 +381,27 @@ def test_frontier_hand_over_is_an_acting_rule_of_every_learned_policy():
     assert PLAIN.handover_for_episode() is None
     with pytest.raises(ValueError):
         ActingRules(handover=-1)
+
+
+@pytest.mark.parametrize('variant', ['lssg_gssg_map', 'lssg_gssg'])
+def test_a_learned_policy_hands_over_on_the_grid_its_map_draws(variant, tmp_path):
+    """With the map, the hand-over plans on the map's own grid (one scan integration per step); without, on its
+    own. Either way a policy stuck in place (the same frame, no new node) is driven after the patience."""
+    from essg_policy.models import save_policy
+    from essg_policy.policies import LearnedPolicy
+    torch.manual_seed(0)
+    path = save_policy(PolicyNet(PolicyConfig.for_variant(variant)), tmp_path / 'p.pt', name=variant)
+    policy = LearnedPolicy.from_checkpoint(path, rules=ActingRules(min_steps=100, handover=3))   # never stops
+    assert policy.uses_scan
+    for _ in range(2):                                   # the second episode starts from a fresh grid
+        policy.reset(0)
+        for t in range(4):
+            obs = _handover_obs(t, nodes=2)
+            obs.feature = np.zeros(128, np.float32)
+            policy.act(obs)
+        assert policy.handover.handovers == 1 and policy.handover.driven == 1
+    if variant == 'lssg_gssg_map':
+        assert policy.handover.explorer is policy.inputs.egomap.occupancy
+    else:
+        assert policy.inputs.egomap is None and not policy.handover.shared
+    assert (policy.handover.explorer.grid != UNKNOWN).sum() > 0

@@ -44,9 +44,13 @@ class EgoMapParams:
 class EgoMap:
     """Stateful per episode: ``update`` with each step's pose, scan and global graph, get the map."""
 
-    def __init__(self, params: EgoMapParams = EgoMapParams()):
+    def __init__(self, params: EgoMapParams = EgoMapParams(), occupancy: OccupancyGrid | None = None):
+        """``occupancy``: the grid to draw from, when another part of the episode shares it (the frontier
+        hand-over plans on the same grid); the map updates it every step and resets it at the first."""
+        if occupancy is not None and occupancy.p != params.grid:
+            raise ValueError(f'the shared occupancy grid has {occupancy.p}, the map needs {params.grid}')
         self.params = params
-        self.occupancy = OccupancyGrid(params.grid)
+        self.occupancy = occupancy if occupancy is not None else OccupancyGrid(params.grid)
         self._started = False
         res = params.grid.resolution
         self._factors = [int(round(s / res)) for s in SCALES]

@@ -42,9 +42,12 @@ class HandoverParams:
 class FrontierHandover:
     """Per episode: given each step's observation and the learned policy's action, the action to take."""
 
-    def __init__(self, params: HandoverParams):
+    def __init__(self, params: HandoverParams, explorer: FrontierExplorer | None = None):
+        """``explorer``: an explorer whose grid the caller resets and updates with every step's scan before
+        ``act`` (a map policy's map does); without it the hand-over keeps its own."""
         self.params = params
-        self.explorer = FrontierExplorer()
+        self.shared = explorer is not None
+        self.explorer = explorer if explorer is not None else FrontierExplorer()
         self.reset()
 
     def reset(self) -> None:
@@ -62,9 +65,9 @@ class FrontierHandover:
         """The action of this step: ``proposed`` (the learned policy's), or the explorer's while it drives."""
         if obs.scan is None or obs.K is None:
             raise HandoverError('the frontier hand-over needs the obstacle scan and intrinsics of each frame')
-        if not self.started:
+        if not self.started and not self.shared:
             self.explorer.reset(origin=obs.position[:2])
-            self.started = True
+        self.started = True
         nodes = len(obs.global_graph.nodes)
         found = nodes > self.nodes
         self.nodes = max(self.nodes, nodes)
@@ -75,7 +78,8 @@ class FrontierHandover:
                 self._hand_back()
             else:
                 return self._drive(obs, proposed)
-        self.explorer.observe(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
+        if not self.shared:
+            self.explorer.observe(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
         self.explorer.last = None   # the explorer did not choose the last move: no blocked move to infer
         known = int(np.count_nonzero(self.explorer.grid != UNKNOWN))
         progressed = found or known - self.known >= self.params.min_cells

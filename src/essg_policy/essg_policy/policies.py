@@ -16,7 +16,7 @@ import numpy as np
 
 from essg_policy.egomap import EgoMap
 from essg_policy.errors import EssgPolicyError
-from essg_policy.frontier import FrontierExplorer
+from essg_policy.frontier import FrontierExplorer, OccupancyGrid
 from essg_policy.handover import FrontierHandover, HandoverParams
 from essg_policy.inference import NumpyPolicyNet, WeightsError, load_inference_policy
 from essg_policy.observation import PolicyObservation
@@ -145,9 +145,10 @@ class ActingRules:
             + ([f'frontier hand-over after {self.handover} steps without progress'] if self.handover else [])
         return ', '.join(parts) or 'plain argmax'
 
-    def handover_for_episode(self) -> FrontierHandover | None:
-        """A fresh hand-over of these rules for one episode (None: no hand-over)."""
-        return FrontierHandover(HandoverParams(self.handover)) if self.handover else None
+    def handover_for_episode(self, explorer: FrontierExplorer | None = None) -> FrontierHandover | None:
+        """A fresh hand-over of these rules for one episode (None: no hand-over); ``explorer``: a grid the
+        episode's map already updates every step (the hand-over then plans on it instead of its own)."""
+        return FrontierHandover(HandoverParams(self.handover), explorer) if self.handover else None
 
     def mask(self, logits: np.ndarray, obs: PolicyObservation) -> np.ndarray:
         """``logits`` (27,) with the actions the rules forbid at this step set to -inf (a copy when changed)."""
@@ -200,8 +201,10 @@ class LearnedPolicy(Policy):
     def reset(self, seed: int = 0) -> None:
         """Start a new episode: no recurrent state, no start pose or map, the sampler seeded with ``seed``."""
         self.state: dict | None = None
-        self.inputs = EpisodeInputs(self.net.config.use_map)
-        self.handover = self.rules.handover_for_episode()
+        # a map policy's grid is the one the hand-over plans on: one scan integration per step, not two
+        shared = FrontierExplorer() if self.rules.handover and self.net.config.use_map else None
+        self.inputs = EpisodeInputs(self.net.config.use_map, occupancy=shared)
+        self.handover = self.rules.handover_for_episode(shared)
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: PolicyObservation) -> int:
@@ -235,9 +238,9 @@ class EpisodeInputs:
     ``use_map`` the egocentric map (essg_policy.egomap) it builds along the way. One per episode; acting,
     demonstrations and training rollouts all use it."""
 
-    def __init__(self, use_map: bool):
+    def __init__(self, use_map: bool, occupancy: OccupancyGrid | None = None):
         self.start: tuple | None = None
-        self.egomap = EgoMap() if use_map else None
+        self.egomap = EgoMap(occupancy=occupancy) if use_map else None
 
     def __call__(self, obs: PolicyObservation) -> dict[str, np.ndarray]:
         """This step's inputs (call once per step, in order: the map integrates each step's scan)."""
