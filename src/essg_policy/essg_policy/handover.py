@@ -87,7 +87,6 @@ class FrontierHandover:
         self.quiet = 0 if progressed else self.quiet + 1
         if self.exhausted or self.quiet < self.params.patience:
             return proposed
-        self.handovers += 1
         return self._drive(obs, proposed)
 
     def _drive(self, obs: PolicyObservation, proposed: int) -> int:
@@ -98,6 +97,7 @@ class FrontierHandover:
             self.exhausted = True
             self._hand_back()
             return proposed
+        self.handovers += self.driving == 0
         self.driving += 1
         self.driven += 1
         return action
