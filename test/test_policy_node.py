@@ -133,3 +133,6 @@ def test_the_frontier_hand_over_gets_the_scans_it_plans_on(nodes, probe):
         wait_until(lambda s=step: any(a.step == s for a in list(actions)), 60, f'the action of step {step}')
     assert sorted(a.step for a in actions) == [0, 1, 2, 3, 4] and proc.alive()
     assert 'cannot act' not in proc.output()
+    # steps 1 and 2 found nothing new: at step 2 the explorer takes over, and the node says so
+    wait_until(lambda: 'step 2: 2 steps without progress, the frontier explorer drives' in proc.output(), 10,
+               'the hand-over line')

@@ -252,12 +252,16 @@ class PolicyNode(Node):
             self.stop_pub.publish(Bool(data=False))
         self.acted.add(global_key)
         frame_msg = self.frames[frame_key]
+        handovers = self._handovers()
         try:
             obs = self.observation(frame_msg, self.locals[local_key], self.globals[global_key], step)
             action = STOP if self.rules.budget_spent(step) else self.policy.act(obs)
         except EssgError as exc:
             self.get_logger().error(f'cannot act on step {step} of episode {episode}: {exc}')
             return
+        if self._handovers() > handovers:
+            self.get_logger().info(f'episode {episode} step {step}: {self.policy.rules.handover} steps without '
+                                   'progress, the frontier explorer drives until the graph gains a node')
         move, rotate = decode_action(action)
         out = NavAction(episode=episode, step=step, move=move, rotate=rotate, stop=action == STOP,
                         policy=self.policy.name)
@@ -270,6 +274,11 @@ class PolicyNode(Node):
         elif self.mode == 'lockstep':
             self._awaiting = ((episode, step + 1), time.monotonic())
         self.last_action = action
+
+    def _handovers(self) -> int:
+        """The frontier hand-overs of a learned policy's episode so far (0 without the rule)."""
+        handover = getattr(self.policy, 'handover', None)
+        return handover.handovers if handover is not None else 0
 
     def observation(self, frame_msg: RGBDFrame, local_msg: RawGraph, global_msg: RawGraph,
                     step: int) -> PolicyObservation:
