@@ -213,14 +213,17 @@ class FrontierExplorer(OccupancyGrid):
         return None
 
     # acting -----------------------------------------------------------------------------------
-    def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int) -> int:
-        """The next action for the pose and scan of this step (the stop when no frontier is reachable)."""
+    def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int, *,
+            observed: bool = False) -> int:
+        """The next action for the pose and scan of this step (the stop when no frontier is reachable);
+        ``observed``: the grid has this step's scan already (``observe`` was called for it)."""
         cell = self._agent_cell(position)
         heading = heading_of_yaw(yaw)
         if self.last is not None and self.last[0] == cell and self.last[1] != 0:
             forward, left = MOVE_OFFSETS[self.last[1]]
             self.blocked.add(_offset_cell(cell, yaw, forward, left))   # the move was blocked
-        self.observe(position, yaw, scan, K, width)
+        if not observed:
+            self.observe(position, yaw, scan, K, width)
         self.turns = self.turns + 1 if self.last is not None and self.last[0] == cell else 0
         rotate = self._turn_to_unknown(cell, heading)
         if rotate and self.turns < 3:      # first look around where we stand

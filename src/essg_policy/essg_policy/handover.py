@@ -77,22 +77,26 @@ class FrontierHandover:
             if found or self.driving >= self.params.max_drive:
                 self._hand_back()
             else:
-                return self._drive(obs, proposed)
+                return self._drive(obs, proposed, observed=self.shared)
         if not self.shared:
             self.explorer.observe(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
         self.explorer.last = None   # the explorer did not choose the last move: no blocked move to infer
-        known = int(np.count_nonzero(self.explorer.grid != UNKNOWN))
+        known = self._known_cells()
         progressed = found or known - self.known >= self.params.min_cells
         self.known = known
         self.quiet = 0 if progressed else self.quiet + 1
         if self.exhausted or self.quiet < self.params.patience:
             return proposed
-        return self._drive(obs, proposed)
+        return self._drive(obs, proposed, observed=True)
 
-    def _drive(self, obs: PolicyObservation, proposed: int) -> int:
-        """The explorer's action (it integrates this step's scan itself); ``proposed`` when it finds no frontier."""
-        action = self.explorer.act(obs.position, obs.yaw, obs.scan, obs.K, obs.width)
-        self.known = int(np.count_nonzero(self.explorer.grid != UNKNOWN))
+    def _known_cells(self) -> int:
+        return int(np.count_nonzero(self.explorer.grid != UNKNOWN))
+
+    def _drive(self, obs: PolicyObservation, proposed: int, observed: bool) -> int:
+        """The explorer's action (``observed``: its grid has this step's scan already, else it integrates it);
+        ``proposed`` when it finds no frontier."""
+        action = self.explorer.act(obs.position, obs.yaw, obs.scan, obs.K, obs.width, observed=observed)
+        self.known = self._known_cells()
         if action == STOP:      # no frontier reachable: the learned policy goes on alone
             self.exhausted = True
             self._hand_back()
