@@ -6,6 +6,9 @@ hand-over's gain is beyond the noise of the episodes.
 
     source env.sh && python bench/handover_ab.py --data data --split val --policies ours ours_houses --handover 5
     python bench/handover_ab.py --data data --scenes House_val_0 ... House_val_4 --max-steps 200 --starts 3 ...
+
+With ``--versus nearest`` the second arm keeps the hand-over but drives to the nearest frontier (no gain), so
+the pairs say what the hand-over's target choice (``--handover-gain``) adds.
 """
 from __future__ import annotations
 
@@ -28,6 +31,10 @@ def main() -> int:
     parser.add_argument('--scenes', nargs='+', help='scene names (default: the split)')
     parser.add_argument('--policies', nargs='+', default=['ours'])
     parser.add_argument('--handover', type=int, default=5, help='the patience of the hand-over arm (default 5)')
+    parser.add_argument('--handover-gain', type=int, default=DEFAULT_RULES.handover_gain,
+                        help="the hand-over arm's target gain (frontier cells; default: the default rules')")
+    parser.add_argument('--versus', choices=('none', 'nearest'), default='none',
+                        help='the second arm: no hand-over (default), or the hand-over to the nearest frontier')
     parser.add_argument('--starts', type=int, default=10)
     parser.add_argument('--max-steps', type=int, default=40)
     add_engine_arguments(parser)
@@ -36,26 +43,29 @@ def main() -> int:
     paths, scenes = Paths(args.data), args.scenes or scene_names(args.split)
     merged = ResultsTable()
     with make_engine(args.ray, args.ray_workers) as engine:
-        for handover, suffix in ((args.handover, ''), (0, ', no hand-over')):
-            rules = dataclasses.replace(DEFAULT_RULES, handover=handover)
+        arms = ((args.handover, args.handover_gain, ''),
+                (0, 0, ', no hand-over') if args.versus == 'none' else (args.handover, 0, ', nearest frontier'))
+        for handover, gain, suffix in arms:
+            rules = dataclasses.replace(DEFAULT_RULES, handover=handover, handover_gain=gain)
             table, _ = evaluate(args.policies, scenes, paths.cache, paths.models, starts=args.starts,
                                 with_traverse=False, max_steps=args.max_steps, rules=rules, engine=engine)
             for r in table.results:
                 merged.results.append(dataclasses.replace(r, method=r.method + suffix))
+    other = arms[1][2]
     title = (f'{len(scenes)} scenes x {args.starts} starts, {args.max_steps} steps; hand-over after {args.handover} '
-             'steps without progress, against none (paired: "a - b")')
+             f'steps without progress (target gain {args.handover_gain}), against "{other[2:]}" (paired: "a - b")')
     print(merged.to_text(title))
     for policy in args.policies:
         print()
-        print(_pair(merged, policy).intervals_text(versus=f'{policy}, no hand-over'))
+        print(_pair(merged, policy, other).intervals_text(versus=policy + other))
     if args.csv:
         merged.to_csv(args.csv)
     return 0
 
 
-def _pair(table: ResultsTable, policy: str) -> ResultsTable:
-    """The rows of one policy, with and without the hand-over."""
-    return ResultsTable(r for r in table.results if r.method in (policy, f'{policy}, no hand-over'))
+def _pair(table: ResultsTable, policy: str, other: str) -> ResultsTable:
+    """The rows of one policy in both arms (``other``: the second arm's suffix)."""
+    return ResultsTable(r for r in table.results if r.method in (policy, policy + other))
 
 
 if __name__ == '__main__':

@@ -311,6 +311,30 @@ def test_frontier_plans_across_unseen_gaps_between_scan_rays():
         FrontierParams(traversable='anywhere')
 
 
+def test_frontier_with_a_gain_skips_a_small_gap_for_the_open_unknown_beyond():
+    """A seen room with one unseen cell 0.5 m away and a door 2 m away onto unknown space: the nearest frontier
+    is the gap; with min_gain the target is the door (the unknown behind the seen walls is no frontier); with a
+    gain no frontier has, the gap again."""
+    targets = {}
+    for gain in (0, 6, 10_000):
+        explorer = FrontierExplorer(FrontierParams(min_gain=gain))
+        ix, iy = explorer._cells(np.array([0.0, 0.0]))
+        explorer.grid[ix - 12:ix + 17, iy - 12:iy + 13] = OCCUPIED          # the walls
+        explorer.grid[ix - 11:ix + 16, iy - 11:iy + 12] = FREE              # the room, seen
+        explorer.grid[ix - 4, iy] = UNKNOWN                                 # a gap 0.5 m behind the start
+        explorer.grid[ix + 16, iy - 3:iy + 4] = FREE                        # a door in the +x wall, 2 m away
+        explorer.grid[ix + 17:, :] = UNKNOWN                                # the unknown room beyond it
+        explorer._update_frontier_cells()
+        path = explorer.plan((0, 0))
+        targets[gain] = path[-1][0] * explorer.p.cell                       # the target's x (m)
+    assert targets[0] < 0 and targets[6] > 1.0 and targets[10_000] < 0
+    with pytest.raises(ValueError):
+        FrontierParams(min_gain=-1)
+    EgoMap(occupancy=FrontierExplorer(FrontierParams(min_gain=6)))   # a map shares a grid that plans otherwise
+    with pytest.raises(ValueError):
+        EgoMap(occupancy=OccupancyGrid(FrontierParams(size=8.0)))     # but not one of another size
+
+
 def _obs(step: int, last_action: int, blocked: bool) -> PolicyObservation:
     return PolicyObservation(step=step, position=(0.0, 0.0, 1.5), yaw=0.0, feature=None, local_graph=SceneGraph(),
                              global_graph=SceneGraph(), last_action=last_action, blocked=blocked)
@@ -374,9 +398,24 @@ def test_frontier_hand_over_drives_after_the_patience_and_hands_back_on_a_new_no
     assert handover.act(_handover_obs(0, nodes=0), back) == back and handover.handovers == 0
 
 
+def test_hold_stop_keeps_exploring_while_a_large_frontier_is_left():
+    """With hold_stop the policy's stop waits while the explorer can reach that large a frontier (here: all of the
+    unknown beyond a 2 m scan); without it, or once no frontier that large is left, the stop is taken."""
+    from essg_policy.handover import FrontierHandover, HandoverParams
+    held = FrontierHandover(HandoverParams(patience=3, hold_stop=8))
+    action = held.act(_handover_obs(0, nodes=1), STOP)
+    assert action != STOP and held.held == 1 and held.driving == 1
+    assert FrontierHandover(HandoverParams(patience=3)).act(_handover_obs(0, nodes=1), STOP) == STOP
+    huge = FrontierHandover(HandoverParams(patience=3, hold_stop=10_000))   # no frontier has that many cells
+    assert huge.act(_handover_obs(0, nodes=1), STOP) == STOP and huge.held == 0
+    with pytest.raises(ValueError):
+        ActingRules(hold_stop=8)                                            # it needs the hand-over
+
+
 def test_frontier_hand_over_is_an_acting_rule_of_every_learned_policy():
     rules = ActingRules(avoid_blocked=True, handover=10)
     assert rules.describe() == 'no blocked move repeated, frontier hand-over after 10 steps without progress'
+    assert ActingRules(handover=10, handover_gain=48).handover_for_episode().explorer.p.min_gain == 48
     assert rules.handover_for_episode() is not rules.handover_for_episode()   # one per episode
     assert PLAIN.handover_for_episode() is None
     with pytest.raises(ValueError):

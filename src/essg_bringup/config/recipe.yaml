@@ -61,13 +61,15 @@ stages:
   - {name: detector_dataset_v3, run: detector_dataset, dataset: detector3, splits: [train, val], train_houses: [detector_houses], frames_train: 240, frames_val: 30, size: 300}
   - {name: detector_v3, run: detector, dataset: detector3, merge_from: detector, merge_threshold: 0.5, detect_merge_threshold: 0.8, segment_stride: 1, epochs_class: 3, class_models: 3, hidden: 256}
   - {name: detector_nodes, run: detector_nodes, splits: [val, test], predictors: [gcn, geometric]}
-  - {name: verifier, run: verifier, splits: [val], policies: [frontier, ours_v1], min_steps: 35, starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
+  - {name: verifier, run: verifier, splits: [val], policies: ['frontier:0', ours_v1], min_steps: 35, starts: 2, every: 5, l2: 1.0, traverse_weight: 0.2}
 
 tables:
   # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index.
   # The tables of ours (v2) use the default acting rules (no forced minimum, the frontier hand-over after 5
-  # steps without progress); the rows measured for ours v1 and the policies trained with it use its rules
-  # (min_steps: 35, no stop before step 35); handover: 0 marks the tables measured before the hand-over.
+  # steps without progress, to the nearest frontier with 8 frontier cells within 1 m); Frontier-based drives to
+  # such frontiers too, 'frontier:0' to the nearest (Yamauchi's, the paper's [33]); the rows measured for ours v1
+  # and the policies trained with it use its rules (min_steps: 35, no stop before step 35); handover: 0 marks the
+  # tables measured before the hand-over, handover_gain: 0 the rows of the hand-over to the nearest frontier.
   - name: table1_relcls
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls}
@@ -75,9 +77,16 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
+      'Frontier-based, nearest frontier (the paper''s [33])': 'frontier:0'
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table1_relcls_nearest
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: relcls, handover_gain: 0, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
+    rows:
+      ours, with the hand-over to the nearest frontier: ours
   - name: table1_relcls_no_handover
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls, handover: 0, traverse: false}
@@ -109,9 +118,16 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
+      'Frontier-based, nearest frontier (the paper''s [33])': 'frontier:0'
       fixed path (40 steps): fixed
       ours (LSSG+GSSG+map, IL + DAgger + PPO): ours
       Traverse (oracle): traverse
+  - name: table1_sggen_nearest
+    readme: Table 1
+    evaluate: {split: test, starts: 3, detector: sggen, handover_gain: 0, traverse: false}
+    columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
+    rows:
+      ours, with the hand-over to the nearest frontier: ours
   - name: table1_sggen_no_handover
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: sggen, handover: 0, traverse: false}
@@ -222,6 +238,7 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
+      'Frontier-based, nearest frontier (the paper''s [33])': 'frontier:0'
       ours: ours
   - name: captions_v1
     readme: Captions
@@ -237,6 +254,7 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
+      'Frontier-based, nearest frontier (the paper''s [33])': 'frontier:0'
       ours: ours
       expert (privileged): expert
       Traverse (oracle): traverse
@@ -259,11 +277,19 @@ tables:
     rows:
       Random: random
       Frontier-based: frontier
+      'Frontier-based, nearest frontier (the paper''s [33])': 'frontier:0'
       ours (trained on iTHOR rooms): ours
       ours v1 (trained on iTHOR rooms): ours_v1
       ours_houses (+ 10 train houses): stage:ours_houses
       expert (privileged): expert
       Traverse (oracle): traverse
+  - name: table_houses_nearest
+    readme: Houses
+    evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover_gain: 0, traverse: false}
+    columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7, F1_node@50: 8, F1_edge@50: 9, F1_node@100: 10, F1_edge@100: 11}
+    rows:
+      ours, with the hand-over to the nearest frontier: ours
+      ours_houses, with the hand-over to the nearest frontier: stage:ours_houses
   - name: table_houses_no_handover
     readme: Houses
     evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover: 0, traverse: false}

@@ -392,7 +392,9 @@ class Reproduction:
                                  if k in t['evaluate']}}   # quick's caps, on the settings a table has
         scenes = self.recipe.scenes[e.get('split', 'test')]
         rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'),
-                            handover=e.get('handover', DEFAULT_RULES.handover))
+                            handover=e.get('handover', DEFAULT_RULES.handover),
+                            handover_gain=e.get('handover_gain', DEFAULT_RULES.handover_gain),
+                            hold_stop=e.get('hold_stop', DEFAULT_RULES.hold_stop))
         wanted = [p for p in dict.fromkeys(t['rows'].values()) if p != 'traverse']
         policies, named = [], {}   # named: a row's policy -> the name evaluated (stage:NAME -> its checkpoint)
         for p in wanted:

@@ -47,7 +47,7 @@ class EgoMap:
     def __init__(self, params: EgoMapParams = EgoMapParams(), occupancy: OccupancyGrid | None = None):
         """``occupancy``: the grid to draw from, when another part of the episode shares it (the frontier
         hand-over plans on the same grid); the map updates it every step and resets it at the first."""
-        if occupancy is not None and occupancy.p != params.grid:
+        if occupancy is not None and not occupancy.p.same_grid(params.grid):
             raise ValueError(f'the shared occupancy grid has {occupancy.p}, the map needs {params.grid}')
         self.params = params
         self.occupancy = occupancy if occupancy is not None else OccupancyGrid(params.grid)

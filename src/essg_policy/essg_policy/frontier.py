@@ -41,10 +41,23 @@ class FrontierParams:
     # agent_radius) or 'all_free' (every cell within agent_radius seen free: the first version, which
     # stopped early where the scan's rays leave unseen cells between them, e.g. FloorPlan229 seed 3)
     traversable: str = 'no_obstacle'
+    # the target: the nearest agent cell with at least min_gain frontier occupancy cells (unknown, touching seen
+    # free space) within gain_radius (the nearest frontier when none has; 0: the nearest frontier). A gain skips
+    # the unseen gaps and corners left in an explored room for the open unknown beyond a door (the wall-bounded
+    # unknown behind a seen wall is no frontier, so it does not count).
+    min_gain: int = 0
+    gain_radius: float = 1.0        # m
 
     def __post_init__(self):
         if self.traversable not in ('no_obstacle', 'all_free'):
             raise ValueError(f"traversable must be 'no_obstacle' or 'all_free', got {self.traversable!r}")
+        if self.min_gain < 0 or self.gain_radius <= 0:
+            raise ValueError(f'min_gain must be >= 0 and gain_radius > 0, got {self.min_gain}, {self.gain_radius}')
+
+    def same_grid(self, other: FrontierParams) -> bool:
+        """Whether ``other`` draws the same occupancy grid (it may plan otherwise)."""
+        fields = ('cell', 'resolution', 'size', 'agent_radius')
+        return all(getattr(self, f) == getattr(other, f) for f in fields)
 
 
 class OccupancyGrid:
@@ -193,24 +206,48 @@ class FrontierExplorer(OccupancyGrid):
         hi = np.clip(self._cells(centre + self.p.frontier_radius), 0, n - 1)
         return bool(self._frontier[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1].any())
 
-    def plan(self, start: tuple[int, int], max_cells: int = 4000) -> list[tuple[int, int]] | None:
-        """Cells from ``start`` to the closest frontier cell other than ``start``; None: no frontier."""
+    def plan(self, start: tuple[int, int], max_cells: int = 4000, *, min_gain: int | None = None,
+             fallback: bool = True) -> list[tuple[int, int]] | None:
+        """Cells from ``start`` to the target frontier cell other than ``start`` (the closest one, or the closest
+        with ``min_gain`` (default ``params.min_gain``) frontier occupancy cells around it when one is reachable,
+        else the closest unless not ``fallback``); None: no frontier."""
+        min_gain = self.p.min_gain if min_gain is None else min_gain
         parent = {start: start}
         queue = deque([start])
+        gain = self._gain_counter() if min_gain else None
+        nearest = None
         while queue and len(parent) < max_cells:
             cell = queue.popleft()
             if cell != start and self.is_frontier(cell):
-                path = [cell]
-                while path[-1] != start:
-                    path.append(parent[path[-1]])
-                return path[::-1]
+                if gain is None or gain(cell) >= min_gain:
+                    return _path_to(cell, parent)
+                nearest = nearest or (cell if fallback else None)
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     nxt = (cell[0] + dx, cell[1] + dy)
                     if nxt not in parent and (dx or dy) and self.traversable(nxt):
                         parent[nxt] = cell
                         queue.append(nxt)
-        return None
+        return None if nearest is None else _path_to(nearest, parent)
+
+    def _gain_counter(self):
+        """A function of an agent cell: the frontier occupancy cells within ``gain_radius`` of it (a summed-area
+        table of this step's frontier, so each cell costs four lookups)."""
+        table = np.zeros((self.grid.shape[0] + 1, self.grid.shape[1] + 1), np.int32)
+        table[1:, 1:] = self._frontier.cumsum(0).cumsum(1)
+        n, radius = self.grid.shape[0], self.p.gain_radius
+
+        def frontier_around(cell: tuple[int, int]) -> int:
+            centre = np.array(cell, float) * self.p.cell
+            lo = np.clip(self._cells(centre - radius), 0, n - 1)
+            hi = np.clip(self._cells(centre + radius), 0, n - 1) + 1
+            return int(table[hi[0], hi[1]] - table[lo[0], hi[1]] - table[hi[0], lo[1]] + table[lo[0], lo[1]])
+        return frontier_around
+
+    def frontier_left(self, position, min_gain: int) -> bool:
+        """Whether a frontier with ``min_gain`` frontier cells around it is reachable from ``position`` on the
+        grid as it is (no scan integrated)."""
+        return self.plan(self._agent_cell(position), min_gain=min_gain, fallback=False) is not None
 
     # acting -----------------------------------------------------------------------------------
     def act(self, position, yaw: float, scan: np.ndarray, K: np.ndarray, width: int, *,
@@ -250,6 +287,14 @@ class FrontierExplorer(OccupancyGrid):
         if best == 0 or scores[best] < min_unknown:
             return 0
         return 1 if best == 2 else best
+
+
+def _path_to(cell: tuple[int, int], parent: dict) -> list[tuple[int, int]]:
+    """The breadth-first search's path from its start to ``cell``, start first."""
+    path = [cell]
+    while parent[path[-1]] != path[-1]:
+        path.append(parent[path[-1]])
+    return path[::-1]
 
 
 def _offset_cell(cell, yaw: float, forward: int, left: int) -> tuple[int, int]:

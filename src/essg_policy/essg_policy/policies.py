@@ -16,7 +16,7 @@ import numpy as np
 
 from essg_policy.egomap import EgoMap
 from essg_policy.errors import EssgPolicyError
-from essg_policy.frontier import FrontierExplorer, OccupancyGrid
+from essg_policy.frontier import FrontierExplorer, FrontierParams, OccupancyGrid
 from essg_policy.handover import FrontierHandover, HandoverParams
 from essg_policy.inference import NumpyPolicyNet, WeightsError, load_inference_policy
 from essg_policy.observation import PolicyObservation
@@ -97,14 +97,23 @@ class ReplayPolicy(Policy):
         return self.actions[self.t - 1]
 
 
+# The Frontier baseline's target: the nearest frontier with 8 frontier cells within 1 m (chosen on the val houses and
+# rooms with the hand-over's gain: +0.036 / +0.025 F1 in the houses, +0.017 / +0.029 in the rooms against the nearest
+# frontier, the paper's [33], which `frontier:0` still is; docs/policy.md, "Frontier hand-over").
+FRONTIER_GAIN = 8
+
+
 class FrontierPolicy(Policy):
     """The frontier exploration baseline (essg_policy.frontier) on the obstacle scan of each frame."""
 
     name = 'frontier'
     uses_scan = True
 
-    def __init__(self):
-        self.explorer = FrontierExplorer()
+    def __init__(self, min_gain: int = FRONTIER_GAIN):
+        """``min_gain``: its targets (FrontierParams.min_gain; 0: the nearest frontier, Yamauchi's)."""
+        self.explorer = FrontierExplorer(FrontierParams(min_gain=min_gain))
+        if min_gain != FRONTIER_GAIN:
+            self.name = f'frontier:{min_gain}'
 
     def reset(self, seed: int = 0) -> None:
         """Start a new episode: the explorer restarts at the first observation's position."""
@@ -133,22 +142,39 @@ class ActingRules:
     avoid_blocked: bool = False   # after a blocked move, not the same action again
     handover: int = 0             # after this many steps without progress the frontier explorer drives (0: never;
                                   # essg_policy.handover)
+    handover_gain: int = 0        # the hand-over's target: the nearest frontier with this many frontier cells around
+                                  # it (FrontierParams.min_gain; 0: the nearest frontier)
+    hold_stop: int = 0            # with the hand-over: a stop is not taken while a frontier with this many frontier
+                                  # cells around it is reachable; the explorer drives (0: a stop is always taken)
 
     def __post_init__(self):
-        if self.min_steps < 0 or self.handover < 0:
-            raise PolicyError(f'acting rules need min_steps >= 0 and handover >= 0, got {self}')
+        if min(self.min_steps, self.handover, self.handover_gain, self.hold_stop) < 0:
+            raise PolicyError(f'acting rules need min_steps, handover, handover_gain and hold_stop >= 0, got {self}')
+        if self.hold_stop and not self.handover:
+            raise PolicyError('hold_stop needs the frontier hand-over (handover > 0)')
+
+    @property
+    def handover_params(self) -> HandoverParams | None:
+        """The hand-over of these rules (None: no hand-over)."""
+        if not self.handover:
+            return None
+        return HandoverParams(self.handover, min_gain=self.handover_gain, hold_stop=self.hold_stop)
 
     def describe(self) -> str:
         """The rules in words, for tables and logs ('plain argmax' when there are none)."""
         parts = ([f'no stop before step {self.min_steps}'] if self.min_steps > 0 else []) \
             + (['no blocked move repeated'] if self.avoid_blocked else []) \
-            + ([f'frontier hand-over after {self.handover} steps without progress'] if self.handover else [])
+            + ([f'frontier hand-over after {self.handover} steps without progress'] if self.handover else []) \
+            + ([f'hand-over targets with {self.handover_gain} frontier cells'] if self.handover and self.handover_gain
+               else []) \
+            + ([f'no stop while a frontier of {self.hold_stop} cells is left'] if self.hold_stop else [])
         return ', '.join(parts) or 'plain argmax'
 
     def handover_for_episode(self, explorer: FrontierExplorer | None = None) -> FrontierHandover | None:
         """A fresh hand-over of these rules for one episode (None: no hand-over); ``explorer``: a grid the
         episode's map already updates every step (the hand-over then plans on it instead of its own)."""
-        return FrontierHandover(HandoverParams(self.handover), explorer) if self.handover else None
+        params = self.handover_params
+        return FrontierHandover(params, explorer) if params else None
 
     def mask(self, logits: np.ndarray, obs: PolicyObservation) -> np.ndarray:
         """``logits`` (27,) with the actions the rules forbid at this step set to -inf (a copy when changed)."""
@@ -164,8 +190,9 @@ class ActingRules:
 PLAIN = ActingRules()
 # The default: the policy decides when to stop (ours learns it from a step cost in its fine-tune); a move it
 # was just blocked in is not repeated; after 5 steps without progress the frontier explorer drives until the
-# graph gains a node (chosen on the val rooms and houses: docs/policy.md, "Frontier hand-over").
-DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True, handover=5)
+# graph gains a node, driving to the nearest frontier with 8 frontier cells within 1 m (both chosen on the val
+# rooms and houses: docs/policy.md, "Frontier hand-over").
+DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True, handover=5, handover_gain=8)
 # The documented option, and the rules of ours v1's tables: no stop before step 35 as well (chosen for v1 on
 # the val floorplans: F1_edge .607 plain, .615 with avoid_blocked alone, .622 / .624 / .627 / .629 / .627
 # with min_steps 20 / 25 / 30 / 35 / 40 as well).
@@ -202,7 +229,8 @@ class LearnedPolicy(Policy):
         """Start a new episode: no recurrent state, no start pose or map, the sampler seeded with ``seed``."""
         self.state: dict | None = None
         # a map policy's grid is the one the hand-over plans on: one scan integration per step, not two
-        shared = FrontierExplorer() if self.rules.handover and self.net.config.use_map else None
+        params = self.rules.handover_params
+        shared = params.explorer() if params and self.net.config.use_map else None
         self.inputs = EpisodeInputs(self.net.config.use_map, occupancy=shared)
         self.handover = self.rules.handover_for_episode(shared)
         self.rng = np.random.default_rng(seed)
@@ -268,7 +296,8 @@ def policy_checkpoint(models: Path, variant: str, stage: str = 'il_rl') -> Path:
 
 
 def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> Policy:
-    """A policy by name: random, frontier, fixed, ours (= OURS), ours_v1, ours_houses, <variant>[:<stage>], or a
+    """A policy by name: random, frontier (frontier:N: targets with N frontier cells around; frontier:0 the nearest
+    frontier), fixed, ours (= OURS), ours_v1, ours_houses, <variant>[:<stage>], or a
     .pt path (``ours:il``: the il stage of ours's variant).
 
     ``rules`` apply to every learned policy alike (ours, the ablations, LSTM+Act+Pose).
@@ -277,6 +306,11 @@ def make_policy(name: str, models: Path, rules: ActingRules = DEFAULT_RULES) -> 
         return RandomPolicy()
     if name == 'frontier':
         return FrontierPolicy()
+    if name.startswith('frontier:'):
+        try:
+            return FrontierPolicy(int(name.partition(':')[2]))
+        except ValueError as exc:
+            raise PolicyError(f'{name!r}: frontier:N needs N >= 0 frontier cells ({exc})') from None
     if name == 'fixed':
         return FixedPathPolicy()
     if name.endswith(('.pt', '.npz')):

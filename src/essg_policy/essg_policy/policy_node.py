@@ -60,6 +60,12 @@ class PolicyParams(Config):
     frontier_handover: int = param(DEFAULT_RULES.handover, 'learned policies: after this many steps without progress '
                                    '(no new node, little newly seen space) the frontier explorer drives until the '
                                    'graph gains a node (0: never; docs/policy.md, "Frontier hand-over")', low=0)
+    frontier_handover_gain: int = param(DEFAULT_RULES.handover_gain, "the hand-over's target: the nearest frontier "
+                                        'with this many frontier occupancy cells within 1 m (0: the nearest '
+                                        'frontier)', low=0)
+    frontier_hold_stop: int = param(DEFAULT_RULES.hold_stop, 'with the hand-over: a stop is not taken while a '
+                                    'frontier with this many frontier cells within 1 m is reachable; the explorer '
+                                    'drives (0: a stop is always taken)', low=0)
     input_timeout: float = param(5.0, "s: warn (at most every 10 s per kind) when a step's inputs stay incomplete "
                                  'this long, naming the missing topics, or when no frame follows an action; '
                                  '0: never', low=0.0)
@@ -101,7 +107,8 @@ class PolicyNode(Node):
         # a checkpoint is a user's file: whatever is wrong with it (torch's unpickler raises any of several
         # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
         try:
-            rules = ActingRules(p.min_steps, p.avoid_blocked, p.frontier_handover)
+            rules = ActingRules(p.min_steps, p.avoid_blocked, p.frontier_handover, p.frontier_handover_gain,
+                                p.frontier_hold_stop)
             self.policy = load_named_policy(p.policy, models, p.sample, rules)
         except Exception as exc:   # see above
             raise ConfigError(f'parameter policy={p.policy!r} (models_dir={str(models)!r}): cannot load it: '

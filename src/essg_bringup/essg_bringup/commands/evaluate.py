@@ -45,6 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='learned policies: after this many steps without progress the frontier explorer drives '
                              'until the graph gains a node (default: the default rules\'; 0: never); docs/policy.md, '
                              '"Frontier hand-over"')
+    parser.add_argument('--handover-gain', type=int, metavar='CELLS', default=None,
+                        help='learned policies: the hand-over drives to the nearest frontier with this many frontier '
+                             'occupancy cells within 1 m (default: the default rules\'; 0: the nearest frontier)')
+    parser.add_argument('--hold-stop', type=int, metavar='CELLS', default=None,
+                        help='learned policies with the hand-over: a stop is not taken while a frontier with this '
+                             'many frontier cells within 1 m is reachable (default: the default rules\'; 0: taken)')
     parser.add_argument('--repeat-blocked', action='store_true',
                         help='learned policies: may repeat a move that was just blocked (the paper\'s plain argmax)')
     parser.add_argument('--max-steps', type=int, default=40,
@@ -94,6 +100,11 @@ def _bags(args: argparse.Namespace) -> int:
     return 0
 
 
+def _given(value, default):
+    """An option's value, ``default`` when it was not given."""
+    return default if value is None else value
+
+
 def _cache(args: argparse.Namespace) -> int:
     from essg_common.engine import EngineError, make_engine
     from essg_graph.fusion import FusionConfigError, FusionParams
@@ -105,10 +116,12 @@ def _cache(args: argparse.Namespace) -> int:
     from essg_sim_bridge.scenes import scene_names
     paths = Paths(args.data)
     scenes = args.scenes or scene_names(args.split)
-    min_steps = DEFAULT_RULES.min_steps if args.min_steps is None else args.min_steps
-    handover = DEFAULT_RULES.handover if args.handover is None else args.handover
+    rule = DEFAULT_RULES
     try:
-        rules = ActingRules(min_steps, avoid_blocked=not args.repeat_blocked, handover=handover)
+        rules = ActingRules(_given(args.min_steps, rule.min_steps), avoid_blocked=not args.repeat_blocked,
+                            handover=_given(args.handover, rule.handover),
+                            handover_gain=_given(args.handover_gain, rule.handover_gain),
+                            hold_stop=_given(args.hold_stop, rule.hold_stop))
     except PolicyError as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
