@@ -1,7 +1,7 @@
 # Parameters of the policy node (essg_policy/policy_node.py).
 /**:
   ros__parameters:
-    policy: ours              # ours | random | frontier | lstm_act_pose | <variant>[:il|rl|il_rl|dagger|dagger_rl] | a .pt path
+    policy: ours              # ours | random | frontier ('frontier:0': nearest frontier) | lstm_act_pose | <variant>[:il|rl|il_rl|dagger|dagger_rl] | a .pt path
     models_dir: ''            # '' = share/essg_policy/models (the committed checkpoints)
     encoder: ''               # '' = <models_dir>/encoder.pt
     mode: lockstep            # lockstep (simulation) or free (robot: act on every new global graph)

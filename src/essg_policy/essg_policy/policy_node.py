@@ -43,8 +43,9 @@ from essg_sim_bridge.actions import EpisodeRules, decode_action, world_offset
 class PolicyParams(Config):
     """The policy node's parameters (ros2_ws/params/policy.yaml, robot/policy.yaml)."""
 
-    policy: str = param('ours', 'ours (the trained LSSG+GSSG model), random, frontier, a variant name, or a '
-                        'checkpoint path')
+    policy: str = param('ours', 'ours (the trained LSSG+GSSG model), random, frontier (frontier:N: targets with N '
+                        'frontier cells around; frontier:0 the nearest frontier), a variant name, or a checkpoint '
+                        'path')
     models_dir: str = param('', 'directory of the trained checkpoints; empty: share/essg_policy/models')
     encoder: str = param('', 'visual encoder weights; empty: <models_dir>/encoder.pt')
     mode: str = param('lockstep', 'lockstep (simulation: one action per step) or free (robot: act on each new '
