@@ -416,6 +416,9 @@ def test_frontier_hand_over_is_an_acting_rule_of_every_learned_policy():
     rules = ActingRules(avoid_blocked=True, handover=10)
     assert rules.describe() == 'no blocked move repeated, frontier hand-over after 10 steps without progress'
     assert ActingRules(handover=10, handover_gain=48).handover_for_episode().explorer.p.min_gain == 48
+    assert ActingRules(handover=10, handover_drive=60).handover_for_episode().params.max_drive == 60
+    with pytest.raises(ValueError):
+        ActingRules(handover=10, handover_drive=0)
     assert rules.handover_for_episode() is not rules.handover_for_episode()   # one per episode
     assert PLAIN.handover_for_episode() is None
     with pytest.raises(ValueError):

@@ -11,8 +11,9 @@
     sample: false             # sample the learned policy instead of its most likely action
     min_steps: 0              # learned policies: a stop before this step is not taken (0: the policy decides; 35: ours v1)
     avoid_blocked: true       # learned policies: after a move that left the camera in place, not the same action again
-    frontier_handover: 5      # learned policies: after 5 steps without progress the frontier explorer drives (0: never)
+    frontier_handover: 3      # learned policies: after 3 steps without progress the frontier explorer drives (0: never)
     frontier_handover_gain: 8 # the hand-over drives to the nearest frontier with 8 frontier cells within 1 m (0: the nearest)
     frontier_hold_stop: 0     # with the hand-over: no stop while a frontier of this many frontier cells is reachable (0: taken)
+    frontier_handover_drive: 60 # the hand-over hands back after at most 60 steps (or at the first new node)
     input_timeout: 5.0        # s: warn (naming the missing topics) when a step's inputs stay incomplete this long; 0: never
     compute_threads: 1        # torch / OpenCV / BLAS threads (0: one per core); nodes share 2 cores: a 2nd thread spin-waits

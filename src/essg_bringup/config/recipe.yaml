@@ -65,11 +65,13 @@ stages:
 
 tables:
   # rows: README row label -> policy (essg evaluate --policies); columns: ours -> the README column's index.
-  # The tables of ours (v2) use the default acting rules (no forced minimum, the frontier hand-over after 5
-  # steps without progress, to the nearest frontier with 8 frontier cells within 1 m); Frontier-based drives to
-  # such frontiers too, 'frontier:0' to the nearest (Yamauchi's, the paper's [33]); the rows measured for ours v1
-  # and the policies trained with it use its rules (min_steps: 35, no stop before step 35); handover: 0 marks the
-  # tables measured before the hand-over, handover_gain: 0 the rows of the hand-over to the nearest frontier.
+  # The tables of ours (v2) use the default acting rules (no forced minimum, the frontier hand-over after 3
+  # steps without progress, to the nearest frontier with 8 frontier cells within 1 m, for at most 60 steps);
+  # Frontier-based drives to such frontiers too, 'frontier:0' to the nearest (Yamauchi's, the paper's [33]); the
+  # rows measured for ours v1 and the policies trained with it use its rules (min_steps: 35, no stop before step
+  # 35); handover: 0 marks the
+  # tables measured before the hand-over, the *_nearest tables the rows of its first version (5 steps, the
+  # nearest frontier, 30 steps of driving at most).
   - name: table1_relcls
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls}
@@ -83,10 +85,10 @@ tables:
       Traverse (oracle): traverse
   - name: table1_relcls_nearest
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: relcls, handover_gain: 0, traverse: false}
+    evaluate: {split: test, starts: 3, detector: relcls, handover: 5, handover_gain: 0, handover_drive: 30, traverse: false}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7}
     rows:
-      ours, with the hand-over to the nearest frontier: ours
+      ours, with the first hand-over (5 steps, the nearest frontier): ours
   - name: table1_relcls_no_handover
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: relcls, handover: 0, traverse: false}
@@ -124,10 +126,10 @@ tables:
       Traverse (oracle): traverse
   - name: table1_sggen_nearest
     readme: Table 1
-    evaluate: {split: test, starts: 3, detector: sggen, handover_gain: 0, traverse: false}
+    evaluate: {split: test, starts: 3, detector: sggen, handover: 5, handover_gain: 0, handover_drive: 30, traverse: false}
     columns: {P_node: 8, R_node: 9, F1_node: 10, F1_edge: 11}
     rows:
-      ours, with the hand-over to the nearest frontier: ours
+      ours, with the first hand-over (5 steps, the nearest frontier): ours
   - name: table1_sggen_no_handover
     readme: Table 1
     evaluate: {split: test, starts: 3, detector: sggen, handover: 0, traverse: false}
@@ -285,11 +287,11 @@ tables:
       Traverse (oracle): traverse
   - name: table_houses_nearest
     readme: Houses
-    evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover_gain: 0, traverse: false}
+    evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover: 5, handover_gain: 0, handover_drive: 30, traverse: false}
     columns: {NoS: 1, P_node: 2, R_node: 3, F1_node: 4, P_edge: 5, R_edge: 6, F1_edge: 7, F1_node@50: 8, F1_edge@50: 9, F1_node@100: 10, F1_edge@100: 11}
     rows:
-      ours, with the hand-over to the nearest frontier: ours
-      ours_houses, with the hand-over to the nearest frontier: stage:ours_houses
+      ours, with the first hand-over (5 steps, the nearest frontier): ours
+      ours_houses, with the first hand-over (5 steps, the nearest frontier): stage:ours_houses
   - name: table_houses_no_handover
     readme: Houses
     evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200], handover: 0, traverse: false}

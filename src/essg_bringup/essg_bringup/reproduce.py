@@ -394,7 +394,8 @@ class Reproduction:
         rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'),
                             handover=e.get('handover', DEFAULT_RULES.handover),
                             handover_gain=e.get('handover_gain', DEFAULT_RULES.handover_gain),
-                            hold_stop=e.get('hold_stop', DEFAULT_RULES.hold_stop))
+                            hold_stop=e.get('hold_stop', DEFAULT_RULES.hold_stop),
+                            handover_drive=e.get('handover_drive', DEFAULT_RULES.handover_drive))
         wanted = [p for p in dict.fromkeys(t['rows'].values()) if p != 'traverse']
         policies, named = [], {}   # named: a row's policy -> the name evaluated (stage:NAME -> its checkpoint)
         for p in wanted:

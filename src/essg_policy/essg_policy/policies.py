@@ -146,10 +146,12 @@ class ActingRules:
                                   # it (FrontierParams.min_gain; 0: the nearest frontier)
     hold_stop: int = 0            # with the hand-over: a stop is not taken while a frontier with this many frontier
                                   # cells around it is reachable; the explorer drives (0: a stop is always taken)
+    handover_drive: int = 30      # the explorer hands back after this many steps at most (HandoverParams.max_drive)
 
     def __post_init__(self):
-        if min(self.min_steps, self.handover, self.handover_gain, self.hold_stop) < 0:
-            raise PolicyError(f'acting rules need min_steps, handover, handover_gain and hold_stop >= 0, got {self}')
+        if min(self.min_steps, self.handover, self.handover_gain, self.hold_stop) < 0 or self.handover_drive <= 0:
+            raise PolicyError('acting rules need min_steps, handover, handover_gain, hold_stop >= 0 and handover_drive '
+                              f'> 0, got {self}')
         if self.hold_stop and not self.handover:
             raise PolicyError('hold_stop needs the frontier hand-over (handover > 0)')
 
@@ -158,7 +160,8 @@ class ActingRules:
         """The hand-over of these rules (None: no hand-over)."""
         if not self.handover:
             return None
-        return HandoverParams(self.handover, min_gain=self.handover_gain, hold_stop=self.hold_stop)
+        return HandoverParams(self.handover, max_drive=self.handover_drive, min_gain=self.handover_gain,
+                              hold_stop=self.hold_stop)
 
     def describe(self) -> str:
         """The rules in words, for tables and logs ('plain argmax' when there are none)."""
@@ -189,10 +192,10 @@ class ActingRules:
 
 PLAIN = ActingRules()
 # The default: the policy decides when to stop (ours learns it from a step cost in its fine-tune); a move it
-# was just blocked in is not repeated; after 5 steps without progress the frontier explorer drives until the
-# graph gains a node, driving to the nearest frontier with 8 frontier cells within 1 m (both chosen on the val
-# rooms and houses: docs/policy.md, "Frontier hand-over").
-DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True, handover=5, handover_gain=8)
+# was just blocked in is not repeated; after 3 steps without progress the frontier explorer drives until the
+# graph gains a node (60 steps at most), to the nearest frontier with 8 frontier cells within 1 m (each chosen on
+# the val rooms and houses: docs/policy.md, "Frontier hand-over").
+DEFAULT_RULES = ActingRules(min_steps=0, avoid_blocked=True, handover=3, handover_gain=8, handover_drive=60)
 # The documented option, and the rules of ours v1's tables: no stop before step 35 as well (chosen for v1 on
 # the val floorplans: F1_edge .607 plain, .615 with avoid_blocked alone, .622 / .624 / .627 / .629 / .627
 # with min_steps 20 / 25 / 30 / 35 / 40 as well).

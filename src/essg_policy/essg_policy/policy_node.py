@@ -64,6 +64,8 @@ class PolicyParams(Config):
     frontier_handover_gain: int = param(DEFAULT_RULES.handover_gain, "the hand-over's target: the nearest frontier "
                                         'with this many frontier occupancy cells within 1 m (0: the nearest '
                                         'frontier)', low=0)
+    frontier_handover_drive: int = param(DEFAULT_RULES.handover_drive, 'the hand-over hands back after this many '
+                                         'steps at most', low=1)
     frontier_hold_stop: int = param(DEFAULT_RULES.hold_stop, 'with the hand-over: a stop is not taken while a '
                                     'frontier with this many frontier cells within 1 m is reachable; the explorer '
                                     'drives (0: a stop is always taken)', low=0)
@@ -109,7 +111,7 @@ class PolicyNode(Node):
         # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
         try:
             rules = ActingRules(p.min_steps, p.avoid_blocked, p.frontier_handover, p.frontier_handover_gain,
-                                p.frontier_hold_stop)
+                                p.frontier_hold_stop, p.frontier_handover_drive)
             self.policy = load_named_policy(p.policy, models, p.sample, rules)
         except Exception as exc:   # see above
             raise ConfigError(f'parameter policy={p.policy!r} (models_dir={str(models)!r}): cannot load it: '

@@ -48,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--handover-gain', type=int, metavar='CELLS', default=None,
                         help='learned policies: the hand-over drives to the nearest frontier with this many frontier '
                              'occupancy cells within 1 m (default: the default rules\'; 0: the nearest frontier)')
+    parser.add_argument('--handover-drive', type=int, metavar='STEPS', default=None,
+                        help='learned policies: the hand-over hands back after this many steps at most (default: '
+                             'the default rules\')')
     parser.add_argument('--hold-stop', type=int, metavar='CELLS', default=None,
                         help='learned policies with the hand-over: a stop is not taken while a frontier with this '
                              'many frontier cells within 1 m is reachable (default: the default rules\'; 0: taken)')
@@ -121,7 +124,8 @@ def _cache(args: argparse.Namespace) -> int:
         rules = ActingRules(_given(args.min_steps, rule.min_steps), avoid_blocked=not args.repeat_blocked,
                             handover=_given(args.handover, rule.handover),
                             handover_gain=_given(args.handover_gain, rule.handover_gain),
-                            hold_stop=_given(args.hold_stop, rule.hold_stop))
+                            hold_stop=_given(args.hold_stop, rule.hold_stop),
+                            handover_drive=_given(args.handover_drive, rule.handover_drive))
     except PolicyError as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
