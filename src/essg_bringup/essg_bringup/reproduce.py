@@ -387,15 +387,13 @@ class Reproduction:
     def _table(self, t: dict) -> None:
         from essg_graph.metrics import TABLE_COLUMNS  # noqa: PLC0415  heavy: numpy, networkx
         from essg_policy.evaluation import budget_table, caption_summaries, evaluate  # noqa: PLC0415
-        from essg_policy.policies import DEFAULT_RULES, ActingRules, PolicyError, make_policy  # noqa: PLC0415
+        from essg_policy.policies import DEFAULT_RULES, PolicyError, make_policy  # noqa: PLC0415
         e = {**t['evaluate'], **{k: min(v, t['evaluate'][k]) for k, v in self.recipe.table_overrides.items()
                                  if k in t['evaluate']}}   # quick's caps, on the settings a table has
         scenes = self.recipe.scenes[e.get('split', 'test')]
-        rules = ActingRules(e.get('min_steps', DEFAULT_RULES.min_steps), avoid_blocked=not e.get('repeat_blocked'),
-                            handover=e.get('handover', DEFAULT_RULES.handover),
-                            handover_gain=e.get('handover_gain', DEFAULT_RULES.handover_gain),
-                            hold_stop=e.get('hold_stop', DEFAULT_RULES.hold_stop),
-                            handover_drive=e.get('handover_drive', DEFAULT_RULES.handover_drive))
+        rules = DEFAULT_RULES.overridden(avoid_blocked=not e.get('repeat_blocked'),
+                                         **{k: e.get(k) for k in ('min_steps', 'handover', 'handover_gain',
+                                                                  'hold_stop', 'handover_drive')})
         wanted = [p for p in dict.fromkeys(t['rows'].values()) if p != 'traverse']
         policies, named = [], {}   # named: a row's policy -> the name evaluated (stage:NAME -> its checkpoint)
         for p in wanted:

@@ -221,7 +221,8 @@ class FrontierExplorer(OccupancyGrid):
             if cell != start and self.is_frontier(cell):
                 if gain is None or gain(cell) >= min_gain:
                     return _path_to(cell, parent)
-                nearest = nearest or (cell if fallback else None)
+                if fallback and nearest is None:
+                    nearest = cell
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     nxt = (cell[0] + dx, cell[1] + dy)

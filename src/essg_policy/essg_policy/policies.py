@@ -6,6 +6,7 @@ The same objects run in the policy node, in offline episodes and in evaluation.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 from abc import ABC, abstractmethod
@@ -154,6 +155,11 @@ class ActingRules:
                               f'> 0, got {self}')
         if self.hold_stop and not self.handover:
             raise PolicyError('hold_stop needs the frontier hand-over (handover > 0)')
+
+    def overridden(self, **given) -> ActingRules:
+        """These rules with the ``given`` fields that are not None (an option or recipe key left out keeps its
+        value here); raises PolicyError on a bad value."""
+        return dataclasses.replace(self, **{k: v for k, v in given.items() if v is not None})
 
     @property
     def handover_params(self) -> HandoverParams | None:

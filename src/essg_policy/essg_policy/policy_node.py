@@ -110,8 +110,9 @@ class PolicyNode(Node):
         # a checkpoint is a user's file: whatever is wrong with it (torch's unpickler raises any of several
         # types on garbage) is a bad parameter, named, with exit code 2, not a traceback
         try:
-            rules = ActingRules(p.min_steps, p.avoid_blocked, p.frontier_handover, p.frontier_handover_gain,
-                                p.frontier_hold_stop, p.frontier_handover_drive)
+            rules = ActingRules(p.min_steps, p.avoid_blocked, handover=p.frontier_handover,
+                                handover_gain=p.frontier_handover_gain, hold_stop=p.frontier_hold_stop,
+                                handover_drive=p.frontier_handover_drive)
             self.policy = load_named_policy(p.policy, models, p.sample, rules)
         except Exception as exc:   # see above
             raise ConfigError(f'parameter policy={p.policy!r} (models_dir={str(models)!r}): cannot load it: '

@@ -103,11 +103,6 @@ def _bags(args: argparse.Namespace) -> int:
     return 0
 
 
-def _given(value, default):
-    """An option's value, ``default`` when it was not given."""
-    return default if value is None else value
-
-
 def _cache(args: argparse.Namespace) -> int:
     from essg_common.engine import EngineError, make_engine
     from essg_graph.fusion import FusionConfigError, FusionParams
@@ -115,17 +110,14 @@ def _cache(args: argparse.Namespace) -> int:
     from essg_policy.cache import CacheError
     from essg_policy.evaluation import evaluate
     from essg_policy.pipeline import Paths
-    from essg_policy.policies import DEFAULT_RULES, ActingRules, PolicyError
+    from essg_policy.policies import DEFAULT_RULES, PolicyError
     from essg_sim_bridge.scenes import scene_names
     paths = Paths(args.data)
     scenes = args.scenes or scene_names(args.split)
-    rule = DEFAULT_RULES
     try:
-        rules = ActingRules(_given(args.min_steps, rule.min_steps), avoid_blocked=not args.repeat_blocked,
-                            handover=_given(args.handover, rule.handover),
-                            handover_gain=_given(args.handover_gain, rule.handover_gain),
-                            hold_stop=_given(args.hold_stop, rule.hold_stop),
-                            handover_drive=_given(args.handover_drive, rule.handover_drive))
+        rules = DEFAULT_RULES.overridden(min_steps=args.min_steps, avoid_blocked=not args.repeat_blocked,
+                                         handover=args.handover, handover_gain=args.handover_gain,
+                                         hold_stop=args.hold_stop, handover_drive=args.handover_drive)
     except PolicyError as exc:
         print(f'essg evaluate: {exc}', file=sys.stderr)
         return 1
