@@ -198,6 +198,31 @@ def test_reinforcement_makes_the_rewarded_action_likelier(algorithm, factorised,
     assert (tmp_path / 'rl_last.pt').is_file() and (tmp_path / 'last.pt').is_file()
 
 
+def _marked(sampler, acted: bool):
+    """``sampler``'s episodes with every step marked as chosen by the network (``acted``) or by the hand-over."""
+    def sample(model, update, pick):
+        return [(Sequence_(seq.inputs, seq.actions, np.full(len(seq.actions), acted)), rewards)
+                for seq, rewards in sampler(model, update, pick)]
+    return sample
+
+
+@pytest.mark.parametrize('algorithm', ['ppo', 'reinforce'])
+def test_the_fine_tune_learns_only_from_the_steps_the_network_chose(algorithm, tmp_path):
+    """Steps the frontier hand-over drove (Sequence_.acted False) are in the returns, not in the policy's gradient:
+    episodes of such steps alone leave the policy as it was; the same episodes chosen by the network move it."""
+    def params(model) -> list[torch.Tensor]:
+        return [q.detach().clone() for q in model.parameters()]
+
+    rc = RLConfig(updates=3, algorithm=algorithm, ppo_lr=3e-3, lr=0.05)
+    for acted, moves in ((False, False), (True, True)):
+        torch.manual_seed(0)
+        model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
+        before = params(model)
+        reinforce(model, _marked(_bandit_sampler(rewarded=7), acted), tmp_path / f'{algorithm}_{acted}', rc)
+        changed = any(not torch.equal(a, b) for a, b in zip(before, params(model)))
+        assert changed == moves
+
+
 def test_the_step_cost_scaled_to_the_budget_charges_a_long_episode_less_per_action(tmp_path):
     model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
     bandit = _bandit_sampler(rewarded=-1, steps=5, episodes=2)     # no reward: the return is the cost alone

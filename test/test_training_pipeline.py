@@ -67,6 +67,30 @@ def test_pipeline_stages_resume_and_evaluate(tmp_path):
 
     assert make_policy('lssg_gssg:dagger', paths.models).name == 'lssg_gssg:dagger'
 
+    # the fine-tune with the frontier hand-over in the loop: a network that only turns in place is driven by the
+    # explorer after the patience; those steps are recorded with the explorer's action and marked as not its own
+    import torch
+
+    from essg_policy.models import PolicyConfig, PolicyNet
+    from essg_policy.policies import ActingRules
+    from essg_policy.training import rollout
+    from essg_sim_bridge.actions import ROTATE_LEFT, STAY, action_index
+    spin = action_index(STAY, ROTATE_LEFT)
+    turner = PolicyNet(PolicyConfig.for_variant('lssg_gssg_map'))
+    with torch.no_grad():
+        turner.head[-1].weight.zero_()
+        turner.head[-1].bias.zero_()
+        turner.head[-1].bias[spin] = 50.0
+    seq, rewards = rollout(turner, env, demos[0].start, torch.Generator().manual_seed(0), greedy=True,
+                           rules=ActingRules(handover=3))
+    assert seq.acted is not None and len(seq.acted) == len(seq.actions) == len(rewards) == 40
+    assert seq.acted[:3].all() and not seq.acted.all() and (seq.actions[seq.acted] == spin).all()   # after the patience
+    plain, _ = rollout(turner, env, demos[0].start, torch.Generator().manual_seed(0), greedy=True)
+    assert plain.acted is None and (plain.actions == spin).all()
+    handover = p.stage_policy('lssg_gssg', [SCENE], [SCENE], paths, il_epochs=2, rl_updates=1, dagger_rounds=1,
+                              rl_handover=True)
+    assert handover.name == 'policy_lssg_gssg_dagger_rl_ho.pt' and handover.is_file()
+
     # SGGen: DAgger and the fine-tune on a detector's cached graphs (a strict RelCls stands in for the learned
     # detector here: it sees only large objects); cloning is shared, the rounds are kept apart
     from essg_perception.factory import make_detector

@@ -34,6 +34,8 @@ stages:
   # ours_houses: ours + 3 DAgger rounds and 75 PPO updates on the rooms and the 10 train houses, the step cost per budget
   - {name: ours_houses, run: policy, variant: lssg_gssg_map, init: policy_lssg_gssg_map_dagger_ppo_c0.015.pt, tag: v2dagger3, houses: train_houses, val_houses: val_houses, il: true, rl: true, dagger_rounds: 3, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015, rl_cost_per_budget: true}
   - {name: ours_fact, run: policy, variant: lssg_gssg_map_fact, il: true, rl: false, il_epochs: 15, dagger_rounds: 5}
+  # ours's fine-tune with the frontier hand-over in the loop (tried, not shipped: docs/policy.md)
+  - {name: ours_ho, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015, rl_handover: true}
   - {name: ours_v1, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
   - {name: ours_dagger3, run: policy, variant: lssg_gssg, tag: dagger3, il: true, rl: true, il_epochs: 30, dagger_rounds: 3, rl_updates: 150}
   - {name: ours_dagger5, run: policy, variant: lssg_gssg, tag: dagger5, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 150}

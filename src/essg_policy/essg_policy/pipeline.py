@@ -39,7 +39,7 @@ from essg_policy.errors import EssgPolicyError
 from essg_policy.expert import Demonstration, expert_demonstration
 from essg_policy.inference import load_inference_encoder
 from essg_policy.models import PolicyConfig, PolicyNet, load_policy, save_policy
-from essg_policy.policies import policy_checkpoint
+from essg_policy.policies import DEFAULT_RULES, ActingRules, policy_checkpoint
 from essg_policy.rollouts import (
     MIN_PIXELS,
     ROOM_STEPS,
@@ -315,9 +315,10 @@ def demo_sequences(scenes: Sequence[str], paths: Paths, predictor: str = 'gcn') 
 
 
 def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_per_scene: int = 2, seed: int = 1,
-                  detector: str = 'relcls'):
-    """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end (of ``detector``'s graphs)."""
-    plan = [(paths.cache, scene, start, 0, True, scene_budget(scene), detector) for scene in scenes
+                  detector: str = 'relcls', rules: ActingRules | None = None):
+    """Greedy episodes on the validation scenes: mean (F1_node + F1_edge) / 2 at the end (of ``detector``'s graphs);
+    ``rules``: with their frontier hand-over."""
+    plan = [(paths.cache, scene, start, 0, True, scene_budget(scene), detector, rules) for scene in scenes
             for start in start_points(num_viewpoints(paths.cache, scene), starts_per_scene, seed)]
 
     def validate(model) -> dict:
@@ -327,9 +328,11 @@ def validation_fn(scenes: Sequence[str], paths: Paths, engine: Engine, starts_pe
     return validate
 
 
-def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig, detector: str = 'relcls'):
+def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig, detector: str = 'relcls',
+               rules: ActingRules | None = None):
     """The fine-tune's episodes of an update: starts uniform over the scenes' viewpoints, one seed per episode,
-    on ``detector``'s graphs; each as (inputs and actions, rewards, its step budget)."""
+    on ``detector``'s graphs (``rules``: with their frontier hand-over); each as (inputs and actions, rewards, its
+    step budget)."""
     counts = [num_viewpoints(paths.cache, s) for s in scenes]
 
     def sample(model, update: int, pick) -> list:
@@ -338,7 +341,7 @@ def rl_sampler(scenes: Sequence[str], paths: Paths, engine: Engine, rc: RLConfig
             i = pick.randrange(len(scenes))
             budgets.append(scene_budget(scenes[i], rc.max_steps))
             tasks.append((paths.cache, scenes[i], pick.randrange(counts[i]), episode_seed(rc.seed, update, j),
-                          False, budgets[-1], detector))
+                          False, budgets[-1], detector, rules))
         results = engine.map(policy_episode, tasks, shared=PolicyWeights.of(model), progress=False)
         return [(r.sequence, r.rewards, budget) for r, budget in zip(results, budgets)]
     return sample
@@ -386,7 +389,8 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
                  rl: bool = True, il_epochs: int = 30, rl_updates: int = 150, dagger_rounds: int = 0,
                  seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce',
                  rl_step_cost: float = 0.0, houses: int = 0, val_houses: int = VAL_HOUSES,
-                 init: Path | None = None, rl_cost_per_budget: bool = False, detector: str = 'relcls') -> Path:
+                 init: Path | None = None, rl_cost_per_budget: bool = False, detector: str = 'relcls',
+                 rl_handover: bool = False) -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
@@ -405,7 +409,10 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     ``detector`` other than 'relcls' (SGGen: 'sggen', the learned detector's cached nodes of ``essg detector
     nodes``): the DAgger and fine-tune episodes and the validation see, and are scored on, that detector's
     graphs; their stage names get _<detector> (v2dagger3_sggen_ppo_c0.015) and their rounds are kept in
-    .../detector_<detector>/. Behaviour cloning stays on the demonstrations' RelCls inputs.
+    .../detector_<detector>/. Behaviour cloning stays on the demonstrations' RelCls inputs. ``rl_handover``: the
+    fine-tune's and its validation's episodes run with the default acting rules' frontier hand-over (DEFAULT_RULES:
+    the explorer drives after 3 steps without progress; its steps count in the returns, not in the policy's
+    gradient); stage name + _ho.
     """
     engine = engine or LocalEngine()
     suffix = f'_h{houses}' if houses else ''
@@ -422,6 +429,8 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
         rl_name += f'_per{ROOM_STEPS}'
     if seen and not dagger_rounds:
         rl_name += seen
+    if rl_handover:
+        rl_name += '_ho'
     stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name + suffix)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
@@ -452,8 +461,10 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
             return il_out
     rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost,
                   step_cost_budget=ROOM_STEPS if rl_cost_per_budget else 0)
-    best = reinforce(model, rl_sampler(train, paths, engine, rc, detector), run / stage, rc,
-                     name=f'{variant}:{stage}', validate=validation_fn(val, paths, engine, detector=detector))
+    rules = DEFAULT_RULES if rl_handover else None
+    best = reinforce(model, rl_sampler(train, paths, engine, rc, detector, rules), run / stage, rc,
+                     name=f'{variant}:{stage}', validate=validation_fn(val, paths, engine, detector=detector,
+                                                                       rules=rules))
     model, meta = load_policy(best)
     save_policy(model, target, **{**meta, 'name': f'{variant}:{stage}'})
     return target

@@ -132,7 +132,8 @@ class FrontierPolicy(Policy):
 
 @dataclass(frozen=True)
 class ActingRules:
-    """What a learned policy may not choose, applied when acting (never in training).
+    """What a learned policy may not choose, applied when acting (in training only the hand-over, and only in a
+    fine-tune with ``--rl-handover``: training.rollout).
 
     The network is free to stop at any step and does not see that its last move was blocked,
     so it stops early (29 of 40 steps on the val floorplans) and sometimes walks into the same

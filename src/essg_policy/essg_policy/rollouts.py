@@ -20,6 +20,7 @@ from essg_graph.fusion import FusionParams
 from essg_policy.cache import SceneCache
 from essg_policy.episode import CachedEpisode
 from essg_policy.models import PolicyConfig, PolicyNet
+from essg_policy.policies import ActingRules
 from essg_policy.training import ExpertLabeler, Sequence_, rollout
 from essg_sim_bridge.houses import is_house_name
 
@@ -140,10 +141,13 @@ def dagger_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: 
 
 
 def policy_episode(weights: PolicyWeights, cache_root: Path, scene: str, start: int, seed: int,
-                   greedy: bool = False, max_steps: int = 40, detector: str = 'relcls') -> EpisodeResult:
+                   greedy: bool = False, max_steps: int = 40, detector: str = 'relcls',
+                   rules: ActingRules | None = None) -> EpisodeResult:
     """One episode of the model (sampled, or greedy for validation): inputs, actions, rewards, final F1s,
-    on the graphs of ``detector`` (its rewards and F1s scored on them too)."""
+    on the graphs of ``detector`` (its rewards and F1s scored on them too); with ``rules``, their frontier
+    hand-over drives as when acting (training.rollout)."""
     env = scene_env(cache_root, scene, max_steps=max_steps, detector=detector)
     with one_thread():
-        seq, rewards = rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), greedy=greedy)
+        seq, rewards = rollout(weights.model(), env, start, torch.Generator().manual_seed(seed), greedy=greedy,
+                               rules=rules)
     return EpisodeResult(seq, rewards, env.metrics.f1_node, env.metrics.f1_edge)

@@ -24,17 +24,20 @@ from essg_common.files import atomic_path
 from essg_policy.episode import CachedEpisode
 from essg_policy.expert import Demonstration, expert_action
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
-from essg_policy.policies import EpisodeInputs
+from essg_policy.policies import ActingRules, EpisodeInputs
+from essg_sim_bridge.actions import STOP
 
 KEYS = ('feature', 'lssg', 'gssg', 'pose', 'prev_action', 'map')   # 'map': with the egocentric map only
 
 
 @dataclass
 class Sequence_:
-    """One episode's network inputs (T steps) and the actions taken (targets)."""
+    """One episode's network inputs (T steps) and the actions taken (targets); ``acted`` (T,) bools: the steps
+    whose action the network chose (None: all; a fine-tune with the frontier hand-over marks the explorer's off)."""
 
     inputs: dict[str, np.ndarray]
     actions: np.ndarray
+    acted: np.ndarray | None = None
 
 
 def save_sequences(path: Path, seqs: Sequence[Sequence_]) -> Path:
@@ -93,6 +96,17 @@ def collate(seqs: Sequence[Sequence_]) -> tuple[dict[str, torch.Tensor], torch.T
         actions[i, :len(s.actions)] = torch.from_numpy(s.actions)
         mask[i, :len(s.actions)] = True
     return batch, actions, mask
+
+
+def acted_mask(seqs: Sequence[Sequence_], mask: torch.Tensor) -> torch.Tensor:
+    """``mask`` (B, T) of collate without the steps the network did not choose (Sequence_.acted)."""
+    if all(s.acted is None for s in seqs):
+        return mask
+    out = mask.clone()
+    for i, s in enumerate(seqs):
+        if s.acted is not None:
+            out[i, :len(s.actions)] &= torch.from_numpy(np.asarray(s.acted, bool))
+    return out
 
 
 def sequence_log_probs(model: PolicyNet, seqs: Sequence[Sequence_]) -> tuple[torch.Tensor, torch.Tensor]:
@@ -282,17 +296,22 @@ def discounted_returns(rewards: Sequence[float], gamma: float) -> np.ndarray:
 
 def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.Generator,
             greedy: bool = False, expert: Callable[[CachedEpisode], int] | None = None,
-            beta: float = 0.0) -> tuple[Sequence_, list[float]]:
+            beta: float = 0.0, rules: ActingRules | None = None) -> tuple[Sequence_, list[float]]:
     """Sample an episode with the current model; return its inputs/actions and rewards.
 
     With ``expert`` (DAgger), the recorded action of every step is the expert's label for the
     state the episode is in, and the expert's action is also the one executed with
-    probability ``beta`` (the model's otherwise).
+    probability ``beta`` (the model's otherwise). With ``rules`` that have the frontier hand-over
+    (a fine-tune with the hand-over in the loop), the explorer drives as it does when acting; the
+    steps it drives are recorded with its action and marked in ``Sequence_.acted``.
     """
     model.eval()
     obs = env.reset(start)
-    inputs_of = EpisodeInputs(model.config.use_map)
-    steps, actions, rewards, state, done = [], [], [], None, False
+    params = rules.handover_params if rules is not None else None
+    shared = params.explorer() if params is not None and model.config.use_map else None
+    inputs_of = EpisodeInputs(model.config.use_map, occupancy=shared)
+    handover = rules.handover_for_episode(shared) if rules is not None else None
+    steps, actions, acted, rewards, state, done = [], [], [], [], None, False
     with torch.no_grad():
         while not done:
             vec = inputs_of(obs)
@@ -302,12 +321,16 @@ def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.G
             label = action if expert is None else expert(env)
             if expert is not None and float(torch.rand(1, generator=generator)) < beta:
                 action = label
+            if handover is not None:
+                proposed, action = action, handover.act(obs, action)
+                label = label if expert is not None else action
+                acted.append(proposed == STOP or not handover.driving)   # the explorer's steps: not the network's
             steps.append(vec)
             actions.append(label)
             obs, reward, done = env.step(action)
             rewards.append(reward)
     inputs = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
-    return Sequence_(inputs, np.asarray(actions, np.int64)), rewards
+    return Sequence_(inputs, np.asarray(actions, np.int64), np.asarray(acted, bool) if handover else None), rewards
 
 
 class ExpertLabeler:
@@ -374,13 +397,14 @@ def _action_log_probs(logits: torch.Tensor, actions: torch.Tensor) -> tuple[torc
 def _reinforce_step(model: PolicyNet, seqs: list, rewards: list, rc: RLConfig, optimizer) -> float:
     """One REINFORCE update (eq. 5's returns, normalised per batch as the baseline, an entropy bonus)."""
     model.train()
-    batch, actions, mask = collate(seqs)
+    batch, actions, steps = collate(seqs)
+    mask = acted_mask(seqs, steps)   # the hand-over's steps: part of the returns, not of the gradient
     logits, _ = model(batch)
     logp, entropy = _action_log_probs(logits, actions)
     R = _padded([discounted_returns(r, rc.gamma) for r in rewards], logp)
-    flat = R[mask]
+    flat = R[mask] if mask.any() else R[steps]
     adv = (R - flat.mean()) / (flat.std() + 1e-8)
-    loss = -((logp * adv + rc.entropy * entropy) * mask).sum() / mask.sum()
+    loss = -((logp * adv + rc.entropy * entropy) * mask).sum() / mask.sum().clamp(min=1)
     optimizer.zero_grad()
     loss.backward()
     nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -400,9 +424,10 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
     adv = _padded([gae(r, values[i, :len(r)].numpy(), rc.gamma, rc.gae_lambda) for i, r in enumerate(rewards)],
                   old_logp)
     returns = adv + values
-    flat = adv[mask]
+    acted = acted_mask(seqs, mask)   # the hand-over's steps: in the advantages and the values, not the surrogate
+    flat = adv[acted] if acted.any() else adv[mask]
     adv = (adv - flat.mean()) / (flat.std() + 1e-8)
-    n = mask.sum()
+    n, n_acted = mask.sum(), acted.sum().clamp(min=1)
     model.train()
     for _ in range(rc.ppo_epochs):
         core, _ = model.trunk(batch)
@@ -410,7 +435,8 @@ def _ppo_step(model: PolicyNet, critic: Critic, seqs: list, rewards: list, rc: R
         ratio = torch.exp(logp - old_logp)
         surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1 - rc.clip, 1 + rc.clip) * adv)
         value_loss = (critic(core) - returns) ** 2
-        loss = (-(surrogate + rc.entropy * entropy) * mask).sum() / n + rc.value_coef * (value_loss * mask).sum() / n
+        policy_loss = (-(surrogate + rc.entropy * entropy) * acted).sum() / n_acted
+        loss = policy_loss + rc.value_coef * (value_loss * mask).sum() / n
         optimizer.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(list(model.parameters()) + list(critic.parameters()), 5.0)
