@@ -274,6 +274,17 @@ tables:
       LSTM+Act+Pose: lstm_act_pose:dagger_ppo_c0.015
       PPO+Map (PPO alone, 300 updates): baseline_map:ppo
       ours (+ LSSG + GSSG + map): ours
+  - name: baselines_v2_rules
+    readme: The learned baselines with today's default rules
+    evaluate: {split: test, starts: 10, detector: relcls, budgets: [10, 20], traverse: false}
+    columns: {NoS: 1, F1_node: 2, F1_edge: 3, F1_edge@20: 4}
+    rows:
+      baseline (RGB + action): baseline:dagger_ppo_c0.015
+      + GSSG: gssg:dagger_ppo_c0.015
+      + LSSG: lssg:dagger_ppo_c0.015
+      + LSSG + GSSG (ours without the map): lssg_gssg:dagger5_ppo_c0.015
+      LSTM+Act+Pose: lstm_act_pose:dagger_ppo_c0.015
+      ours (+ LSSG + GSSG + map): ours
   - name: table_houses
     readme: Houses
     evaluate: {split: test_houses, starts: 3, detector: relcls, max_steps: 200, budgets: [50, 100, 200]}
