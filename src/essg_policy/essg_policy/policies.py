@@ -238,11 +238,7 @@ class LearnedPolicy(Policy):
     def reset(self, seed: int = 0) -> None:
         """Start a new episode: no recurrent state, no start pose or map, the sampler seeded with ``seed``."""
         self.state: dict | None = None
-        # a map policy's grid is the one the hand-over plans on: one scan integration per step, not two
-        params = self.rules.handover_params
-        shared = params.explorer() if params and self.net.config.use_map else None
-        self.inputs = EpisodeInputs(self.net.config.use_map, occupancy=shared)
-        self.handover = self.rules.handover_for_episode(shared)
+        self.inputs, self.handover = episode_acting(self.net.config.use_map, self.rules)
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: PolicyObservation) -> int:
@@ -288,6 +284,16 @@ class EpisodeInputs:
         if self.egomap is not None:
             vectors['map'] = self.egomap.update(obs.position, obs.yaw, obs.scan, obs.K, obs.width, obs.global_graph)
         return vectors
+
+
+def episode_acting(use_map: bool, rules: ActingRules | None) -> tuple[EpisodeInputs, FrontierHandover | None]:
+    """One episode's network inputs and the hand-over of ``rules`` (None without one), for acting and for a
+    training rollout alike: a map policy's grid is the one the hand-over plans on (one scan integration per step,
+    not two)."""
+    params = rules.handover_params if rules is not None else None
+    shared = params.explorer() if params is not None and use_map else None
+    handover = rules.handover_for_episode(shared) if rules is not None else None
+    return EpisodeInputs(use_map, occupancy=shared), handover
 
 
 # 'ours': the shipped policy (v2), LSSG+GSSG + the egocentric map, behaviour cloning + 5 DAgger rounds, then

@@ -24,7 +24,7 @@ from essg_common.files import atomic_path
 from essg_policy.episode import CachedEpisode
 from essg_policy.expert import Demonstration, expert_action
 from essg_policy.models import PolicyConfig, PolicyNet, save_policy
-from essg_policy.policies import ActingRules, EpisodeInputs
+from essg_policy.policies import ActingRules, EpisodeInputs, episode_acting
 from essg_sim_bridge.actions import STOP
 
 KEYS = ('feature', 'lssg', 'gssg', 'pose', 'prev_action', 'map')   # 'map': with the egocentric map only
@@ -307,10 +307,7 @@ def rollout(model: PolicyNet, env: CachedEpisode, start: int, generator: torch.G
     """
     model.eval()
     obs = env.reset(start)
-    params = rules.handover_params if rules is not None else None
-    shared = params.explorer() if params is not None and model.config.use_map else None
-    inputs_of = EpisodeInputs(model.config.use_map, occupancy=shared)
-    handover = rules.handover_for_episode(shared) if rules is not None else None
+    inputs_of, handover = episode_acting(model.config.use_map, rules)
     steps, actions, acted, rewards, state, done = [], [], [], [], None, False
     with torch.no_grad():
         while not done:
