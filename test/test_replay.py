@@ -16,11 +16,20 @@ from essg_bringup.bags import BagWriter, make_typestore, read_messages, read_sta
 from essg_bringup.cli import main as essg
 from essg_bringup.demo import DemoConfig, DemoGraph, prepare_out
 from essg_bringup.episodes import evaluate_bags, find_bags, read_episodes
-from essg_bringup.replay import load_frames, replay_offline, replay_online
+from essg_bringup.replay import (
+    ReplayedEpisode,
+    ReplayError,
+    load_frames,
+    newest_graphs,
+    replay_offline,
+    replay_online,
+    summary_text,
+)
 from essg_bringup.testing import isolated_domain, wait_until
 from essg_graph.conversions import graph_to_msg
 from essg_graph.scene_graph import Box3D, ObjectNode, Relation, SceneGraph
 from essg_interfaces.msg import EpisodeStatus, NavAction
+from essg_interfaces.msg import SceneGraph as SceneGraphMsg
 
 STEPS = 8
 
@@ -74,9 +83,37 @@ def test_online_replays_equal_the_offline_one(recorded, ros_env):
     lockstep = replay_online(recorded, predictor='geometric', rate='lockstep', env=ros_env, up_timeout=60)
     assert [e.digest for e in lockstep.episodes] == offline
     assert lockstep.episodes[0].matches_recording
-    # at the recorded rate (the nodes keep up with a few small frames): the same graphs again
+    assert all(e.answered is None and not e.dropped for e in lockstep.episodes)
+    # at the recorded rate: the same graphs again, for every episode whose frames all came back
+    # (the nodes keep up with a few small frames; on a loaded machine one may be overtaken, and is reported)
     timed = replay_online(recorded, predictor='geometric', rate='recorded', env=ros_env, up_timeout=60)
-    assert [e.digest for e in timed.episodes] == offline
+    assert [e.episode for e in timed.episodes] == [e.episode for e in lockstep.episodes]
+    assert timed.episodes[-1].steps[-1] in timed.episodes[-1].answered   # the last frame is sent until answered
+    kept = [(e.digest, o) for e, o in zip(timed.episodes, offline) if not e.dropped]
+    assert kept and all(digest == o for digest, o in kept)
+    lines = summary_text(timed).splitlines()
+    for e in timed.episodes:
+        assert set(e.answered) | set(e.dropped) == set(e.steps)
+        line = next(text for text in lines if text.startswith(f'episode {e.episode} ('))
+        assert ('dropped by the nodes' in line) == bool(e.dropped)
+
+
+def test_a_frame_the_nodes_dropped_is_reported_and_the_newest_graph_stands():
+    def graph(episode: int, step: int) -> SceneGraphMsg:
+        g = SceneGraph(scene='FloorPlan1', episode=episode, step=step)
+        g.add_node(ObjectNode(1, 'Apple', Box3D((float(step), 0.0, 0.5), (0.1, 0.1, 0.1))))
+        return graph_to_msg(g)
+
+    # episode 1's step 3 was overtaken; step 1's graph came back twice (a resent frame)
+    received = [graph(1, 0), graph(1, 1), graph(1, 1), graph(1, 2), graph(2, 0), graph(2, 1), graph(7, 0)]
+    graphs, answered = newest_graphs(received, {1, 2})
+    assert answered == {1: [0, 1, 2], 2: [0, 1]}
+    assert graphs[1].step == 2 and graphs[1].nodes[1].box.center[0] == 2.0 and graphs[2].step == 1
+    episode = ReplayedEpisode(episode=1, scene='FloorPlan1', steps=[0, 1, 2, 3], graph=graphs[1],
+                              ground_truth=None, recorded_graph=None, answered=answered[1])
+    assert episode.dropped == [3]
+    with pytest.raises(ReplayError, match=r'episode\(s\) \[3\]'):
+        newest_graphs(received, {1, 3})
 
 
 def synthetic_bag(path: Path, policy: str) -> SceneGraph:

@@ -39,8 +39,8 @@ from essg_bringup.launch_config import load, resolve_launch_file
 from essg_bringup.launcher import Launcher
 from essg_bringup.params import load_node_params, params_dir
 from essg_bringup.process import ros_env
-from essg_bringup.testing import HarnessError, RosProbe, wait_until
-from essg_common.qos import FRAMES, LATCHED
+from essg_bringup.testing import HarnessError, RosProbe
+from essg_common.qos import FRAMES, keep_last
 from essg_graph.conversions import graph_to_cdr, graph_to_msg, local_graph_from_cdr, msg_to_graph
 from essg_graph.drawing import draw_graph
 from essg_graph.fusion import FusionParams, GlobalGraphFusion
@@ -53,6 +53,9 @@ from essg_perception.frame import frame_from_msg
 from essg_perception.local_graph import LocalGraphBuilder
 
 RATES = ('lockstep', 'recorded')
+# the replay's own reader of the latched global graph keeps this many: at the recorded rate one
+# episode's last graph and the next episode's first can arrive before the probe takes the first
+GRAPH_HISTORY = 1000
 PREDICTORS = ('auto', 'gcn', 'geometric', 'none')
 
 
@@ -71,6 +74,12 @@ class ReplayedEpisode:
     ground_truth: SceneGraph | None
     recorded_graph: SceneGraph | None       # the final global graph recorded in the bag
     metrics: GraphMetrics | None = None
+    answered: list[int] | None = None       # online: the steps whose global graph came back (None: all)
+
+    @property
+    def dropped(self) -> list[int]:
+        """The replayed steps that no global graph answered (frames the nodes dropped at the recorded rate)."""
+        return [] if self.answered is None else sorted(set(self.steps) - set(self.answered))
 
     @property
     def digest(self) -> str:
@@ -199,7 +208,7 @@ def _frame_key(raw: RawBagMessage) -> tuple[int, int]:
 
 
 def _results(bag: Path, mode: str, predictor: str, content: BagFrames, graphs: Mapping[int, SceneGraph],
-             rule: MatchRule | None) -> list[ReplayedEpisode]:
+             rule: MatchRule | None, answered: Mapping[int, list[int]] | None = None) -> list[ReplayedEpisode]:
     out = []
     for episode, graph in sorted(graphs.items()):
         truth = content.ground_truth.get(episode)
@@ -207,7 +216,8 @@ def _results(bag: Path, mode: str, predictor: str, content: BagFrames, graphs: M
             episode=episode, scene=content.scenes.get(episode, graph.scene),
             steps=[s for e, s, _ in content.frames if e == episode], graph=graph, ground_truth=truth,
             recorded_graph=content.recorded_final.get(episode),
-            metrics=evaluate(graph, truth, rule) if truth is not None else None))
+            metrics=evaluate(graph, truth, rule) if truth is not None else None,
+            answered=None if answered is None else answered.get(episode, [])))
     return out
 
 
@@ -276,8 +286,10 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
 
     ``rate='lockstep'``: publish frame t, wait for the global graph of (episode, t) (publishing
     the frame again after ``resend_after`` s, as sim_bridge would), then the next frame.
-    ``rate='recorded'``: publish with the recorded inter-arrival times and wait for the last
-    graph of each episode only (a node slower than the recording may then drop frames).
+    ``rate='recorded'``: publish with the recorded inter-arrival times, then the bag's last frame
+    again until its graph comes back. A node slower than the recording may drop frames (an
+    episode's last frame overtaken by the next episode's first, say): each episode's graph is then
+    the newest one that came back, and ``ReplayedEpisode.dropped`` names the steps left out.
     """
 
     if rate not in RATES:
@@ -295,7 +307,8 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
         launch.wait_until_up()
         with RosProbe(env, name='essg_replay') as probe:
             try:
-                graphs = probe.subscribe('/essg/global_graph', SceneGraphMsg, LATCHED, wait_for_publishers=1,
+                graphs = probe.subscribe('/essg/global_graph', SceneGraphMsg,
+                                         keep_last(GRAPH_HISTORY, latched=True), wait_for_publishers=1,
                                          timeout=up_timeout)
                 frames = probe.publisher('/essg/frame', RGBDFrame, FRAMES, timeout=up_timeout)
                 probe.wait_for_subscriber('/essg/local_graph', timeout=up_timeout)
@@ -324,22 +337,37 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
                 _publish_until(frames, raw.data, lambda episode=episode, step=step: got(episode, step), alive,
                                step_timeout, resend_after, f'the global graph of episode {episode} step {step}')
             bar.close()
-            last = {}
-            for episode, step, _raw in content.frames:
-                last[episode] = step
-            for episode, step in last.items():
-                try:
-                    wait_until(lambda episode=episode, step=step: got(episode, step), step_timeout,
+            if rate == 'recorded' and content.frames:   # the nodes take frames in order: the last one settles all
+                episode, step, raw = content.frames[-1]
+                _publish_until(frames, raw.data, lambda: got(episode, step), alive, step_timeout, resend_after,
                                f'the global graph of episode {episode} step {step}')
-                except HarnessError as exc:
-                    raise ReplayError(str(exc)) from None
             timings['frames'] = time.perf_counter() - t_play
-            result_graphs = {e: msg_to_graph(next(g for g in reversed(list(graphs))
-                                                  if g.episode == e and g.step == s))
-                             for e, s in last.items()}
+            received = list(graphs)
     timings['frames replayed'] = float(len(content.frames))
-    episodes = _results(Path(bag), rate, predictor, content, result_graphs, rule)
+    result_graphs, answered = newest_graphs(received, {e for e, _, _ in content.frames})
+    episodes = _results(Path(bag), rate, predictor, content, result_graphs, rule,
+                        answered if rate == 'recorded' else None)
     return ReplayResult(Path(bag), rate, predictor, episodes, wall_s=time.perf_counter() - t0, timings=timings)
+
+
+def newest_graphs(received: list[SceneGraphMsg], episodes: set[int]) -> tuple[dict[int, SceneGraph],
+                                                                               dict[int, list[int]]]:
+    """Per replayed episode: the graph of its latest step that came back, and the steps that came back.
+
+    ReplayError for an episode that no graph answered at all (every frame of it dropped).
+    """
+    newest: dict[int, SceneGraphMsg] = {}
+    answered: dict[int, set[int]] = {}
+    for msg in received:
+        if msg.episode in episodes:
+            answered.setdefault(msg.episode, set()).add(msg.step)
+            if msg.episode not in newest or msg.step >= newest[msg.episode].step:
+                newest[msg.episode] = msg
+    missing = sorted(episodes - set(newest))
+    if missing:
+        raise ReplayError(f'no global graph came back for episode(s) {missing}: all their frames were dropped')
+    return ({e: msg_to_graph(m) for e, m in newest.items()},
+            {e: sorted(steps) for e, steps in answered.items()})
 
 
 def _publish_until(publisher, data: bytes, done: Callable[[], bool], alive: Callable[[], None],
@@ -373,8 +401,9 @@ def summary_text(result: ReplayResult) -> str:
     for ep in result.episodes:
         same = {True: 'equals the recorded final graph', False: 'DIFFERS from the recorded final graph',
                 None: 'no recorded final graph to compare'}[ep.matches_recording]
-        lines.append(f'episode {ep.episode} ({ep.scene}): {len(ep.steps)} frames, {len(ep.graph.nodes)} nodes, '
-                     f'{len(ep.graph.edges)} edges, graph {ep.digest}: {same}')
+        dropped = f' ({len(ep.dropped)} dropped by the nodes: steps {ep.dropped})' if ep.dropped else ''
+        lines.append(f'episode {ep.episode} ({ep.scene}): {len(ep.steps)} frames{dropped}, {len(ep.graph.nodes)} '
+                     f'nodes, {len(ep.graph.edges)} edges, graph {ep.digest}: {same}')
     return '\n'.join(lines)
 
 
