@@ -241,6 +241,22 @@ def test_the_step_cost_scaled_to_the_budget_charges_a_long_episode_less_per_acti
     assert returns(200, 0) == returns(None, 40) == pytest.approx(-0.05)   # unscaled, or no budget given
 
 
+def test_the_step_cost_on_the_networks_own_steps_leaves_the_hand_overs_steps_at_rho(tmp_path):
+    model = PolicyNet(PolicyConfig(hidden=32, graph_hidden=16, rgb_hidden=16))
+    bandit = _bandit_sampler(rewarded=-1, steps=5, episodes=2)     # no reward: the return is the cost alone
+    own = np.array([True, True, False, False, True])                 # steps 3 and 4 driven by the hand-over
+
+    def returns(own_steps: bool, acted) -> float:
+        def sample(m, update, pick):
+            return [(Sequence_(seq.inputs, seq.actions, acted), rewards) for seq, rewards in bandit(m, update, pick)]
+        out = tmp_path / f'{own_steps}_{acted is None}'
+        reinforce(model, sample, out, RLConfig(updates=1, step_cost=0.01, step_cost_own_steps=own_steps, lr=0.0))
+        return float((out / 'rl_curves.csv').read_text().splitlines()[1].split(',')[1])
+
+    assert returns(True, own) == pytest.approx(-0.03)               # the network's 3 actions pay
+    assert returns(False, own) == returns(True, None) == pytest.approx(-0.05)   # every action, or no marks
+
+
 def _egomap_of(yaw: float, forward: float, left: float) -> np.ndarray:
     """The map after one step at (1, 2) facing ``yaw``: a wall 2 m away, one node ahead / to the left."""
     fx, fy = math.cos(yaw), math.sin(yaw)

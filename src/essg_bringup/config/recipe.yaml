@@ -36,6 +36,8 @@ stages:
   - {name: ours_fact, run: policy, variant: lssg_gssg_map_fact, il: true, rl: false, il_epochs: 15, dagger_rounds: 5}
   # ours's fine-tune with the frontier hand-over in the loop (tried, not shipped: docs/policy.md)
   - {name: ours_ho, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015, rl_handover: true}
+  # the same with the step cost on the network's own steps only (--rl-cost-own-steps: it hands over rather than stops)
+  - {name: ours_hofree, run: policy, variant: lssg_gssg_map, il: true, rl: true, il_epochs: 15, dagger_rounds: 5, rl_updates: 75, rl_algorithm: ppo, rl_step_cost: 0.015, rl_handover: true, rl_cost_own_steps: true}
   - {name: ours_v1, run: policy, variant: lssg_gssg, il: true, rl: true, il_epochs: 30, dagger_rounds: 8, rl_updates: 150}
   - {name: ours_dagger3, run: policy, variant: lssg_gssg, tag: dagger3, il: true, rl: true, il_epochs: 30, dagger_rounds: 3, rl_updates: 150}
   - {name: ours_dagger5, run: policy, variant: lssg_gssg, tag: dagger5, il: true, rl: true, il_epochs: 30, dagger_rounds: 5, rl_updates: 150}

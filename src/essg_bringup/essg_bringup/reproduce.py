@@ -305,7 +305,8 @@ class Reproduction:
                            rl_step_cost=s.get('rl_step_cost', 0.0), houses=houses,
                            val_houses=len(self.recipe.split_scenes([s['val_houses']])) if houses else 0,
                            init=init, rl_cost_per_budget=s.get('rl_cost_per_budget', False),
-                           detector=s.get('detector', 'relcls'), rl_handover=s.get('rl_handover', False))
+                           detector=s.get('detector', 'relcls'), rl_handover=s.get('rl_handover', False),
+                           rl_cost_own_steps=s.get('rl_cost_own_steps', False))
         print(f'checkpoint: {out}')
         return out
 

@@ -390,7 +390,7 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
                  seed: int = 0, engine: Engine | None = None, tag: str = '', rl_algorithm: str = 'reinforce',
                  rl_step_cost: float = 0.0, houses: int = 0, val_houses: int = VAL_HOUSES,
                  init: Path | None = None, rl_cost_per_budget: bool = False, detector: str = 'relcls',
-                 rl_handover: bool = False) -> Path:
+                 rl_handover: bool = False, rl_cost_own_steps: bool = False) -> Path:
     """IL, RL or IL+RL of one input variant; writes models/policy_<variant>_<stage>.pt.
 
     ``dagger_rounds`` > 0: the imitation stage is behaviour cloning followed by that many DAgger
@@ -412,7 +412,8 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
     .../detector_<detector>/. Behaviour cloning stays on the demonstrations' RelCls inputs. ``rl_handover``: the
     fine-tune's and its validation's episodes run with the default acting rules' frontier hand-over (DEFAULT_RULES:
     the explorer drives after 3 steps without progress; its steps count in the returns, not in the policy's
-    gradient); stage name + _ho.
+    gradient); stage name + _ho. ``rl_cost_own_steps`` (with ``rl_handover``): the step cost on the network's own
+    steps only, the explorer's pay rho alone (stage name + _hofree): a policy that hands over rather than stops.
     """
     engine = engine or LocalEngine()
     suffix = f'_h{houses}' if houses else ''
@@ -429,8 +430,10 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
         rl_name += f'_per{ROOM_STEPS}'
     if seen and not dagger_rounds:
         rl_name += seen
+    if rl_cost_own_steps and not (rl_handover and rl_step_cost):
+        raise EssgPolicyError('the step cost on the network\'s own steps needs --rl-handover and --rl-step-cost')
     if rl_handover:
-        rl_name += '_ho'
+        rl_name += '_hofree' if rl_cost_own_steps else '_ho'
     stage = f'{imitated}_{rl_name}' if il and rl else (imitated if il else rl_name + suffix)
     target = policy_checkpoint(paths.models, variant, stage)
     if target.is_file():
@@ -460,7 +463,7 @@ def stage_policy(variant: str, train: Sequence[str], val: Sequence[str], paths: 
         if not rl:
             return il_out
     rc = RLConfig(updates=rl_updates, seed=seed, algorithm=rl_algorithm, step_cost=rl_step_cost,
-                  step_cost_budget=ROOM_STEPS if rl_cost_per_budget else 0)
+                  step_cost_budget=ROOM_STEPS if rl_cost_per_budget else 0, step_cost_own_steps=rl_cost_own_steps)
     rules = DEFAULT_RULES if rl_handover else None
     best = reinforce(model, rl_sampler(train, paths, engine, rc, detector, rules), run / stage, rc,
                      name=f'{variant}:{stage}', validate=validation_fn(val, paths, engine, detector=detector,

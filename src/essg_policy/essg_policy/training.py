@@ -278,6 +278,7 @@ class RLConfig:
     value_coef: float = 0.5
     step_cost: float = 0.0      # charged per action on top of the paper's rho: a price for not stopping
     step_cost_budget: int = 0   # > 0: the cost per action is step_cost x this / the episode's step budget
+    step_cost_own_steps: bool = False   # the step cost on the network's own steps only (Sequence_.acted)
 
     def __post_init__(self):
         if self.algorithm not in ('reinforce', 'ppo'):
@@ -469,7 +470,7 @@ def reinforce(model: PolicyNet, sample: Sampler, out: Path, rc: RLConfig | None 
                        initial=done_updates, total=rc.updates, unit='update'):
         episodes = sample(model, update, pick)
         seqs = [episode[0] for episode in episodes]
-        rewards = [[x - _step_price(rc, episode) for x in episode[1]] for episode in episodes]
+        rewards = [_priced_rewards(rc, episode) for episode in episodes]
         if rc.algorithm == 'ppo':
             loss = _ppo_step(model, critic, seqs, rewards, rc, optimizer)
         else:
@@ -496,6 +497,15 @@ def _step_price(rc: RLConfig, episode: tuple) -> float:
     if rc.step_cost_budget and len(episode) > 2:
         return rc.step_cost * rc.step_cost_budget / episode[2]
     return rc.step_cost
+
+
+def _priced_rewards(rc: RLConfig, episode: tuple) -> list[float]:
+    """The episode's rewards less the step price of each action; with ``step_cost_own_steps`` the
+    hand-over's steps (Sequence_.acted False) pay rho alone."""
+    price, acted = _step_price(rc, episode), episode[0].acted
+    if not rc.step_cost_own_steps or acted is None:
+        return [x - price for x in episode[1]]
+    return [x - (price if own else 0.0) for x, own in zip(episode[1], acted)]
 
 
 def write_json(path: Path, data: dict) -> None:

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="policy: the fine-tune's episodes (and its validation) with the default acting rules' "
                              'frontier hand-over in the loop: its steps count in the returns, not in the gradient '
                              '(stages ..._ho)')
+    parser.add_argument('--rl-cost-own-steps', action='store_true',
+                        help="policy, with --rl-handover: the step cost on the network's own steps only, the "
+                             "explorer's steps pay rho alone (stages ..._hofree: it hands over rather than stops)")
     parser.add_argument('--houses', type=int, default=0,
                         help='policy: also train on House_train_0 .. N-1 and validate on the first 5 validation '
                              'houses, 200 steps per house episode (stage names get _h<N>; docs/houses.md)')
@@ -109,4 +112,5 @@ def _stages(args: argparse.Namespace, engine) -> None:
                            dagger_rounds=args.dagger_rounds, seed=args.seed, engine=engine,
                            rl_algorithm=args.rl_algorithm, rl_step_cost=args.rl_step_cost, houses=args.houses,
                            init=args.init, tag=args.tag, rl_cost_per_budget=args.rl_cost_per_budget,
-                           detector=args.detector, rl_handover=args.rl_handover)
+                           detector=args.detector, rl_handover=args.rl_handover,
+                           rl_cost_own_steps=args.rl_cost_own_steps)
