@@ -28,6 +28,7 @@ from essg_bringup.errors import EssgBringupError
 from essg_common.components import Component
 from essg_common.errors import ConfigError
 from essg_common.executors import make_executor
+from essg_common.node_runner import StopWatchdog, stop_grace
 
 
 class ContainerError(EssgBringupError, ValueError):
@@ -65,10 +66,16 @@ def container_executor(kind: str, nodes: int):
 
 def run(specs: list[dict]) -> int:
     """Build every node of ``specs`` in this process and spin them until SIGINT / SIGTERM; the exit code."""
+    try:
+        grace = stop_grace()
+    except ConfigError as exc:
+        print(f'[container] {exc}', file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=['essg_container'], signal_handler_options=SignalHandlerOptions.NO)
     stopping: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, lambda signum, _frame: stopping.append(signum))
+    watchdog = StopWatchdog('essg_container', grace)   # a stop that hangs says where, and ends
     built = []
     try:
         for spec in specs:
@@ -90,6 +97,7 @@ def run(specs: list[dict]) -> int:
         print(f'[container] {exc}', file=sys.stderr, flush=True)
         return 2
     finally:
+        watchdog.arm()
         for component, node in reversed(built):
             if component.on_exit is not None:
                 component.on_exit(node)

@@ -1,9 +1,13 @@
 """The ``main()`` of every node: init, build, spin, clean shutdown; bad parameters exit with code 2."""
 from __future__ import annotations
 
+import faulthandler
 import os
+import select
+import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import NoReturn, TypeVar
 
@@ -33,9 +37,17 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
     scene) is printed with the node's name and exits the process with code 2 (os._exit), without a
     traceback.
     ``on_exit`` runs before the node is destroyed (final counts, closing files).
+    The stop is bounded (``StopWatchdog``): a node still running ``STOP_GRACE`` s after the first SIGINT, or
+    after its spin ended, prints the stacks of its threads and exits with code 1.
     """
+    try:
+        grace = stop_grace()
+    except ConfigError as exc:
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        return 2
     _preload_lazy_modules()
     rclpy.init(args=sys.argv if args is None else args)
+    watchdog = StopWatchdog(name, grace)
     try:
         node = make()
     except (ConfigError, *config_errors) as exc:
@@ -50,6 +62,7 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        watchdog.arm()
         if on_exit is not None:
             on_exit(node)
         if not tear_down(node, timeout=TEARDOWN_TIMEOUT):
@@ -62,6 +75,65 @@ def run_node(make: Callable[[], N], name: str, *, config_errors: tuple[type[Base
 
 
 TEARDOWN_TIMEOUT = 5.0   # s
+STOP_GRACE = 12.0        # s: before the launcher's SIGTERM (20 s after its SIGINT) and SIGKILL (3 s later)
+
+
+def stop_grace() -> float:
+    """The stop's grace in s: ``$ESSG_STOP_GRACE`` when set (a launcher that waits longer), else STOP_GRACE."""
+    text = os.environ.get('ESSG_STOP_GRACE', '')
+    try:
+        return float(text) if text else STOP_GRACE
+    except ValueError:
+        raise ConfigError(f'ESSG_STOP_GRACE must be a number of seconds, got {text!r}') from None
+
+
+class StopWatchdog:
+    """Bound a node's stop, and say where it hung (once in 18 demos the policy outlived SIGINT by 20 s, silent,
+    and was SIGKILLed; a py-spy dump could not be taken in time).
+
+    Armed by the first SIGINT, seen through the interpreter's wakeup fd (written by its C-level handler,
+    which rclpy's handler chains, even while the main thread is blocked in C); by rclpy's context going
+    down (its own handler's answer to SIGTERM, and to SIGINT where the interpreter has no handler: a
+    process started with SIGINT ignored, as a shell's background job is); or by :meth:`arm`. From then
+    on, ``grace`` s later, ``faulthandler`` (its own C thread, no GIL needed) prints every thread's stack
+    to stderr and ends the process with code 1. A process that exits sooner never hears of it.
+    """
+
+    def __init__(self, name: str, grace: float = STOP_GRACE) -> None:
+        self.name, self.grace = name, grace
+        self._armed = threading.Event()
+        self._lock = threading.Lock()
+        read_fd, write_fd = os.pipe()
+        os.set_blocking(write_fd, False)
+        try:
+            signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+        except ValueError:   # not the main thread: the context's end and arm() alone
+            os.close(read_fd)
+            os.close(write_fd)
+            read_fd = -1
+        threading.Thread(target=self._watch, args=(read_fd,), name='stop-watchdog', daemon=True).start()
+
+    def _watch(self, read_fd: int, poll: float = 0.2) -> None:
+        fds = [read_fd] if read_fd >= 0 else []
+        while not self._armed.is_set():
+            readable, _, _ = select.select(fds, [], [], poll)
+            # the wakeup fd carries the numbers of the signals caught
+            if (readable and signal.SIGINT in os.read(read_fd, 64)) or not rclpy.ok():
+                self.arm()
+
+    def arm(self) -> None:
+        """Start the grace period now (once: a later call keeps the first deadline)."""
+        with self._lock:
+            if self._armed.is_set():
+                return
+            self._armed.set()
+        faulthandler.dump_traceback_later(self.grace, exit=True, file=sys.stderr)
+        threading.Thread(target=self._say, name='stop-watchdog-note', daemon=True).start()
+
+    def _say(self) -> None:
+        time.sleep(max(self.grace - 0.3, 0.0))
+        print(f'{self.name}: still running {self.grace:.0f} s after the stop began: the stacks of its threads '
+              'follow, then it exits with code 1', file=sys.stderr, flush=True)
 
 
 def tear_down(node: Node, timeout: float, executor=None) -> bool:
