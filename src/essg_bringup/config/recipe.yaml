@@ -286,6 +286,7 @@ tables:
       + LSSG: lssg:dagger_ppo_c0.015
       + LSSG + GSSG (ours without the map): lssg_gssg:dagger5_ppo_c0.015
       LSTM+Act+Pose: lstm_act_pose:dagger_ppo_c0.015
+      PPO+Map (PPO alone, 300 updates): baseline_map:ppo
       ours (+ LSSG + GSSG + map): ours
   - name: table_houses
     readme: Houses
