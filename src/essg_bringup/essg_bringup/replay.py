@@ -327,20 +327,18 @@ def replay_online(bag: str | Path, *, predictor: str = 'auto', rate: str = 'lock
 
             bar = tqdm(content.frames, desc=f'replay ({rate})', unit='frame', disable=not progress)
             start_ns = content.frames[0][2].timestamp if content.frames else 0
-            for episode, step, raw in bar:
+            last = len(content.frames) - 1
+            for i, (episode, step, raw) in enumerate(bar):
                 if rate == 'recorded':
                     delay = (raw.timestamp - start_ns) / 1e9 - (time.perf_counter() - t_play)
                     if delay > 0:
                         time.sleep(delay)   # the recorded timing is the point here, not a synchronisation
-                    frames.publish(raw.data)
-                    continue
+                    if i < last:   # the last one is awaited: the nodes take frames in order, so it settles all
+                        frames.publish(raw.data)
+                        continue
                 _publish_until(frames, raw.data, lambda episode=episode, step=step: got(episode, step), alive,
                                step_timeout, resend_after, f'the global graph of episode {episode} step {step}')
             bar.close()
-            if rate == 'recorded' and content.frames:   # the nodes take frames in order: the last one settles all
-                episode, step, raw = content.frames[-1]
-                _publish_until(frames, raw.data, lambda: got(episode, step), alive, step_timeout, resend_after,
-                               f'the global graph of episode {episode} step {step}')
             timings['frames'] = time.perf_counter() - t_play
             received = list(graphs)
     timings['frames replayed'] = float(len(content.frames))
